@@ -1,0 +1,283 @@
+"""rosbag2 ``metadata.yaml`` (version 9, as Jazzy writes it): model, emitter, parser.
+
+Field names, order and encodings follow ``rosbag2_storage/yaml.hpp`` and ``qos.cpp``:
+durations as ``{nanoseconds}``, times as ``{nanoseconds_since_epoch}``, per-topic
+``offered_qos_profiles`` as a list of QoS mappings (v9), ``custom_data: ~`` when empty.
+The emitter reproduces yaml-cpp's block layout (2-space indent, sequences indented under
+their key, ``[]`` for an empty sequence) so the file reads like one rosbag2 wrote; any YAML
+parser reads it back to the same values.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml  # type: ignore[import-untyped,unused-ignore]
+
+from mbc_daq.bag.errors import BagFormatError
+from mbc_daq.bag.qos import QosDescription, qos_description
+
+METADATA_FILENAME = "metadata.yaml"
+METADATA_VERSION = 9
+ROS_DISTRO = "jazzy"
+STORAGE_IDENTIFIER = "mcap"
+SERIALIZATION_FORMAT = "cdr"
+TIME_MAX_NS = (1 << 63) - 1
+"""rosbag2's starting_time of a bag without messages (time_point::max())."""
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One entry of ``topics_with_message_count``."""
+
+    name: str
+    type: str
+    type_description_hash: str
+    offered_qos_profiles: tuple[QosDescription, ...]
+    message_count: int
+    serialization_format: str = SERIALIZATION_FORMAT
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "topic_metadata": {
+                "name": self.name,
+                "type": self.type,
+                "serialization_format": self.serialization_format,
+                "offered_qos_profiles": [q.to_v9_dict() for q in self.offered_qos_profiles],
+                "type_description_hash": self.type_description_hash,
+            },
+            "message_count": self.message_count,
+        }
+
+
+@dataclass(frozen=True)
+class FileInfo:
+    """One entry of ``files``: a storage file and its own time span and count."""
+
+    path: str
+    starting_time_ns: int
+    duration_ns: int
+    message_count: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
+            "duration": {"nanoseconds": self.duration_ns},
+            "message_count": self.message_count,
+        }
+
+
+@dataclass(frozen=True)
+class BagMetadata:
+    """Everything ``metadata.yaml`` holds (``rosbag2_bagfile_information``)."""
+
+    duration_ns: int
+    starting_time_ns: int
+    message_count: int
+    topics: tuple[TopicInfo, ...]
+    relative_file_paths: tuple[str, ...]
+    files: tuple[FileInfo, ...]
+    custom_data: Mapping[str, str] = field(default_factory=dict)
+    version: int = METADATA_VERSION
+    storage_identifier: str = STORAGE_IDENTIFIER
+    compression_format: str = ""
+    compression_mode: str = ""
+    ros_distro: str = ROS_DISTRO
+
+    def to_dict(self) -> dict[str, Any]:
+        """The inner mapping, keys in rosbag2's order."""
+        return {
+            "version": self.version,
+            "storage_identifier": self.storage_identifier,
+            "duration": {"nanoseconds": self.duration_ns},
+            "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
+            "message_count": self.message_count,
+            "topics_with_message_count": [t.to_dict() for t in self.topics],
+            "compression_format": self.compression_format,
+            "compression_mode": self.compression_mode,
+            "relative_file_paths": list(self.relative_file_paths),
+            "files": [f.to_dict() for f in self.files],
+            "custom_data": dict(self.custom_data) if self.custom_data else None,
+            "ros_distro": self.ros_distro,
+        }
+
+    def to_yaml(self) -> str:
+        """The text of metadata.yaml."""
+        return dump_yaml({"rosbag2_bagfile_information": self.to_dict()}) + "\n"
+
+    def serialized_metadata(self) -> str:
+        """The inner mapping as YAML: the MCAP ``rosbag2`` metadata record's value."""
+        return dump_yaml(self.to_dict())
+
+    @property
+    def end_time_ns(self) -> int:
+        """Log time of the last message (starting time + duration)."""
+        return self.starting_time_ns + self.duration_ns
+
+    def topic(self, name: str) -> TopicInfo:
+        """The entry of one topic, by name."""
+        for info in self.topics:
+            if info.name == name:
+                return info
+        raise KeyError(f"topic {name!r} is not in this bag; topics: "
+                       f"{', '.join(t.name for t in self.topics)}")
+
+    @classmethod
+    def from_yaml(cls, text: str) -> BagMetadata:
+        """Parse metadata.yaml text (version 9, or older with QoS as a YAML string)."""
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise BagFormatError(f"metadata.yaml is not valid YAML: {err}") from None
+        try:
+            info = doc["rosbag2_bagfile_information"]
+            return cls(
+                version=int(info["version"]),
+                storage_identifier=str(info["storage_identifier"]),
+                duration_ns=int(info["duration"]["nanoseconds"]),
+                starting_time_ns=int(info["starting_time"]["nanoseconds_since_epoch"]),
+                message_count=int(info["message_count"]),
+                topics=tuple(_topic_from_dict(t) for t in info["topics_with_message_count"]),
+                compression_format=str(info.get("compression_format", "") or ""),
+                compression_mode=str(info.get("compression_mode", "") or ""),
+                relative_file_paths=tuple(str(p) for p in info["relative_file_paths"]),
+                files=tuple(_file_from_dict(f) for f in info.get("files", []) or []),
+                custom_data={str(k): str(v) for k, v in (info.get("custom_data") or {}).items()},
+                ros_distro=str(info.get("ros_distro", "") or ""),
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise BagFormatError(
+                f"metadata.yaml lacks or mistypes a rosbag2_bagfile_information field: "
+                f"{err!r}") from None
+
+
+def read_metadata_file(path: str | os.PathLike[str]) -> BagMetadata:
+    """Parse a metadata.yaml file."""
+    return BagMetadata.from_yaml(Path(path).read_text(encoding="utf-8"))
+
+
+def write_metadata_atomically(bag_dir: str | os.PathLike[str], metadata: BagMetadata,
+                              *, fsync: bool = True) -> Path:
+    """Write ``<bag_dir>/metadata.yaml`` via a temporary file and an atomic rename.
+
+    Readers therefore see either no metadata.yaml or a complete one, never a partial file.
+    """
+    directory = Path(bag_dir)
+    final = directory / METADATA_FILENAME
+    tmp = directory / f".{METADATA_FILENAME}.{os.getpid()}.tmp"
+    data = metadata.to_yaml().encode("utf-8")
+    with open(tmp, "wb") as out:
+        out.write(data)
+        out.flush()
+        if fsync:
+            os.fsync(out.fileno())
+    os.replace(tmp, final)
+    if fsync:
+        fsync_directory(directory)
+    return final
+
+
+def fsync_directory(directory: str | os.PathLike[str]) -> None:
+    """Make a rename or file creation inside ``directory`` durable (POSIX; no-op elsewhere)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+# -- YAML emitter (yaml-cpp block style) ----------------------------------------------------
+
+_PLAIN_SAFE_RE = re.compile(r"^[A-Za-z_/][A-Za-z0-9_./\-]*$")
+_YAML_KEYWORDS = frozenset({
+    "y", "n", "yes", "no", "true", "false", "on", "off", "null", "~",
+})
+
+
+def dump_yaml(node: Any) -> str:
+    """Block-style YAML text of a tree of dicts, lists and scalars (no trailing newline)."""
+    if isinstance(node, (dict, list)):
+        if not node:
+            return "{}" if isinstance(node, dict) else "[]"
+        return "\n".join(_block_lines(node, 0))
+    return _scalar(node)
+
+
+def _block_lines(node: dict[str, Any] | list[Any], col: int) -> list[str]:
+    pad = " " * col
+    lines: list[str] = []
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if isinstance(value, (dict, list)):
+                if value:
+                    lines.append(f"{pad}{_scalar(key)}:")
+                    lines.extend(_block_lines(value, col + 2))
+                else:  # yaml-cpp puts an empty flow collection on its own line
+                    lines.append(f"{pad}{_scalar(key)}:")
+                    lines.append(f"{pad}  {'{}' if isinstance(value, dict) else '[]'}")
+            else:
+                lines.append(f"{pad}{_scalar(key)}: {_scalar(value)}")
+        return lines
+    for item in node:
+        if isinstance(item, (dict, list)) and item:
+            inner = _block_lines(item, col + 2)
+            lines.append(f"{pad}- {inner[0][col + 2:]}")
+            lines.extend(inner[1:])
+        elif isinstance(item, (dict, list)):
+            lines.append(f"{pad}- {'{}' if isinstance(item, dict) else '[]'}")
+        else:
+            lines.append(f"{pad}- {_scalar(item)}")
+    return lines
+
+
+def _scalar(value: Any) -> str:
+    if value is None:
+        return "~"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        if _PLAIN_SAFE_RE.match(value) and value.lower() not in _YAML_KEYWORDS:
+            return value
+        return json.dumps(value, ensure_ascii=True)  # JSON escapes are valid YAML "..." escapes
+    raise TypeError(f"cannot emit {type(value).__name__} as a YAML scalar")
+
+
+# -- parsing helpers ------------------------------------------------------------------------
+
+def _topic_from_dict(entry: Mapping[str, Any]) -> TopicInfo:
+    meta = entry["topic_metadata"]
+    profiles_raw = meta.get("offered_qos_profiles", []) or []
+    if isinstance(profiles_raw, str):  # version <= 8: a YAML string with integer policies
+        profiles_raw = yaml.safe_load(profiles_raw) or []
+    profiles: Sequence[Mapping[str, Any]] = profiles_raw
+    return TopicInfo(
+        name=str(meta["name"]),
+        type=str(meta["type"]),
+        serialization_format=str(meta["serialization_format"]),
+        offered_qos_profiles=tuple(qos_description(p) for p in profiles),
+        type_description_hash=str(meta.get("type_description_hash", "") or ""),
+        message_count=int(entry["message_count"]),
+    )
+
+
+def _file_from_dict(entry: Mapping[str, Any]) -> FileInfo:
+    return FileInfo(
+        path=str(entry["path"]),
+        starting_time_ns=int(entry["starting_time"]["nanoseconds_since_epoch"]),
+        duration_ns=int(entry["duration"]["nanoseconds"]),
+        message_count=int(entry["message_count"]),
+    )

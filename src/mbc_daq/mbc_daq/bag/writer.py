@@ -1,0 +1,392 @@
+"""Rosbag2McapWriter: record serialized (CDR) messages into a rosbag2 bag with MCAP storage.
+
+The bag is what ``ros2 bag record -s mcap`` (Jazzy) leaves behind:
+
+* ``<bag_dir>/<bag_name>_0.mcap``: profile ``ros2``; one ``ros2msg`` schema per type with the
+  full definition text (see :mod:`mbc_daq.bag.schema`); one channel per topic with message
+  encoding ``cdr`` and metadata ``offered_qos_profiles`` (the v9 QoS list as YAML) and
+  ``topic_type_hash`` (RIHS01); chunked, with message indexes, chunk indexes, statistics and
+  summary offsets; a ``rosbag2`` metadata record holding the serialized bag metadata.
+* ``<bag_dir>/metadata.yaml``: version 9, ``ros_distro: jazzy``.
+
+Crash safety: messages go to the MCAP file as chunks fill; ``close()`` writes the MCAP summary
+and footer, fsyncs the file and only then writes metadata.yaml (temporary file + atomic
+rename). A bag whose writer died therefore has no metadata.yaml and is reported incomplete by
+:func:`mbc_daq.bag.reader.bag_is_complete`.
+
+Chunk compression defaults to zstd: rosbag2's own default is none, but the rig's topics are
+dense float arrays sampled at 0.6 to 1 kHz and compress several-fold at a small CPU cost, and
+every reader the project relies on (rosbags, mcap + mcap_ros2, Foxglove, ``ros2 bag``) reads
+zstd chunks. ``compression="none"`` gives rosbag2's default layout.
+"""
+
+from __future__ import annotations
+
+import operator
+import os
+import threading
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Literal, Self
+
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType
+from mcap.writer import Writer as McapWriter
+
+from mbc_daq.bag.errors import (
+    BagClosedError,
+    BagExistsError,
+    DuplicateTopicError,
+    InvalidTimestampError,
+    InvalidTopicError,
+    UnknownTopicError,
+)
+from mbc_daq.bag.metadata import (
+    METADATA_FILENAME,
+    SERIALIZATION_FORMAT,
+    TIME_MAX_NS,
+    BagMetadata,
+    FileInfo,
+    TopicInfo,
+    dump_yaml,
+    fsync_directory,
+    write_metadata_atomically,
+)
+from mbc_daq.bag.qos import QosDescription, QosLike, offered_profiles
+from mbc_daq.bag.schema import MessageDefinition, MessageDefinitionSource, TypeName
+
+MCAP_PROFILE = "ros2"
+LIBRARY = f"mbc_daq.bag rosbag2-mcap writer; {LIBRARY_IDENTIFIER}"
+DEFAULT_CHUNK_SIZE_BYTES = 768 * 1024
+"""libmcap's default chunk size, which rosbag2's MCAP plugin keeps."""
+ROSBAG2_METADATA_RECORD = "rosbag2"
+MAX_TIME_NS = (1 << 63) - 1
+
+Compression = Literal["zstd", "lz4", "none"]
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+
+
+@dataclass
+class _Topic:
+    name: str
+    definition: MessageDefinition
+    profiles: tuple[QosDescription, ...]
+    channel_id: int
+    message_count: int = 0
+
+
+class Rosbag2McapWriter:
+    """Writes one rosbag2 bag (one MCAP file) from serialized messages.
+
+    Usage::
+
+        with Rosbag2McapWriter(bag_dir, custom_data={"trial": "m1_rz1"}) as bag:
+            bag.add_topic("/glink/imu", "sensor_msgs/msg/Imu", qos=QoSProfile(depth=100))
+            bag.write("/glink/imu", cdr_bytes, log_time_ns=t_ns)
+
+    Leaving the ``with`` block normally closes the bag (metadata.yaml written); leaving it with
+    an exception aborts it (MCAP finished so its data stays readable, no metadata.yaml).
+    Thread-safe: one lock serialises add_topic/write/close.
+    """
+
+    def __init__(
+        self,
+        bag_dir: str | os.PathLike[str],
+        *,
+        compression: Compression = "zstd",
+        chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
+        custom_data: Mapping[str, str] | None = None,
+        definitions: MessageDefinitionSource | None = None,
+        ament_prefixes: Sequence[str | os.PathLike[str]] | None = None,
+        overwrite: bool = False,
+        fsync: bool = True,
+    ) -> None:
+        if compression not in _COMPRESSION:
+            raise ValueError(
+                f"compression = {compression!r} must be one of {', '.join(_COMPRESSION)}")
+        if not isinstance(chunk_size_bytes, int) or not 1024 <= chunk_size_bytes <= 1 << 30:
+            raise ValueError(
+                f"chunk_size_bytes = {chunk_size_bytes!r} must be an integer in [1024, 2**30]")
+        self._custom_data: dict[str, str] = {}
+        if custom_data:
+            self.update_custom_data(custom_data)
+        self._definitions = definitions if definitions is not None else \
+            MessageDefinitionSource(ament_prefixes=ament_prefixes)
+        self._bag_dir = Path(bag_dir)
+        self._bag_name = self._bag_dir.resolve().name
+        self._file_name = f"{self._bag_name}_0.mcap"
+        self._compression: Compression = compression
+        self._fsync = fsync
+        _prepare_directory(self._bag_dir, overwrite=overwrite)
+
+        self._lock = threading.Lock()
+        # The stream lives until close()/abort(), across calls: no context manager here.
+        self._stream: IO[bytes] = open(self._bag_dir / self._file_name, "xb")  # noqa: SIM115
+        try:
+            self._mcap = McapWriter(
+                self._stream,
+                chunk_size=chunk_size_bytes,
+                compression=_COMPRESSION[compression],
+                index_types=IndexType.ALL,
+                repeat_channels=True,
+                repeat_schemas=True,
+                use_chunking=True,
+                use_statistics=True,
+                use_summary_offsets=True,
+                enable_crcs=True,
+            )
+            self._mcap.start(profile=MCAP_PROFILE, library=LIBRARY)
+        except BaseException:  # e.g. the zstandard/lz4 module is missing: leave no stray file
+            self._stream.close()
+            (self._bag_dir / self._file_name).unlink(missing_ok=True)
+            raise
+        self._schema_ids: dict[str, int] = {}
+        self._topics: dict[str, _Topic] = {}
+        self._message_count = 0
+        self._first_ns = TIME_MAX_NS
+        self._last_ns = 0
+        self._state: Literal["open", "closed", "aborted"] = "open"
+        self._metadata: BagMetadata | None = None
+
+    # -- properties --------------------------------------------------------------------------
+
+    @property
+    def bag_dir(self) -> Path:
+        return self._bag_dir
+
+    @property
+    def mcap_path(self) -> Path:
+        return self._bag_dir / self._file_name
+
+    @property
+    def metadata_path(self) -> Path:
+        return self._bag_dir / METADATA_FILENAME
+
+    @property
+    def message_count(self) -> int:
+        return self._message_count
+
+    @property
+    def topic_names(self) -> tuple[str, ...]:
+        return tuple(self._topics)
+
+    @property
+    def is_open(self) -> bool:
+        return self._state == "open"
+
+    @property
+    def metadata(self) -> BagMetadata:
+        """The bag's metadata so far (after close: exactly what metadata.yaml holds)."""
+        if self._metadata is not None:
+            return self._metadata
+        return self._build_metadata()
+
+    # -- API ---------------------------------------------------------------------------------
+
+    def update_custom_data(self, custom_data: Mapping[str, str]) -> None:
+        """Add or replace ``custom_data`` entries (string keys and values) before close."""
+        for key, value in custom_data.items():
+            if not isinstance(key, str) or not isinstance(value, str):
+                raise TypeError(
+                    f"custom_data entries must be str -> str, got {key!r}: {value!r}")
+            self._custom_data[key] = value
+
+    def add_topic(self, name: str, type_name: str, *,
+                  qos: QosLike | Sequence[QosLike],
+                  serialization_format: str = SERIALIZATION_FORMAT) -> None:
+        """Declare a topic: its ``pkg/msg/Type`` and the QoS profile(s) its publishers offer.
+
+        Looks the type's definition and hash up now, so a missing interface package fails
+        here rather than mid-trial.
+        """
+        _validate_topic_name(name)
+        if serialization_format != SERIALIZATION_FORMAT:
+            raise ValueError(f"serialization_format = {serialization_format!r}: only "
+                             f"{SERIALIZATION_FORMAT!r} is supported (ROS 2 rmw CDR bytes)")
+        profiles = offered_profiles(qos)
+        with self._lock:
+            self._require_open()
+            definition = self._definitions.definition(TypeName.parse(type_name).full)
+            if name in self._topics:
+                raise DuplicateTopicError(f"topic {name!r} was already added to this bag")
+            schema_id = self._schema_ids.get(definition.type_name)
+            if schema_id is None:
+                schema_id = self._mcap.register_schema(
+                    name=definition.type_name, encoding=definition.encoding,
+                    data=definition.text)
+                self._schema_ids[definition.type_name] = schema_id
+            channel_id = self._mcap.register_channel(
+                topic=name,
+                message_encoding=serialization_format,
+                schema_id=schema_id,
+                metadata={
+                    "offered_qos_profiles": dump_yaml([p.to_v9_dict() for p in profiles]),
+                    "topic_type_hash": definition.type_hash,
+                },
+            )
+            self._topics[name] = _Topic(name=name, definition=definition, profiles=profiles,
+                                        channel_id=channel_id)
+
+    def write(self, topic: str, cdr_bytes: bytes | bytearray | memoryview, log_time_ns: int,
+              *, publish_time_ns: int | None = None) -> None:
+        """Record one message's serialized bytes, as received, at ``log_time_ns``.
+
+        ``log_time_ns`` is the sample's (simulated) time; the MCAP publish time is the same
+        unless given. The MCAP sequence field is the message's 1-based index on its topic.
+        """
+        log_ns = _timestamp("log_time_ns", log_time_ns)
+        pub_ns = log_ns if publish_time_ns is None else \
+            _timestamp("publish_time_ns", publish_time_ns)
+        data = cdr_bytes if isinstance(cdr_bytes, bytes) else bytes(cdr_bytes)
+        with self._lock:
+            self._require_open()
+            entry = self._topics.get(topic)
+            if entry is None:
+                raise UnknownTopicError(
+                    f"topic {topic!r} was not added; call add_topic first (known: "
+                    f"{', '.join(self._topics) or 'none'})")
+            entry.message_count += 1
+            self._mcap.add_message(channel_id=entry.channel_id, log_time=log_ns, data=data,
+                                   publish_time=pub_ns, sequence=entry.message_count)
+            self._message_count += 1
+            self._first_ns = min(self._first_ns, log_ns)
+            self._last_ns = max(self._last_ns, log_ns)
+
+    def close(self) -> BagMetadata:
+        """Finish the MCAP file, make it durable, then write metadata.yaml atomically.
+
+        Idempotent once closed; raises BagClosedError after abort().
+        """
+        with self._lock:
+            if self._state == "closed":
+                assert self._metadata is not None
+                return self._metadata
+            self._require_open()
+            metadata = self._build_metadata()
+            try:
+                self._mcap.add_metadata(ROSBAG2_METADATA_RECORD,
+                                        {"serialized_metadata": metadata.serialized_metadata()})
+                self._mcap.finish()  # type: ignore[no-untyped-call,unused-ignore]
+                self._stream.flush()
+                if self._fsync:
+                    os.fsync(self._stream.fileno())
+            except BaseException:
+                self._state = "aborted"
+                self._stream.close()
+                raise
+            self._stream.close()
+            if self._fsync:
+                fsync_directory(self._bag_dir)
+            write_metadata_atomically(self._bag_dir, metadata, fsync=self._fsync)
+            self._state = "closed"
+            self._metadata = metadata
+            return metadata
+
+    def abort(self) -> None:
+        """Stop recording without metadata.yaml: the bag stays recognisably incomplete.
+
+        The MCAP file is still finished (summary, footer) when possible, so its messages can
+        be inspected with MCAP tools.
+        """
+        with self._lock:
+            if self._state != "open":
+                return
+            self._state = "aborted"
+            try:
+                self._mcap.finish()  # type: ignore[no-untyped-call,unused-ignore]
+            finally:
+                self._stream.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _require_open(self) -> None:
+        if self._state != "open":
+            raise BagClosedError(
+                f"bag {self._bag_dir} is {self._state}; open a new Rosbag2McapWriter")
+
+    def _build_metadata(self) -> BagMetadata:
+        if self._message_count:
+            start_ns, duration_ns = self._first_ns, self._last_ns - self._first_ns
+        else:
+            start_ns, duration_ns = TIME_MAX_NS, 0
+        topics = tuple(
+            TopicInfo(name=t.name, type=t.definition.type_name,
+                      type_description_hash=t.definition.type_hash,
+                      offered_qos_profiles=t.profiles, message_count=t.message_count)
+            for t in self._topics.values())
+        return BagMetadata(
+            duration_ns=duration_ns,
+            starting_time_ns=start_ns,
+            message_count=self._message_count,
+            topics=topics,
+            relative_file_paths=(self._file_name,),
+            files=(FileInfo(path=self._file_name, starting_time_ns=start_ns,
+                            duration_ns=duration_ns, message_count=self._message_count),),
+            custom_data=dict(self._custom_data),
+        )
+
+
+def _timestamp(name: str, value: int) -> int:
+    try:
+        ns = operator.index(value)
+    except TypeError:
+        raise InvalidTimestampError(
+            f"{name} = {value!r} must be an integer number of nanoseconds") from None
+    if not 0 <= ns <= MAX_TIME_NS:
+        raise InvalidTimestampError(f"{name} = {ns} is outside [0, 2**63 - 1] ns")
+    return ns
+
+
+def _validate_topic_name(name: str) -> None:
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    try:
+        validate_full_topic_name(name)
+    except InvalidTopicNameException as err:
+        raise InvalidTopicError(
+            f"topic name {name!r} is not a fully qualified ROS 2 topic name "
+            f"(e.g. '/glink/imu'): {err}") from None
+
+
+def _prepare_directory(bag_dir: Path, *, overwrite: bool) -> None:
+    """Create the bag directory; refuse a non-empty one unless it holds only a previous bag.
+
+    With ``overwrite=True`` only bag files (``*.mcap``, metadata.yaml and its temporaries) are
+    removed; a directory holding anything else is never emptied.
+    """
+    if bag_dir.exists() and not bag_dir.is_dir():
+        raise BagExistsError(f"{bag_dir} exists and is not a directory")
+    if bag_dir.is_dir():
+        entries = sorted(bag_dir.iterdir())
+        if entries and not overwrite:
+            raise BagExistsError(
+                f"bag directory {bag_dir} is not empty; choose a new directory or pass "
+                "overwrite=True to replace the bag in it")
+        foreign = [e.name for e in entries if not _is_bag_file(e)]
+        if foreign:
+            raise BagExistsError(
+                f"bag directory {bag_dir} holds non-bag entries ({', '.join(foreign)}); "
+                "refusing to overwrite it")
+        for entry in entries:
+            entry.unlink()
+    bag_dir.mkdir(parents=True, exist_ok=True)
+
+
+def _is_bag_file(entry: Path) -> bool:
+    name = entry.name
+    return entry.is_file() and (
+        name == METADATA_FILENAME or name.endswith(".mcap")
+        or (name.startswith(f".{METADATA_FILENAME}.") and name.endswith(".tmp")))

@@ -1,0 +1,1 @@
+"""Numeric core of the DAQ and analyzer: no ROS imports here (SPEC §4 decision 1)."""

@@ -1,0 +1,308 @@
+"""Figures of merit (SPEC §3): residual RMS, reference per arm, reduction ratios.
+
+Residual RMS of one trial. The bending-axis (x) acceleration as the G-Link
+recorded it, with its aligned PC time stamps, is
+
+1. cut to the record ``0 ≤ t < t_m + t_r``,
+2. filtered zero-phase over that whole record (2nd-order 30 Hz Butterworth at
+   the sensor's *nominal* rate, filters.zero_phase_lowpass: so the result does
+   not depend on how long the recording ran past t_m + t_r),
+3. windowed to ``t_m ≤ t < t_m + t_r`` (half-open: a t_r-second window holds
+   about t_r·f_s samples and a sample exactly at t_m + t_r, which needs a
+   later tick to exist, is never required), and
+4. RMS = sqrt(mean(y²)) over the window (no mean removal: the bending axis
+   reads 0 at rest).
+
+Window membership is decided on time stamps rounded to whole nanoseconds (the
+resolution of a ROS stamp), so a live record and the bag made from it select
+the same samples.
+
+Reference and reduction. The reference of an arm is its Modification-1 trial
+with r_z = 1, ζ = 0.1; where several candidates (both r_c) have an RMS, the
+one with the larger RMS (worst case; ties: first in input order). Reduction
+ratio = (RMS_ref − RMS) / RMS_ref × 100 %, per arm. Infeasible or failed trials
+carry no RMS (None or non-finite) and simply get no reduction. A trial whose
+acceleration saturated, or whose arm reference saturated, keeps its numbers
+but is flagged not comparable.
+
+This module does not know the profile package's types: trials are anything
+with the attributes of ``TrialLike``; the family name and parameter keys that
+identify the reference are configurable in ``ReferenceRule`` (defaults: family
+"M1", parameters "r_z" and "zeta").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from mbc_daq.core.filters import (
+    POSTPROCESS_CUTOFF_HZ,
+    POSTPROCESS_ORDER,
+    ButterworthDesign,
+    PadType,
+    zero_phase_lowpass,
+)
+
+DEFAULT_RESIDUAL_TIME_S = 3.0
+"""t_r: one value for every trial of a sweep (SPEC §3)."""
+
+
+class AnalysisError(ValueError):
+    """Inputs to an analysis cannot give a meaningful figure; the message says why."""
+
+
+@dataclass(frozen=True)
+class ResidualRms:
+    """Residual RMS of one trial and what it was computed over."""
+
+    rms_mps2: float
+    t_m_s: float
+    t_r_s: float
+    n_record: int
+    """Samples in the filtered record 0 ≤ t < t_m + t_r."""
+    n_window: int
+    """Samples in the window t_m ≤ t < t_m + t_r."""
+    window_first_s: float
+    window_last_s: float
+
+
+def _ns(t_s: npt.NDArray[np.float64] | float) -> npt.NDArray[np.int64]:
+    return np.asarray(np.rint(np.asarray(t_s, dtype=np.float64) * 1e9), dtype=np.int64)
+
+
+def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
+                 sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
+                 cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
+                 padtype: PadType = "odd", padlen: int | None = None) -> ResidualRms:
+    """RMS of the zero-phase filtered bending acceleration over [t_m, t_m + t_r)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    a = np.asarray(accel_bending_mps2, dtype=np.float64)
+    if t.ndim != 1 or a.shape != t.shape:
+        raise AnalysisError(
+            f"t_s (shape {t.shape}) and accel_bending_mps2 (shape {a.shape}) must be 1-D "
+            "and of equal length")
+    if not (math.isfinite(t_m_s) and t_m_s >= 0.0):
+        raise AnalysisError(f"t_m_s = {t_m_s!r} must be finite and ≥ 0 s")
+    if not (math.isfinite(t_r_s) and t_r_s > 0.0):
+        raise AnalysisError(f"t_r_s = {t_r_s!r} must be finite and > 0 s")
+    if t.size and (not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0)):
+        raise AnalysisError("t_s must be finite and strictly increasing")
+    if not np.all(np.isfinite(a)):
+        raise AnalysisError("accel_bending_mps2 has non-finite values")
+    t_ns = _ns(t)
+    m_ns = int(_ns(t_m_s))
+    end_ns = int(_ns(t_m_s + t_r_s))
+    in_record = (t_ns >= 0) & (t_ns < end_ns)
+    if not in_record.any():
+        raise AnalysisError(
+            f"no samples in the record 0 ≤ t < t_m + t_r = {t_m_s + t_r_s:g} s")
+    design = ButterworthDesign(sample_rate_hz=sample_rate_hz, cutoff_hz=cutoff_hz, order=order)
+    y = zero_phase_lowpass(a[in_record], design=design, padtype=padtype, padlen=padlen)
+    t_rec = t_ns[in_record]
+    in_window = t_rec >= m_ns
+    n_window = int(np.count_nonzero(in_window))
+    if n_window == 0:
+        raise AnalysisError(
+            f"no samples in the residual window {t_m_s:g} ≤ t < {t_m_s + t_r_s:g} s")
+    yw = y[in_window]
+    t_win = t[in_record][in_window]
+    return ResidualRms(
+        rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=t_m_s, t_r_s=t_r_s,
+        n_record=int(y.shape[0]), n_window=n_window,
+        window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]))
+
+
+class TrialLike(Protocol):
+    """What the analysis needs to know of a trial (the profile package adapts to it)."""
+
+    @property
+    def trial_id(self) -> str: ...
+
+    @property
+    def arm(self) -> str: ...
+
+    @property
+    def family(self) -> str: ...
+
+    @property
+    def params(self) -> Mapping[str, float]: ...
+
+    @property
+    def rms_mps2(self) -> float | None: ...
+
+    @property
+    def saturation_count(self) -> int: ...
+
+
+@dataclass(frozen=True)
+class TrialMeasurement:
+    """A plain TrialLike value: the per-trial result of a run (rms None = no result)."""
+
+    trial_id: str
+    arm: str
+    family: str
+    params: Mapping[str, float] = field(default_factory=dict)
+    rms_mps2: float | None = None
+    saturation_count: int = 0
+    note: str = ""
+    """Why there is no RMS (infeasible/failed), or anything else worth reporting."""
+
+
+def has_rms(trial: TrialLike) -> bool:
+    """True when the trial carries a usable (finite, ≥ 0) RMS."""
+    r = trial.rms_mps2
+    return r is not None and math.isfinite(r) and r >= 0.0
+
+
+@dataclass(frozen=True)
+class ReferenceRule:
+    """Which trials are reference candidates: a family and exact parameter values."""
+
+    family: str = "M1"
+    params: tuple[tuple[str, float], ...] = (("r_z", 1.0), ("zeta", 0.1))
+    abs_tol: float = 1e-9
+    """Tolerance on parameter equality (ζ = 0.1 may arrive as 0.1000000001)."""
+
+    def matches(self, trial: TrialLike) -> bool:
+        if trial.family != self.family:
+            return False
+        for key, want in self.params:
+            got = trial.params.get(key)
+            if got is None or not abs(float(got) - want) <= self.abs_tol:
+                return False
+        return True
+
+
+@dataclass(frozen=True)
+class ArmReference:
+    """The chosen reference of one arm (trial_id None when no candidate has an RMS)."""
+
+    arm: str
+    trial_id: str | None
+    rms_mps2: float | None
+    candidate_ids: tuple[str, ...]
+    """All trials matching the rule, in input order, with or without an RMS."""
+    saturated: bool
+    note: str
+
+
+def select_reference(trials: Iterable[TrialLike], *, arm: str,
+                     rule: ReferenceRule | None = None) -> ArmReference:
+    """The worst-case (largest-RMS) reference candidate of `arm`; never raises for data."""
+    rule = rule if rule is not None else ReferenceRule()
+    candidates = [tr for tr in trials if tr.arm == arm and rule.matches(tr)]
+    ids = tuple(tr.trial_id for tr in candidates)
+    usable = [tr for tr in candidates if has_rms(tr)]
+    if not usable:
+        why = ("no trial matches the reference rule" if not candidates
+               else "no reference candidate has an RMS (all infeasible or failed)")
+        return ArmReference(arm=arm, trial_id=None, rms_mps2=None, candidate_ids=ids,
+                            saturated=False, note=why)
+    best = usable[0]
+    for tr in usable[1:]:
+        assert tr.rms_mps2 is not None and best.rms_mps2 is not None
+        if tr.rms_mps2 > best.rms_mps2:
+            best = tr
+    assert best.rms_mps2 is not None
+    note = ""
+    if best.rms_mps2 == 0.0:
+        note = "reference RMS is 0: reduction ratios are undefined"
+    elif best.saturation_count > 0:
+        note = "reference acceleration saturated: reductions are not comparable"
+    return ArmReference(arm=arm, trial_id=best.trial_id, rms_mps2=float(best.rms_mps2),
+                        candidate_ids=ids, saturated=best.saturation_count > 0, note=note)
+
+
+def reduction_pct(*, rms_mps2: float, rms_ref_mps2: float) -> float:
+    """(RMS_ref − RMS) / RMS_ref × 100 %."""
+    if not (math.isfinite(rms_ref_mps2) and rms_ref_mps2 > 0.0):
+        raise AnalysisError(f"rms_ref_mps2 = {rms_ref_mps2!r} must be finite and > 0")
+    if not (math.isfinite(rms_mps2) and rms_mps2 >= 0.0):
+        raise AnalysisError(f"rms_mps2 = {rms_mps2!r} must be finite and ≥ 0")
+    return (rms_ref_mps2 - rms_mps2) / rms_ref_mps2 * 100.0
+
+
+@dataclass(frozen=True)
+class TrialReduction:
+    """One trial's figures relative to its arm's reference."""
+
+    trial_id: str
+    arm: str
+    family: str
+    rms_mps2: float | None
+    reduction_pct: float | None
+    saturated: bool
+    comparable: bool
+    """An RMS and a reduction exist and neither this trial nor the reference saturated."""
+    is_reference: bool
+    note: str
+
+
+@dataclass(frozen=True)
+class ReductionReport:
+    """References per arm (in order of first appearance) and one row per trial (input order)."""
+
+    references: tuple[ArmReference, ...]
+    rows: tuple[TrialReduction, ...]
+
+    def reference(self, arm: str) -> ArmReference:
+        for ref in self.references:
+            if ref.arm == arm:
+                return ref
+        raise AnalysisError(
+            f"no arm {arm!r} in this report; arms: {', '.join(r.arm for r in self.references)}")
+
+    def best_by_family(self) -> dict[tuple[str, str], TrialReduction]:
+        """Largest comparable reduction per (arm, family); ties: first in input order."""
+        best: dict[tuple[str, str], TrialReduction] = {}
+        for row in self.rows:
+            if not row.comparable or row.reduction_pct is None:
+                continue
+            key = (row.arm, row.family)
+            cur = best.get(key)
+            if cur is None or (cur.reduction_pct is not None
+                               and row.reduction_pct > cur.reduction_pct):
+                best[key] = row
+        return best
+
+
+def reduction_table(trials: Iterable[TrialLike], *,
+                    rule: ReferenceRule | None = None) -> ReductionReport:
+    """References and reduction ratios for every arm present in `trials`."""
+    items = list(trials)
+    arms: list[str] = []
+    for tr in items:
+        if tr.arm not in arms:
+            arms.append(tr.arm)
+    refs = {arm: select_reference(items, arm=arm, rule=rule) for arm in arms}
+    rows: list[TrialReduction] = []
+    for tr in items:
+        ref = refs[tr.arm]
+        saturated = tr.saturation_count > 0
+        notes: list[str] = []
+        red: float | None = None
+        rms = float(tr.rms_mps2) if has_rms(tr) and tr.rms_mps2 is not None else None
+        if rms is None:
+            notes.append("no RMS (infeasible or failed)")
+        elif ref.rms_mps2 is None or ref.rms_mps2 <= 0.0:
+            notes.append(f"no reduction: {ref.note}")
+        else:
+            red = reduction_pct(rms_mps2=rms, rms_ref_mps2=ref.rms_mps2)
+        if saturated:
+            notes.append(f"acceleration saturated ({tr.saturation_count} samples): "
+                         "RMS not comparable")
+        if ref.saturated and red is not None:
+            notes.append("reference saturated: reduction not comparable")
+        rows.append(TrialReduction(
+            trial_id=tr.trial_id, arm=tr.arm, family=tr.family, rms_mps2=rms,
+            reduction_pct=red, saturated=saturated,
+            comparable=red is not None and not saturated and not ref.saturated,
+            is_reference=ref.trial_id is not None and tr.trial_id == ref.trial_id,
+            note="; ".join(notes)))
+    return ReductionReport(references=tuple(refs[a] for a in arms), rows=tuple(rows))

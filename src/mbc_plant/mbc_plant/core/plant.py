@@ -1,0 +1,319 @@
+"""The drive + arm plant as a streaming object (SPEC §1, §4 decision 1).
+
+Chain: speed command (V, held over each control period, as the myRIO's DAC
+holds it) → servo speed reference → digital PI speed loop at the drive's
+speed-loop rate (current loop ideal: the PI output is motor torque, clamped
+at the motor's maximum) → motor rotor + harmonic drive (ratio N, output-side
+stiffness K_m) → reduced-modal arm (ArmModes).
+
+Mechanics between speed-loop updates are integrated exactly (zero-order hold
+on the torque, matrix exponential). When no speed-loop update of a control
+period saturates, the whole period is one exact linear map; otherwise that
+period is re-run update by update with the clamp and conditional integration
+(anti-windup). The choice is made per period from the state alone, so any
+blocking of the input gives bit-identical outputs.
+
+Outputs for control tick k are the state at t_k = k / f_c, with accelerations
+and torques as right-hand limits (the torque of the tick's first speed-loop
+update, which already sees the command V_k).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mbc_plant.core.constants import STANDARD_GRAVITY_MPS2
+from mbc_plant.core.modal import (
+    DEFAULT_N_ELEMENTS,
+    DEFAULT_N_MODES,
+    ArmModes,
+    calibrate_stiffness_scale,
+    in_plane_modes,
+    zoh,
+)
+from mbc_plant.core.rig import ArmGeometry, Rig
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+class PlantInputError(ValueError):
+    """The plant was given an input it cannot use."""
+
+
+@dataclass(frozen=True)
+class PlantOutputs:
+    """One block of plant outputs, one row per control tick (SI units)."""
+
+    joint_angle_rad: FloatArray
+    """Gearbox output angle φ (motor encoder / N)."""
+    joint_speed_radps: FloatArray
+    joint_accel_radps2: FloatArray
+    arm_root_angle_rad: FloatArray
+    """Arm root angle φ + spring twist."""
+    motor_torque_nm: FloatArray
+    """At the motor shaft (the speed loop's output after the clamp)."""
+    gearbox_torque_nm: FloatArray
+    """Transmitted by the harmonic drive to the arm, K_m·(φ − θ_root)."""
+    sensor_specific_force_mps2: FloatArray
+    """(n, 3) as the accelerometer sees it: x along the bending direction (positive
+    with joint rotation), y toward the joint axis, z up (reads +1 g at rest)."""
+    sensor_elastic_accel_mps2: FloatArray
+    """Bending-direction acceleration minus the rigid-body part x_s·φ̈."""
+    sensor_deflection_m: FloatArray
+    """Elastic bending deflection at the sensor, relative to the rigid arm on φ."""
+    torque_saturated: BoolArray
+    """A speed-loop update in this tick hit the motor's torque limit."""
+
+    @property
+    def sensor_bending_accel_mps2(self) -> FloatArray:
+        return self.sensor_specific_force_mps2[:, 0]
+
+    def __len__(self) -> int:
+        return int(self.joint_angle_rad.size)
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """Everything the plant needs, immutable: rig, arm modes and how they were made."""
+
+    rig: Rig
+    modes: ArmModes
+    calibrated_to_f1_hz: float | None = None
+    n_elements: int = DEFAULT_N_ELEMENTS
+
+    @classmethod
+    def build(cls, geometry: ArmGeometry, *, rig: Rig | None = None,
+              calibrate_f1_hz: float | None = None, n_modes: int = DEFAULT_N_MODES,
+              n_elements: int = DEFAULT_N_ELEMENTS) -> PlantModel:
+        """Plant of one arm; with calibrate_f1_hz the bending stiffness is scaled so
+        in-plane mode 1 (on the joint spring, output held) sits at that frequency."""
+        rig = rig if rig is not None else Rig()
+        k_m = rig.gearbox.stiffness_nm_per_rad
+        scale = 1.0
+        if calibrate_f1_hz is not None:
+            scale = calibrate_stiffness_scale(geometry, target_f1_hz=calibrate_f1_hz,
+                                              joint_stiffness_nm_per_rad=k_m,
+                                              n_elements=n_elements)
+        modes = in_plane_modes(geometry, joint_stiffness_nm_per_rad=k_m, n_modes=n_modes,
+                               n_elements=n_elements, stiffness_scale=scale)
+        return cls(rig=rig, modes=modes, calibrated_to_f1_hz=calibrate_f1_hz,
+                   n_elements=n_elements)
+
+    @property
+    def drive_inertia_output_kgm2(self) -> float:
+        """Motor rotor inertia referred to the gearbox output, J_rotor·N²."""
+        return self.rig.servo.rotor_inertia_kgm2 * self.rig.gearbox.ratio**2
+
+    @property
+    def speed_loop_gains(self) -> tuple[float, float]:
+        """(K_p in N·m/(rad/s), K_i in N·m/rad) of the speed loop at the motor shaft.
+
+        Tuned for the rigid load: crossover at the speed-loop bandwidth, PI zero
+        at bandwidth / integral ratio.
+        """
+        servo = self.rig.servo
+        n = self.rig.gearbox.ratio
+        j_motor = servo.rotor_inertia_kgm2 + self.modes.joint_inertia_kgm2 / n**2
+        w_bw = 2.0 * math.pi * servo.speed_loop_bandwidth_hz
+        kp = j_motor * w_bw
+        return kp, kp * w_bw / servo.speed_loop_integral_ratio
+
+
+@dataclass(frozen=True)
+class _Matrices:
+    """Precomputed maps of one plant (see DrivePlant)."""
+
+    a: FloatArray
+    b: FloatArray
+    ad: FloatArray
+    bd: FloatArray
+    tick: FloatArray
+    """[[F, G], [TZ, TV]]: (z, V) → (z_next, torque of every speed-loop update)."""
+    dim_z: int
+    substeps: int
+    h_s: float
+    kp: float
+    ki: float
+    v_to_rad_s: float
+    ratio: float
+    t_max_nm: float
+
+
+def _build_matrices(model: PlantModel) -> _Matrices:
+    modes = model.modes
+    n = modes.n_modes
+    ratio = model.rig.gearbox.ratio
+    gamma = modes.participation
+    j_total = model.drive_inertia_output_kgm2 + modes.joint_inertia_kgm2
+    mass = np.zeros((n + 1, n + 1))
+    mass[0, 0] = j_total
+    mass[0, 1:] = gamma
+    mass[1:, 0] = gamma
+    mass[1:, 1:] = np.eye(n)
+    stiff = np.diag(np.concatenate([[0.0], modes.omega_rad_s**2]))
+    damp = np.diag(np.concatenate([[0.0], 2.0 * modes.damping_ratios * modes.omega_rad_s]))
+    force = np.zeros(n + 1)
+    force[0] = ratio  # motor torque → output torque
+    m_inv = np.linalg.inv(mass)
+    dim_x = 2 * (n + 1)
+    a = np.zeros((dim_x, dim_x))
+    a[: n + 1, n + 1:] = np.eye(n + 1)
+    a[n + 1:, : n + 1] = -m_inv @ stiff
+    a[n + 1:, n + 1:] = -m_inv @ damp
+    b = np.concatenate([np.zeros(n + 1), m_inv @ force])
+
+    substeps = model.rig.servo_substeps
+    h_s = model.rig.control_period_s / substeps
+    ad, bd = zoh(a, b, h_s)
+    kp, ki = model.speed_loop_gains
+    v_to_rad_s = model.rig.servo.rad_per_s_per_volt
+
+    # Augmented state z = [x, I]; one unclamped speed-loop update:
+    #   e = kv·V − N·φ̇, T = Kp·e + I, x' = Ad x + Bd T, I' = I + Ki·h·e.
+    dim_z = dim_x + 1
+    speed_row = np.zeros(dim_z)
+    speed_row[n + 1] = -ratio  # −N·φ̇
+    torque_z = kp * speed_row
+    torque_z[dim_x] = 1.0
+    torque_v = kp * v_to_rad_s
+    step_z = np.zeros((dim_z, dim_z))
+    step_z[:dim_x, :dim_x] = ad
+    step_z[:dim_x] += np.outer(bd, torque_z)
+    step_z[dim_x] = ki * h_s * speed_row
+    step_z[dim_x, dim_x] += 1.0
+    step_v = np.zeros(dim_z)
+    step_v[:dim_x] = bd * torque_v
+    step_v[dim_x] = ki * h_s * v_to_rad_s
+
+    f = np.eye(dim_z)
+    g = np.zeros(dim_z)
+    tz = np.zeros((substeps, dim_z))
+    tv = np.zeros(substeps)
+    for j in range(substeps):
+        tz[j] = torque_z @ f
+        tv[j] = torque_z @ g + torque_v
+        f = step_z @ f
+        g = step_z @ g + step_v
+    tick = np.zeros((dim_z + substeps, dim_z + 1))
+    tick[:dim_z, :dim_z] = f
+    tick[:dim_z, dim_z] = g
+    tick[dim_z:, :dim_z] = tz
+    tick[dim_z:, dim_z] = tv
+    return _Matrices(a=a, b=b, ad=ad, bd=bd, tick=tick, dim_z=dim_z, substeps=substeps,
+                     h_s=h_s, kp=kp, ki=ki, v_to_rad_s=v_to_rad_s, ratio=ratio,
+                     t_max_nm=model.rig.servo.max_torque_nm)
+
+
+@dataclass
+class DrivePlant:
+    """Streaming plant: `step(command_v)` advances one control tick per input value."""
+
+    model: PlantModel
+    _m: _Matrices = field(init=False, repr=False)
+    _z: FloatArray = field(init=False, repr=False)
+    _tick: int = field(init=False, default=0)
+
+    def __post_init__(self) -> None:
+        self._m = _build_matrices(self.model)
+        self.reset()
+
+    def reset(self) -> None:
+        """At rest at θ = 0 with the speed loop's integrator cleared."""
+        self._z = np.zeros(self._m.dim_z)
+        self._tick = 0
+
+    @property
+    def tick(self) -> int:
+        """Index of the next control tick to be consumed."""
+        return self._tick
+
+    def step(self, command_v: FloatArray) -> PlantOutputs:
+        """Consume one speed-command value (V) per control tick; outputs at those ticks."""
+        v = np.asarray(command_v, dtype=float).ravel()
+        if not np.all(np.isfinite(v)):
+            bad = int(np.flatnonzero(~np.isfinite(v))[0])
+            raise PlantInputError(f"command_v[{bad}] = {v[bad]} is not a finite voltage")
+        m = self._m
+        n_ticks = v.size
+        states = np.empty((n_ticks, m.dim_z))
+        torque0 = np.empty(n_ticks)
+        saturated = np.zeros(n_ticks, dtype=bool)
+        zv = np.empty(m.dim_z + 1)
+        z = self._z
+        for k in range(n_ticks):
+            states[k] = z
+            zv[: m.dim_z] = z
+            zv[m.dim_z] = v[k]
+            out = m.tick @ zv
+            torques = out[m.dim_z:]
+            if np.max(np.abs(torques)) <= m.t_max_nm:
+                torque0[k] = torques[0]
+                z = out[: m.dim_z]
+            else:
+                saturated[k] = True
+                z, torque0[k] = self._clamped_tick(z, float(v[k]))
+        self._z = z
+        self._tick += n_ticks
+        return self._outputs(states, torque0, saturated)
+
+    def _clamped_tick(self, z: FloatArray, v: float) -> tuple[FloatArray, float]:
+        """One control period update by update, torque clamped, integrator held while
+        the clamp is active in the direction of the error (anti-windup)."""
+        m = self._m
+        dim_x = m.dim_z - 1
+        n_speed = (dim_x // 2)
+        x = z[:dim_x].copy()
+        integ = float(z[dim_x])
+        first_torque = 0.0
+        for j in range(m.substeps):
+            error = m.v_to_rad_s * v - m.ratio * float(x[n_speed])
+            raw = m.kp * error + integ
+            torque = min(max(raw, -m.t_max_nm), m.t_max_nm)
+            if torque == raw or (raw > 0.0) != (error > 0.0):
+                integ += m.ki * m.h_s * error
+            if j == 0:
+                first_torque = torque
+            x = m.ad @ x + m.bd * torque
+        return np.concatenate([x, [integ]]), first_torque
+
+    def _outputs(self, states: FloatArray, torque0: FloatArray,
+                 saturated: BoolArray) -> PlantOutputs:
+        m = self._m
+        modes = self.model.modes
+        n = modes.n_modes
+        x = states[:, : m.dim_z - 1]
+        xdot = x @ m.a.T + np.outer(torque0, m.b)
+        phi = x[:, 0]
+        eta = x[:, 1: n + 1]
+        phi_dot = x[:, n + 1]
+        phi_dd = xdot[:, n + 1]
+        eta_dd = xdot[:, n + 2:]
+        xs = modes.sensor_position_m
+        elastic = eta_dd @ modes.sensor_shape
+        twist = eta @ modes.root_shape
+        specific = np.empty((states.shape[0], 3))
+        specific[:, 0] = xs * phi_dd + elastic
+        specific[:, 1] = xs * phi_dot**2
+        specific[:, 2] = STANDARD_GRAVITY_MPS2
+        return PlantOutputs(
+            joint_angle_rad=phi.copy(),
+            joint_speed_radps=phi_dot.copy(),
+            joint_accel_radps2=phi_dd.copy(),
+            arm_root_angle_rad=phi + twist,
+            motor_torque_nm=torque0,
+            gearbox_torque_nm=-modes.joint_stiffness_nm_per_rad * twist,
+            sensor_specific_force_mps2=specific,
+            sensor_elastic_accel_mps2=elastic,
+            sensor_deflection_m=eta @ modes.sensor_shape,
+            torque_saturated=saturated,
+        )
+
+
+def simulate(model: PlantModel, command_v: FloatArray) -> PlantOutputs:
+    """Batch run of a whole trial from rest (the same object the graph steps)."""
+    return DrivePlant(model).step(command_v)

@@ -1,0 +1,1 @@
+"""mbc_profiles: MBC velocity profiles, the speed-command profile server and the sweep."""

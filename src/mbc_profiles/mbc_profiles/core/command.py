@@ -1,0 +1,283 @@
+"""From a joint-speed profile to the myRIO's speed command, and the rig-limit check.
+
+Signal chain (SPEC §1): joint speed ω × gear ratio N → motor speed → volts, with
+±``vc_full_scale_v`` = ±VCM (``ServoDrive``), written by the 12-bit myRIO output
+(``AnalogOutput``: codes 0…4095 ↔ −10 V … +9.995 V, LSB = 20 V / 4096).
+
+Quantisation rule: code = round-to-nearest((V − v_min) / LSB) with ties to the
+even code (IEEE ``rint``, as LabVIEW's "Round To Nearest"), then clamped to
+[0, 2^bits − 1]; the voltage written is v_min + code · LSB. 0 V is code 2048 and
+comes back as exactly 0 V.
+
+Rig-limit check (:func:`check_rig_limits`), rigid-body, lossless, no friction:
+
+* peak command V_pk = ω_max N / (VCM in rad/s per volt) must lie in
+  [max(v_min, −VC_fs), min(v_max, +VC_fs)]: the output range (−10…+9.995 V) and
+  the servo's full scale; a command the quantiser would clamp is infeasible;
+* peak motor speed |ω_max| N ≤ ``max_speed_rpm``;
+* peak motor torque (J_rotor N + k J_load / N) |α|_pk ≤ ``max_torque_nm``
+  (rotor accelerated at N α, load torque reflected through the gear);
+* peak gearbox output torque k J_load |α|_pk ≤ ``max_output_torque_nm``
+  (the torque the gear must pass to the arm);
+
+with |α|_pk = max(|ω_max| / t_a, |ω_max| / t_d), J_load the arm's inertia about
+the joint (including sensor and hub; supplied by the plant core) and k the
+``dynamic_load_factor`` (1 = rigid body; up to 2 covers the elastic overshoot of
+a flexible load under a step in acceleration). The elastic arm is not simulated
+here: the plant enforces the real torque limits at run time.
+
+:class:`CommandStream` emits the command at the control rate f_c: tick k is at
+t_k = k / f_c (from the integer k, no accumulated sum) and carries the quantised
+voltage of ω(t_k), held over [t_k, t_k+1) (zero-order hold), for
+k = 0 … round((t_m + t_r) f_c) − 1. Every value is an element-wise function of k,
+so any blocking gives bit-identical results to :func:`command_batch`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mbc_plant.core.constants import RPM_TO_RAD_PER_S
+from mbc_plant.core.rig import AnalogOutput, HarmonicDrive, Rig, ServoDrive
+from mbc_profiles.core.profiles import (
+    Feasibility,
+    FloatArray,
+    InfeasibleProfileError,
+    ProfileDesign,
+)
+
+IntArray = NDArray[np.int64]
+
+DEFAULT_RESIDUAL_TIME_S = 3.0
+"""SPEC §3: default residual time t_r after the motion, one value for a whole sweep."""
+
+
+class CommandError(ValueError):
+    """A command conversion or stream argument is outside its allowed range."""
+
+
+def _fmt(x: float) -> str:
+    return f"{x + 0.0:.4g}"
+
+
+def motor_speed_radps(omega_joint_radps: ArrayLike, *,
+                      gearbox: HarmonicDrive | None = None) -> FloatArray:
+    """Motor speed = joint speed × gear ratio, rad/s."""
+    gear = gearbox if gearbox is not None else HarmonicDrive()
+    return np.asarray(omega_joint_radps, dtype=np.float64) * gear.ratio
+
+
+def motor_speed_to_volts(omega_motor_radps: ArrayLike, *,
+                         servo: ServoDrive | None = None) -> FloatArray:
+    """Speed command for a motor speed: ±vc_full_scale_v at ±VCM (unquantised), V."""
+    drive = servo if servo is not None else ServoDrive()
+    return np.asarray(omega_motor_radps, dtype=np.float64) / drive.rad_per_s_per_volt
+
+
+def command_volts(omega_joint_radps: ArrayLike, *, rig: Rig | None = None) -> FloatArray:
+    """Ideal (unquantised) speed command for a joint speed, V."""
+    r = rig if rig is not None else Rig()
+    return motor_speed_to_volts(motor_speed_radps(omega_joint_radps, gearbox=r.gearbox),
+                                servo=r.servo)
+
+
+def volts_to_code(volts_v: ArrayLike, *, output: AnalogOutput | None = None) -> IntArray:
+    """DAC code for a voltage: nearest code (ties to even), clamped to the code range."""
+    out = output if output is not None else AnalogOutput()
+    v = np.asarray(volts_v, dtype=np.float64)
+    if not np.isfinite(v).all():
+        raise CommandError("volts_v contains NaN or inf; a speed command must be finite")
+    codes = np.rint((v - out.v_min_v) / out.lsb_v)
+    return np.clip(codes, 0, (1 << out.bits) - 1).astype(np.int64)
+
+
+def code_to_volts(code: ArrayLike, *, output: AnalogOutput | None = None) -> FloatArray:
+    """Voltage the output writes for a DAC code: v_min + code · LSB."""
+    out = output if output is not None else AnalogOutput()
+    c = np.asarray(code)
+    if c.dtype.kind not in "iu":
+        raise CommandError(f"code must be an integer array, got dtype {c.dtype}")
+    if c.size and (c.min() < 0 or c.max() > (1 << out.bits) - 1):
+        raise CommandError(
+            f"code outside the allowed range [0, {(1 << out.bits) - 1}]")
+    return out.v_min_v + c.astype(np.float64) * out.lsb_v
+
+
+def quantise_volts(volts_v: ArrayLike, *,
+                   output: AnalogOutput | None = None) -> tuple[IntArray, FloatArray]:
+    """(code, written voltage) for ideal voltages: what the 12-bit output produces."""
+    codes = volts_to_code(volts_v, output=output)
+    return codes, code_to_volts(codes, output=output)
+
+
+@dataclass(frozen=True)
+class RigCheck:
+    """The rig-limit figures of a design and the combined feasibility.
+
+    Figures are NaN when the design's durations are already infeasible; then
+    ``feasibility`` carries the design's own reasons.
+    """
+
+    peak_command_v: float
+    peak_motor_speed_rpm: float
+    peak_abs_alpha_radps2: float
+    peak_motor_torque_nm: float
+    peak_gearbox_torque_nm: float
+    j_load_kgm2: float
+    feasibility: Feasibility
+
+    @property
+    def feasible(self) -> bool:
+        return self.feasibility.feasible
+
+
+def check_rig_limits(design: ProfileDesign, *, j_load_kgm2: float, rig: Rig | None = None,
+                     dynamic_load_factor: float = 1.0) -> RigCheck:
+    """Can the rig follow this design? Checks listed in the module docstring."""
+    r = rig if rig is not None else Rig()
+    if not (math.isfinite(j_load_kgm2) and j_load_kgm2 >= 0.0):
+        raise CommandError(f"j_load_kgm2 = {j_load_kgm2!r} is outside the allowed range [0, inf)")
+    if not (math.isfinite(dynamic_load_factor) and dynamic_load_factor >= 1.0):
+        raise CommandError(
+            f"dynamic_load_factor = {dynamic_load_factor!r} is outside the allowed range [1, inf)")
+    if not design.feasible:
+        nan = math.nan
+        return RigCheck(nan, nan, nan, nan, nan, j_load_kgm2, design.feasibility)
+
+    n = r.gearbox.ratio
+    w_max = design.omega_max_radps
+    peak_v = float(command_volts(w_max, rig=r))
+    speed_rpm = abs(w_max) * n / RPM_TO_RAD_PER_S
+    alpha = design.peak_abs_alpha_radps2
+    j_load = dynamic_load_factor * j_load_kgm2
+    motor_nm = (r.servo.rotor_inertia_kgm2 * n + j_load / n) * alpha
+    gear_nm = j_load * alpha
+
+    reasons: list[str] = []
+    fs = r.servo.vc_full_scale_v
+    high, high_name = ((r.output.v_max_v, "the myRIO output range") if r.output.v_max_v <= fs
+                       else (fs, "the servo full scale VC (= VCM)"))
+    low, low_name = ((r.output.v_min_v, "the myRIO output range") if r.output.v_min_v >= -fs
+                     else (-fs, "the servo full scale VC (= VCM)"))
+    if peak_v > high:
+        reasons.append(f"peak command {_fmt(peak_v)} V exceeds {high:+.4g} V ({high_name}); "
+                       "lengthen t_m or raise VCM")
+    elif peak_v < low:
+        reasons.append(f"peak command {_fmt(peak_v)} V is below {low:+.4g} V ({low_name}); "
+                       "lengthen t_m or raise VCM")
+    if speed_rpm > r.servo.max_speed_rpm:
+        reasons.append(f"peak motor speed {_fmt(speed_rpm)} r/min exceeds the motor's "
+                       f"{_fmt(r.servo.max_speed_rpm)} r/min")
+    if motor_nm > r.servo.max_torque_nm:
+        reasons.append(
+            f"peak motor torque {_fmt(motor_nm)} N·m exceeds the motor's "
+            f"{_fmt(r.servo.max_torque_nm)} N·m ((J_rotor N + J_load / N) |α| with "
+            f"|α| = {_fmt(alpha)} rad/s²); lengthen t_a / t_d")
+    if gear_nm > r.gearbox.max_output_torque_nm:
+        reasons.append(
+            f"peak gearbox output torque {_fmt(gear_nm)} N·m exceeds the gearbox's "
+            f"{_fmt(r.gearbox.max_output_torque_nm)} N·m (J_load |α| with "
+            f"|α| = {_fmt(alpha)} rad/s²); lengthen t_a / t_d")
+    return RigCheck(
+        peak_command_v=peak_v, peak_motor_speed_rpm=speed_rpm, peak_abs_alpha_radps2=alpha,
+        peak_motor_torque_nm=motor_nm, peak_gearbox_torque_nm=gear_nm, j_load_kgm2=j_load_kgm2,
+        feasibility=design.feasibility.plus(*reasons))
+
+
+@dataclass(frozen=True)
+class CommandBlock:
+    """Ticks k0…k1−1 of a trial's command: times, ideal reference and output."""
+
+    tick: IntArray
+    t_s: FloatArray
+    omega_radps: FloatArray
+    theta_rad: FloatArray
+    volts_v: FloatArray
+    dac_code: IntArray
+
+    def __len__(self) -> int:
+        return int(self.tick.size)
+
+
+def trial_tick_count(*, t_m_s: float, t_r_s: float, control_rate_hz: float) -> int:
+    """Number of control ticks of a trial: round((t_m + t_r) f_c) (Python round)."""
+    if not (math.isfinite(t_r_s) and t_r_s >= 0.0):
+        raise CommandError(f"t_r_s = {t_r_s!r} is outside the allowed range [0, inf)")
+    if not (math.isfinite(t_m_s) and t_m_s > 0.0):
+        raise CommandError(f"t_m_s = {t_m_s!r} is outside the allowed range (0, inf)")
+    return round((t_m_s + t_r_s) * control_rate_hz)
+
+
+def _block(design: ProfileDesign, rig: Rig, k0: int, k1: int) -> CommandBlock:
+    tick = np.arange(k0, k1, dtype=np.int64)
+    t_s = tick / rig.control_rate_hz
+    omega = design.omega_radps(t_s)
+    codes, volts = quantise_volts(command_volts(omega, rig=rig), output=rig.output)
+    return CommandBlock(tick=tick, t_s=t_s, omega_radps=omega, theta_rad=design.theta_rad(t_s),
+                        volts_v=volts, dac_code=codes)
+
+
+class CommandStream:
+    """Streaming speed command of one trial; its state is the next tick index."""
+
+    def __init__(self, design: ProfileDesign, *, rig: Rig | None = None,
+                 t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> None:
+        if not design.feasible:
+            raise InfeasibleProfileError(
+                f"no command for an infeasible {design.family.value} profile: "
+                f"{design.feasibility.reason}")
+        self._design = design
+        self._rig = rig if rig is not None else Rig()
+        self._n_ticks = trial_tick_count(t_m_s=design.t_m_s, t_r_s=t_r_s,
+                                         control_rate_hz=self._rig.control_rate_hz)
+        self._tick = 0
+
+    @property
+    def design(self) -> ProfileDesign:
+        return self._design
+
+    @property
+    def rig(self) -> Rig:
+        return self._rig
+
+    @property
+    def n_ticks(self) -> int:
+        """Total ticks of the trial."""
+        return self._n_ticks
+
+    @property
+    def tick(self) -> int:
+        """Index of the next tick ``step`` will return."""
+        return self._tick
+
+    @property
+    def remaining(self) -> int:
+        return self._n_ticks - self._tick
+
+    @property
+    def done(self) -> bool:
+        return self._tick >= self._n_ticks
+
+    def step(self, n_ticks: int) -> CommandBlock:
+        """The next n_ticks ticks (fewer at the end of the trial, none once done)."""
+        if isinstance(n_ticks, bool) or not isinstance(n_ticks, int | np.integer) or n_ticks < 0:
+            raise CommandError(f"n_ticks = {n_ticks!r} must be an integer ≥ 0")
+        k0 = self._tick
+        k1 = min(k0 + int(n_ticks), self._n_ticks)
+        self._tick = k1
+        return _block(self._design, self._rig, k0, k1)
+
+    def reset(self) -> None:
+        """Back to tick 0."""
+        self._tick = 0
+
+
+def command_batch(design: ProfileDesign, *, rig: Rig | None = None,
+                  t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> CommandBlock:
+    """The whole trial's command at once; equals any blocking of :class:`CommandStream`."""
+    stream = CommandStream(design, rig=rig, t_r_s=t_r_s)
+    return stream.step(stream.n_ticks)
