@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
 from mbc_plant.core.constants import RPM_TO_RAD_PER_S
 from mbc_plant.core.rig import AnalogOutput, HarmonicDrive, Rig, ServoDrive
 from mbc_profiles.core.profiles import (
@@ -52,8 +53,6 @@ from mbc_profiles.core.profiles import (
 
 IntArray = NDArray[np.int64]
 
-DEFAULT_RESIDUAL_TIME_S = 3.0
-"""SPEC §3: default residual time t_r after the motion, one value for a whole sweep."""
 
 
 class CommandError(ValueError):

@@ -1,0 +1,133 @@
+"""One trial end to end in batch: profile → myRIO command → plant → G-Link → residual RMS.
+
+These are the very objects the node graph steps tick by tick; running them
+here over whole arrays is the fast exploration path and the graph's
+cross-check (SPEC §4 decision 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S, ResidualRms, residual_rms
+from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER
+from mbc_daq.core.glink import GLinkConfig, GLinkSamples, glink_batch
+from mbc_plant.core.modal import DEFAULT_N_ELEMENTS, DEFAULT_N_MODES
+from mbc_plant.core.plant import PlantModel, PlantOutputs, simulate
+from mbc_plant.core.rig import Rig, arm_case
+from mbc_profiles.core.command import CommandBlock, RigCheck, check_rig_limits, command_batch
+from mbc_profiles.core.doe import Trial
+
+
+class SweepSettingsError(ValueError):
+    """A sweep setting is outside its allowed range."""
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """Everything that is the same for every trial of a sweep (reported with its results)."""
+
+    t_r_s: float = DEFAULT_RESIDUAL_TIME_S
+    rig: Rig = field(default_factory=Rig)
+    glink: GLinkConfig = field(default_factory=GLinkConfig)
+    """Its seed is the sweep's noise seed; each trial derives its own from it."""
+    calibrate_plant: bool = True
+    """Calibrate each arm's mode 1 to plant_f1_hz (default: Table 2 experiment)."""
+    plant_f1_hz: tuple[tuple[str, float], ...] = ()
+    """Per-arm override of the calibration target, e.g. (("L363", 6.9),)."""
+    n_modes: int = DEFAULT_N_MODES
+    n_elements: int = DEFAULT_N_ELEMENTS
+    cutoff_hz: float = POSTPROCESS_CUTOFF_HZ
+    filter_order: int = POSTPROCESS_ORDER
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t_r_s) and 0.0 < self.t_r_s <= 60.0):
+            raise SweepSettingsError(f"t_r_s = {self.t_r_s!r} is outside the allowed range "
+                                     "(0, 60] s")
+        if self.glink.control_rate_hz != self.rig.control_rate_hz:
+            raise SweepSettingsError(
+                f"glink.control_rate_hz = {self.glink.control_rate_hz} must equal the rig's "
+                f"control_rate_hz = {self.rig.control_rate_hz} (the G-Link samples the "
+                "plant's ticks)")
+        nyquist = self.glink.sample_rate_hz / 2.0
+        if not (math.isfinite(self.cutoff_hz) and 0.0 < self.cutoff_hz < nyquist):
+            raise SweepSettingsError(f"cutoff_hz = {self.cutoff_hz!r} is outside the allowed "
+                                     f"range (0, {nyquist:g}) Hz at the G-Link rate")
+        if not 1 <= self.filter_order <= 8:
+            raise SweepSettingsError(f"filter_order = {self.filter_order!r} is outside [1, 8]")
+        for key, f1 in self.plant_f1_hz:
+            arm_case(key)
+            if not (math.isfinite(f1) and f1 > 0.0):
+                raise SweepSettingsError(f"plant_f1_hz[{key}] = {f1!r} must be > 0 Hz")
+
+    def plant_target_hz(self, arm_key: str) -> float | None:
+        """Mode-1 calibration target of an arm's plant, None when uncalibrated."""
+        if not self.calibrate_plant:
+            return None
+        return dict(self.plant_f1_hz).get(arm_key, arm_case(arm_key).plant_f1_hz)
+
+    def build_plant(self, arm_key: str) -> PlantModel:
+        return PlantModel.build(arm_case(arm_key).geometry, rig=self.rig,
+                                calibrate_f1_hz=self.plant_target_hz(arm_key),
+                                n_modes=self.n_modes, n_elements=self.n_elements)
+
+
+def trial_seed(sweep_seed: int, trial_id: str) -> int:
+    """Noise seed of one trial: depends on the sweep seed and the trial id only, so a
+    trial's result does not depend on which other trials run, in what order or where."""
+    state = np.random.SeedSequence([sweep_seed, zlib.crc32(trial_id.encode())]).generate_state(1)
+    return int(state[0])
+
+
+def trial_glink_config(settings: SweepSettings, trial_id: str) -> GLinkConfig:
+    return dataclasses.replace(settings.glink, seed=trial_seed(settings.glink.seed, trial_id))
+
+
+@dataclass(frozen=True)
+class TrialRun:
+    """A finished trial with all its streams (batch) and figures."""
+
+    trial: Trial
+    rig_check: RigCheck
+    command: CommandBlock | None
+    plant: PlantOutputs | None
+    samples: GLinkSamples | None
+    residual: ResidualRms | None
+
+    @property
+    def feasible(self) -> bool:
+        return self.rig_check.feasible
+
+    @property
+    def saturation_count(self) -> int:
+        """G-Link samples clipped at ±10 g on the bending axis."""
+        return 0 if self.samples is None else int(np.count_nonzero(self.samples.saturated[:, 0]))
+
+
+def check_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> RigCheck:
+    """The trial's feasibility on this rig (durations and rig limits)."""
+    return check_rig_limits(trial.design, j_load_kgm2=plant.modes.joint_inertia_kgm2,
+                            rig=settings.rig)
+
+
+def run_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> TrialRun:
+    """Run one trial in batch; an infeasible trial returns its reason and no streams."""
+    rig_check = check_trial(trial, plant=plant, settings=settings)
+    if not rig_check.feasible:
+        return TrialRun(trial=trial, rig_check=rig_check, command=None, plant=None,
+                        samples=None, residual=None)
+    command = command_batch(trial.design, rig=settings.rig, t_r_s=settings.t_r_s)
+    outputs = simulate(plant, command.volts_v)
+    config = trial_glink_config(settings, trial.trial_id)
+    samples = glink_batch(outputs.sensor_specific_force_mps2, config=config)
+    residual = residual_rms(samples.t_true_s, samples.accel_mps2[:, 0],
+                            t_m_s=trial.design.t_m_s, sample_rate_hz=config.sample_rate_hz,
+                            t_r_s=settings.t_r_s, cutoff_hz=settings.cutoff_hz,
+                            order=settings.filter_order)
+    return TrialRun(trial=trial, rig_check=rig_check, command=command, plant=outputs,
+                    samples=samples, residual=residual)

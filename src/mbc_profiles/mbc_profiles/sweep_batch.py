@@ -1,0 +1,87 @@
+"""`ros2 run mbc_profiles sweep_batch`: the design of experiments through the batch engine.
+
+Runs the same numeric objects the node graph runs, on whole arrays, and writes
+`<output_dir>/summary.json` (docs/RESULTS.md) with a `latest` link beside it.
+No bags: recordings come from the graph sweep (`ros2 run mbc_profiles sweep`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
+from mbc_daq.core.glink import (
+    DEFAULT_NOISE_RMS_MG,
+    DEFAULT_SAMPLE_RATE_HZ,
+    GLINK_SAMPLE_RATES_HZ,
+    GLinkConfig,
+)
+from mbc_plant.core.rig import ARMS, Rig
+from mbc_profiles.core.results import write_json_atomic
+from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.sweep.batch import run_batch_sweep
+from mbc_profiles.sweep.console import ProgressBar, headline
+from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
+from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sweep_batch", description=__doc__.splitlines()[0])
+    p.add_argument("--arms", default=",".join(ARMS),
+                   help=f"comma-separated arms (default: {','.join(ARMS)})")
+    p.add_argument("--families", default=",".join(SWEEP_FAMILIES),
+                   help=f"comma-separated families (default: {','.join(SWEEP_FAMILIES)})")
+    p.add_argument("--t-r", type=float, default=DEFAULT_RESIDUAL_TIME_S, dest="t_r_s",
+                   help=f"residual time t_r in s, one for every trial (default "
+                        f"{DEFAULT_RESIDUAL_TIME_S:g})")
+    p.add_argument("--control-rate", type=float, default=Rig().control_rate_hz,
+                   help="myRIO control rate in Hz, ≤ 1000 (default 1000)")
+    p.add_argument("--daq-rate", type=float, default=DEFAULT_SAMPLE_RATE_HZ,
+                   help=f"G-Link rate in Hz, one of {GLINK_SAMPLE_RATES_HZ} (default 617)")
+    p.add_argument("--noise-mg", type=float, default=DEFAULT_NOISE_RMS_MG,
+                   help=f"G-Link white noise, mg rms per axis (default {DEFAULT_NOISE_RMS_MG:g})")
+    p.add_argument("--seed", type=int, default=0, help="noise seed of the sweep (default 0)")
+    p.add_argument("--uncalibrated", action="store_true",
+                   help="run the first-principles plant (no mode-1 calibration)")
+    p.add_argument("--output-dir", type=Path, default=None,
+                   help=f"where summary.json goes (default {DEFAULT_OUTPUT_ROOT}/<sweep-id>/)")
+    return p
+
+
+def request_from_args(args: argparse.Namespace) -> SweepRequest:
+    rig = Rig(control_rate_hz=args.control_rate)
+    glink = GLinkConfig(sample_rate_hz=args.daq_rate, control_rate_hz=rig.control_rate_hz,
+                        noise_rms_mg=args.noise_mg, seed=args.seed)
+    settings = SweepSettings(t_r_s=args.t_r_s, rig=rig, glink=glink,
+                             calibrate_plant=not args.uncalibrated)
+    return SweepRequest(arms=parse_list("arms", args.arms),
+                        families=parse_list("families", args.families), settings=settings)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        request = request_from_args(args)
+    except ValueError as error:
+        print(f"sweep_batch: {error}", file=sys.stderr)
+        return 2
+    sweep_id = new_sweep_id("batch")
+    out_dir: Path = args.output_dir if args.output_dir is not None else DEFAULT_OUTPUT_ROOT / sweep_id
+    start = time.monotonic()
+    summary = run_batch_sweep(request, sweep_id=sweep_id, progress=ProgressBar())
+    summary = dataclasses.replace(summary, extra={"wall_time_s": time.monotonic() - start})
+    summary_path = out_dir / "summary.json"
+    write_json_atomic(summary_path, summary.to_json())
+    if args.output_dir is None:
+        update_latest_link(out_dir)
+    print(headline(summary))
+    print(f"results: {summary_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

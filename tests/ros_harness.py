@@ -1,0 +1,379 @@
+"""In-process ROS 2 test harness: isolated contexts, executors and bounded spinning.
+
+What it gives a test (the pytest fixtures in tests/conftest.py wrap these):
+
+- a ROS domain id unique to the test session, claimed with an flock'ed lock file so that two
+  test runs at once on one machine (or two pytest-xdist workers) never share a domain;
+- a `RosTestGraph` per test: its own rclpy `Context` on that domain, an in-process executor
+  (rclpy's EventsExecutor where it works, else SingleThreadedExecutor) and the nodes the test
+  creates, all destroyed at teardown;
+- `spin_until(executor, predicate, *, timeout_s, what)`, which spins until a condition holds
+  and fails the test with a message saying what it waited for when a bounded timeout passes.
+
+Documented in docs/TESTING.md.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+DOMAIN_ID_MIN = 1
+DOMAIN_ID_MAX = 101
+"""Claimed ids lie in [1, 101]: 0 is everyone's default, and above 101 the DDS ports of a
+domain reach into Linux's ephemeral port range (ROS 2 docs, "The ROS_DOMAIN_ID")."""
+
+DOMAIN_RANGE_ENV = "MBC_TEST_ROS_DOMAIN_RANGE"
+"""Optional override of the claimable ids, e.g. `MBC_TEST_ROS_DOMAIN_RANGE=60-80`."""
+
+LOCK_DIR_ENV = "MBC_TEST_ROS_DOMAIN_LOCK_DIR"
+DEFAULT_LOCK_DIR = Path(tempfile.gettempdir()) / "ros_domain_id_locks"
+
+EXECUTOR_ENV = "MBC_TEST_EXECUTOR"
+"""`events` (default): rclpy.experimental.EventsExecutor; `single`: SingleThreadedExecutor."""
+
+EXECUTOR_KINDS = ("events", "single")
+
+MAX_TIMEOUT_S = 120.0
+"""Upper bound of any single wait, so a broken test fails instead of hanging CI."""
+
+SPIN_SLICE_S = 0.01
+"""Longest a single spin_once may block, so the predicate is re-checked often."""
+
+
+class HarnessError(RuntimeError):
+    """The harness cannot provide what a test asked for; the message says why."""
+
+
+class DomainIdUnavailableError(HarnessError):
+    """Every claimable ROS domain id is held by another test run."""
+
+
+# --------------------------------------------------------------------------- domain ids
+
+
+def domain_id_candidates(environ: Mapping[str, str] | None = None) -> list[int]:
+    """The ids a session may claim: [1, 101] or MBC_TEST_ROS_DOMAIN_RANGE, minus the caller's
+    own ROS_DOMAIN_ID (their live system) if set."""
+    env = os.environ if environ is None else environ
+    low, high = DOMAIN_ID_MIN, DOMAIN_ID_MAX
+    spec = env.get(DOMAIN_RANGE_ENV, "").strip()
+    if spec:
+        try:
+            low_text, high_text = spec.split("-", 1)
+            low, high = int(low_text), int(high_text)
+        except ValueError:
+            raise HarnessError(
+                f"{DOMAIN_RANGE_ENV}={spec!r} is not of the form 'LOW-HIGH' (e.g. '60-80')"
+            ) from None
+        if not 0 <= low <= high <= 232:
+            raise HarnessError(
+                f"{DOMAIN_RANGE_ENV}={spec!r}: need 0 <= LOW <= HIGH <= 232 (Fast DDS limit)")
+    excluded: set[int] = set()
+    own = env.get("ROS_DOMAIN_ID", "").strip()
+    if own.isdigit():
+        excluded.add(int(own))
+    return [i for i in range(low, high + 1) if i not in excluded]
+
+
+@dataclass
+class DomainClaim:
+    """A ROS domain id held by this process until `release()` (or process exit)."""
+
+    domain_id: int
+    lock_path: Path
+    _fd: int | None = field(repr=False)
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def release(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+
+def claim_domain_id(*, candidates: Sequence[int] | None = None,
+                    lock_dir: Path | None = None) -> DomainClaim:
+    """Claim a free domain id: the first candidate whose lock file this process can flock.
+
+    Scanning starts at an offset derived from the pid, so concurrent runs rarely contend.
+    flock locks belong to the open file, so a second claim in the same process gets a
+    different id, and the kernel releases every lock when the process dies.
+    """
+    ids = list(domain_id_candidates() if candidates is None else candidates)
+    if not ids:
+        raise DomainIdUnavailableError("no ROS domain id to claim: the candidate list is empty")
+    directory = lock_dir or Path(os.environ.get(LOCK_DIR_ENV, DEFAULT_LOCK_DIR))
+    directory.mkdir(parents=True, exist_ok=True)
+    with contextlib.suppress(OSError):
+        directory.chmod(0o1777)  # shared by every user's test runs, like /tmp
+    start = os.getpid() % len(ids)
+    for domain_id in ids[start:] + ids[:start]:
+        path = directory / f"domain-{domain_id:03d}.lock"
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError:
+            continue  # e.g. another user's file we may not open: treat as taken
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        return DomainClaim(domain_id=domain_id, lock_path=path, _fd=fd)
+    raise DomainIdUnavailableError(
+        f"all {len(ids)} ROS domain ids {ids[0]}..{ids[-1]} are claimed by other test runs "
+        f"(lock files in {directory}); wait for them, or widen the range with "
+        f"{DOMAIN_RANGE_ENV}=LOW-HIGH")
+
+
+class DomainIdPool:
+    """Domain ids claimed for one test session; all released by `release_all()`."""
+
+    def __init__(self, *, candidates: Sequence[int] | None = None,
+                 lock_dir: Path | None = None) -> None:
+        self._candidates = candidates
+        self._lock_dir = lock_dir
+        self._claims: list[DomainClaim] = []
+
+    def claim(self) -> int:
+        """A further domain id, distinct from every id this pool (or any other run) holds."""
+        claim = claim_domain_id(candidates=self._candidates, lock_dir=self._lock_dir)
+        self._claims.append(claim)
+        return claim.domain_id
+
+    @property
+    def claimed(self) -> tuple[int, ...]:
+        return tuple(c.domain_id for c in self._claims)
+
+    def release_all(self) -> None:
+        while self._claims:
+            self._claims.pop().release()
+
+
+# --------------------------------------------------------------------------- contexts
+
+
+def init_context(domain_id: int) -> Context:
+    """A fresh, initialised rclpy Context on `domain_id`.
+
+    No command-line arguments are read (pytest's argv is not ROS's) and no signal handlers
+    are installed, so Ctrl-C still reaches pytest.
+    """
+    if not 0 <= domain_id <= 232:
+        raise HarnessError(f"domain_id = {domain_id} is outside the valid range [0, 232]")
+    context = Context()
+    rclpy.init(args=[], context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    return context
+
+
+def executor_kind_from_env(environ: Mapping[str, str] | None = None) -> str:
+    kind = (os.environ if environ is None else environ).get(EXECUTOR_ENV, "events") or "events"
+    if kind not in EXECUTOR_KINDS:
+        raise HarnessError(f"{EXECUTOR_ENV}={kind!r}; allowed: {', '.join(EXECUTOR_KINDS)}")
+    return kind
+
+
+def make_executor(context: Context, *, kind: str = "events") -> tuple[Executor, str]:
+    """An executor bound to `context` and the kind actually made.
+
+    `events` makes rclpy.experimental.EventsExecutor and falls back (with a warning) to
+    SingleThreadedExecutor when this rclpy has none or it cannot be constructed.
+    """
+    if kind not in EXECUTOR_KINDS:
+        raise HarnessError(f"executor kind {kind!r}; allowed: {', '.join(EXECUTOR_KINDS)}")
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context), "events"
+        except (ImportError, AttributeError, RuntimeError, TypeError) as error:
+            warnings.warn(
+                f"EventsExecutor unavailable ({type(error).__name__}: {error}); "
+                "falling back to SingleThreadedExecutor", RuntimeWarning, stacklevel=2)
+    return SingleThreadedExecutor(context=context), "single"
+
+
+# --------------------------------------------------------------------------- spinning
+
+
+def _as_executors(executor: Executor | Iterable[Executor]) -> list[Executor]:
+    if isinstance(executor, Iterable):
+        executors = list(executor)
+    else:
+        executors = [executor]
+    if not executors:
+        raise HarnessError("spin_until needs at least one executor")
+    return executors
+
+
+def _check_timeout(timeout_s: float) -> None:
+    if not (0.0 < timeout_s <= MAX_TIMEOUT_S):
+        raise HarnessError(
+            f"timeout_s = {timeout_s!r} is outside (0, {MAX_TIMEOUT_S:g}] s: waits are bounded")
+
+
+def spin_until(executor: Executor | Iterable[Executor], predicate: Callable[[], bool], *,
+               timeout_s: float, what: str,
+               diagnostics: Callable[[], str] | None = None) -> float:
+    """Spin `executor` (or each of several in turn) until `predicate()` is true.
+
+    Returns the wall-clock seconds it took. If `timeout_s` passes first, the test fails with
+    a message naming `what` it waited for, the time and number of spins, and the text of
+    `diagnostics()` if given (e.g. what has been received so far).
+    """
+    _check_timeout(timeout_s)
+    executors = _as_executors(executor)
+    start = time.monotonic()
+    deadline = start + timeout_s
+    spins = 0
+    while True:
+        if predicate():
+            return time.monotonic() - start
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0:
+            break
+        for each in executors:
+            each.spin_once(timeout_sec=min(SPIN_SLICE_S, max(remaining, 0.0)))
+        spins += 1
+    if predicate():  # one last look: the final spin may have delivered it
+        return time.monotonic() - start
+    detail = f"; {diagnostics()}" if diagnostics is not None else ""
+    kinds = ", ".join(type(e).__name__ for e in executors)
+    pytest.fail(
+        f"timed out after {timeout_s:g} s waiting for {what} "
+        f"({spins} spin rounds of {kinds}){detail}")
+
+
+def spin_for(executor: Executor | Iterable[Executor], duration_s: float) -> int:
+    """Spin for a fixed, bounded time (for checks that something does NOT happen).
+
+    Returns the number of spin rounds."""
+    _check_timeout(duration_s)
+    executors = _as_executors(executor)
+    deadline = time.monotonic() + duration_s
+    spins = 0
+    while (remaining := deadline - time.monotonic()) > 0.0:
+        for each in executors:
+            each.spin_once(timeout_sec=min(SPIN_SLICE_S, remaining))
+        spins += 1
+    return spins
+
+
+# --------------------------------------------------------------------------- test graphs
+
+
+class RosTestGraph:
+    """One isolated ROS graph of a test: context (own domain), executor and nodes.
+
+    `close()` destroys the nodes (newest first), shuts the executor down and shuts the
+    context down; it runs every step even if one fails and then raises the first error.
+    """
+
+    def __init__(self, *, domain_id: int, executor_kind: str = "events") -> None:
+        self.domain_id = domain_id
+        self.context = init_context(domain_id)
+        try:
+            self.executor, self.executor_kind = make_executor(self.context, kind=executor_kind)
+        except BaseException:
+            self.context.try_shutdown()
+            raise
+        self._nodes: list[Node] = []
+        self._closed = False
+
+    @property
+    def nodes(self) -> tuple[Node, ...]:
+        return tuple(self._nodes)
+
+    def create_node(self, name: str, **kwargs: Any) -> Node:
+        """A node in this graph's context, added to its executor, destroyed at teardown."""
+        if self._closed:
+            raise HarnessError(f"cannot create node {name!r}: the test graph is closed")
+        node = Node(name, context=self.context, **kwargs)
+        self.add_node(node)
+        return node
+
+    def add_node(self, node: Node) -> Node:
+        """Adopt a node made elsewhere (it must use this graph's context)."""
+        if node.context is not self.context:
+            raise HarnessError(
+                f"node {node.get_name()!r} belongs to another context; create it with "
+                "context=graph.context")
+        self.executor.add_node(node)
+        self._nodes.append(node)
+        return node
+
+    def spin_until(self, predicate: Callable[[], bool], *, timeout_s: float, what: str,
+                   diagnostics: Callable[[], str] | None = None) -> float:
+        return spin_until(self.executor, predicate, timeout_s=timeout_s, what=what,
+                          diagnostics=diagnostics)
+
+    def spin_for(self, duration_s: float) -> int:
+        return spin_for(self.executor, duration_s)
+
+    def subprocess_env(self, base: Mapping[str, str] | None = None) -> dict[str, str]:
+        """Environment for a child process (a node run with `ros2 run`) on this domain."""
+        env = dict(os.environ if base is None else base)
+        env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        return env
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        errors: list[BaseException] = []
+        while self._nodes:
+            node = self._nodes.pop()
+            try:
+                self.executor.remove_node(node)
+                node.destroy_node()
+            except Exception as error:  # keep tearing down; report the first failure
+                errors.append(error)
+        try:
+            self.executor.shutdown(timeout_sec=5.0)
+        except Exception as error:
+            errors.append(error)
+        try:
+            self.context.try_shutdown()
+        except Exception as error:
+            errors.append(error)
+        if errors:
+            raise HarnessError(f"teardown of the ROS test graph failed: {errors[0]!r}") \
+                from errors[0]
+
+    def __enter__(self) -> RosTestGraph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def ros_test_graph(*, domain_id: int, executor_kind: str = "events") -> Iterator[RosTestGraph]:
+    """`with ros_test_graph(domain_id=...) as graph:` — a RosTestGraph closed on exit."""
+    graph = RosTestGraph(domain_id=domain_id, executor_kind=executor_kind)
+    try:
+        yield graph
+    finally:
+        graph.close()
