@@ -1,4 +1,4 @@
-"""Helpers for the foundation tests: where the repository and the project venv are."""
+"""Fixtures of the foundation tests."""
 
 from __future__ import annotations
 
@@ -8,9 +8,7 @@ from pathlib import Path
 
 import pytest
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-PROJECT_VENV = REPO_ROOT / ".venv"
-PACKAGE_NAMES = ("mbc_plant", "mbc_daq", "mbc_profiles")
+from tests.foundation._support import PROJECT_VENV
 
 
 @pytest.fixture(scope="session")

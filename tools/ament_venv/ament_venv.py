@@ -77,6 +77,7 @@ if isinstance(scripts, str):
     scripts = [line for line in scripts.splitlines() if line.strip()]
 print(json.dumps({
     "name": captured.get("name"),
+    "version": str(captured.get("version", "")),
     "data_files": [[dest, list(files)] for dest, files in captured.get("data_files") or []],
     "console_scripts": list(scripts),
 }))
@@ -101,6 +102,7 @@ class SetupData:
     """What an ament_python setup.py declares (as colcon reads it)."""
 
     name: str
+    version: str
     data_files: tuple[tuple[str, tuple[str, ...]], ...]
     console_scripts: tuple[EntryPoint, ...]
 
@@ -131,6 +133,7 @@ def read_setup(package_dir: Path, *, python: Path) -> SetupData:
         raise AmentVenvError(f"{package_dir / 'setup.py'} gives no package name")
     return SetupData(
         name=name,
+        version=str(raw["version"]),
         data_files=tuple((str(dest), tuple(str(f) for f in files))
                          for dest, files in raw["data_files"]),
         console_scripts=tuple(parse_entry_point(spec) for spec in raw["console_scripts"]))
@@ -286,6 +289,16 @@ PTH_LINE = (
 ACTIVATE_BLOCK = f"""{ACTIVATE_BEGIN}
 # This venv is a ROS prefix (ament index under share/): put it on AMENT_PREFIX_PATH so that
 # `ros2 run` and ament_index_python find its packages; `deactivate` restores the old value.
+if [ -n "${{_AMENT_VENV_ACTIVE:-}}" ]; then
+    # Re-activation (activate runs the venv's plain `deactivate nondestructive` first, which
+    # knows nothing of this block): start again from the value saved the first time.
+    if [ -n "${{_AMENT_VENV_OLD_AMENT_PREFIX_PATH+x}}" ]; then
+        AMENT_PREFIX_PATH="$_AMENT_VENV_OLD_AMENT_PREFIX_PATH"
+    else
+        unset AMENT_PREFIX_PATH
+    fi
+fi
+_AMENT_VENV_ACTIVE=1
 if [ -n "${{AMENT_PREFIX_PATH+x}}" ]; then
     _AMENT_VENV_OLD_AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH"
 else
@@ -304,7 +317,7 @@ deactivate () {{
     else
         unset AMENT_PREFIX_PATH
     fi
-    unset _AMENT_VENV_OLD_AMENT_PREFIX_PATH
+    unset _AMENT_VENV_OLD_AMENT_PREFIX_PATH _AMENT_VENV_ACTIVE
     _ament_venv_deactivate "$@"
     unset -f _ament_venv_deactivate
 }}

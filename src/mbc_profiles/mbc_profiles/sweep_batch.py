@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sweep_batch: {error}", file=sys.stderr)
         return 2
     sweep_id = new_sweep_id("batch")
-    out_dir: Path = args.output_dir if args.output_dir is not None else DEFAULT_OUTPUT_ROOT / sweep_id
+    out_dir: Path = (args.output_dir if args.output_dir is not None
+                     else DEFAULT_OUTPUT_ROOT / sweep_id)
     start = time.monotonic()
     summary = run_batch_sweep(request, sweep_id=sweep_id, progress=ProgressBar())
     summary = dataclasses.replace(summary, extra={"wall_time_s": time.monotonic() - start})

@@ -37,7 +37,8 @@ def rotated_stiffness_pa(ply: Ply, angle_deg: float) -> FloatArray:
     t_inv = np.array([[c * c, s * s, -2.0 * c * s],
                       [s * s, c * c, 2.0 * c * s],
                       [c * s, -c * s, c * c - s * s]])
-    return t_inv @ q @ t_inv.T
+    qbar: FloatArray = t_inv @ q @ t_inv.T
+    return qbar
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,8 @@ class LaminateStiffness:
     thickness_m: float
 
 
-def laminate_abd(*, ply: Ply, layup_deg: tuple[float, ...], thickness_m: float) -> LaminateStiffness:
+def laminate_abd(*, ply: Ply, layup_deg: tuple[float, ...],
+                 thickness_m: float) -> LaminateStiffness:
     """ABD matrices for equal-thickness plies stacked from the bottom face up."""
     n = len(layup_deg)
     z = np.linspace(-thickness_m / 2.0, thickness_m / 2.0, n + 1)

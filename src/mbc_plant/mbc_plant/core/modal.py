@@ -17,7 +17,12 @@ import scipy.linalg
 import scipy.optimize
 from numpy.typing import NDArray
 
-from mbc_plant.core.beam_fe import BendingModel, assemble_bending, assemble_torsion, mesh_with_node_at
+from mbc_plant.core.beam_fe import (
+    BendingModel,
+    assemble_bending,
+    assemble_torsion,
+    mesh_with_node_at,
+)
 from mbc_plant.core.laminate import section_properties
 from mbc_plant.core.rig import ArmGeometry
 

@@ -28,7 +28,7 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
         try:
             run = run_trial(trial, plant=plants[trial.arm_key], settings=settings)
             records.append(TrialRecord.from_run(run))
-        except Exception as error:  # noqa: BLE001 - one trial's failure must not end the sweep
+        except Exception as error:  # one trial's failure must not end the sweep
             last = traceback.extract_tb(error.__traceback__)[-1]
             records.append(TrialRecord.failed(
                 trial.trial_id, arm=trial.arm_key, family=trial.family.value,
