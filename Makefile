@@ -73,6 +73,7 @@ $(REQUIREMENTS_STAMP): $(LOCK) $(VENV)/pyvenv.cfg
 	@echo "venv: installing pinned requirements from $(LOCK)"
 	$(VENV_PY) -m pip install --quiet --disable-pip-version-check --no-input \
 	  --require-virtualenv -r $(LOCK)
+	$(VENV_PY) -m pip check --disable-pip-version-check
 	@touch $@
 
 $(PACKAGES_STAMP): $(REQUIREMENTS_STAMP) $(PACKAGE_INPUTS) $(INSTALLER_INPUTS)

@@ -34,13 +34,19 @@ RELIABLE_ALL = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_ALL)
 
 
+def _recorder(bucket: list[str]) -> Callable[[String], None]:
+    """A subscription callback appending each message's text to `bucket`."""
+    def record(msg: String) -> None:
+        bucket.append(msg.data)
+    return record
+
+
 def _exchange(graph: RosTestGraph, *, topic: str, payloads: list[str]) -> list[str]:
     """Publish `payloads` from one node to another in `graph`; return what arrived."""
     talker = graph.create_node("talker")
     listener = graph.create_node("listener")
     received: list[str] = []
-    listener.create_subscription(String, topic, lambda msg: received.append(msg.data),
-                                 RELIABLE_ALL)
+    listener.create_subscription(String, topic, _recorder(received), RELIABLE_ALL)
     publisher = talker.create_publisher(String, topic, RELIABLE_ALL)
     graph.spin_until(lambda: publisher.get_subscription_count() >= 1, timeout_s=20.0,
                      what=f"the listener to match the talker on {topic}")
@@ -91,9 +97,8 @@ def test_contexts_on_different_domains_do_not_see_each_other(
     observer_b = graph_b.create_node("observer_b")
     for observer, side in ((observer_a, "a"), (observer_b, "b")):
         for topic, source in ((topic_a, "a"), (topic_b, "b")):
-            key = f"{side}<-{source}"
-            observer.create_subscription(
-                String, topic, lambda msg, key=key: got[key].append(msg.data), RELIABLE_ALL)
+            observer.create_subscription(String, topic, _recorder(got[f"{side}<-{source}"]),
+                                         RELIABLE_ALL)
     both = [graph_a.executor, graph_b.executor]
 
     def publish_both() -> None:
@@ -139,7 +144,7 @@ def test_spin_until_fails_with_what_it_waited_for(ros_graph: RosTestGraph) -> No
 
 
 def test_spin_until_returns_as_soon_as_the_condition_holds(ros_graph: RosTestGraph) -> None:
-    calls = []
+    calls: list[None] = []
 
     def third_time_lucky() -> bool:
         calls.append(None)

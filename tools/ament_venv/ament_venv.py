@@ -246,9 +246,12 @@ def pip_install_editable(package_dir: Path, *, python: Path) -> None:
     """`pip install --editable --no-deps --no-build-isolation` with the prefix's own pip."""
     command = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
                "--no-deps", "--no-build-isolation", "--editable", str(package_dir)]
-    result = subprocess.run(command, check=False, timeout=600)
+    # Output (setuptools' generic editable-install banner) is shown only if it fails.
+    result = subprocess.run(command, capture_output=True, text=True, check=False, timeout=600)
     if result.returncode != 0:
-        raise AmentVenvError(f"`{' '.join(command)}` failed with exit code {result.returncode}")
+        raise AmentVenvError(
+            f"`{' '.join(command)}` failed with exit code {result.returncode}:\n"
+            f"{result.stdout}{result.stderr}")
 
 
 def install_front_end(prefix: Path, *, python: Path, environ: Mapping[str, str]) -> str:

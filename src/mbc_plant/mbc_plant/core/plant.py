@@ -287,15 +287,16 @@ class DrivePlant:
         modes = self.model.modes
         n = modes.n_modes
         x = states[:, : m.dim_z - 1]
-        xdot = x @ m.a.T + np.outer(torque0, m.b)
+        # Accelerations (the lower half of ẋ = A x + b T), as right-hand limits.
+        accel = _rows_dot(x, m.a[n + 1:]) + np.outer(torque0, m.b[n + 1:])
         phi = x[:, 0]
         eta = x[:, 1: n + 1]
         phi_dot = x[:, n + 1]
-        phi_dd = xdot[:, n + 1]
-        eta_dd = xdot[:, n + 2:]
+        phi_dd = accel[:, 0]
+        eta_dd = accel[:, 1:]
         xs = modes.sensor_position_m
-        elastic = eta_dd @ modes.sensor_shape
-        twist = eta @ modes.root_shape
+        elastic = _rows_dot(eta_dd, modes.sensor_shape)
+        twist = _rows_dot(eta, modes.root_shape)
         specific = np.empty((states.shape[0], 3))
         specific[:, 0] = xs * phi_dd + elastic
         specific[:, 1] = xs * phi_dot**2
@@ -309,9 +310,19 @@ class DrivePlant:
             gearbox_torque_nm=-modes.joint_stiffness_nm_per_rad * twist,
             sensor_specific_force_mps2=specific,
             sensor_elastic_accel_mps2=elastic,
-            sensor_deflection_m=eta @ modes.sensor_shape,
+            sensor_deflection_m=_rows_dot(eta, modes.sensor_shape),
             torque_saturated=saturated,
         )
+
+
+def _rows_dot(x: FloatArray, w: FloatArray) -> FloatArray:
+    """x @ wᵀ (w a matrix) or x @ w (w a vector), one row of x at a time, bit for bit the
+    same whatever the number of rows: BLAS picks its kernel by matrix shape, so a plain
+    matrix product over a block of ticks can differ in the last bit from the same ticks
+    stepped in other blocks; an elementwise product summed along its last axis cannot."""
+    if w.ndim == 1:
+        return np.sum(x * w, axis=-1)
+    return np.sum(x[:, None, :] * w[None, :, :], axis=-1)
 
 
 def simulate(model: PlantModel, command_v: FloatArray) -> PlantOutputs:

@@ -1,0 +1,765 @@
+"""Offline analysis of rosbag2/MCAP bags: the residual RMS and reductions from bags alone.
+
+A bag of a trial holds the G-Link samples as ``sensor_msgs/msg/Imu`` (header stamp = the
+sample's aligned time, ``linear_acceleration`` in m/s², x = bending axis) and, when the
+analyzer recorded it, the *trial descriptor*: on the ``/mbc/trial`` topic as a
+``diagnostic_msgs/msg/DiagnosticStatus`` (name = trial id, values = :meth:`TrialDescriptor.
+to_key_values`) and in ``metadata.yaml`` ``custom_data`` (key :data:`DESCRIPTOR_KEY`, JSON;
+the live RMS under :data:`LIVE_RMS_KEY`). A bag written by another tool (a real rig
+recording converted to a bag) needs only an Imu topic; t_m is then given by the caller.
+
+Time. Every sample's time is its header stamp converted by :func:`stamp_to_s`, the one
+conversion the live analyzer uses too, so a live record and its bag give the same arrays and
+the same RMS bit for bit. Stamps are first taken relative to ``t_start`` (default 0: the
+graph's simulated time starts at the motion start) in integer nanoseconds, so epoch stamps of
+a real recording lose no precision.
+
+Sample rate: from the descriptor, else estimated from the stamps (median interval) and
+snapped to the nearest G-Link rate when within :data:`RATE_SNAP_TOLERANCE`; the result says
+which. The RMS itself is :func:`mbc_daq.core.analysis.residual_rms`, and the reference and
+reductions of a sweep are :func:`mbc_daq.core.analysis.reduction_table`: nothing here
+re-implements a figure of merit.
+"""
+
+from __future__ import annotations
+
+import decimal
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from mbc_daq.bag import BagMetadata, check_bag, iter_bag_messages, read_bag_metadata
+from mbc_daq.bag.errors import BagError
+from mbc_daq.bag.metadata import METADATA_FILENAME
+from mbc_daq.core.analysis import (
+    DEFAULT_RESIDUAL_TIME_S,
+    AnalysisError,
+    ReductionReport,
+    ResidualRms,
+    TrialMeasurement,
+    reduction_table,
+    residual_rms,
+)
+from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER, FilterConfigError
+from mbc_daq.core.glink import GLINK_SAMPLE_RATES_HZ, GLinkConfig
+
+NS_PER_S = 1_000_000_000
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+DEFAULT_IMU_TOPIC = "/glink/imu"
+"""The G-Link node's acceleration topic."""
+TRIAL_TOPIC = "/mbc/trial"
+"""Topic of the trial descriptor (diagnostic_msgs/msg/DiagnosticStatus)."""
+TRIAL_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
+DESCRIPTOR_KEY = "mbc_trial"
+"""custom_data key of the trial descriptor (TrialDescriptor.to_json())."""
+LIVE_RMS_KEY = "mbc_rms_mps2"
+"""custom_data key of the live analyzer's residual RMS (repr of a float, m/s²)."""
+LIVE_SATURATION_KEY = "mbc_saturation_count"
+"""custom_data key of the live analyzer's saturation count (decimal integer)."""
+
+RATE_SNAP_TOLERANCE = 0.005
+"""An estimated rate within 0.5 % of a G-Link rate is taken to be that rate."""
+
+AXES: dict[str, int] = {"x": 0, "y": 1, "z": 2}
+"""Imu linear_acceleration component → column; x is the bending axis."""
+
+Axis = Literal["x", "y", "z"]
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+class OfflineAnalysisError(ValueError):
+    """A bag cannot be analysed as asked; the message names the bag and what to change."""
+
+
+class DescriptorError(OfflineAnalysisError):
+    """A trial descriptor lacks a field or has one that does not parse."""
+
+
+# -- time ------------------------------------------------------------------------------------
+
+def stamp_to_s(sec: int, nanosec: int) -> float:
+    """Seconds of a ROS stamp: ``sec + nanosec·1e-9`` (the one conversion, live and offline).
+
+    Not ``rclpy.time.Time.nanoseconds / 1e9``: that rounds differently. Window membership in
+    the analysis is decided on whole nanoseconds, so either selects the same samples, but the
+    live analyzer and this module must produce the *same* float arrays.
+    """
+    return sec + nanosec * 1e-9
+
+
+def stamps_to_s(sec: npt.ArrayLike, nanosec: npt.ArrayLike) -> FloatArray:
+    """:func:`stamp_to_s` element-wise (bit-identical to the scalar function)."""
+    s = np.asarray(sec, dtype=np.int64).astype(np.float64)
+    ns = np.asarray(nanosec, dtype=np.int64).astype(np.float64)
+    out: FloatArray = s + ns * 1e-9
+    return out
+
+
+def s_to_stamp(t_s: float) -> tuple[int, int]:
+    """(sec, nanosec) of the ROS stamp nearest to t_s (what a publisher should stamp)."""
+    if not math.isfinite(t_s):
+        raise OfflineAnalysisError(f"t_s = {t_s!r} cannot be a stamp: it must be finite")
+    sec, nanosec = divmod(round(t_s * NS_PER_S), NS_PER_S)
+    return int(sec), int(nanosec)
+
+
+def parse_time_ns(text: str, *, name: str = "t_start") -> int:
+    """Exact integer nanoseconds of a decimal number of seconds ('1702460000.123456789')."""
+    try:
+        value = decimal.Decimal(text.strip())
+    except decimal.InvalidOperation:
+        raise OfflineAnalysisError(f"{name} = {text!r} is not a number of seconds") from None
+    if not value.is_finite():
+        raise OfflineAnalysisError(f"{name} = {text!r} must be a finite number of seconds")
+    return int((value * NS_PER_S).to_integral_value(rounding=decimal.ROUND_HALF_EVEN))
+
+
+# -- trial descriptor ------------------------------------------------------------------------
+
+_REQUIRED = ("arm", "family", "params", "t_m_s")
+_FLOATS = ("t_m_s", "t_r_s", "daq_rate_hz", "cutoff_hz")
+_INTS = ("filter_order", "trial_index")
+_KNOWN = frozenset(("trial_id", "params", "arm", "family", *_FLOATS, *_INTS))
+
+
+def _fmt_float(x: float) -> str:
+    return repr(float(x))
+
+
+@dataclass(frozen=True)
+class TrialDescriptor:
+    """What a bag must say about its trial for the analysis (SI units).
+
+    ``trial_index`` is the trial's position in its sweep (orders a sweep's bags like the
+    live sweep did); ``extra`` keeps any further keys verbatim (e.g. sweep_id).
+    """
+
+    trial_id: str
+    arm: str
+    family: str
+    params: Mapping[str, float]
+    t_m_s: float
+    t_r_s: float | None = None
+    daq_rate_hz: float | None = None
+    cutoff_hz: float | None = None
+    filter_order: int | None = None
+    trial_index: int | None = None
+    extra: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.trial_id:
+            raise DescriptorError("trial_id is empty: the descriptor must name its trial")
+        if not (math.isfinite(self.t_m_s) and self.t_m_s >= 0.0):
+            raise DescriptorError(f"t_m_s = {self.t_m_s!r} must be finite and ≥ 0 s")
+        if self.t_r_s is not None and not (math.isfinite(self.t_r_s) and self.t_r_s > 0.0):
+            raise DescriptorError(f"t_r_s = {self.t_r_s!r} must be finite and > 0 s")
+        for name in ("daq_rate_hz", "cutoff_hz"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise DescriptorError(f"{name} = {value!r} must be finite and > 0 Hz")
+
+    def to_mapping(self) -> dict[str, Any]:
+        """JSON-ready mapping (numbers as numbers, params as an object)."""
+        out: dict[str, Any] = {"trial_id": self.trial_id, "arm": self.arm,
+                               "family": self.family,
+                               "params": {k: float(v) for k, v in self.params.items()},
+                               "t_m_s": float(self.t_m_s)}
+        for name in (*_FLOATS[1:], *_INTS):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        out.update(self.extra)
+        return out
+
+    def to_json(self) -> str:
+        """The custom_data value under DESCRIPTOR_KEY."""
+        return json.dumps(self.to_mapping(), allow_nan=False)
+
+    def to_key_values(self) -> list[tuple[str, str]]:
+        """(key, value) strings for DiagnosticStatus.values; the status name is trial_id."""
+        pairs: list[tuple[str, str]] = []
+        for key, value in self.to_mapping().items():
+            if key == "trial_id":
+                continue
+            if key == "params":
+                pairs.append((key, json.dumps(value, allow_nan=False)))
+            elif isinstance(value, float):
+                pairs.append((key, _fmt_float(value)))
+            else:
+                pairs.append((key, str(value)))
+        return pairs
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, source: str = "descriptor"
+                     ) -> TrialDescriptor:
+        """Parse a descriptor from typed JSON values or from strings (KeyValue/custom_data)."""
+        missing = [k for k in ("trial_id", *_REQUIRED) if k not in data or data[k] in ("", None)]
+        if missing:
+            raise DescriptorError(f"{source}: missing field(s) {', '.join(missing)}")
+        raw_params = data["params"]
+        if isinstance(raw_params, str):
+            try:
+                raw_params = json.loads(raw_params)
+            except json.JSONDecodeError as err:
+                raise DescriptorError(f"{source}: params is not JSON: {err}") from None
+        if not isinstance(raw_params, Mapping):
+            raise DescriptorError(f"{source}: params must be a JSON object of numbers, "
+                                  f"got {raw_params!r}")
+        params = {str(k): _as_float(source, f"params.{k}", v) for k, v in raw_params.items()}
+        floats = {k: _as_float(source, k, data[k]) for k in _FLOATS if k in data}
+        ints = {k: _as_int(source, k, data[k]) for k in _INTS if k in data}
+        extra = {str(k): str(v) for k, v in data.items() if k not in _KNOWN}
+        return cls(trial_id=str(data["trial_id"]), arm=str(data["arm"]),
+                   family=str(data["family"]), params=params, t_m_s=floats["t_m_s"],
+                   t_r_s=floats.get("t_r_s"), daq_rate_hz=floats.get("daq_rate_hz"),
+                   cutoff_hz=floats.get("cutoff_hz"), filter_order=ints.get("filter_order"),
+                   trial_index=ints.get("trial_index"), extra=extra)
+
+    @classmethod
+    def from_key_values(cls, name: str, pairs: Iterable[tuple[str, str]], *,
+                        source: str = TRIAL_TOPIC) -> TrialDescriptor:
+        """Parse DiagnosticStatus name + values."""
+        data: dict[str, Any] = dict(pairs)
+        data.setdefault("trial_id", name)
+        if name and data["trial_id"] != name:
+            raise DescriptorError(f"{source}: name {name!r} and value trial_id "
+                                  f"{data['trial_id']!r} disagree")
+        return cls.from_mapping(data, source=source)
+
+    @classmethod
+    def from_json(cls, text: str, *, source: str = f"custom_data[{DESCRIPTOR_KEY}]"
+                  ) -> TrialDescriptor:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise DescriptorError(f"{source} is not JSON: {err}") from None
+        if not isinstance(data, Mapping):
+            raise DescriptorError(f"{source} must be a JSON object")
+        return cls.from_mapping(data, source=source)
+
+
+def _as_float(source: str, key: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise DescriptorError(f"{source}: {key} = {value!r} is not a number")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise DescriptorError(f"{source}: {key} = {value!r} is not a number") from None
+
+
+def _as_int(source: str, key: str, value: Any) -> int:
+    number = _as_float(source, key, value)
+    if not (math.isfinite(number) and number == int(number)):
+        raise DescriptorError(f"{source}: {key} = {value!r} is not an integer")
+    return int(number)
+
+
+def trial_status_message(descriptor: TrialDescriptor, *, message: str = "") -> Any:
+    """The /mbc/trial DiagnosticStatus of a descriptor (level OK, hardware_id 'mbc-rig')."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    status = DiagnosticStatus()
+    status.level = DiagnosticStatus.OK
+    status.name = descriptor.trial_id
+    status.message = message or f"trial {descriptor.trial_id}"
+    status.hardware_id = "mbc-rig"
+    status.values = [KeyValue(key=k, value=v) for k, v in descriptor.to_key_values()]
+    return status
+
+
+def live_custom_data(descriptor: TrialDescriptor, *, rms_mps2: float | None,
+                     saturation_count: int | None = None) -> dict[str, str]:
+    """The custom_data entries the live analyzer writes into a trial's bag."""
+    out = {DESCRIPTOR_KEY: descriptor.to_json()}
+    if rms_mps2 is not None:
+        out[LIVE_RMS_KEY] = _fmt_float(rms_mps2)
+    if saturation_count is not None:
+        out[LIVE_SATURATION_KEY] = str(int(saturation_count))
+    return out
+
+
+# -- reading a bag ---------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class ImuSeries:
+    """The samples of one Imu topic in stamp order (stamps in ns, accelerations n×3, m/s²)."""
+
+    topic: str
+    stamps_ns: IntArray
+    accel_mps2: FloatArray
+    frame_id: str
+
+    def __len__(self) -> int:
+        return int(self.stamps_ns.shape[0])
+
+    def times_s(self, *, t_start_ns: int = 0) -> FloatArray:
+        """Sample times relative to t_start, via stamp_to_s of the relative stamps."""
+        rel = self.stamps_ns - np.int64(t_start_ns)
+        sec, nanosec = np.divmod(rel, NS_PER_S)
+        return stamps_to_s(sec, nanosec)
+
+
+def imu_topics(metadata: BagMetadata) -> list[str]:
+    return [t.name for t in metadata.topics if t.type == IMU_TYPE]
+
+
+def choose_imu_topic(metadata: BagMetadata, *, topic: str | None = None,
+                     bag: str = "bag") -> str:
+    """The acceleration topic: `topic` if given, else /glink/imu, else the single Imu topic."""
+    names = imu_topics(metadata)
+    if topic is not None:
+        for info in metadata.topics:
+            if info.name == topic:
+                if info.type != IMU_TYPE:
+                    raise OfflineAnalysisError(
+                        f"{bag}: topic {topic} has type {info.type}, not {IMU_TYPE}")
+                return topic
+        raise OfflineAnalysisError(
+            f"{bag}: no topic {topic}; its {IMU_TYPE} topics: {', '.join(names) or 'none'}")
+    if DEFAULT_IMU_TOPIC in names:
+        return DEFAULT_IMU_TOPIC
+    if len(names) == 1:
+        return names[0]
+    if not names:
+        raise OfflineAnalysisError(
+            f"{bag}: no {IMU_TYPE} topic; topics: "
+            f"{', '.join(f'{t.name} ({t.type})' for t in metadata.topics) or 'none'}")
+    raise OfflineAnalysisError(
+        f"{bag}: several {IMU_TYPE} topics ({', '.join(names)}) and none is "
+        f"{DEFAULT_IMU_TOPIC}; choose one with --topic")
+
+
+def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str) -> ImuSeries:
+    """Deserialise every message of an Imu topic; sorted by stamp (duplicates refused)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Imu
+
+    stamps: list[int] = []
+    rows: list[tuple[float, float, float]] = []
+    frame_id = ""
+    for item in iter_bag_messages(bag_dir, topics=[topic]):
+        msg = deserialize_message(item.cdr_bytes, Imu)
+        stamp = msg.header.stamp
+        stamps.append(int(stamp.sec) * NS_PER_S + int(stamp.nanosec))
+        acc = msg.linear_acceleration
+        rows.append((float(acc.x), float(acc.y), float(acc.z)))
+        frame_id = frame_id or str(msg.header.frame_id)
+    stamps_ns = np.asarray(stamps, dtype=np.int64)
+    accel = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    order = np.argsort(stamps_ns, kind="stable")
+    stamps_ns, accel = stamps_ns[order], accel[order]
+    if stamps_ns.size > 1:
+        dup = np.flatnonzero(np.diff(stamps_ns) == 0)
+        if dup.size:
+            t_dup = stamp_to_s(*divmod(int(stamps_ns[dup[0]]), NS_PER_S))
+            raise OfflineAnalysisError(
+                f"{bag_dir}: {dup.size} samples on {topic} repeat an earlier stamp (first at "
+                f"{t_dup!r} s): sample times must be distinct")
+    return ImuSeries(topic=topic, stamps_ns=stamps_ns, accel_mps2=accel, frame_id=frame_id)
+
+
+def read_descriptor(bag_dir: str | os.PathLike[str], metadata: BagMetadata
+                    ) -> tuple[TrialDescriptor | None, str]:
+    """The trial descriptor and where it came from ('/mbc/trial message', 'custom_data',
+    or 'none'). The recorded message is preferred; custom_data is the fallback."""
+    if any(t.name == TRIAL_TOPIC and t.type == TRIAL_TYPE for t in metadata.topics):
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from rclpy.serialization import deserialize_message
+
+        for item in iter_bag_messages(bag_dir, topics=[TRIAL_TOPIC]):
+            msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
+            pairs = [(str(kv.key), str(kv.value)) for kv in msg.values]
+            return (TrialDescriptor.from_key_values(str(msg.name), pairs,
+                                                    source=f"{bag_dir}: {TRIAL_TOPIC}"),
+                    f"{TRIAL_TOPIC} message")
+    text = metadata.custom_data.get(DESCRIPTOR_KEY)
+    if text is not None:
+        return (TrialDescriptor.from_json(text, source=f"{bag_dir}: custom_data"
+                                                       f"[{DESCRIPTOR_KEY}]"),
+                "custom_data")
+    return None, "none"
+
+
+# -- analysis of one bag ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RateEstimate:
+    """Sample rate from the stamps: the median-interval estimate and the rate used."""
+
+    estimate_hz: float
+    rate_hz: float
+    snapped: bool
+
+
+def estimate_sample_rate(stamps_ns: npt.ArrayLike, *,
+                         tolerance: float = RATE_SNAP_TOLERANCE) -> RateEstimate:
+    """1 / median interval; snapped to a G-Link rate within ``tolerance`` (relative)."""
+    ns = np.asarray(stamps_ns, dtype=np.int64)
+    if ns.size < 2:
+        raise OfflineAnalysisError(
+            f"{ns.size} sample(s): at least 2 are needed to estimate the sample rate; "
+            "give it another way")
+    median_ns = float(np.median(np.diff(ns)))
+    if median_ns <= 0.0:
+        raise OfflineAnalysisError("stamps do not increase: cannot estimate the sample rate")
+    estimate = NS_PER_S / median_ns
+    nearest = min(GLINK_SAMPLE_RATES_HZ, key=lambda r: abs(r - estimate))
+    if abs(estimate - nearest) <= tolerance * nearest:
+        return RateEstimate(estimate_hz=estimate, rate_hz=nearest, snapped=True)
+    return RateEstimate(estimate_hz=estimate, rate_hz=estimate, snapped=False)
+
+
+def rail_count(accel_mps2: npt.ArrayLike, *, config: GLinkConfig | None = None) -> int:
+    """Readings at the ADC's end codes (−FS or FS − 1 LSB): saturation seen from the data.
+
+    The emulator counts saturation on its physical input; from a recording only the rails
+    are visible, so a reading at an end code counts (noise near the rails may add a few).
+    """
+    cfg = config if config is not None else GLinkConfig()
+    a = np.asarray(accel_mps2, dtype=np.float64)
+    fs, lsb = cfg.full_scale_mps2, cfg.lsb_mps2
+    top = (1 << cfg.bits) - 1
+    high = a >= -fs + (top - 0.5) * lsb
+    low = a <= -fs + 0.5 * lsb
+    return int(np.count_nonzero(high | low))
+
+
+@dataclass(frozen=True)
+class OfflineOptions:
+    """What the caller overrides; None = from the descriptor, else the default."""
+
+    topic: str | None = None
+    axis: Axis = "x"
+    t_m_s: float | None = None
+    t_r_s: float | None = None
+    cutoff_hz: float | None = None
+    filter_order: int | None = None
+    t_start_ns: int | None = None
+    """Stamp (ns) of the motion start; None = 0 (simulated time), see also start_at_first."""
+    start_at_first: bool = False
+    """Take the first sample's stamp as the motion start (overrides t_start_ns)."""
+
+    def __post_init__(self) -> None:
+        if self.axis not in AXES:
+            raise OfflineAnalysisError(f"axis = {self.axis!r} must be one of x, y, z")
+        if self.t_m_s is not None and not (math.isfinite(self.t_m_s) and self.t_m_s >= 0.0):
+            raise OfflineAnalysisError(f"t_m = {self.t_m_s!r} must be finite and ≥ 0 s")
+        if self.t_r_s is not None and not (math.isfinite(self.t_r_s) and self.t_r_s > 0.0):
+            raise OfflineAnalysisError(f"t_r = {self.t_r_s!r} must be finite and > 0 s")
+        if self.cutoff_hz is not None and not (math.isfinite(self.cutoff_hz)
+                                               and self.cutoff_hz > 0.0):
+            raise OfflineAnalysisError(f"cutoff = {self.cutoff_hz!r} must be finite and > 0 Hz")
+        if self.filter_order is not None and not 1 <= self.filter_order <= 8:
+            raise OfflineAnalysisError(f"order = {self.filter_order!r} must be in [1, 8]")
+
+
+@dataclass(frozen=True)
+class BagAnalysis:
+    """One bag's recomputed residual RMS and everything it was computed from."""
+
+    bag: str
+    descriptor: TrialDescriptor | None
+    descriptor_source: str
+    topic: str
+    axis: str
+    n_samples: int
+    sample_rate_hz: float
+    sample_rate_source: str
+    """'descriptor', 'stamps (snapped)' or 'stamps'."""
+    sample_rate_estimate_hz: float | None
+    t_start_ns: int
+    t_m_s: float
+    t_m_source: str
+    t_r_s: float
+    t_r_source: str
+    cutoff_hz: float
+    filter_order: int
+    residual: ResidualRms
+    rail_count: int
+    live_rms_mps2: float | None
+    live_saturation_count: int | None
+
+    @property
+    def trial_id(self) -> str:
+        return self.descriptor.trial_id if self.descriptor is not None else Path(self.bag).name
+
+    @property
+    def rms_mps2(self) -> float:
+        return self.residual.rms_mps2
+
+    @property
+    def live_match(self) -> bool | None:
+        """True when the live RMS in the bag equals the recomputed one exactly."""
+        return None if self.live_rms_mps2 is None else self.live_rms_mps2 == self.rms_mps2
+
+    def sample_rate_text(self) -> str:
+        rate = f"{self.sample_rate_hz:g} Hz"
+        if self.sample_rate_source == "descriptor":
+            return f"{rate} (from the trial descriptor)"
+        assert self.sample_rate_estimate_hz is not None
+        est = f"{self.sample_rate_estimate_hz:.6g} Hz"
+        if self.sample_rate_source == "stamps (snapped)":
+            return (f"{rate} (estimated from the stamps: median interval gives {est}, "
+                    f"snapped to the G-Link rate)")
+        return (f"{est} (estimated from the stamps; not within "
+                f"{RATE_SNAP_TOLERANCE:.1%} of a G-Link rate, used as is)")
+
+    def measurement(self) -> TrialMeasurement | None:
+        """The TrialLike row for reduction_table (None without a descriptor)."""
+        d = self.descriptor
+        if d is None:
+            return None
+        return TrialMeasurement(trial_id=d.trial_id, arm=d.arm, family=d.family,
+                                params=dict(d.params), rms_mps2=self.rms_mps2,
+                                saturation_count=self.rail_count)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = self.descriptor
+        r = self.residual
+        return {
+            "bag": self.bag, "trial_id": self.trial_id,
+            "arm": None if d is None else d.arm, "family": None if d is None else d.family,
+            "params": None if d is None else dict(d.params),
+            "descriptor_source": self.descriptor_source, "topic": self.topic,
+            "axis": self.axis, "n_samples": self.n_samples,
+            "sample_rate_hz": self.sample_rate_hz,
+            "sample_rate_source": self.sample_rate_source,
+            "sample_rate_estimate_hz": self.sample_rate_estimate_hz,
+            "t_start_ns": self.t_start_ns,
+            "t_m_s": self.t_m_s, "t_m_source": self.t_m_source,
+            "t_r_s": self.t_r_s, "t_r_source": self.t_r_source,
+            "cutoff_hz": self.cutoff_hz, "filter_order": self.filter_order,
+            "rms_mps2": r.rms_mps2, "n_record": r.n_record, "n_window": r.n_window,
+            "window_first_s": r.window_first_s, "window_last_s": r.window_last_s,
+            "rail_count": self.rail_count,
+            "live_rms_mps2": self.live_rms_mps2, "live_match": self.live_match,
+            "live_saturation_count": self.live_saturation_count,
+        }
+
+
+def _pick(option: Any, from_descriptor: Any, default: Any) -> tuple[Any, str]:
+    if option is not None:
+        return option, "option"
+    if from_descriptor is not None:
+        return from_descriptor, "descriptor"
+    return default, "default"
+
+
+def _optional_float(text: str | None, *, bag: str, key: str) -> float | None:
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise OfflineAnalysisError(f"{bag}: custom_data[{key}] = {text!r} is not a number"
+                                   ) from None
+
+
+def analyze_bag(bag_dir: str | os.PathLike[str], *,
+                options: OfflineOptions | None = None) -> BagAnalysis:
+    """Recompute one bag's residual RMS (raises OfflineAnalysisError/BagError, actionable)."""
+    opts = options if options is not None else OfflineOptions()
+    bag = str(bag_dir)
+    status = check_bag(bag_dir)
+    if not status:
+        raise OfflineAnalysisError(f"{bag}: incomplete bag: {status.reason}")
+    metadata = read_bag_metadata(bag_dir)
+    topic = choose_imu_topic(metadata, topic=opts.topic, bag=bag)
+    descriptor, descriptor_source = read_descriptor(bag_dir, metadata)
+    series = read_imu_series(bag_dir, topic=topic)
+    if len(series) == 0:
+        raise OfflineAnalysisError(f"{bag}: topic {topic} holds no messages")
+
+    if opts.t_m_s is not None:
+        t_m_s, t_m_source = opts.t_m_s, "option"
+    elif descriptor is not None:
+        t_m_s, t_m_source = descriptor.t_m_s, "descriptor"
+    else:
+        raise OfflineAnalysisError(
+            f"{bag}: no trial descriptor ({TRIAL_TOPIC} message or custom_data "
+            f"'{DESCRIPTOR_KEY}'), so t_m is unknown: give it with --t-m")
+    t_r_s, t_r_source = _pick(opts.t_r_s, None if descriptor is None else descriptor.t_r_s,
+                              DEFAULT_RESIDUAL_TIME_S)
+    cutoff_hz, _ = _pick(opts.cutoff_hz, None if descriptor is None else descriptor.cutoff_hz,
+                         POSTPROCESS_CUTOFF_HZ)
+    order, _ = _pick(opts.filter_order,
+                     None if descriptor is None else descriptor.filter_order, POSTPROCESS_ORDER)
+
+    estimate: RateEstimate | None = None
+    if descriptor is not None and descriptor.daq_rate_hz is not None:
+        rate_hz, rate_source = descriptor.daq_rate_hz, "descriptor"
+    else:
+        estimate = estimate_sample_rate(series.stamps_ns)
+        rate_hz = estimate.rate_hz
+        rate_source = "stamps (snapped)" if estimate.snapped else "stamps"
+
+    if opts.start_at_first:
+        t_start_ns = int(series.stamps_ns[0])
+    else:
+        t_start_ns = 0 if opts.t_start_ns is None else opts.t_start_ns
+    t_s = series.times_s(t_start_ns=t_start_ns)
+    column = series.accel_mps2[:, AXES[opts.axis]]
+    try:
+        residual = residual_rms(t_s, column, t_m_s=t_m_s, sample_rate_hz=rate_hz,
+                                t_r_s=t_r_s, cutoff_hz=cutoff_hz, order=order)
+    except (AnalysisError, FilterConfigError) as err:
+        raise OfflineAnalysisError(f"{bag}: {err}") from None
+
+    live_sat_text = metadata.custom_data.get(LIVE_SATURATION_KEY)
+    try:
+        live_sat = None if live_sat_text is None else int(live_sat_text)
+    except ValueError:
+        raise OfflineAnalysisError(f"{bag}: custom_data[{LIVE_SATURATION_KEY}] = "
+                                   f"{live_sat_text!r} is not an integer") from None
+    return BagAnalysis(
+        bag=bag, descriptor=descriptor, descriptor_source=descriptor_source, topic=topic,
+        axis=opts.axis, n_samples=len(series), sample_rate_hz=float(rate_hz),
+        sample_rate_source=rate_source,
+        sample_rate_estimate_hz=None if estimate is None else estimate.estimate_hz,
+        t_start_ns=t_start_ns, t_m_s=float(t_m_s), t_m_source=t_m_source,
+        t_r_s=float(t_r_s), t_r_source=t_r_source, cutoff_hz=float(cutoff_hz),
+        filter_order=int(order), residual=residual, rail_count=rail_count(column),
+        live_rms_mps2=_optional_float(metadata.custom_data.get(LIVE_RMS_KEY), bag=bag,
+                                      key=LIVE_RMS_KEY),
+        live_saturation_count=live_sat)
+
+
+# -- sweeps ----------------------------------------------------------------------------------
+
+def is_bag_dir(path: Path) -> bool:
+    """A directory that holds a bag (metadata.yaml or an MCAP file), complete or not."""
+    return path.is_dir() and ((path / METADATA_FILENAME).is_file()
+                              or any(p.is_file() for p in path.glob("*.mcap")))
+
+
+def find_bags(root: str | os.PathLike[str]) -> list[Path]:
+    """`root` itself if it is a bag, else every bag below it (symlinks such as `latest`
+    are not followed, so a sweep is never counted twice), sorted by path."""
+    base = Path(root)
+    if not base.exists():
+        raise OfflineAnalysisError(f"{base} does not exist")
+    base = base.resolve()
+    if is_bag_dir(base):
+        return [base]
+    if not base.is_dir():
+        raise OfflineAnalysisError(f"{base} is neither a bag directory nor a sweep directory")
+    found: list[Path] = []
+    for dirpath, dirnames, _ in os.walk(base, followlinks=False):
+        here = Path(dirpath)
+        if here != base and is_bag_dir(here):
+            found.append(here)
+            dirnames.clear()
+            continue
+        dirnames.sort()
+    return sorted(found)
+
+
+@dataclass(frozen=True)
+class BagProblem:
+    """A bag that could not be analysed, and why."""
+
+    bag: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class SweepAnalysis:
+    """Every bag below a directory: results (trial order), problems, per-arm reductions."""
+
+    root: str
+    analyses: tuple[BagAnalysis, ...]
+    problems: tuple[BagProblem, ...]
+    report: ReductionReport
+
+    @property
+    def described(self) -> tuple[BagAnalysis, ...]:
+        return tuple(a for a in self.analyses if a.descriptor is not None)
+
+    @property
+    def undescribed(self) -> tuple[BagAnalysis, ...]:
+        return tuple(a for a in self.analyses if a.descriptor is None)
+
+
+def _trial_order(a: BagAnalysis) -> tuple[int, int, str]:
+    index = None if a.descriptor is None else a.descriptor.trial_index
+    return (0, index, a.bag) if index is not None else (1, 0, a.bag)
+
+
+def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | None = None,
+                  bags: Sequence[Path] | None = None) -> SweepAnalysis:
+    """Analyse every bag below root; per-arm references and reductions from their results.
+
+    A bag that cannot be analysed becomes a BagProblem and the others go on. Two bags of
+    the same trial id (e.g. two sweeps under one root) are an error: analyse one sweep.
+    """
+    paths = find_bags(root) if bags is None else list(bags)
+    analyses: list[BagAnalysis] = []
+    problems: list[BagProblem] = []
+    for path in paths:
+        try:
+            analyses.append(analyze_bag(path, options=options))
+        except (OfflineAnalysisError, BagError) as err:
+            problems.append(BagProblem(bag=str(path), reason=str(err)))
+        except Exception as err:  # one unreadable bag must not hide the others' results
+            problems.append(BagProblem(bag=str(path), reason=f"{path}: {type(err).__name__}: "
+                                                             f"{err}"))
+    analyses.sort(key=_trial_order)
+    seen: dict[str, str] = {}
+    for a in analyses:
+        if a.descriptor is None:
+            continue
+        if a.trial_id in seen:
+            raise OfflineAnalysisError(
+                f"trial {a.trial_id} is in two bags ({seen[a.trial_id]} and {a.bag}): analyse "
+                "one sweep directory at a time")
+        seen[a.trial_id] = a.bag
+    measurements = [m for m in (a.measurement() for a in analyses) if m is not None]
+    return SweepAnalysis(root=str(root), analyses=tuple(analyses), problems=tuple(problems),
+                         report=reduction_table(measurements))
+
+
+__all__ = [
+    "AXES",
+    "DEFAULT_IMU_TOPIC",
+    "DESCRIPTOR_KEY",
+    "IMU_TYPE",
+    "LIVE_RMS_KEY",
+    "LIVE_SATURATION_KEY",
+    "RATE_SNAP_TOLERANCE",
+    "TRIAL_TOPIC",
+    "TRIAL_TYPE",
+    "BagAnalysis",
+    "BagProblem",
+    "DescriptorError",
+    "ImuSeries",
+    "OfflineAnalysisError",
+    "OfflineOptions",
+    "RateEstimate",
+    "SweepAnalysis",
+    "TrialDescriptor",
+    "analyze_bag",
+    "analyze_sweep",
+    "choose_imu_topic",
+    "estimate_sample_rate",
+    "find_bags",
+    "imu_topics",
+    "is_bag_dir",
+    "live_custom_data",
+    "parse_time_ns",
+    "rail_count",
+    "read_descriptor",
+    "read_imu_series",
+    "s_to_stamp",
+    "stamp_to_s",
+    "stamps_to_s",
+    "trial_status_message",
+]

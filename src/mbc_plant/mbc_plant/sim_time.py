@@ -1,0 +1,86 @@
+"""Simulated time of the node graph: stamps from integer control ticks (docs/ARCHITECTURE.md).
+
+One rule everywhere: control tick k is at
+
+    ns_k = round(k · 10⁹ / f_c)
+
+computed in float64 from the integer k (exact whenever f_c divides 10⁹, e.g. 1 kHz, and
+within half a nanosecond otherwise; Python ``round`` = ties to even). Never accumulated, so
+tick 4000 is as exact as tick 1. A G-Link sample's stamp is ``round(t_j · 10⁹)`` of its
+aligned instant t_j (the same rounding as ``mbc_daq.core.analysis``, whose window is decided
+on whole nanoseconds). No ROS import: stamps are written into messages by the callers.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+NS_PER_S = 1_000_000_000
+
+_CDR_LE = b"\x00\x01"
+_CDR_BE = b"\x00\x00"
+_STAMP_LE = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
+
+
+class SimTimeError(ValueError):
+    """A tick, rate or stamp is outside what simulated time allows."""
+
+
+def tick_ns(tick: int, control_rate_hz: float) -> int:
+    """Stamp of control tick `tick` in nanoseconds: round(tick · 10⁹ / f_c)."""
+    if tick < 0:
+        raise SimTimeError(f"tick = {tick} must be ≥ 0")
+    if not (math.isfinite(control_rate_hz) and control_rate_hz > 0.0):
+        raise SimTimeError(f"control_rate_hz = {control_rate_hz!r} must be finite and > 0")
+    return round(tick * 1e9 / control_rate_hz)
+
+
+def tick_ns_table(n_ticks: int, control_rate_hz: float) -> list[int]:
+    """tick_ns(k) for k = 0 … n_ticks − 1 (precomputed once per trial by the nodes)."""
+    if n_ticks < 0:
+        raise SimTimeError(f"n_ticks = {n_ticks} must be ≥ 0")
+    tick_ns(0, control_rate_hz)  # validates the rate
+    return [round(k * 1e9 / control_rate_hz) for k in range(n_ticks)]
+
+
+def seconds_to_ns(t_s: float) -> int:
+    """Nearest whole nanosecond of a time in seconds (ties to even, like numpy.rint)."""
+    if not math.isfinite(t_s):
+        raise SimTimeError(f"t_s = {t_s!r} must be finite to become a stamp")
+    return round(t_s * 1e9)
+
+
+def split_ns(ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of a non-negative stamp in nanoseconds (builtin_interfaces/Time)."""
+    if ns < 0:
+        raise SimTimeError(f"stamp {ns} ns is negative; simulated time starts at 0")
+    sec, nanosec = divmod(ns, NS_PER_S)
+    return sec, nanosec
+
+
+def join_ns(sec: int, nanosec: int) -> int:
+    """Nanoseconds of a (sec, nanosec) stamp."""
+    return sec * NS_PER_S + nanosec
+
+
+def cdr_stamp_ns(cdr_bytes: bytes) -> int:
+    """The first builtin_interfaces/Time of a serialized message, in nanoseconds.
+
+    Works for every message whose first field is a std_msgs/Header or a Time (all stamped
+    rig topics and rosgraph_msgs/Clock): after the 4-byte encapsulation header come int32 sec
+    and uint32 nanosec. Lets the recorder read stamps without deserialising each message.
+    """
+    if len(cdr_bytes) < 12:
+        raise SimTimeError(f"serialized message of {len(cdr_bytes)} bytes is too short to "
+                           "hold a stamp (need ≥ 12)")
+    head = bytes(cdr_bytes[:2])
+    if head == _CDR_LE:
+        sec, nanosec = _STAMP_LE.unpack_from(cdr_bytes, 4)
+    elif head == _CDR_BE:
+        sec, nanosec = _STAMP_BE.unpack_from(cdr_bytes, 4)
+    else:
+        raise SimTimeError(f"unknown CDR encapsulation {head.hex()}; expected 0001 (little "
+                           "endian) or 0000 (big endian)")
+    return int(sec) * NS_PER_S + int(nanosec)
