@@ -51,12 +51,13 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 SWEEP_ARGS ?=
 PYTEST_ARGS ?=
 
-.PHONY: help venv sweep test lint typecheck pytest lock clean distclean
+.PHONY: help venv browser sweep test lint typecheck pytest lock clean distclean
 
 help:
 	@echo "make sweep      run the main job (ros2 run mbc_profiles sweep_batch) [SWEEP_ARGS=...]"
 	@echo "make test       ruff check, mypy and pytest (what .ci/run runs) [PYTEST_ARGS=...]"
 	@echo "make venv       create/update .venv (pinned requirements + the three packages)"
+	@echo "make browser    install Debian's chromium if missing (the report's headless test)"
 	@echo "make lock       re-resolve requirements/lock.txt from requirements/dev.txt"
 	@echo "make clean      remove caches;  make distclean: also remove .venv"
 
@@ -81,6 +82,25 @@ $(PACKAGES_STAMP): $(REQUIREMENTS_STAMP) $(PACKAGE_INPUTS) $(INSTALLER_INPUTS)
 	$(VENV_PY) -m tools.ament_venv.ament_venv install --prefix $(VENV) $(PACKAGES)
 	@touch $@
 
+# The report test renders report.html in a real headless browser: Debian's chromium. Nothing
+# is done when a chromium is on PATH already (or CHROMIUM names one); as root it is installed
+# with apt-get, otherwise this fails and says what to run.
+CHROMIUM ?= chromium
+
+browser:
+	@if command -v "$(CHROMIUM)" >/dev/null 2>&1; then exit 0; fi; \
+	if [ "$$(id -u)" != 0 ]; then \
+	  echo "error: $(CHROMIUM) is not installed and 'make' is not running as root, so it" \
+	       "cannot install it; run 'sudo apt-get install --no-install-recommends chromium'" \
+	       "(Debian) or set CHROMIUM=/path/to/chromium" >&2; exit 1; \
+	fi; \
+	echo "browser: installing Debian's chromium (apt-get) for the headless report test"; \
+	export DEBIAN_FRONTEND=noninteractive; \
+	apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
+	command -v "$(CHROMIUM)" >/dev/null 2>&1 || { \
+	  echo "error: apt-get installed chromium but '$(CHROMIUM)' is still not on PATH" >&2; \
+	  exit 1; }
+
 sweep: venv
 	ros2 run mbc_profiles sweep_batch $(SWEEP_ARGS)
 
@@ -92,9 +112,10 @@ lint: venv
 typecheck: venv
 	$(VENV)/bin/mypy $(MYPY_PATHS)
 
-# MBC_REQUIRE_VENV=1: tests that need the installed venv fail (not skip) if it is missing.
-pytest: venv
-	MBC_REQUIRE_VENV=1 $(VENV_PY) -m pytest $(PYTEST_ARGS)
+# MBC_REQUIRE_VENV=1: tests that need the installed venv (or the browser) fail, not skip, if
+# it is missing; MBC_CHROMIUM tells the report test which browser `make browser` checked.
+pytest: venv browser
+	MBC_REQUIRE_VENV=1 MBC_CHROMIUM="$(CHROMIUM)" $(VENV_PY) -m pytest $(PYTEST_ARGS)
 
 lock:
 	$(PYTHON) tools/lock_requirements.py --python $(PYTHON) --input requirements/dev.txt \

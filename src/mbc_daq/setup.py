@@ -33,6 +33,7 @@ setup(
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
+            "analyze = mbc_daq.analyze:main",
         ],
     },
 )

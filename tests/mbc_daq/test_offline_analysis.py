@@ -42,10 +42,10 @@ from mbc_daq.offline import (
     LIVE_RMS_KEY,
     TRIAL_TOPIC,
     TRIAL_TYPE,
-    DescriptorError,
     OfflineAnalysisError,
     OfflineOptions,
-    TrialDescriptor,
+    TrialInfo,
+    TrialInfoError,
     analyze_bag,
     estimate_sample_rate,
     live_custom_data,
@@ -101,19 +101,19 @@ def imu_cdr(stamp_ns: int, accel: Sequence[float], *, frame_id: str = "glink") -
 
 
 def descriptor(trial_id: str, *, t_m_s: float = 1.0, index: int | None = None,
-               **fields: Any) -> TrialDescriptor:
+               **fields: Any) -> TrialInfo:
     arm, family, *rest = trial_id.split("-")
     params: dict[str, float] = {}
     names = {"rz": "r_z", "z": "zeta", "rc": "r_c", "rn": "r_n"}
     for part in rest:
         key = part.rstrip("0123456789.")
         params[names[key]] = float(part[len(key):])
-    return TrialDescriptor(trial_id=trial_id, arm=arm, family=family, params=params,
-                           t_m_s=t_m_s, trial_index=index, **fields)
+    return TrialInfo(trial_id=trial_id, arm=arm, family=family, params=params,
+                     t_m_s=t_m_s, trial_index=index, **fields)
 
 
 def write_bag(bag_dir: Path, signal: Signal, *, topic: str = "/glink/imu",
-              desc: TrialDescriptor | None = None, where: str = "message",
+              desc: TrialInfo | None = None, where: str = "message",
               live_rms: float | None = None, stamps_ns: npt.NDArray[np.int64] | None = None,
               log_jitter_ns: int = 0, extra_imu_topics: Sequence[str] = (),
               custom: Mapping[str, str] | None = None) -> Path:
@@ -136,7 +136,7 @@ def write_bag(bag_dir: Path, signal: Signal, *, topic: str = "/glink/imu",
             jitter = int(rng.integers(0, log_jitter_ns)) if log_jitter_ns else 0
             bag.write(topic, imu_cdr(int(stamp), row), int(stamp) + jitter)
             for name in extra_imu_topics:
-                bag.write(name, imu_cdr(int(stamp), -row), int(stamp))
+                bag.write(name, imu_cdr(int(stamp), 0.5 * row), int(stamp))
     return bag_dir
 
 
@@ -349,7 +349,8 @@ def test_imu_topic_choice(tmp_path: Path, signal: Signal) -> None:
     assert "several sensor_msgs/msg/Imu topics (/a/imu, /b/imu)" in err and "--topic" in err
     code, doc, _ = run_json(tmp_path, two, "--t-m", "0.5", "--t-r", "1.5", "--topic", "/b/imu")
     assert code == EXIT_OK
-    want = residual_rms(short.t_s, -short.accel[:, 0], t_m_s=0.5, t_r_s=1.5, sample_rate_hz=FS)
+    want = residual_rms(short.t_s, 0.5 * short.accel[:, 0], t_m_s=0.5, t_r_s=1.5,
+                        sample_rate_hz=FS)
     assert doc["bags"][0]["rms_mps2"] == want.rms_mps2
     code, _, err = run_cli(two, "--t-m", "0.5", "--topic", "/c/imu")
     assert code == EXIT_BAG_PROBLEM and "no topic /c/imu" in err
@@ -423,20 +424,89 @@ def test_bad_descriptor_is_reported_with_the_field(tmp_path: Path, signal: Signa
 def test_descriptor_round_trips() -> None:
     desc = descriptor("L363-M1-rz2-z0.3-rc2", t_m_s=1.0, index=7, t_r_s=3.0, daq_rate_hz=617.0,
                       cutoff_hz=30.0, filter_order=2, extra={"sweep_id": "20261213-x"})
-    assert TrialDescriptor.from_json(desc.to_json()) == desc
-    assert TrialDescriptor.from_key_values(desc.trial_id, desc.to_key_values()) == desc
+    assert TrialInfo.from_json(desc.to_json()) == desc
+    assert TrialInfo.from_key_values(desc.trial_id, desc.to_key_values()) == desc
     pairs = dict(desc.to_key_values())
     assert json.loads(pairs["params"]) == {"r_z": 2.0, "zeta": 0.3, "r_c": 2.0}
     assert pairs["daq_rate_hz"] == "617.0" and pairs["t_m_s"] == "1.0"
     status = trial_status_message(desc)
     assert status.name == desc.trial_id
     assert [(kv.key, kv.value) for kv in status.values] == desc.to_key_values()
-    with pytest.raises(DescriptorError, match="params"):
-        TrialDescriptor.from_key_values("x", [("arm", "L363"), ("family", "M1"),
-                                              ("params", "{r_z: 1"), ("t_m_s", "1")])
-    with pytest.raises(DescriptorError, match="t_m_s"):
-        TrialDescriptor.from_key_values("x", [("arm", "L363"), ("family", "M1"),
-                                              ("params", "{}"), ("t_m_s", "soon")])
+    with pytest.raises(TrialInfoError, match="params"):
+        TrialInfo.from_key_values("x", [("arm", "L363"), ("family", "M1"),
+                                        ("params", "{r_z: 1"), ("t_m_s", "1")])
+    with pytest.raises(TrialInfoError, match="t_m_s"):
+        TrialInfo.from_key_values("x", [("arm", "L363"), ("family", "M1"),
+                                        ("params", "{}"), ("t_m_s", "soon")])
+
+
+GRAPH_PAIRS = [  # the graph's codec (mbc_plant.trial_descriptor), written out by hand
+    ("descriptor_version", "1"), ("trial_index", "12"), ("arm", "L363"), ("family", "M1"),
+    ("params", '{"r_c": 0.0, "r_z": 1.0, "zeta": 0.1}'), ("design_f1_hz", "6.839"),
+    ("theta_m_rad", "1.0471975511965976"), ("t_m_s", "1.0"), ("t_r_s", "3.0"),
+    ("n_ticks", "4000"), ("control_rate_hz", "1000.0"), ("daq_rate_hz", "617.0"),
+    ("daq_anti_alias_hz", "none"), ("noise_seed", "123456"), ("cutoff_hz", "30.0"),
+    ("filter_order", "2"), ("plant_calibrate_f1_hz", "none"),
+    ("rig.servo.vcm_rpm", "3000.0"), ("bag_dir", "/tmp/bags/x/L363-M1-rz1-z0.1-rc0"),
+]
+
+
+def graph_status(*, level: bytes = b"\x00", values: bool = True) -> Any:
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    status = DiagnosticStatus()
+    status.level = level
+    status.name = "L363-M1-rz1-z0.1-rc0"
+    status.hardware_id = "20261213-000000-graph"
+    status.message = "trial L363-M1-rz1-z0.1-rc0" if values else "abort: plant fault"
+    status.values = [KeyValue(key=k, value=v) for k, v in GRAPH_PAIRS] if values else []
+    return status
+
+
+def write_status_bag(bag_dir: Path, sig: Signal, statuses: Sequence[Any]) -> Path:
+    with Rosbag2McapWriter(bag_dir, fsync=False) as bag:
+        bag.add_topic(TRIAL_TOPIC, TRIAL_TYPE, qos=QosDescription(depth=1))
+        bag.add_topic("/glink/imu", IMU, qos=QosDescription(depth=100))
+        for i, status in enumerate(statuses):
+            bag.write(TRIAL_TOPIC, serialize_message(status), i)
+        for stamp, row in zip(sig.stamps_ns, sig.accel, strict=True):
+            bag.write("/glink/imu", imu_cdr(int(stamp), row), int(stamp))
+    return bag_dir
+
+
+def test_reads_the_graphs_descriptor_codec(tmp_path: Path, signal: Signal) -> None:
+    bag = write_status_bag(tmp_path / "bag", signal, [graph_status()])
+    result = analyze_bag(bag)
+    info = result.descriptor
+    assert info is not None
+    assert (info.trial_id, info.arm, info.family, info.t_m_s, info.t_r_s) == \
+        ("L363-M1-rz1-z0.1-rc0", "L363", "M1", 1.0, 3.0)
+    assert info.params == {"r_c": 0.0, "r_z": 1.0, "zeta": 0.1}
+    assert (info.daq_rate_hz, info.cutoff_hz, info.filter_order, info.trial_index) == \
+        (617.0, 30.0, 2, 12)
+    assert info.extra["sweep_id"] == "20261213-000000-graph"       # from hardware_id
+    assert info.extra["n_ticks"] == "4000" and info.extra["descriptor_version"] == "1"
+    assert "daq_anti_alias_hz" not in info.extra                  # "none" = absent
+    want = residual_rms(signal.t_s, signal.accel[:, 0], t_m_s=1.0, sample_rate_hz=FS)
+    assert result.rms_mps2 == want.rms_mps2
+
+
+def test_an_aborted_trial_is_a_bag_problem(tmp_path: Path, signal: Signal) -> None:
+    bag = write_status_bag(tmp_path / "bag", signal,
+                           [graph_status(), graph_status(level=b"\x03", values=False)])
+    code, _, err = run_cli(bag)
+    assert code == EXIT_BAG_PROBLEM
+    assert "was aborted (abort: plant fault)" in err
+
+
+def test_descriptor_keys_flat_in_custom_data(tmp_path: Path, signal: Signal) -> None:
+    flat = {"trial_id": "L500-M2-rn0", **dict(GRAPH_PAIRS), "arm": "L500", "family": "M2",
+            "params": '{"r_n": 0.0}', "t_m_s": "1.5"}
+    bag = write_bag(tmp_path / "bag", signal, custom=flat)
+    result = analyze_bag(bag)
+    assert result.descriptor_source == "custom_data"
+    assert result.descriptor is not None and result.descriptor.trial_id == "L500-M2-rn0"
+    assert result.t_m_s == 1.5
 
 
 def test_rail_count_hand_cases() -> None:
@@ -448,6 +518,7 @@ def test_rail_count_hand_cases() -> None:
     assert rail_count(clipped, config=cfg) == 2            # ±200 m/s² are beyond ±10 g
 
 
+@pytest.mark.slow
 def test_module_runs_as_a_program(trial_bag: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "mbc_daq.analyze", str(trial_bag)],
                           capture_output=True, text=True, timeout=120, check=False)
@@ -554,7 +625,7 @@ def test_sweep_with_an_incomplete_bag_reports_the_rest(tmp_path: Path, sweep: Sw
     (broken / "metadata.yaml").unlink()
     code, doc, err = run_json(tmp_path, root)
     assert code == EXIT_BAG_PROBLEM
-    assert [p["bag"] for p in doc["problems"]] == [str(broken)]
+    assert [p["bag"] for p in doc["problems"]] == [str(broken.resolve())]
     assert check_bag(broken).reason in err
     assert len(doc["bags"]) == len(SWEEP) - 1
     signals = {k: v for k, v in sweep.signals.items() if k != "L363-M2-rn1"}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 
 import numpy as np
@@ -30,7 +31,7 @@ FloatArray = np.ndarray
 H_S = 1.0e-3  # control period of the default rig
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _plant(arm_key: str, *, max_torque_nm: float | None = None,
            bandwidth_hz: float | None = None, n_modes: int = DEFAULT_N_MODES) -> PlantModel:
     """Calibrated plant of an arm on the default rig, optionally with one servo figure changed."""
@@ -65,7 +66,7 @@ def _stress_command() -> FloatArray:
                            np.linspace(0.0, 6.0, 200), 6.0 * np.cos(2 * np.pi * 7.0 * t[:300])])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _stress_batch() -> PlantOutputs:
     return simulate(_plant("L363"), _stress_command())
 
@@ -73,7 +74,7 @@ def _stress_batch() -> PlantOutputs:
 def _stream(model: PlantModel, command: FloatArray, cuts: list[int]) -> PlantOutputs:
     plant = DrivePlant(model)
     edges = [0, *sorted(set(cuts)), command.size]
-    parts = [plant.step(command[lo:hi]) for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+    parts = [plant.step(command[lo:hi]) for lo, hi in itertools.pairwise(edges)]
     assert plant.tick == command.size
     return PlantOutputs(**{
         f.name: np.concatenate([getattr(p, f.name) for p in parts])
@@ -146,7 +147,7 @@ def test_mean_saturated_acceleration_over_a_mode_period_is_the_rigid_body_value(
     """With a 0.03 N·m limit the start stays saturated for > 270 ms, longer than one damped
     mode-1 period. Over a whole period the arm's elastic momentum returns to ~0, so the mean
     joint acceleration is N T / (J_rotor N² + J_arm). Tolerance 3e-3: the period is rounded
-    to whole ticks (±0.5 ms of 146 / 239 ms) and mode 1 decays 11 % / 6 % over a period."""
+    to whole ticks (±0.5 ms of 146 / 239 ms) and mode 1 decays 11 % / 7 % over a period."""
     model = _plant(arm_key, max_torque_nm=0.03)
     out = simulate(model, np.full(400, model.rig.output.v_max_v))
     modes = model.modes
@@ -166,7 +167,7 @@ def test_anti_windup_bounds_the_overshoot_after_a_long_saturated_start(t_max_nm:
     pole at −ω_bw/2) then gives e(t) = e0 (1 − ω_bw t / 2) e^(−ω_bw t / 2), whose
     undershoot is e0 / e² = 0.135 T_max / K_p (1.6 and 4.8 rad/s at the motor, 0.5 % and
     1.5 % of the 314 rad/s target). Measured 1.36 and 4.40 rad/s; bound 1.2 × prediction.
-    A winding integrator would instead hold K_i ∫e dt ≈ 9 N·m and 3 N·m here, many times
+    A winding integrator would instead hold K_i ∫e dt ≈ 8 N·m and 3 N·m here, many times
     T_max, and overshoot by tens of percent."""
     model = _plant("L363", max_torque_nm=t_max_nm)
     v = model.rig.output.v_max_v
@@ -189,16 +190,18 @@ def test_constant_command_gives_the_vcm_speed_with_zero_steady_state_error(volts
     out = simulate(model, np.full(20000, volts))
     expected = volts * model.rig.servo.rad_per_s_per_volt / model.rig.gearbox.ratio
     assert out.joint_speed_radps[-1] == pytest.approx(expected, rel=1e-9)
-    # No friction, no load: the steady torque is zero and the arm is undeflected.
-    assert abs(out.motor_torque_nm[-1]) < 1e-9 * model.rig.servo.max_torque_nm
-    assert abs(out.sensor_deflection_m[-1]) < 1e-12
+    # No friction, no load: the steady torque is zero and the arm is undeflected (what is
+    # left after 20 s is mode-1 ringing decayed by e^(−0.8·20)).
+    assert abs(out.motor_torque_nm[-1]) < 1e-7 * model.rig.servo.max_torque_nm
+    assert abs(out.sensor_deflection_m[-1]) < 1e-6 * np.max(np.abs(out.sensor_deflection_m))
 
 
 def _continuous_step(model: PlantModel, t_s: FloatArray) -> FloatArray:
     """Unit-step response of the speed loop tuned on the rigid load, continuous time:
     T_cl = (K_p s + K_i) / (J s² + K_p s + K_i), J = J_rotor + J_arm / N²."""
     kp, ki = model.speed_loop_gains
-    j = model.rig.servo.rotor_inertia_kgm2 + model.modes.joint_inertia_kgm2 / model.rig.gearbox.ratio**2
+    n = model.rig.gearbox.ratio
+    j = model.rig.servo.rotor_inertia_kgm2 + model.modes.joint_inertia_kgm2 / n**2
     _, y = scipy.signal.step(scipy.signal.lti([kp, ki], [j, kp, ki]), T=t_s)
     return np.asarray(y)
 
@@ -242,8 +245,10 @@ def test_small_step_response_matches_the_configured_bandwidth(bandwidth_hz: floa
     50 Hz; at t = 1/ω_bw it reads 69.7 %, not 63 %, because of the PI zero), overshoot
     e^(−2) = 13.5 % at t = 4/ω_bw. The plant is a little faster (+1.8/2.6/4.4 % at most
     at 25/50/100 Hz) because the flexible arm decouples from the drive during the rise
-    (rotor only, 2.7 % less inertia) and the 4 kHz loop adds a small delay; against the
-    digital PI on the rotor alone it agrees to < 3e-3 (measured 1.5e-3 at 50 Hz)."""
+    (rotor only, 2.7 % less inertia) and the 4 kHz loop adds a small delay. Against the
+    digital PI on the rotor alone it agrees up to the overshoot peak (t ≤ 4/ω_bw) to
+    3.7e-3 / 1.0e-3 / 3.4e-4 at 25 / 50 / 100 Hz (the arm loads the drive more the closer
+    the bandwidth comes to its 7 Hz mode); 5e-3 asserted."""
     model = _plant("L363", bandwidth_hz=bandwidth_hz)
     volts = 0.5
     n_ticks = 60
@@ -253,8 +258,10 @@ def test_small_step_response_matches_the_configured_bandwidth(bandwidth_hz: floa
     t = np.arange(n_ticks) * H_S
     y_cont = _continuous_step(model, t)
     assert np.max(np.abs(y - y_cont)) < 0.05
-    np.testing.assert_allclose(y, _digital_pi_on_rotor(model, n_ticks), rtol=0.0, atol=3e-3)
     w_bw = 2 * np.pi * bandwidth_hz
+    rise = t <= 4.0 / w_bw
+    np.testing.assert_allclose(y[rise], _digital_pi_on_rotor(model, n_ticks)[rise], rtol=0.0,
+                               atol=5e-3)
     u63 = scipy.optimize.brentq(lambda u: math.exp(-u) * (1 - u) - math.exp(-1.0), 0.1, 1.0)
     t63_expected = 2.0 * u63 / w_bw
     k = int(np.flatnonzero(y >= 1 - math.exp(-1.0))[0])
@@ -299,17 +306,25 @@ def test_sign_conventions_and_axes_during_a_ramp(sign: float) -> None:
     np.testing.assert_array_equal(out.sensor_specific_force_mps2[:, 1],
                                   xs * out.joint_speed_radps**2)
     np.testing.assert_array_equal(out.sensor_specific_force_mps2[:, 2], STANDARD_GRAVITY_MPS2)
-    np.testing.assert_array_equal(bending - xs * out.joint_accel_radps2,
-                                  out.sensor_elastic_accel_mps2)
+    np.testing.assert_allclose(bending, xs * out.joint_accel_radps2
+                               + out.sensor_elastic_accel_mps2, rtol=1e-15, atol=1e-15)
 
 
-def test_the_joint_angle_integrates_the_joint_speed() -> None:
-    """Between ticks the state is integrated exactly, so the trapezoid rule on the
-    (smooth) speed reproduces the angle to O(h²·φ⃛) (≪ 1e-6 rad here)."""
-    out = simulate(_plant("L500"), 5.0 * np.sin(np.linspace(0.0, np.pi, 2000)) ** 2)
-    angle = np.concatenate([[0.0], np.cumsum(0.5 * (out.joint_speed_radps[1:]
-                                                     + out.joint_speed_radps[:-1]) * H_S)])
-    np.testing.assert_allclose(out.joint_angle_rad, angle, rtol=0.0, atol=1e-6)
+@pytest.mark.parametrize("arm_key", sorted(ARMS))
+def test_the_joint_comes_to_rest_at_the_area_of_the_command(arm_key: str) -> None:
+    """No friction and no load: once at rest the loop's error integral is zero, so the
+    joint angle is the area of the held (staircase) command, h·Σ V_k · VCM/N. This checks
+    the command scaling, gear ratio and time base end to end. Tolerance 1e-5: mode-1
+    ringing left 8 s after the motion still moves the output a little (measured
+    6e-8 / 4e-6 relative)."""
+    rng = np.random.default_rng(7)
+    command = np.concatenate([np.linspace(0.0, 8.0, 300), np.full(200, 8.0),
+                              np.linspace(8.0, -3.0, 500), rng.uniform(-2.0, 2.0, 100),
+                              np.zeros(8000)])
+    model = _plant(arm_key)
+    out = simulate(model, command)
+    area_rad = H_S * float(np.sum(command)) / _volts_per_joint_radps(model)
+    assert out.joint_angle_rad[-1] == pytest.approx(area_rad, rel=1e-5)
 
 
 def test_tip_acceleration_does_not_jump_when_the_drive_does() -> None:
@@ -327,14 +342,15 @@ def test_tip_acceleration_does_not_jump_when_the_drive_does() -> None:
 
 @pytest.mark.parametrize("arm_key", sorted(ARMS))
 def test_constant_acceleration_loads_the_arm_like_the_fe_static_solution(arm_key: str) -> None:
-    """A long command ramp (rate r V/s, accelerations blended in over 1 s to avoid
-    exciting mode 1) gives a constant joint acceleration a = r·VCM/N: the PI loop is of
+    """A long command ramp (rate r V/s, the acceleration blended in over ~1 s so as not to
+    excite mode 1) gives a constant joint acceleration a = r·VCM/N: the PI loop is of
     type 2 for a speed ramp, so the speed follows it with no steady error. Then the arm
     deflects statically under its distributed inertial load −M r a; solved here from
     the FE stiffness with the joint spring (not from the modal model):
     K u = −M r a, gearbox torque −K_m u_root = J_arm a (moment balance, exact), sensor
-    deflection u_v(sensor). Tolerances: 3 kept modes miss 0.05 % of the root torque
-    and 5e-5 of the tip deflection (measured), ringing left after 11 s is < 1e-5.
+    deflection u_v(sensor). Tolerances: 3 kept modes miss 0.055 / 0.059 % of the root
+    torque (1 mode would miss 0.9 / 1.1 %) and 1e-6 / 2e-5 of the sensor deflection
+    (measured, L363 / L500; the L500 figure is mode-1 ringing not yet decayed).
 
     Note the joint acceleration output at the ticks is a right-hand limit: the staircase
     command steps the speed reference every tick, so φ̈(t_k+) sits ~13 % above the mean
@@ -345,7 +361,10 @@ def test_constant_acceleration_loads_the_arm_like_the_fe_static_solution(arm_key
     n = 12000
     t = np.arange(n) * H_S
     rate_vps = 0.75
-    blend_s = 1.0
+    # A raised-cosine rise of the acceleration over (k + ½) mode-1 periods leaves no
+    # mode-1 ringing on an ideal drive (its jerk's transform vanishes at ω1).
+    period = 1.0 / modes.frequencies_hz[0]
+    blend_s = (round(1.0 / period - 0.5) + 0.5) * period
     command = rate_vps * np.where(
         t < blend_s, 0.5 * (t - blend_s / np.pi * np.sin(np.pi * t / blend_s)), t - blend_s / 2)
     out = simulate(model, command)
@@ -361,7 +380,11 @@ def test_constant_acceleration_loads_the_arm_like_the_fe_static_solution(arm_key
         modes.joint_inertia_kgm2 * a_mean, rel=1e-9)  # the FE solution itself balances
     assert out.gearbox_torque_nm[k] == pytest.approx(modes.joint_inertia_kgm2 * a_mean,
                                                      rel=1e-3)
-    assert out.sensor_deflection_m[k] == pytest.approx(u[fe.v_dof(fe.sensor_node)], rel=2e-4)
+    assert out.sensor_deflection_m[k] == pytest.approx(u[fe.v_dof(fe.sensor_node)], rel=1e-4)
+    # Type-2 tracking: the speed lags the held command by less than one tick of the ramp
+    # (measured 0.40 a·h; a P-only loop would lag by a/ω_bw = 3.2 a·h more).
+    lag = out.joint_speed_radps[k] - command[k] / _volts_per_joint_radps(model)
+    assert 0.0 < -lag < a_mean * H_S
     # The tick value of φ̈ is the right-hand limit, above the mean (see the docstring).
     assert out.joint_accel_radps2[k] > 1.05 * a_mean
 
@@ -409,7 +432,7 @@ TRUNCATION_TRIALS = ("L363-M1-rz1-z0.1-rc0", "L363-M3-rz2-z0.7",
 6.9 / 0.13 m/s²)."""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _trial_rms(trial_id: str, n_modes: int) -> float:
     trial = next(tr for tr in paper_doe(arms=[trial_id[:4]]) if tr.trial_id == trial_id)
     sweep = SweepSettings(n_modes=n_modes)

@@ -46,7 +46,7 @@ def _undamped(arm_key: str) -> ArmGeometry:
                                rayleigh_beta_s=0.0)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _undamped_plant(arm_key: str, *, whole_tick_half_period: bool) -> PlantModel:
     """Single undamped mode on the default rig, mode 1 calibrated (to a whole-tick half
     period for the full-plant tests, to the experiment otherwise)."""
@@ -103,7 +103,7 @@ def test_ideal_drive_residual_is_a_times_2_sin_half_omega_t(arm_key: str, r_z: f
     modes = _undamped_plant(arm_key, whole_tick_half_period=False).modes
     assert modes.n_modes == 1 and modes.damping_ratios[0] == 0.0
     decel = 12.5
-    jump, amp, elastic, t, dt = _ideal_residual(modes, r_z=r_z, decel_radps2=decel, steps=64)
+    jump, amp, elastic, t, _ = _ideal_residual(modes, r_z=r_z, decel_radps2=decel, steps=64)
     assert jump > 0.0  # a deceleration throws the arm forward: positive elastic jump
     # Before the deceleration nothing moves; at its first step the jump is exactly A.
     np.testing.assert_array_equal(elastic[:5], 0.0)

@@ -2,11 +2,12 @@
 
 A bag of a trial holds the G-Link samples as ``sensor_msgs/msg/Imu`` (header stamp = the
 sample's aligned time, ``linear_acceleration`` in m/s², x = bending axis) and, when the
-analyzer recorded it, the *trial descriptor*: on the ``/mbc/trial`` topic as a
-``diagnostic_msgs/msg/DiagnosticStatus`` (name = trial id, values = :meth:`TrialDescriptor.
-to_key_values`) and in ``metadata.yaml`` ``custom_data`` (key :data:`DESCRIPTOR_KEY`, JSON;
-the live RMS under :data:`LIVE_RMS_KEY`). A bag written by another tool (a real rig
-recording converted to a bag) needs only an Imu topic; t_m is then given by the caller.
+graph recorded it, the *trial descriptor*: on the ``/mbc/trial`` topic as a
+``diagnostic_msgs/msg/DiagnosticStatus`` (name = trial id, values = one KeyValue per field,
+the codec of mbc_plant.trial_descriptor) and in ``metadata.yaml`` ``custom_data`` (JSON
+under :data:`DESCRIPTOR_KEY`, the live RMS under :data:`LIVE_RMS_KEY`). Only the fields of
+:class:`TrialInfo` are read, leniently. A bag written by another tool (a real rig recording
+converted to a bag) needs only an Imu topic; t_m is then given by the caller.
 
 Time. Every sample's time is its header stamp converted by :func:`stamp_to_s`, the one
 conversion the live analyzer uses too, so a live record and its bag give the same arrays and
@@ -58,8 +59,10 @@ DEFAULT_IMU_TOPIC = "/glink/imu"
 TRIAL_TOPIC = "/mbc/trial"
 """Topic of the trial descriptor (diagnostic_msgs/msg/DiagnosticStatus)."""
 TRIAL_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
+STATUS_STALE = 3
+"""DiagnosticStatus level of the graph's trial abort."""
 DESCRIPTOR_KEY = "mbc_trial"
-"""custom_data key of the trial descriptor (TrialDescriptor.to_json())."""
+"""custom_data key of the trial descriptor (TrialInfo.to_json())."""
 LIVE_RMS_KEY = "mbc_rms_mps2"
 """custom_data key of the live analyzer's residual RMS (repr of a float, m/s²)."""
 LIVE_SATURATION_KEY = "mbc_saturation_count"
@@ -80,8 +83,8 @@ class OfflineAnalysisError(ValueError):
     """A bag cannot be analysed as asked; the message names the bag and what to change."""
 
 
-class DescriptorError(OfflineAnalysisError):
-    """A trial descriptor lacks a field or has one that does not parse."""
+class TrialInfoError(OfflineAnalysisError):
+    """A bag's trial descriptor lacks a field offline analysis needs, or it does not parse."""
 
 
 # -- time ------------------------------------------------------------------------------------
@@ -126,6 +129,8 @@ def parse_time_ns(text: str, *, name: str = "t_start") -> int:
 # -- trial descriptor ------------------------------------------------------------------------
 
 _REQUIRED = ("arm", "family", "params", "t_m_s")
+NONE_TEXT = "none"
+"""A string value that stands for an absent optional field (as the graph's codec writes it)."""
 _FLOATS = ("t_m_s", "t_r_s", "daq_rate_hz", "cutoff_hz")
 _INTS = ("filter_order", "trial_index")
 _KNOWN = frozenset(("trial_id", "params", "arm", "family", *_FLOATS, *_INTS))
@@ -136,11 +141,14 @@ def _fmt_float(x: float) -> str:
 
 
 @dataclass(frozen=True)
-class TrialDescriptor:
-    """What a bag must say about its trial for the analysis (SI units).
+class TrialInfo:
+    """What offline analysis reads from a bag's trial descriptor (SI units).
 
-    ``trial_index`` is the trial's position in its sweep (orders a sweep's bags like the
-    live sweep did); ``extra`` keeps any further keys verbatim (e.g. sweep_id).
+    A lenient view of the graph's descriptor (mbc_plant.trial_descriptor, which has many more
+    fields): only these keys are read, every other key is kept verbatim in ``extra``, and
+    optional keys may be absent or ``"none"``, so bags of other tools and later descriptor
+    versions still analyse. ``trial_index`` is the trial's position in its sweep (orders a
+    sweep's bags as the live sweep ran them).
     """
 
     trial_id: str
@@ -157,15 +165,15 @@ class TrialDescriptor:
 
     def __post_init__(self) -> None:
         if not self.trial_id:
-            raise DescriptorError("trial_id is empty: the descriptor must name its trial")
+            raise TrialInfoError("trial_id is empty: the descriptor must name its trial")
         if not (math.isfinite(self.t_m_s) and self.t_m_s >= 0.0):
-            raise DescriptorError(f"t_m_s = {self.t_m_s!r} must be finite and ≥ 0 s")
+            raise TrialInfoError(f"t_m_s = {self.t_m_s!r} must be finite and ≥ 0 s")
         if self.t_r_s is not None and not (math.isfinite(self.t_r_s) and self.t_r_s > 0.0):
-            raise DescriptorError(f"t_r_s = {self.t_r_s!r} must be finite and > 0 s")
+            raise TrialInfoError(f"t_r_s = {self.t_r_s!r} must be finite and > 0 s")
         for name in ("daq_rate_hz", "cutoff_hz"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0.0):
-                raise DescriptorError(f"{name} = {value!r} must be finite and > 0 Hz")
+                raise TrialInfoError(f"{name} = {value!r} must be finite and > 0 Hz")
 
     def to_mapping(self) -> dict[str, Any]:
         """JSON-ready mapping (numbers as numbers, params as an object)."""
@@ -200,20 +208,21 @@ class TrialDescriptor:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, source: str = "descriptor"
-                     ) -> TrialDescriptor:
+                     ) -> TrialInfo:
         """Parse a descriptor from typed JSON values or from strings (KeyValue/custom_data)."""
-        missing = [k for k in ("trial_id", *_REQUIRED) if k not in data or data[k] in ("", None)]
+        data = {k: v for k, v in data.items() if v is not None and v != NONE_TEXT}
+        missing = [k for k in ("trial_id", *_REQUIRED) if k not in data or data[k] == ""]
         if missing:
-            raise DescriptorError(f"{source}: missing field(s) {', '.join(missing)}")
+            raise TrialInfoError(f"{source}: missing field(s) {', '.join(missing)}")
         raw_params = data["params"]
         if isinstance(raw_params, str):
             try:
                 raw_params = json.loads(raw_params)
             except json.JSONDecodeError as err:
-                raise DescriptorError(f"{source}: params is not JSON: {err}") from None
+                raise TrialInfoError(f"{source}: params is not JSON: {err}") from None
         if not isinstance(raw_params, Mapping):
-            raise DescriptorError(f"{source}: params must be a JSON object of numbers, "
-                                  f"got {raw_params!r}")
+            raise TrialInfoError(f"{source}: params must be a JSON object of numbers, "
+                                 f"got {raw_params!r}")
         params = {str(k): _as_float(source, f"params.{k}", v) for k, v in raw_params.items()}
         floats = {k: _as_float(source, k, data[k]) for k in _FLOATS if k in data}
         ints = {k: _as_int(source, k, data[k]) for k in _INTS if k in data}
@@ -226,44 +235,44 @@ class TrialDescriptor:
 
     @classmethod
     def from_key_values(cls, name: str, pairs: Iterable[tuple[str, str]], *,
-                        source: str = TRIAL_TOPIC) -> TrialDescriptor:
-        """Parse DiagnosticStatus name + values."""
+                        source: str = TRIAL_TOPIC) -> TrialInfo:
+        """Parse DiagnosticStatus name + values (later duplicates win)."""
         data: dict[str, Any] = dict(pairs)
         data.setdefault("trial_id", name)
         if name and data["trial_id"] != name:
-            raise DescriptorError(f"{source}: name {name!r} and value trial_id "
-                                  f"{data['trial_id']!r} disagree")
+            raise TrialInfoError(f"{source}: name {name!r} and value trial_id "
+                                 f"{data['trial_id']!r} disagree")
         return cls.from_mapping(data, source=source)
 
     @classmethod
     def from_json(cls, text: str, *, source: str = f"custom_data[{DESCRIPTOR_KEY}]"
-                  ) -> TrialDescriptor:
+                  ) -> TrialInfo:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as err:
-            raise DescriptorError(f"{source} is not JSON: {err}") from None
+            raise TrialInfoError(f"{source} is not JSON: {err}") from None
         if not isinstance(data, Mapping):
-            raise DescriptorError(f"{source} must be a JSON object")
+            raise TrialInfoError(f"{source} must be a JSON object")
         return cls.from_mapping(data, source=source)
 
 
 def _as_float(source: str, key: str, value: Any) -> float:
     if isinstance(value, bool):
-        raise DescriptorError(f"{source}: {key} = {value!r} is not a number")
+        raise TrialInfoError(f"{source}: {key} = {value!r} is not a number")
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise DescriptorError(f"{source}: {key} = {value!r} is not a number") from None
+        raise TrialInfoError(f"{source}: {key} = {value!r} is not a number") from None
 
 
 def _as_int(source: str, key: str, value: Any) -> int:
     number = _as_float(source, key, value)
     if not (math.isfinite(number) and number == int(number)):
-        raise DescriptorError(f"{source}: {key} = {value!r} is not an integer")
+        raise TrialInfoError(f"{source}: {key} = {value!r} is not an integer")
     return int(number)
 
 
-def trial_status_message(descriptor: TrialDescriptor, *, message: str = "") -> Any:
+def trial_status_message(descriptor: TrialInfo, *, message: str = "") -> Any:
     """The /mbc/trial DiagnosticStatus of a descriptor (level OK, hardware_id 'mbc-rig')."""
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
@@ -276,7 +285,7 @@ def trial_status_message(descriptor: TrialDescriptor, *, message: str = "") -> A
     return status
 
 
-def live_custom_data(descriptor: TrialDescriptor, *, rms_mps2: float | None,
+def live_custom_data(descriptor: TrialInfo, *, rms_mps2: float | None,
                      saturation_count: int | None = None) -> dict[str, str]:
     """The custom_data entries the live analyzer writes into a trial's bag."""
     out = {DESCRIPTOR_KEY: descriptor.to_json()}
@@ -367,25 +376,48 @@ def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str) -> ImuSeries
     return ImuSeries(topic=topic, stamps_ns=stamps_ns, accel_mps2=accel, frame_id=frame_id)
 
 
+def _status_level(msg: Any) -> int:
+    level = msg.level
+    return level[0] if isinstance(level, bytes | bytearray) else int(level)
+
+
 def read_descriptor(bag_dir: str | os.PathLike[str], metadata: BagMetadata
-                    ) -> tuple[TrialDescriptor | None, str]:
+                    ) -> tuple[TrialInfo | None, str]:
     """The trial descriptor and where it came from ('/mbc/trial message', 'custom_data',
-    or 'none'). The recorded message is preferred; custom_data is the fallback."""
+    or 'none').
+
+    The first recorded /mbc/trial message with values is preferred (its status
+    ``hardware_id`` becomes ``extra['sweep_id']`` unless the values name one); a STALE
+    message on that topic is the graph's abort and makes the bag unanalysable. The fallback
+    is custom_data: a JSON object under DESCRIPTOR_KEY, or the descriptor's keys themselves.
+    """
+    found: TrialInfo | None = None
     if any(t.name == TRIAL_TOPIC and t.type == TRIAL_TYPE for t in metadata.topics):
         from diagnostic_msgs.msg import DiagnosticStatus
         from rclpy.serialization import deserialize_message
 
         for item in iter_bag_messages(bag_dir, topics=[TRIAL_TOPIC]):
             msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
+            if _status_level(msg) == STATUS_STALE:
+                raise OfflineAnalysisError(
+                    f"{bag_dir}: trial {msg.name} was aborted ({msg.message}): its record "
+                    "is not a finished trial")
+            if found is not None or not msg.values:
+                continue
             pairs = [(str(kv.key), str(kv.value)) for kv in msg.values]
-            return (TrialDescriptor.from_key_values(str(msg.name), pairs,
-                                                    source=f"{bag_dir}: {TRIAL_TOPIC}"),
-                    f"{TRIAL_TOPIC} message")
+            if msg.hardware_id and "sweep_id" not in dict(pairs):
+                pairs.append(("sweep_id", str(msg.hardware_id)))
+            found = TrialInfo.from_key_values(str(msg.name), pairs,
+                                              source=f"{bag_dir}: {TRIAL_TOPIC}")
+    if found is not None:
+        return found, f"{TRIAL_TOPIC} message"
     text = metadata.custom_data.get(DESCRIPTOR_KEY)
     if text is not None:
-        return (TrialDescriptor.from_json(text, source=f"{bag_dir}: custom_data"
-                                                       f"[{DESCRIPTOR_KEY}]"),
+        return (TrialInfo.from_json(text, source=f"{bag_dir}: custom_data[{DESCRIPTOR_KEY}]"),
                 "custom_data")
+    if all(k in metadata.custom_data for k in ("trial_id", *_REQUIRED)):
+        return (TrialInfo.from_mapping(metadata.custom_data,
+                                       source=f"{bag_dir}: custom_data"), "custom_data")
     return None, "none"
 
 
@@ -467,7 +499,7 @@ class BagAnalysis:
     """One bag's recomputed residual RMS and everything it was computed from."""
 
     bag: str
-    descriptor: TrialDescriptor | None
+    descriptor: TrialInfo | None
     descriptor_source: str
     topic: str
     axis: str
@@ -739,13 +771,13 @@ __all__ = [
     "TRIAL_TYPE",
     "BagAnalysis",
     "BagProblem",
-    "DescriptorError",
     "ImuSeries",
     "OfflineAnalysisError",
     "OfflineOptions",
     "RateEstimate",
     "SweepAnalysis",
-    "TrialDescriptor",
+    "TrialInfo",
+    "TrialInfoError",
     "analyze_bag",
     "analyze_sweep",
     "choose_imu_topic",

@@ -320,9 +320,8 @@ def _rows_dot(x: FloatArray, w: FloatArray) -> FloatArray:
     same whatever the number of rows: BLAS picks its kernel by matrix shape, so a plain
     matrix product over a block of ticks can differ in the last bit from the same ticks
     stepped in other blocks; an elementwise product summed along its last axis cannot."""
-    if w.ndim == 1:
-        return np.sum(x * w, axis=-1)
-    return np.sum(x[:, None, :] * w[None, :, :], axis=-1)
+    product = x * w if w.ndim == 1 else x[:, None, :] * w[None, :, :]
+    return np.asarray(np.sum(product, axis=-1), dtype=np.float64)
 
 
 def simulate(model: PlantModel, command_v: FloatArray) -> PlantOutputs:

@@ -1,0 +1,289 @@
+"""The report's figures: PNG images drawn with matplotlib's Agg canvas (no display, no pyplot).
+
+Each function returns a :class:`FigureImage` (the PNG bytes, its title, a caption saying what
+it shows, its size in pixels). Figures are drawn on their own ``Figure`` objects, never on
+pyplot's global state, so they can be drawn from any thread and nothing is left open. PNGs
+carry no software/version metadata, so the same data give the same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from mbc_daq.report.data import STATUS_OK, ReportTrial
+from mbc_daq.report.histories import TrialHistory
+from mbc_daq.report.tables import FAMILY_TITLES, PARAM_LABELS, FamilyTable, format_param
+from mbc_plant.core.rig import AnalogOutput
+
+DPI = 100
+"""Pixels per inch of every figure: sizes in pixels are 100 × the sizes in inches."""
+
+HISTORY_SIZE_IN = (10.0, 6.5)
+VOLTAGE_SIZE_IN = (10.0, 4.0)
+PARAM_SIZE_IN = (8.0, 4.8)
+BAR_HEIGHT_IN = 4.8
+BAR_MIN_WIDTH_IN = 6.0
+BAR_WIDTH_PER_TRIAL_IN = 0.2
+
+WINDOW_COLOUR = "#f2c14e"
+RAW_COLOUR = "#9bb7d4"
+FILTERED_COLOUR = "#1f4e79"
+REFERENCE_COLOUR = "#c0392b"
+INFEASIBLE_COLOUR = "#7f7f7f"
+
+
+@dataclass(frozen=True)
+class FigureImage:
+    """One rendered figure."""
+
+    name: str
+    """File stem, e.g. 'L363-history-L363-M1-rz1-z0.1-rc0'."""
+    title: str
+    caption: str
+    png: bytes
+    width_px: int
+    height_px: int
+
+
+def _render(fig: Figure, *, name: str, title: str, caption: str) -> FigureImage:
+    canvas = FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    canvas.print_png(buf, metadata={"Software": None})
+    width, height = canvas.get_width_height()
+    return FigureImage(name=name, title=title, caption=caption, png=buf.getvalue(),
+                       width_px=int(width), height_px=int(height))
+
+
+def _figure(size_in: tuple[float, float]) -> Figure:
+    return Figure(figsize=size_in, dpi=DPI, layout="constrained")
+
+
+def _not_recorded(ax: Axes, what: str) -> None:
+    ax.text(0.5, 0.5, f"{what}: not recorded", transform=ax.transAxes, ha="center",
+            va="center", color=INFEASIBLE_COLOUR)
+
+
+def _shade_window(ax: Axes, h: TrialHistory, *, label: str | None = None) -> None:
+    ax.axvspan(h.t_m_s, h.t_end_s, color=WINDOW_COLOUR, alpha=0.25, lw=0, label=label)
+    ax.axvline(h.t_m_s, color="k", lw=0.8, ls=":")
+
+
+# -- time histories ---------------------------------------------------------------------------
+
+def history_figure(h: TrialHistory, *, label: str, name: str) -> FigureImage:
+    """Commanded and joint speed, and tip acceleration with the residual window shaded."""
+    fig = _figure(HISTORY_SIZE_IN)
+    ax_w, ax_a = fig.subplots(2, 1, sharex=True)
+    if h.reference_t_s.size:
+        ax_w.plot(h.reference_t_s, h.reference_speed_radps, color=REFERENCE_COLOUR, lw=1.4,
+                  label="commanded ω_ref (profile)")
+    if h.joint_t_s.size:
+        ax_w.plot(h.joint_t_s, h.joint_speed_radps, color=FILTERED_COLOUR, lw=1.0, ls="--",
+                  label="joint speed dφ/dt")
+    if not (h.reference_t_s.size or h.joint_t_s.size):
+        _not_recorded(ax_w, "commanded and joint speed")
+    _shade_window(ax_w, h)
+    ax_w.set_ylabel("joint speed (rad/s)")
+    if h.reference_t_s.size or h.joint_t_s.size:
+        ax_w.legend(loc="upper right", fontsize=8)
+    ax_w.grid(True, alpha=0.3)
+
+    t_f, y_f = h.filtered_record()
+    window = h.window_mask(t_f)
+    rms = float(np.sqrt(np.mean(y_f[window] ** 2))) if window.any() else math.nan
+    ax_a.plot(h.accel_t_s, h.accel_mps2, color=RAW_COLOUR, lw=0.6, label="as recorded")
+    ax_a.plot(t_f, y_f, color=FILTERED_COLOUR, lw=1.0,
+              label=f"{h.cutoff_hz:g} Hz Butterworth (zero-phase)")
+    _shade_window(ax_a, h, label=f"residual window, RMS {rms:.4f} m/s²")
+    ax_a.set_xlabel("time from motion start (s)")
+    ax_a.set_ylabel("tip acceleration, bending (m/s²)")
+    ax_a.legend(loc="upper right", fontsize=8)
+    ax_a.grid(True, alpha=0.3)
+    ax_a.set_xlim(0.0, max(h.t_end_s, float(h.accel_t_s[-1]) if h.accel_t_s.size else 0.0))
+    title = f"{label}: {h.trial_id}"
+    fig.suptitle(title)
+    caption = (f"{h.trial_id}: commanded (ideal profile) and joint speed, and the bending "
+               f"acceleration at the sensor as recorded and after the {h.cutoff_hz:g} Hz "
+               f"zero-phase Butterworth; shaded: the residual window {h.t_m_s:g} ≤ t < "
+               f"{h.t_end_s:g} s, whose RMS is {rms:.4f} m/s². Source: {h.source or 'n/a'}.")
+    return _render(fig, name=name, title=title, caption=caption)
+
+
+def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name: str,
+                   output: AnalogOutput | None = None) -> FigureImage:
+    """The speed command the myRIO writes (12-bit DAC, held per tick) for several trials."""
+    out = output if output is not None else AnalogOutput()
+    fig = _figure(VOLTAGE_SIZE_IN)
+    ax = fig.subplots()
+    drawn = 0
+    for label, h in items:
+        if h.command_t_s.size == 0:
+            continue
+        ax.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=1.0,
+                label=f"{label}: {h.trial_id}")
+        drawn += 1
+    if drawn == 0:
+        _not_recorded(ax, "speed command")
+    for v in (out.v_min_v, out.v_max_v):
+        ax.axhline(v, color=INFEASIBLE_COLOUR, lw=0.8, ls="--")
+    ax.text(0.005, 0.97, f"DAC range {out.v_min_v:g} … {out.v_max_v:.3f} V, LSB "
+            f"{out.lsb_v * 1e3:.3f} mV", transform=ax.transAxes, va="top", fontsize=8,
+            color=INFEASIBLE_COLOUR)
+    ax.set_xlabel("time from motion start (s)")
+    ax.set_ylabel("speed command VC (V)")
+    ax.grid(True, alpha=0.3)
+    if drawn:
+        ax.legend(loc="lower right", fontsize=8)
+    title = f"{arm}: speed command voltage"
+    fig.suptitle(title)
+    caption = (f"{arm}: the speed command VC as the myRIO's 12-bit analog output writes it "
+               f"(held over each control tick), for {', '.join(lbl for lbl, _ in items)}; "
+               "dashed: the output's range.")
+    return _render(fig, name=name, title=title, caption=caption)
+
+
+# -- RMS against the design parameters --------------------------------------------------------
+
+def _x_param(table: FamilyTable) -> str:
+    for candidate in ("zeta", "r_n"):
+        if candidate in table.param_names:
+            return candidate
+    return table.param_names[0]
+
+
+def _group_key(t: ReportTrial, names: Sequence[str]) -> tuple[float, ...]:
+    return tuple(t.params.get(n, math.nan) for n in names)
+
+
+def _group_label(names: Sequence[str], key: Sequence[float]) -> str:
+    return ", ".join(f"{PARAM_LABELS.get(n, n)} = {format_param(v)}" for n, v in zip(
+        names, key, strict=True))
+
+
+def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
+                        name: str) -> FigureImage:
+    """Residual RMS against ζ (one line per r_z, r_c) or r_n; infeasible points as ×."""
+    x_name = _x_param(table)
+    groups_of = [n for n in table.param_names if n != x_name]
+    groups: dict[tuple[float, ...], list[ReportTrial]] = {}
+    for t in table.rows:
+        groups.setdefault(_group_key(t, groups_of), []).append(t)
+    fig = _figure(PARAM_SIZE_IN)
+    ax = fig.subplots()
+    any_rms = False
+    infeasible_x: list[float] = []
+    for key, rows in groups.items():
+        pts = sorted((t.params[x_name], t.rms_mps2) for t in rows
+                     if t.has_rms and t.rms_mps2 is not None)
+        if pts:
+            xs, ys = zip(*pts, strict=True)
+            ax.plot(xs, ys, marker="o", ms=4, lw=1.2,
+                    label=_group_label(groups_of, key) if groups_of else "RMS")
+            any_rms = True
+        infeasible_x += [t.params[x_name] for t in rows if not t.has_rms]
+    if any_rms:
+        ax.set_yscale("log")
+    if reference_rms_mps2 is not None and reference_rms_mps2 > 0.0:
+        ax.axhline(reference_rms_mps2, color=REFERENCE_COLOUR, lw=1.0, ls="--",
+                   label=f"reference {reference_rms_mps2:.4f} m/s²")
+    if infeasible_x:
+        ax.plot(infeasible_x, [0.02] * len(infeasible_x), ls="none", marker="x", ms=7,
+                color=INFEASIBLE_COLOUR, transform=ax.get_xaxis_transform(),
+                label=f"infeasible or failed ({len(infeasible_x)})")
+    if not any_rms:
+        _not_recorded(ax, "residual RMS")
+    x_label = PARAM_LABELS.get(x_name, x_name)
+    ax.set_xlabel(f"{x_label} (design parameter, dimensionless)" if x_name in ("zeta", "r_n")
+                  else x_label)
+    ax.set_ylabel("residual RMS (m/s²)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2 if len(groups) > 4 else 1)
+    family = FAMILY_TITLES.get(table.family, table.family)
+    title = f"{table.arm} {family}: residual RMS vs {x_label}"
+    fig.suptitle(title)
+    lines = (f"one line per {', '.join(PARAM_LABELS.get(n, n) for n in groups_of)}"
+             if groups_of else "one line")
+    caption = (f"{table.arm} {family}: residual RMS (log scale) against {x_label}, {lines}; "
+               "dashed: the arm's reference; × on the axis: infeasible or failed trials (no "
+               "RMS).")
+    return _render(fig, name=name, title=title, caption=caption)
+
+
+def bar_figure_size_in(n_trials: int) -> tuple[float, float]:
+    """The reduction bar chart's size for n trials (wider with more bars)."""
+    return (max(BAR_MIN_WIDTH_IN, 1.5 + BAR_WIDTH_PER_TRIAL_IN * n_trials), BAR_HEIGHT_IN)
+
+
+def _short_label(t: ReportTrial, names: Sequence[str]) -> str:
+    return " ".join(f"{PARAM_LABELS.get(n, n)}{format_param(t.params.get(n))}" for n in names)
+
+
+def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
+    """Reduction ratio of every trial of a family as bars; reference, best and infeasible marked.
+    """
+    n = len(table.rows)
+    fig = _figure(bar_figure_size_in(n))
+    ax = fig.subplots()
+    xs = np.arange(n)
+    values = [t.reduction_pct if t.reduction_pct is not None else 0.0 for t in table.rows]
+    colours = []
+    best = table.extremes.best
+    for t, v in zip(table.rows, values, strict=True):
+        if t.reduction_pct is None:
+            colours.append("none")
+        elif t.is_reference:
+            colours.append(REFERENCE_COLOUR)
+        elif best is not None and t.trial_id == best.trial_id:
+            colours.append("#2e8b57")
+        elif not t.comparable:
+            colours.append(INFEASIBLE_COLOUR)
+        else:
+            colours.append("#d35400" if v < 0.0 else FILTERED_COLOUR)
+    ax.bar(xs, values, color=colours, width=0.8)
+    missing = [i for i, t in enumerate(table.rows) if t.reduction_pct is None]
+    if missing:
+        ax.plot(missing, [0.0] * len(missing), ls="none", marker="x", ms=7,
+                color=INFEASIBLE_COLOUR,
+                label=f"no RMS: infeasible or failed ({len(missing)})")
+        ax.legend(loc="lower right", fontsize=8)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(xs, [_short_label(t, table.param_names) for t in table.rows], rotation=90,
+                  fontsize=7)
+    ax.set_xlim(-0.6, n - 0.4)
+    ax.set_ylabel("reduction vs reference (%)")
+    ax.set_xlabel("trial (" + ", ".join(PARAM_LABELS.get(p, p) for p in table.param_names)
+                  + ")")
+    ax.grid(True, axis="y", alpha=0.3)
+    feasible = [v for t, v in zip(table.rows, values, strict=True) if t.status == STATUS_OK]
+    if feasible:
+        low = min(0.0, min(feasible))
+        ax.set_ylim(low - 5.0 if low < 0.0 else 0.0, 105.0 if max(feasible) <= 100.0 else None)
+    family = FAMILY_TITLES.get(table.family, table.family)
+    title = f"{table.arm} {family}: reduction ratio per trial"
+    fig.suptitle(title)
+    caption = (f"{table.arm} {family}: (RMS_ref − RMS) / RMS_ref × 100 % of every trial in "
+               "sweep order; red: the reference (0 %), green: the family's best, orange: "
+               "worse than the reference, grey: not comparable (saturated); × : no RMS.")
+    return _render(fig, name=name, title=title, caption=caption)
+
+
+__all__ = [
+    "DPI",
+    "HISTORY_SIZE_IN",
+    "PARAM_SIZE_IN",
+    "VOLTAGE_SIZE_IN",
+    "FigureImage",
+    "bar_figure_size_in",
+    "history_figure",
+    "reduction_bar_figure",
+    "rms_vs_param_figure",
+    "voltage_figure",
+]

@@ -1,0 +1,311 @@
+"""What the plant, G-Link and analyzer nodes share: the trial handshake, faults and reset.
+
+Per trial (docs/ARCHITECTURE.md):
+
+1. ``/mbc/trial`` delivers a descriptor. The node resets to the trial's defined state
+   (:meth:`RigNode.prepare_trial`, the subclass's part) and checks that every endpoint it
+   needs is matched by DDS (its publishers have the subscribers the protocol names, its
+   subscriptions have a publisher), polling every MATCH_POLL_S until ``match_timeout_s``.
+   Only then it publishes ``/mbc/ready`` level OK (message = trial_id); while waiting level
+   WARN saying what it waits for; ERROR with the reason if the descriptor is bad, the reset
+   fails or the endpoints never match. Matching on both sides before the first tick is what
+   makes volatile reliable topics lossless from tick 0.
+2. The subclass processes its tick messages. A wrong tick index, a failing step or anything
+   else unexpected is a *fault*: an ERROR status on ``/diagnostics`` (name = node, message =
+   reason, hardware_id = trial_id) and the node stops processing the trial. Never a silent
+   skip.
+3. An abort (``/mbc/trial`` level STALE) or a new descriptor ends the current trial.
+   Messages that arrive with no trial running are dropped and reported once per trial (WARN
+   on ``/diagnostics``).
+
+``~/reset`` (std_srvs/Trigger) puts the node at rest without a trial, for manual use.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from enum import Enum
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from std_srvs.srv import Trigger
+
+from mbc_plant import rig_topics as rt
+from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
+from mbc_plant.trial_descriptor import (
+    LEVEL_ERROR,
+    LEVEL_OK,
+    LEVEL_WARN,
+    DescriptorError,
+    TrialDescriptor,
+    descriptor_from_status,
+    is_abort,
+    key_values,
+)
+
+MATCH_POLL_S = 0.01
+DEFAULT_MATCH_TIMEOUT_S = 10.0
+
+
+class TrialState(Enum):
+    IDLE = "idle"
+    PREPARING = "preparing"
+    RUNNING = "running"
+    DONE = "done"
+    FAULTED = "faulted"
+
+
+class Endpoint:
+    """A DDS endpoint the node needs matched before it reports ready."""
+
+    def __init__(self, label: str, count: Callable[[], int], needed: int, who: str) -> None:
+        self.label = label
+        self.count = count
+        self.needed = needed
+        self.who = who
+
+    def missing(self) -> str | None:
+        have = self.count()
+        if have >= self.needed:
+            return None
+        return f"{self.label} has {have} of {self.needed} matched ({self.who})"
+
+
+def publisher_endpoint(publisher: Any, spec: rt.TopicSpec) -> Endpoint:
+    """A publisher that needs one matched subscription per protocol subscriber."""
+    return Endpoint(f"publisher {spec.name}", publisher.get_subscription_count,
+                    len(spec.subscribers), "subscribers: " + ", ".join(spec.subscribers))
+
+
+def subscription_endpoint(subscription: Any, spec: rt.TopicSpec) -> Endpoint:
+    """A subscription that needs its protocol publisher matched."""
+    return Endpoint(f"subscription {spec.name}", subscription.get_publisher_count, 1,
+                    f"publisher: {spec.publisher}")
+
+
+class RigNode(Node):
+    """Base of the plant, G-Link and analyzer nodes (see the module docstring)."""
+
+    def __init__(self, node_name: str, **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.match_timeout_s = float(declare(
+            self, "match_timeout_s", DEFAULT_MATCH_TIMEOUT_S, float_range=(0.01, 3600.0),
+            description="Longest wait, per trial, for DDS to match this node's endpoints "
+                        "before it reports ready ERROR (wall seconds)."))
+        self.trial: TrialDescriptor | None = None
+        self.state = TrialState.IDLE
+        self._stray_reported = False
+        self._match_deadline = 0.0
+        self._match_timer: Any = None
+        self._waiting_for: str | None = None
+        self._ready_pub = self.create_publisher(DiagnosticStatus, rt.READY, rt.event_qos())
+        self._diag_pub = self.create_publisher(DiagnosticArray, rt.DIAGNOSTICS, rt.event_qos())
+        self.trial_subscription = self.create_subscription(
+            DiagnosticStatus, rt.TRIAL, self._on_trial_bytes, rt.latched_qos(), raw=True)
+        self._reset_srv = self.create_service(Trigger, "~/reset", self._on_reset)
+
+    # -- subclass interface ------------------------------------------------------------------
+
+    def prepare_trial(self, descriptor: TrialDescriptor, cdr_bytes: bytes) -> None:
+        """Reset to the trial's defined state; raise to report ready ERROR."""
+        raise NotImplementedError
+
+    def reset_to_rest(self) -> None:
+        """Back to rest with no trial (plant at θ = 0, buffers cleared, bag closed)."""
+        raise NotImplementedError
+
+    def stop_trial(self, reason: str) -> None:
+        """The current trial ends unfinished (abort, fault, new trial): drop its state."""
+
+    def required_endpoints(self) -> Sequence[Endpoint]:
+        """Endpoints that must be matched before this node reports ready."""
+        return ()
+
+    def finish_init(self) -> None:
+        """Call at the end of the subclass __init__: refuse undeclared parameter overrides."""
+        reject_undeclared_overrides(self)
+
+    # -- helpers for subclasses ----------------------------------------------------------------
+
+    @property
+    def trial_id(self) -> str:
+        return "" if self.trial is None else self.trial.trial_id
+
+    def fault(self, reason: str) -> None:
+        """Report a fault of the current trial on /diagnostics and stop processing it."""
+        if self.state is TrialState.FAULTED:
+            return
+        self.state = TrialState.FAULTED
+        self.stop_trial(reason)
+        self.publish_diagnostic(LEVEL_ERROR, reason)
+        self.get_logger().error(f"trial {self.trial_id}: {reason}")
+
+    def publish_diagnostic(self, level: int, message: str) -> None:
+        status = DiagnosticStatus(level=bytes([level]), name=self.get_name(),
+                                  message=message, hardware_id=self.trial_id)
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+    def stray(self, topic: str) -> None:
+        """A message arrived with no trial running: dropped, reported once per trial."""
+        if not self._stray_reported:
+            self._stray_reported = True
+            self.publish_diagnostic(
+                LEVEL_WARN, f"{topic}: message with no trial running ({self.state.value}) "
+                            "dropped; later ones are dropped without report")
+
+    def trial_finished(self) -> None:
+        self.state = TrialState.DONE
+
+    # -- handshake -----------------------------------------------------------------------------
+
+    def _publish_ready(self, level: int, message_detail: str = "") -> None:
+        values = {"detail": message_detail} if message_detail else {}
+        status = DiagnosticStatus(level=bytes([level]), name=self.get_name(),
+                                  message=self.trial_id, hardware_id=self._sweep_id(),
+                                  values=key_values(values))
+        self._ready_pub.publish(status)
+
+    def _sweep_id(self) -> str:
+        return "" if self.trial is None else self.trial.sweep_id
+
+    def _on_trial_bytes(self, cdr_bytes: bytes) -> None:
+        try:
+            status = deserialize_message(cdr_bytes, DiagnosticStatus)
+        except Exception as err:  # a foreign publisher on /mbc/trial
+            self.publish_diagnostic(LEVEL_ERROR, f"{rt.TRIAL}: undecodable message: {err}")
+            return
+        if is_abort(status):
+            if self.trial is not None and status.name == self.trial.trial_id and \
+                    self.state in (TrialState.PREPARING, TrialState.RUNNING):
+                self._cancel_match_wait()
+                self.stop_trial(f"aborted by the server: {status.message}")
+                self.state = TrialState.IDLE
+                self._stray_reported = False
+            return
+        if self.trial is not None and self.state in (TrialState.PREPARING, TrialState.RUNNING) \
+                and status.name == self.trial.trial_id \
+                and status.hardware_id == self.trial.sweep_id:
+            return  # the same descriptor delivered again (e.g. a second latched copy)
+        if self.state in (TrialState.PREPARING, TrialState.RUNNING):
+            self._cancel_match_wait()
+            self.stop_trial(f"superseded by trial {status.name}")
+        self._stray_reported = False
+        try:
+            descriptor = descriptor_from_status(status)
+        except DescriptorError as err:
+            self.trial = None
+            self.state = TrialState.FAULTED
+            self._publish_ready_error(str(status.name), f"bad trial descriptor: {err}")
+            return
+        self.trial = descriptor
+        try:
+            self.prepare_trial(descriptor, cdr_bytes)
+        except Exception as err:
+            self.state = TrialState.FAULTED
+            self.stop_trial(f"reset failed: {err}")
+            self._publish_ready(LEVEL_ERROR, f"reset failed: {type(err).__name__}: {err}")
+            return
+        self.state = TrialState.PREPARING
+        self._match_deadline = time.monotonic() + self.match_timeout_s
+        self._waiting_for = None
+        self._check_matches()
+
+    def _publish_ready_error(self, trial_id: str, reason: str) -> None:
+        status = DiagnosticStatus(level=bytes([LEVEL_ERROR]), name=self.get_name(),
+                                  message=trial_id, values=key_values({"detail": reason}))
+        self._ready_pub.publish(status)
+
+    def _check_matches(self) -> None:
+        if self.state is not TrialState.PREPARING:
+            self._cancel_match_wait()
+            return
+        endpoints = [Endpoint(f"publisher {rt.READY}", self._ready_pub.get_subscription_count,
+                              1, f"subscriber: {rt.SERVER}"), *self.required_endpoints()]
+        missing = [m for m in (e.missing() for e in endpoints) if m]
+        if not missing:
+            self._cancel_match_wait()
+            self.state = TrialState.RUNNING
+            self.on_running()
+            self._publish_ready(LEVEL_OK)
+            return
+        text = "; ".join(missing)
+        if time.monotonic() >= self._match_deadline:
+            self._cancel_match_wait()
+            self.state = TrialState.FAULTED
+            self.stop_trial("endpoints not matched")
+            self._publish_ready(LEVEL_ERROR, f"not matched after {self.match_timeout_s:g} s: "
+                                             f"{text}")
+            return
+        if text != self._waiting_for:
+            self._waiting_for = text
+            self._publish_ready(LEVEL_WARN, f"waiting: {text}")
+        if self._match_timer is None:
+            self._match_timer = self.create_timer(MATCH_POLL_S, self._check_matches,
+                                                  clock=self._steady)
+
+    def on_running(self) -> None:
+        """Hook: the trial's endpoints are matched and ready is about to be reported."""
+
+    def _cancel_match_wait(self) -> None:
+        if self._match_timer is not None:
+            self.destroy_timer(self._match_timer)
+            self._match_timer = None
+
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        self._cancel_match_wait()
+        if self.state in (TrialState.PREPARING, TrialState.RUNNING):
+            self.stop_trial("reset by ~/reset")
+        try:
+            self.reset_to_rest()
+        except Exception as err:
+            response.success = False
+            response.message = f"reset failed: {type(err).__name__}: {err}"
+            return response
+        self.trial = None
+        self.state = TrialState.IDLE
+        self._stray_reported = False
+        response.success = True
+        response.message = f"{self.get_name()} at rest, no trial"
+        return response
+
+
+
+def run_node_main(factory: Callable[[], Node], *, args: Sequence[str] | None,
+                  program: str) -> int:
+    """Body of a node's ``main``: init, build, spin on an EventsExecutor, always shut down.
+
+    A parameter error is printed (with the valid names) and gives exit code 2.
+    """
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=list(args) if args is not None else None)
+    node: Node | None = None
+    executor = None
+    try:
+        try:
+            node = factory()
+        except ParameterOverrideError as err:
+            print(f"{program}: {err}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        executor.spin()
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,300 @@
+"""The trial descriptor: what every node needs to reset for one trial, and its message codec.
+
+Published by the server on ``/mbc/trial`` (diagnostic_msgs/DiagnosticStatus, transient_local)
+at the start of every trial: ``name`` = trial_id, ``hardware_id`` = sweep id, ``message`` =
+"trial <id>", ``level`` OK, ``values`` = one KeyValue per field below in a fixed order.
+Floats are written with ``repr`` so they round-trip exactly; ``none`` stands for an absent
+value; ``params`` is JSON. An *abort* is the same message with level STALE, the aborted
+trial's id as name, ``message`` = "abort: <reason>" and no values.
+
+It lives in mbc_plant (the lowest package) so the plant, the DAQ and the server share one
+codec. It holds plain values only (no mbc_daq/mbc_profiles types): the G-Link node builds its
+GLinkConfig from the ``daq_*`` fields, the plant node its PlantModel from ``arm``, ``rig.*``
+and ``plant_*``; mbc_profiles.trial_msg builds descriptors from a Trial and SweepSettings.
+The keys ``arm, family, params, t_m_s, t_r_s, daq_rate_hz, cutoff_hz, filter_order,
+trial_index`` are also what offline analysis (mbc_daq.offline) reads from a bag.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from mbc_plant.core.rig import AnalogOutput, HarmonicDrive, Rig, ServoDrive
+
+DESCRIPTOR_VERSION = 1
+NONE_TEXT = "none"
+
+LEVEL_OK = 0
+LEVEL_WARN = 1
+LEVEL_ERROR = 2
+LEVEL_STALE = 3
+"""diagnostic_msgs/DiagnosticStatus levels (bytes in the message)."""
+
+_RIG_PARTS: tuple[tuple[str, type[Any]], ...] = (
+    ("output", AnalogOutput), ("servo", ServoDrive), ("gearbox", HarmonicDrive))
+
+
+class DescriptorError(ValueError):
+    """A trial descriptor is incomplete or holds a value that does not parse or is out of
+    range; the message names the key."""
+
+
+@dataclass(frozen=True)
+class TrialDescriptor:
+    """Everything a trial's nodes must agree on (SI units; see the module docstring)."""
+
+    trial_id: str
+    sweep_id: str
+    trial_index: int
+    """Position of the trial in its sweep (0-based)."""
+    arm: str
+    family: str
+    params: Mapping[str, float]
+    design_f1_hz: float | None
+    """Profile design frequency (None for a plain trapezoid)."""
+    theta_m_rad: float
+    t_m_s: float
+    t_r_s: float
+    t_a_s: float
+    t_c_s: float
+    t_d_s: float
+    omega_max_radps: float
+    n_ticks: int
+    control_rate_hz: float
+    progress_every_ticks: int
+    """M: the G-Link and the analyzer report progress every M ticks and at the last."""
+    daq_rate_hz: float
+    daq_start_offset_s: float
+    daq_clock_drift_ppm: float
+    daq_anti_alias_hz: float | None
+    daq_range_g: float
+    daq_bits: int
+    noise_rms_mg: float
+    noise_seed: int
+    """The trial's own noise seed (mbc_profiles.core.trial.trial_seed)."""
+    cutoff_hz: float
+    filter_order: int
+    plant_calibrate_f1_hz: float | None
+    plant_n_modes: int
+    plant_n_elements: int
+    bag_dir: str
+    rig: Rig = field(default_factory=Rig)
+    """Output, servo and gearbox; its control rate is ``control_rate_hz``."""
+
+    def __post_init__(self) -> None:
+        if not self.trial_id:
+            raise DescriptorError("trial_id is empty")
+        for name in ("n_ticks", "progress_every_ticks", "daq_bits", "filter_order",
+                     "plant_n_modes", "plant_n_elements"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise DescriptorError(f"{name} = {value!r} must be an integer ≥ 1")
+        if isinstance(self.trial_index, bool) or self.trial_index < 0:
+            raise DescriptorError(f"trial_index = {self.trial_index!r} must be ≥ 0")
+        if isinstance(self.noise_seed, bool) or self.noise_seed < 0:
+            raise DescriptorError(f"noise_seed = {self.noise_seed!r} must be an integer ≥ 0")
+        if self.design_f1_hz is not None and not (
+                math.isfinite(self.design_f1_hz) and self.design_f1_hz > 0.0):
+            raise DescriptorError(f"design_f1_hz = {self.design_f1_hz!r} must be finite and > 0")
+        for name in ("t_m_s", "t_r_s", "control_rate_hz", "daq_rate_hz",
+                     "daq_range_g", "cutoff_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise DescriptorError(f"{name} = {value!r} must be finite and > 0")
+        if self.rig.control_rate_hz != self.control_rate_hz:
+            raise DescriptorError(
+                f"rig.control_rate_hz = {self.rig.control_rate_hz!r} differs from "
+                f"control_rate_hz = {self.control_rate_hz!r}")
+        if not self.bag_dir:
+            raise DescriptorError("bag_dir is empty: the analyzer needs a directory")
+
+    # -- codec -------------------------------------------------------------------------------
+
+    def to_key_values(self) -> list[tuple[str, str]]:
+        """(key, value) strings in the fixed order of the fields (rig.* last but bag_dir)."""
+        pairs: list[tuple[str, str]] = [("descriptor_version", str(DESCRIPTOR_VERSION))]
+        for f in dataclasses.fields(self):
+            if f.name in ("trial_id", "sweep_id", "rig", "bag_dir"):
+                continue
+            value = getattr(self, f.name)
+            if f.name == "params":
+                text = json.dumps({k: float(v) for k, v in sorted(value.items())},
+                                  allow_nan=False)
+            else:
+                text = _text(value)
+            pairs.append((f.name, text))
+        for part_name, _ in _RIG_PARTS:
+            part = getattr(self.rig, part_name)
+            for f in dataclasses.fields(part):
+                pairs.append((f"rig.{part_name}.{f.name}", _text(getattr(part, f.name))))
+        pairs.append(("bag_dir", self.bag_dir))
+        return pairs
+
+    @classmethod
+    def from_key_values(cls, *, trial_id: str, sweep_id: str,
+                        pairs: Iterable[tuple[str, str]]) -> TrialDescriptor:
+        """Parse the values of a /mbc/trial message (see to_key_values)."""
+        data: dict[str, str] = {}
+        for key, value in pairs:
+            if key in data:
+                raise DescriptorError(f"key {key!r} appears twice")
+            data[key] = value
+        version = data.pop("descriptor_version", None)
+        if version != str(DESCRIPTOR_VERSION):
+            raise DescriptorError(f"descriptor_version = {version!r}; this node reads "
+                                  f"version {DESCRIPTOR_VERSION} (update the nodes together)")
+        kwargs: dict[str, Any] = {"trial_id": trial_id, "sweep_id": sweep_id}
+        hints = {f.name: f for f in dataclasses.fields(cls)}
+        for name, f in hints.items():
+            if name in ("trial_id", "sweep_id", "rig"):
+                continue
+            if name not in data:
+                raise DescriptorError(f"key {name!r} is missing")
+            text = data.pop(name)
+            kwargs[name] = _parse_field(name, str(f.type), text)
+        parts: dict[str, Any] = {}
+        for part_name, part_type in _RIG_PARTS:
+            default = part_type()
+            values: dict[str, Any] = {}
+            for f in dataclasses.fields(part_type):
+                key = f"rig.{part_name}.{f.name}"
+                if key not in data:
+                    raise DescriptorError(f"key {key!r} is missing")
+                values[f.name] = _parse_like(key, getattr(default, f.name), data.pop(key))
+            try:
+                parts[part_name] = part_type(**values)
+            except ValueError as err:
+                raise DescriptorError(f"rig.{part_name}: {err}") from None
+        if data:
+            raise DescriptorError(f"unknown key(s) {', '.join(sorted(data))}")
+        try:
+            kwargs["rig"] = Rig(control_rate_hz=kwargs["control_rate_hz"], **parts)
+        except ValueError as err:
+            raise DescriptorError(f"rig: {err}") from None
+        return cls(**kwargs)
+
+    def to_mapping(self) -> dict[str, str]:
+        """trial_id, sweep_id and every key/value as strings (e.g. for bag custom_data)."""
+        return {"trial_id": self.trial_id, "sweep_id": self.sweep_id,
+                **dict(self.to_key_values())}
+
+
+def _text(value: Any) -> str:
+    if value is None:
+        return NONE_TEXT
+    if isinstance(value, bool):
+        raise DescriptorError(f"boolean {value!r} has no descriptor encoding")
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise DescriptorError(f"{value!r} is not finite")
+        return repr(value)
+    return str(value)
+
+
+def _parse_field(name: str, type_text: str, text: str) -> Any:
+    optional = "None" in type_text
+    if optional and text == NONE_TEXT:
+        return None
+    if name == "params":
+        try:
+            raw = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise DescriptorError(f"params is not JSON: {err}") from None
+        if not isinstance(raw, dict) or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in raw.values()):
+            raise DescriptorError(f"params = {text!r} must be a JSON object of numbers")
+        return {str(k): float(v) for k, v in raw.items()}
+    if type_text.startswith("int"):
+        return _parse_int(name, text)
+    if type_text.startswith("float"):
+        return _parse_float(name, text)
+    return text
+
+
+def _parse_like(name: str, default: Any, text: str) -> Any:
+    if isinstance(default, int) and not isinstance(default, bool):
+        return _parse_int(name, text)
+    return _parse_float(name, text)
+
+
+def _parse_int(name: str, text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise DescriptorError(f"{name} = {text!r} is not an integer") from None
+
+
+def _parse_float(name: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise DescriptorError(f"{name} = {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise DescriptorError(f"{name} = {text!r} must be finite")
+    return value
+
+
+# -- DiagnosticStatus ------------------------------------------------------------------------
+
+def descriptor_to_status(descriptor: TrialDescriptor) -> Any:
+    """The /mbc/trial message of a descriptor (level OK)."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    status = DiagnosticStatus()
+    status.level = bytes([LEVEL_OK])
+    status.name = descriptor.trial_id
+    status.message = f"trial {descriptor.trial_id}"
+    status.hardware_id = descriptor.sweep_id
+    status.values = [KeyValue(key=k, value=v) for k, v in descriptor.to_key_values()]
+    return status
+
+
+def abort_status(*, trial_id: str, sweep_id: str, reason: str) -> Any:
+    """The /mbc/trial message that aborts a trial (level STALE): nodes stop and go idle."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    status = DiagnosticStatus()
+    status.level = bytes([LEVEL_STALE])
+    status.name = trial_id
+    status.message = f"abort: {reason}"
+    status.hardware_id = sweep_id
+    return status
+
+
+def status_level(status: Any) -> int:
+    """The level of a DiagnosticStatus as an int (rclpy gives a 1-byte bytes value)."""
+    level = status.level
+    return level[0] if isinstance(level, bytes | bytearray) else int(level)
+
+
+def is_abort(status: Any) -> bool:
+    return status_level(status) == LEVEL_STALE
+
+
+def descriptor_from_status(status: Any) -> TrialDescriptor:
+    """Parse a /mbc/trial message (not an abort)."""
+    if is_abort(status):
+        raise DescriptorError(f"/mbc/trial for {status.name!r} is an abort, not a descriptor")
+    return TrialDescriptor.from_key_values(
+        trial_id=str(status.name), sweep_id=str(status.hardware_id),
+        pairs=[(str(kv.key), str(kv.value)) for kv in status.values])
+
+
+def values_dict(status: Any) -> dict[str, str]:
+    """A DiagnosticStatus's KeyValues as a dict (later duplicates win)."""
+    return {str(kv.key): str(kv.value) for kv in status.values}
+
+
+def key_values(items: Mapping[str, str] | Iterable[tuple[str, str]]) -> list[Any]:
+    """KeyValue messages from (key, value) strings."""
+    from diagnostic_msgs.msg import KeyValue
+
+    pairs = items.items() if isinstance(items, Mapping) else items
+    return [KeyValue(key=k, value=v) for k, v in pairs]

@@ -1,0 +1,44 @@
+"""A DoE trial and its sweep settings as the graph's trial descriptor (mbc_plant codec).
+
+The descriptor carries exactly what the batch engine (mbc_profiles.core.trial.run_trial) uses,
+so each node rebuilds the same objects: the plant from the arm, rig and calibration target
+(SweepSettings.build_plant), the G-Link from trial_glink_config (the trial's own noise seed),
+the analysis from t_m, t_r, the DAQ rate and the filter settings.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mbc_plant.trial_descriptor import TrialDescriptor
+from mbc_profiles.core.command import trial_tick_count
+from mbc_profiles.core.doe import Trial
+from mbc_profiles.core.results import profile_params
+from mbc_profiles.core.trial import SweepSettings, trial_glink_config
+
+
+def build_descriptor(trial: Trial, *, settings: SweepSettings, sweep_id: str,
+                     trial_index: int, bag_dir: Path,
+                     progress_every_ticks: int) -> TrialDescriptor:
+    """The descriptor of one feasible trial (its durations must be feasible)."""
+    design = trial.design
+    config = trial_glink_config(settings, trial.trial_id)
+    rig = settings.rig
+    return TrialDescriptor(
+        trial_id=trial.trial_id, sweep_id=sweep_id, trial_index=trial_index,
+        arm=trial.arm_key, family=design.family.value, params=profile_params(design.params),
+        design_f1_hz=design.f1_hz, theta_m_rad=design.theta_m_rad, t_m_s=design.t_m_s,
+        t_r_s=settings.t_r_s, t_a_s=design.t_a_s, t_c_s=design.t_c_s, t_d_s=design.t_d_s,
+        omega_max_radps=design.omega_max_radps,
+        n_ticks=trial_tick_count(t_m_s=design.t_m_s, t_r_s=settings.t_r_s,
+                                 control_rate_hz=rig.control_rate_hz),
+        control_rate_hz=rig.control_rate_hz, progress_every_ticks=progress_every_ticks,
+        daq_rate_hz=config.sample_rate_hz, daq_start_offset_s=config.start_offset_s,
+        daq_clock_drift_ppm=config.clock_drift_ppm,
+        daq_anti_alias_hz=config.anti_alias_hz if config.anti_alias_enabled else None,
+        daq_range_g=config.range_g, daq_bits=config.bits, noise_rms_mg=config.noise_rms_mg,
+        noise_seed=config.seed, cutoff_hz=settings.cutoff_hz,
+        filter_order=settings.filter_order,
+        plant_calibrate_f1_hz=settings.plant_target_hz(trial.arm_key),
+        plant_n_modes=settings.n_modes, plant_n_elements=settings.n_elements,
+        bag_dir=str(bag_dir), rig=rig)

@@ -1,0 +1,363 @@
+"""The batch sweep: the paper's full design of experiments, its determinism, failures, results.
+
+The full design is run once in-process and once as a separate program at the same time
+(module fixture, ~10 s on two cores); every other test reuses those two runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu
+
+from mbc_daq.bag import QosDescription, Rosbag2McapWriter
+from mbc_daq.offline import (
+    TRIAL_TOPIC,
+    TRIAL_TYPE,
+    TrialInfo,
+    analyze_bag,
+    live_custom_data,
+    s_to_stamp,
+    trial_status_message,
+)
+from mbc_profiles import sweep_batch
+from mbc_profiles.core import trial as trial_module
+from mbc_profiles.core.doe import DoeGrid, Trial
+from mbc_profiles.core.results import (
+    SCHEMA_VERSION,
+    STATUS_FAILED,
+    STATUS_INFEASIBLE,
+    STATUS_OK,
+    SweepSummary,
+    TrialRecord,
+    load_summary,
+    profile_params,
+    write_json_atomic,
+)
+from mbc_profiles.core.trial import run_trial, trial_seed
+from mbc_profiles.sweep import batch
+from mbc_profiles.sweep.batch import run_batch_sweep
+from mbc_profiles.sweep.console import headline
+from mbc_profiles.sweep.request import SweepRequest
+
+EXPECTED_INFEASIBLE = {
+    "L363-M3-rz3-z0.9",
+    *(f"L500-M2-rn{rn}" for rn in ("6.5", "7", "7.5", "8", "8.5", "9", "9.5", "10")),
+    "L500-M3-rz3-z0.9",
+}
+REFERENCE_CANDIDATES = {arm: (f"{arm}-M1-rz1-z0.1-rc0", f"{arm}-M1-rz1-z0.1-rc2")
+                        for arm in ("L363", "L500")}
+RUN_DEPENDENT = ("sweep_id", "extra")
+"""summary.json fields that differ between runs by design (the id and the wall time)."""
+
+
+@dataclass(frozen=True)
+class FullRuns:
+    summary: SweepSummary
+    progress: tuple[tuple[int, int, str], ...]
+    program: dict[str, Any]
+    """summary.json written by `python -m mbc_profiles.sweep_batch` (a second run)."""
+    program_stdout: str
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FullRuns]:
+    out_dir = tmp_path_factory.mktemp("sweep_program")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mbc_profiles.sweep_batch", "--output-dir", str(out_dir)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        calls: list[tuple[int, int, str]] = []
+        summary = run_batch_sweep(
+            SweepRequest(), sweep_id="test-full",
+            progress=lambda done, total, trial: calls.append((done, total, trial.trial_id)))
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    yield FullRuns(summary=summary, progress=tuple(calls),
+                   program=load_summary(out_dir / "summary.json"), program_stdout=stdout)
+
+
+def records(summary: SweepSummary, arm: str | None = None) -> list[TrialRecord]:
+    return [t for t in summary.trials if arm is None or t.arm == arm]
+
+
+def comparable_form(data: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in data.items() if k not in RUN_DEPENDENT}
+
+
+# -- the full design -------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_full_design_completes_with_every_trial(full: FullRuns) -> None:
+    s = full.summary
+    assert len(s.trials) == 190
+    assert (len(records(s, "L363")), len(records(s, "L500"))) == (88, 102)
+    assert [t.trial_id for t in s.trials] == [t.trial_id for t in SweepRequest().trials()]
+    assert len({t.trial_id for t in s.trials}) == 190
+    assert s.complete and not s.missing_trials and s.schema_version == SCHEMA_VERSION == 1
+    assert s.engine == "batch"
+    assert [a.arm for a in s.arms] == ["L363", "L500"]
+    assert not [t.trial_id for t in s.trials if t.status == STATUS_FAILED]
+    # progress: one call before each trial, then the final one
+    assert len(full.progress) == 191
+    assert full.progress[0] == (0, 190, "L363-M1-rz1-z0.1-rc0")
+    assert full.progress[-1] == (190, 190, "L500-M3-rz3-z0.9")
+
+
+@pytest.mark.slow
+def test_infeasible_trials_carry_their_reasons(full: FullRuns) -> None:
+    infeasible = {t.trial_id: t for t in full.summary.trials if t.status == STATUS_INFEASIBLE}
+    assert set(infeasible) == EXPECTED_INFEASIBLE
+    for t in infeasible.values():
+        assert not t.feasible and t.rms_mps2 is None and t.reduction_pct is None
+        assert "≤ 0" in t.reason and ("t_m" in t.reason)
+        assert t.n_samples == 0 and not t.comparable
+    assert "r_n must be < t_m / (2 t_n)" in infeasible["L500-M2-rn6.5"].reason
+    assert "t_1m = r_z π / w_d" in infeasible["L363-M3-rz3-z0.9"].reason
+    # the design's durations stay visible even when infeasible: t_a < 0 is the reason
+    rn7 = infeasible["L500-M2-rn7"]
+    assert rn7.t_a_s is not None and rn7.t_a_s < 0.0 and rn7.t_a_s == rn7.t_d_s
+
+
+@pytest.mark.slow
+def test_feasible_trials_have_results(full: FullRuns) -> None:
+    for t in full.summary.trials:
+        if t.status != STATUS_OK:
+            continue
+        assert t.feasible and t.reason == ""
+        assert t.rms_mps2 is not None and math.isfinite(t.rms_mps2) and t.rms_mps2 > 0.0
+        assert t.reduction_pct is not None and t.comparable
+        assert t.saturation_count == 0 and t.torque_saturated_ticks == 0
+        assert t.peak_command_v is not None and 0.0 < t.peak_command_v <= 10.0
+        assert t.t_a_s is not None and t.t_d_s is not None and t.t_c_s is not None
+        design_t_m = 1.0 if t.arm == "L363" else 1.5
+        assert t.t_a_s + t.t_c_s + t.t_d_s == pytest.approx(design_t_m, abs=1e-12)
+        # the G-Link emits sample j (t_j = j / 617 s) once the tick after it exists; the
+        # trial has round((t_m + t_r)·1000) ticks, numbered from 0
+        n_ticks = round((design_t_m + 3.0) * 1000.0)
+        assert t.n_samples == sum(1 for j in range(4000) if j * 1000 // 617 + 1 < n_ticks)
+
+
+@pytest.mark.xfail(strict=True, reason="the trial ends on tick round((t_m + t_r)·f_c) − 1, so "
+                   "a G-Link sample in its last tick interval (L500: t = 4.4992 s) is never "
+                   "emitted and the residual window holds 1850 samples, not 1851")
+@pytest.mark.slow
+def test_record_holds_every_sample_before_t_m_plus_t_r(full: FullRuns) -> None:
+    for t in full.summary.trials:
+        if t.status == STATUS_OK:
+            t_end = (1.0 if t.arm == "L363" else 1.5) + 3.0
+            assert t.n_samples == math.ceil(t_end * 617.0), t.trial_id
+
+
+@pytest.mark.slow
+def test_two_runs_give_identical_summaries(full: FullRuns) -> None:
+    # The second run is another process: no state shared with the first.
+    first = json.loads(full.summary.to_json())
+    assert comparable_form(full.program) == comparable_form(first)
+    assert full.program["sweep_id"] != first["sweep_id"]
+    assert full.program["extra"]["wall_time_s"] > 0.0
+
+
+@pytest.mark.slow
+def test_program_prints_the_headline(full: FullRuns) -> None:
+    out = full.program_stdout
+    assert out.startswith(f"sweep {full.program['sweep_id']} (batch): 190 trials, t_r = 3 s")
+    for arm in full.summary.arms:
+        assert (f"{arm.arm}: design f1 {arm.design_f1_hz:.3f} Hz, plant f1 "
+                f"{arm.plant_f1_hz:.3f} Hz; reference {arm.reference_trial_id} RMS "
+                f"{arm.reference_rms_mps2:.4f} m/s²") in out
+    assert out.count("    best M") == 6
+    assert headline(full.summary).splitlines()[1:] == out.splitlines()[1:-1]
+
+
+@pytest.mark.slow
+def test_reference_is_the_worse_r_c_candidate(full: FullRuns) -> None:
+    by_id = {t.trial_id: t for t in full.summary.trials}
+    for arm in full.summary.arms:
+        candidates = REFERENCE_CANDIDATES[arm.arm]
+        assert arm.reference_candidates == candidates
+        rms = {c: by_id[c].rms_mps2 for c in candidates}
+        assert all(r is not None for r in rms.values())
+        worst = max(candidates, key=lambda c: rms[c] or 0.0)
+        assert rms[candidates[0]] != rms[candidates[1]]
+        assert arm.reference_trial_id == worst
+        assert arm.reference_rms_mps2 == rms[worst]
+        flagged = [t.trial_id for t in records(full.summary, arm.arm) if t.is_reference]
+        assert flagged == [worst]
+        assert by_id[worst].reduction_pct == 0.0
+        other = by_id[candidates[1] if worst == candidates[0] else candidates[0]]
+        assert other.reduction_pct is not None and other.reduction_pct > 0.0
+
+
+@pytest.mark.slow
+def test_reductions_recomputed_by_hand(full: FullRuns) -> None:
+    refs = {a.arm: a.reference_rms_mps2 for a in full.summary.arms}
+    for t in full.summary.trials:
+        if t.rms_mps2 is None:
+            assert t.reduction_pct is None
+            continue
+        ref = refs[t.arm]
+        assert ref is not None
+        assert t.reduction_pct == pytest.approx((ref - t.rms_mps2) / ref * 100.0, rel=1e-13,
+                                                abs=1e-12)
+    # the arms' plants: calibrated mode 1 at the Table 2 experiment column
+    f1 = {a.arm: a for a in full.summary.arms}
+    assert f1["L363"].plant_f1_hz == pytest.approx(6.850, rel=1e-6)
+    assert f1["L500"].plant_f1_hz == pytest.approx(4.187, rel=1e-6)
+    assert (f1["L363"].design_f1_hz, f1["L500"].design_f1_hz) == (6.839, 4.173)
+
+
+@pytest.mark.slow
+def test_summary_json_round_trips_through_load_summary(tmp_path: Path, full: FullRuns) -> None:
+    path = tmp_path / "sweep" / "summary.json"
+    write_json_atomic(path, full.summary.to_json())
+    data = load_summary(path)
+    assert data == json.loads(json.dumps(dataclasses.asdict(full.summary)))
+    assert data["trials"][0]["params"] == {"r_z": 1.0, "zeta": 0.1, "r_c": 0.0}
+    for record, row in zip(full.summary.trials, data["trials"], strict=True):
+        assert row["rms_mps2"] == record.rms_mps2          # floats survive JSON exactly
+    assert [p.name for p in path.parent.iterdir()] == ["summary.json"]   # no temporaries
+    data["schema_version"] = 2
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="schema_version 2 is not 1"):
+        load_summary(path)
+
+
+def test_noise_seed_depends_only_on_sweep_seed_and_trial_id() -> None:
+    a = trial_seed(0, "L363-M2-rn1")
+    assert a == trial_seed(0, "L363-M2-rn1")
+    assert len({a, trial_seed(1, "L363-M2-rn1"), trial_seed(0, "L363-M2-rn1.5")}) == 3
+    assert 0 <= a < 2**32
+
+
+# -- a failing trial -------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_a_trial_that_raises_is_recorded_failed(monkeypatch: pytest.MonkeyPatch,
+                                                full: FullRuns) -> None:
+    grid = DoeGrid(m1_r_z=(1.0, 2.0), m1_zeta=(0.1,), m1_r_c=(0.0, 2.0), m2_r_n=(1.0,))
+    request = SweepRequest(arms=("L363",), families=("M1", "M2"), grids=(("L363", grid),))
+    doomed = "L363-M1-rz1-z0.1-rc2"
+    real = batch.run_trial
+
+    def flaky(trial: Trial, **kwargs: Any) -> trial_module.TrialRun:
+        if trial.trial_id == doomed:
+            raise FloatingPointError("plant diverged (test)")
+        return real(trial, **kwargs)
+
+    monkeypatch.setattr(batch, "run_trial", flaky)
+    summary = run_batch_sweep(request, sweep_id="test-failing")
+    by_id = {t.trial_id: t for t in summary.trials}
+    assert list(by_id) == ["L363-M1-rz1-z0.1-rc0", doomed, "L363-M1-rz2-z0.1-rc0",
+                           "L363-M1-rz2-z0.1-rc2", "L363-M2-rn1"]
+    failed = by_id[doomed]
+    assert failed.status == STATUS_FAILED and failed.rms_mps2 is None
+    assert failed.reason.startswith("FloatingPointError: plant diverged (test) (at ")
+    assert failed.params == {"r_z": 1.0, "zeta": 0.1, "r_c": 2.0}
+    assert failed.reduction_pct is None and not failed.is_reference
+    # The others keep exactly the results they have in the full sweep (seeds per trial id).
+    reference = {t.trial_id: t for t in full.summary.trials}
+    for trial_id, record in by_id.items():
+        if trial_id != doomed:
+            assert record.status == STATUS_OK
+            assert record.rms_mps2 == reference[trial_id].rms_mps2
+    # Only the surviving candidate can be the reference now.
+    [arm] = summary.arms
+    assert arm.reference_trial_id == "L363-M1-rz1-z0.1-rc0"
+    ref = by_id["L363-M1-rz1-z0.1-rc0"].rms_mps2
+    assert ref is not None and by_id["L363-M2-rn1"].rms_mps2 is not None
+    assert by_id["L363-M2-rn1"].reduction_pct == pytest.approx(
+        (ref - by_id["L363-M2-rn1"].rms_mps2) / ref * 100.0, rel=1e-13)
+    assert "1 failed" in headline(summary)
+
+
+# -- the executable --------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_program_for_one_arm_and_family(tmp_path: Path, full: FullRuns) -> None:
+    out = tmp_path / "m2"
+    proc = subprocess.run(
+        [sys.executable, "-m", "mbc_profiles.sweep_batch", "--arms", "L363", "--families", "M2",
+         "--output-dir", str(out)], capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    data = load_summary(out / "summary.json")
+    ids = [t["trial_id"] for t in data["trials"]]
+    assert ids == [f"L363-M2-rn{rn}" for rn in ("0", "0.5", "1", "1.5", "2", "2.5", "3")]
+    reference = {t.trial_id: t for t in full.summary.trials}
+    assert [t["rms_mps2"] for t in data["trials"]] == [reference[i].rms_mps2 for i in ids]
+    # No M1 trial ran, so there is no reference and no reduction.
+    assert data["arms"][0]["reference_trial_id"] is None
+    assert all(t["reduction_pct"] is None for t in data["trials"])
+    lines = proc.stdout.splitlines()
+    assert lines[0].endswith("(batch): 7 trials, t_r = 3 s")
+    assert "L363: design f1 6.839 Hz, plant f1 6.850 Hz; reference none" in lines[1]
+    assert lines[2] == "    best M2: none comparable"
+    assert lines[-1] == f"results: {out / 'summary.json'}"
+    assert not (tmp_path / "latest").exists()     # an explicit --output-dir gets no link
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--arms", "L999"], ["arms", "L999", "L363"]),
+    (["--families", "M4"], ["families", "M4"]),
+    (["--daq-rate", "600"], ["sample_rate_hz", "600", "617"]),
+    (["--t-r", "nan"], ["t_r_s", "nan"]),
+    (["--t-r", "0"], ["t_r_s", "(0, 60]"]),
+    (["--control-rate", "2000"], ["control_rate_hz", "2000"]),
+])
+def test_bad_arguments_exit_non_zero_naming_the_parameter(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, args: list[str],
+        words: list[str]) -> None:
+    code = sweep_batch.main([*args, "--output-dir", str(tmp_path / "never")])
+    captured = capsys.readouterr()
+    assert code == 2
+    for word in words:
+        assert word in captured.err
+    assert not (tmp_path / "never").exists()
+
+
+# -- a batch trial re-analysed from a bag ----------------------------------------------------
+
+@pytest.mark.slow
+def test_a_batch_trial_written_to_a_bag_reanalyses_to_its_rms(tmp_path: Path,
+                                                             full: FullRuns) -> None:
+    request = SweepRequest(arms=("L500",))
+    [trial] = [t for t in request.trials() if t.trial_id == "L500-M3-rz1-z0.9"]
+    run = run_trial(trial, plant=request.settings.build_plant("L500"),
+                    settings=request.settings)
+    assert run.samples is not None and run.residual is not None
+    record = full.summary.trial(trial.trial_id)
+    assert run.residual.rms_mps2 == record.rms_mps2
+    desc = TrialInfo(trial_id=trial.trial_id, arm="L500", family="M3",
+                     params=profile_params(trial.design.params), t_m_s=trial.design.t_m_s,
+                     t_r_s=3.0, daq_rate_hz=617.0)
+    with Rosbag2McapWriter(tmp_path / "bag", fsync=False,
+                           custom_data=live_custom_data(desc, rms_mps2=record.rms_mps2)) as bag:
+        bag.add_topic(TRIAL_TOPIC, TRIAL_TYPE, qos=QosDescription(depth=1))
+        bag.add_topic("/glink/imu", "sensor_msgs/msg/Imu", qos=QosDescription(depth=100))
+        bag.write(TRIAL_TOPIC, serialize_message(trial_status_message(desc)), 0)
+        for t_s, accel in zip(run.samples.t_true_s, run.samples.accel_mps2, strict=True):
+            msg = Imu()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = s_to_stamp(float(t_s))
+            msg.header.frame_id = "glink"
+            msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (
+                float(a) for a in accel)
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            bag.write("/glink/imu", serialize_message(msg), stamp_ns)
+    result = analyze_bag(tmp_path / "bag")
+    assert result.rms_mps2 == record.rms_mps2 and result.live_match is True
+    assert result.residual.n_window == run.residual.n_window
+    assert result.rail_count == record.saturation_count == 0
