@@ -34,6 +34,8 @@ setup(
     entry_points={
         "console_scripts": [
             "analyze = mbc_daq.analyze:main",
+            "analyzer = mbc_daq.analyzer_node:main",
+            "glink = mbc_daq.glink_node:main",
         ],
     },
 )

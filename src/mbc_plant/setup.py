@@ -34,6 +34,7 @@ setup(
     entry_points={
         "console_scripts": [
             "modal_table = mbc_plant.modal_table:main",
+            "plant = mbc_plant.plant_node:main",
         ],
     },
 )

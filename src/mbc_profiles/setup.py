@@ -32,6 +32,8 @@ setup(
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
+            "server = mbc_profiles.server_node:main",
+            "sweep = mbc_profiles.sweep_graph:main",
             "sweep_batch = mbc_profiles.sweep_batch:main",
         ],
     },

@@ -569,10 +569,16 @@ def expected_report(signals: Mapping[str, Signal]) -> ReductionReport:
     return reduction_table(rows)
 
 
-def test_sweep_dir_gives_reduction_table_of_the_same_arrays(tmp_path: Path,
-                                                             sweep: Sweep) -> None:
-    code, doc, err = run_json(tmp_path, sweep.root)
+@pytest.fixture(scope="module")
+def sweep_doc(tmp_path_factory: pytest.TempPathFactory, sweep: Sweep) -> dict[str, Any]:
+    code, doc, err = run_json(tmp_path_factory.mktemp("sweep_json"), sweep.root)
     assert code == EXIT_OK, err
+    return doc
+
+
+def test_sweep_dir_gives_reduction_table_of_the_same_arrays(sweep_doc: dict[str, Any],
+                                                             sweep: Sweep) -> None:
+    doc = sweep_doc
     assert doc["mode"] == "sweep" and doc["version"] == 1 and not doc["problems"]
     assert [b["trial_id"] for b in doc["bags"]] == [t for t, _ in SWEEP]   # trial_index order
     want = expected_report(sweep.signals)
@@ -587,9 +593,8 @@ def test_sweep_dir_gives_reduction_table_of_the_same_arrays(tmp_path: Path,
         for r in want.rows]
 
 
-def test_sweep_reference_and_reduction_by_hand(tmp_path: Path, sweep: Sweep) -> None:
-    code, doc, _ = run_json(tmp_path, sweep.root)
-    assert code == EXIT_OK
+def test_sweep_reference_and_reduction_by_hand(sweep_doc: dict[str, Any]) -> None:
+    doc = sweep_doc
     rms = {b["trial_id"]: b["rms_mps2"] for b in doc["bags"]}
     refs = {r["arm"]: r for r in doc["references"]}
     # L363: the rc2 candidate rings more (amplitude 1.3 vs 1.0): it is the reference.

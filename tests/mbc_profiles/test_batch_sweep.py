@@ -147,14 +147,11 @@ def test_feasible_trials_have_results(full: FullRuns) -> None:
         design_t_m = 1.0 if t.arm == "L363" else 1.5
         assert t.t_a_s + t.t_c_s + t.t_d_s == pytest.approx(design_t_m, abs=1e-12)
         # the G-Link emits sample j (t_j = j / 617 s) once the tick after it exists; the
-        # trial has round((t_m + t_r)·1000) ticks, numbered from 0
-        n_ticks = round((design_t_m + 3.0) * 1000.0)
-        assert t.n_samples == sum(1 for j in range(4000) if j * 1000 // 617 + 1 < n_ticks)
+        # trial has round((t_m + t_r)·1000) + 1 ticks, numbered from 0 (the last at t_m + t_r)
+        n_ticks = round((design_t_m + 3.0) * 1000.0) + 1
+        assert t.n_samples == sum(1 for j in range(5000) if j * 1000 // 617 + 1 < n_ticks)
 
 
-@pytest.mark.xfail(strict=True, reason="the trial ends on tick round((t_m + t_r)·f_c) − 1, so "
-                   "a G-Link sample in its last tick interval (L500: t = 4.4992 s) is never "
-                   "emitted and the residual window holds 1850 samples, not 1851")
 @pytest.mark.slow
 def test_record_holds_every_sample_before_t_m_plus_t_r(full: FullRuns) -> None:
     for t in full.summary.trials:

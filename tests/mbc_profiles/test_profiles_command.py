@@ -222,10 +222,11 @@ def _assert_identical(a: CommandBlock, b: CommandBlock) -> None:
 def test_batch_trial_ticks_and_zero_order_hold() -> None:
     d = _reference()
     batch = command_batch(d)
-    # round((1 + 3) · 1000) = 4000 ticks, t_k = k / 1000
-    assert len(batch) == 4000 == trial_tick_count(t_m_s=1.0, t_r_s=3.0, control_rate_hz=1000.0)
-    np.testing.assert_array_equal(batch.tick, np.arange(4000))
-    assert batch.t_s[1234] == 1.234 and batch.t_s[-1] == 3.999
+    # round((1 + 3) · 1000) + 1 = 4001 ticks (the last at t_m + t_r = 4 s), t_k = k / 1000
+    assert len(batch) == 4001 == trial_tick_count(t_m_s=1.0, t_r_s=3.0, control_rate_hz=1000.0)
+    np.testing.assert_array_equal(batch.tick, np.arange(4001))
+    assert batch.t_s[-1] == 4.0
+    assert batch.t_s[1234] == 1.234 and batch.t_s[-2] == 3.999
     # every tick time is the double nearest to k / f_c (k · 0.001 misses 564 of these)
     assert all(t == float(Fraction(k, 1000)) for k, t in enumerate(batch.t_s.tolist()))
     # the command of tick k is the quantised voltage of ω(t_k)
@@ -244,10 +245,10 @@ def test_batch_trial_ticks_and_zero_order_hold() -> None:
 
 
 def test_l500_tick_count_and_control_rate() -> None:
-    assert len(command_batch(_reference("L500"))) == 4500  # (1.5 + 3) · 1000
+    assert len(command_batch(_reference("L500"))) == 4501  # (1.5 + 3) · 1000 + 1
     slow = Rig(control_rate_hz=500.0)
     b = command_batch(_reference(), rig=slow, t_r_s=0.5)
-    assert len(b) == 750 and b.t_s[1] == 0.002  # (1 + 0.5) · 500
+    assert len(b) == 751 and b.t_s[1] == 0.002  # (1 + 0.5) · 500 + 1
 
 
 @pytest.mark.parametrize("block", [1, 7, 64, 333, 1000, 3999, 4000, 10_000])
@@ -258,7 +259,7 @@ def test_streaming_equals_batch(block: int) -> None:
     blocks = []
     while not stream.done:
         blocks.append(stream.step(block))
-    assert stream.tick == stream.n_ticks == 4000 and stream.remaining == 0
+    assert stream.tick == stream.n_ticks == 4001 and stream.remaining == 0
     assert all(len(b) == block for b in blocks[:-1])
     _assert_identical(_concat(blocks), batch)
     assert len(stream.step(block)) == 0  # nothing after the end

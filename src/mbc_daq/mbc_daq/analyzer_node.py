@@ -16,10 +16,10 @@ the same messages in the same order.
 Completion is decided by counts, never by time: n_ticks messages on each tick topic, the
 plant status, and the G-Link's final progress with every sample it counts received on each
 sample topic. Then the bag is closed (metadata.yaml only after a complete MCAP; the trial
-descriptor and the live RMS in custom_data under the keys of mbc_daq.offline) and ``/mbc/trial_result``
-published. The live RMS is mbc_daq.core.analysis.residual_rms of the /glink/imu bending axis
-with times converted by mbc_daq.offline.stamps_to_s: what ``ros2 run mbc_daq analyze``
-computes from the bag, bit for bit.
+descriptor and the live RMS in custom_data under the keys of mbc_daq.offline) and
+``/mbc/trial_result`` published. The live RMS is mbc_daq.core.analysis.residual_rms of the
+/glink/imu bending axis with times converted by mbc_daq.offline.stamps_to_s: what
+``ros2 run mbc_daq analyze`` computes from the bag, bit for bit.
 
 Flow control: after each watermark advance of at least M ticks (and at the end) it publishes
 ``/mbc/analyzer/progress`` (DiagnosticStatus, message = trial_id, values ``tick`` = last fully

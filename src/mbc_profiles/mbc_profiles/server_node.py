@@ -207,8 +207,8 @@ class ProfileServer(Node):
     def start_trial(self, job: TrialJob) -> Future:
         """Begin a trial; the Future completes with its TrialOutcome (never raises)."""
         if self.busy:
-            raise ServerBusyError(f"trial {self._job.trial_id if self._job else '?'} is "
-                                  "still running; wait for its outcome")
+            raise ServerBusyError(f"trial {self._trial_id} is still running; wait for its "
+                                  "outcome")
         self._job = job
         self._future = Future()
         self._stream = CommandStream(job.trial.design, rig=job.rig, t_r_s=job.t_r_s)
@@ -247,16 +247,15 @@ class ProfileServer(Node):
                 self._trial_pub.publish(descriptor_to_status(self._job.descriptor))
                 self.state = ServerState.WAIT_READY
                 self._last_event = now
-        elif self.state is ServerState.WAIT_MATCH:
-            if not self._tick_topics_missing():
-                self.state = ServerState.RUNNING
-                self._last_event = now
-                if self.real_time:
-                    self._pace_timer = self.create_timer(
-                        1.0 / self._job.descriptor.control_rate_hz, self._on_pace,
-                        clock=self._steady)
-                else:
-                    self._pump()
+        elif self.state is ServerState.WAIT_MATCH and not self._tick_topics_missing():
+            self.state = ServerState.RUNNING
+            self._last_event = now
+            if self.real_time:
+                self._pace_timer = self.create_timer(
+                    1.0 / self._job.descriptor.control_rate_hz, self._on_pace,
+                    clock=self._steady)
+            else:
+                self._pump()
         if self.busy and now - self._last_event > self.trial_timeout_s:
             self._fail(f"timed out after {self.trial_timeout_s:g} s of silence while "
                        f"{self.state.value}: {self._silence_reason()}")

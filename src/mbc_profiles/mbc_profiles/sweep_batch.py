@@ -1,8 +1,10 @@
 """`ros2 run mbc_profiles sweep_batch`: the design of experiments through the batch engine.
 
 Runs the same numeric objects the node graph runs, on whole arrays, and writes
-`<output_dir>/summary.json` (docs/RESULTS.md) with a `latest` link beside it.
-No bags: recordings come from the graph sweep (`ros2 run mbc_profiles sweep`).
+`<output_dir>/summary.json` (docs/RESULTS.md) with a `latest` link beside it, then the
+report (report.html, tables/, figures/: docs/REPORTS.md) into the same directory.
+No bags: recordings come from the graph sweep (`ros2 run mbc_profiles sweep`); the report's
+time histories are batch re-runs of the trials.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.console import ProgressBar, headline
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
+from mbc_profiles.sweep.report import batch_histories, write_sweep_report
 from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
 
 
@@ -49,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the first-principles plant (no mode-1 calibration)")
     p.add_argument("--output-dir", type=Path, default=None,
                    help=f"where summary.json goes (default {DEFAULT_OUTPUT_ROOT}/<sweep-id>/)")
+    p.add_argument("--no-report", action="store_true",
+                   help="write summary.json only (no report.html, tables or figures)")
     return p
 
 
@@ -81,6 +86,14 @@ def main(argv: list[str] | None = None) -> int:
         update_latest_link(out_dir)
     print(headline(summary))
     print(f"results: {summary_path}")
+    if args.no_report:
+        return 0
+    try:
+        write_sweep_report(summary, out_dir, histories=batch_histories(request))
+    except (OSError, ValueError) as error:
+        print(f"sweep_batch: the report could not be written ({type(error).__name__}: "
+              f"{error}); {summary_path} is complete", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -335,7 +335,7 @@ def report_data_from_bags(analysis: SweepAnalysis, *, sweep_dir: str | os.PathLi
             peak_command_v=None if old_row is None else old_row.peak_command_v,
             bag=relative_bag_path(a.bag, sweep_dir=sweep_dir)))
 
-    arms = _arms_from_bags(trials, described, table.references, prior)
+    arms = _arms_from_bags(described, table.references, prior)
     notes = [f"Recomputed from {len(described)} bags under {Path(sweep_dir)}: residual RMS, "
              "saturation (rail count of each recording), references and reductions."]
     if prior is not None:
@@ -391,22 +391,38 @@ def _sweep_id_from_bags(analyses: Sequence[BagAnalysis], sweep_dir: str | os.Pat
     return Path(sweep_dir).resolve().name
 
 
-def _arms_from_bags(trials: Sequence[ReportTrial], analyses: Sequence[BagAnalysis],
-                    references: Sequence[ArmReference], prior: ReportData | None
-                    ) -> tuple[ReportArm, ...]:
+def _extra_float(extra: Mapping[str, str], key: str) -> float | None:
+    """A number the graph's trial descriptor carries beyond what the analysis needs."""
+    try:
+        value = float(extra[key])
+    except (KeyError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _arms_from_bags(analyses: Sequence[BagAnalysis], references: Sequence[ArmReference],
+                    prior: ReportData | None) -> tuple[ReportArm, ...]:
     prior_arms = {} if prior is None else {a.arm: a for a in prior.arms}
     t_m = {a.descriptor.arm: a.t_m_s for a in analyses if a.descriptor is not None}
+    extras: dict[str, Mapping[str, str]] = {}
+    for a in analyses:
+        if a.descriptor is not None:
+            extras.setdefault(a.descriptor.arm, a.descriptor.extra)
     out: list[ReportArm] = []
     for ref in references:
         old = prior_arms.get(ref.arm)
         case = ARMS.get(ref.arm)
         length = (old.length_mm if old is not None
                   else case.length_mm if case is not None else None)
+        extra = extras.get(ref.arm, {})
+        theta_rad = _extra_float(extra, "theta_m_rad")
         out.append(ReportArm(
             arm=ref.arm, length_mm=length,
-            theta_m_deg=None if old is None else old.theta_m_deg,
+            theta_m_deg=(old.theta_m_deg if old is not None
+                         else None if theta_rad is None else math.degrees(theta_rad)),
             t_m_s=t_m.get(ref.arm, None if old is None else old.t_m_s),
-            design_f1_hz=None if old is None else old.design_f1_hz,
+            design_f1_hz=(old.design_f1_hz if old is not None
+                          else _extra_float(extra, "design_f1_hz")),
             plant_f1_hz=None if old is None else old.plant_f1_hz,
             plant_f1_uncalibrated_hz=None if old is None else old.plant_f1_uncalibrated_hz,
             plant_f1_calibrated_hz=None if old is None else old.plant_f1_calibrated_hz,

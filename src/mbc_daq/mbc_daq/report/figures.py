@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
 from mbc_daq.report.data import STATUS_OK, ReportTrial
 from mbc_daq.report.histories import TrialHistory
@@ -32,6 +33,8 @@ PARAM_SIZE_IN = (8.0, 4.8)
 BAR_HEIGHT_IN = 4.8
 BAR_MIN_WIDTH_IN = 6.0
 BAR_WIDTH_PER_TRIAL_IN = 0.2
+ZOOM_HALF_WIDTH_S = 0.015
+LINE_STYLES = ("-", "--", ":", "-.")
 
 WINDOW_COLOUR = "#f2c14e"
 RAW_COLOUR = "#9bb7d4"
@@ -119,38 +122,59 @@ def history_figure(h: TrialHistory, *, label: str, name: str) -> FigureImage:
 
 def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name: str,
                    output: AnalogOutput | None = None) -> FigureImage:
-    """The speed command the myRIO writes (12-bit DAC, held per tick) for several trials."""
+    """The speed command the myRIO writes (12-bit DAC, held per tick) for several trials,
+    with a zoom on the first trial's peak that shows the DAC's steps."""
     out = output if output is not None else AnalogOutput()
     fig = _figure(VOLTAGE_SIZE_IN)
-    ax = fig.subplots()
-    drawn = 0
-    for label, h in items:
-        if h.command_t_s.size == 0:
-            continue
-        ax.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=1.0,
-                label=f"{label}: {h.trial_id}")
-        drawn += 1
-    if drawn == 0:
+    ax, zoom = fig.subplots(1, 2, width_ratios=(3, 1))
+    drawn = [(label, h) for label, h in items if h.command_t_s.size]
+    for label, h in drawn:
+        for target in (ax, zoom):
+            target.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=1.0,
+                        label=f"{label}: {h.trial_id}")
+    if not drawn:
         _not_recorded(ax, "speed command")
+        _not_recorded(zoom, "speed command")
+    else:
+        h0 = drawn[0][1]
+        k = int(np.argmax(np.abs(h0.command_v)))
+        t_peak = float(h0.command_t_s[k])
+        half = ZOOM_HALF_WIDTH_S
+        near = np.abs(h0.command_t_s - t_peak) <= half
+        v_near = h0.command_v[near]
+        pad = max(2.0 * out.lsb_v, 0.1 * float(np.ptp(v_near)))
+        zoom.set_xlim(t_peak - half, t_peak + half)
+        zoom.set_ylim(float(v_near.min()) - pad, float(v_near.max()) + pad)
+        zoom.set_title(f"zoom: {drawn[0][0]} peak, ±{half * 1e3:g} ms", fontsize=9)
+        ax.legend(loc="lower right", fontsize=8)
     for v in (out.v_min_v, out.v_max_v):
         ax.axhline(v, color=INFEASIBLE_COLOUR, lw=0.8, ls="--")
-    ax.text(0.005, 0.97, f"DAC range {out.v_min_v:g} … {out.v_max_v:.3f} V, LSB "
-            f"{out.lsb_v * 1e3:.3f} mV", transform=ax.transAxes, va="top", fontsize=8,
-            color=INFEASIBLE_COLOUR)
     ax.set_xlabel("time from motion start (s)")
     ax.set_ylabel("speed command VC (V)")
-    ax.grid(True, alpha=0.3)
-    if drawn:
-        ax.legend(loc="lower right", fontsize=8)
-    title = f"{arm}: speed command voltage"
+    zoom.set_xlabel("time (s)")
+    zoom.set_ylabel("VC (V)")
+    for target in (ax, zoom):
+        target.grid(True, alpha=0.3)
+    title = (f"{arm}: speed command voltage (DAC {out.bits} bit, {out.v_min_v:g} … "
+             f"{out.v_max_v:.3f} V, LSB {out.lsb_v * 1e3:.3f} mV)")
     fig.suptitle(title)
-    caption = (f"{arm}: the speed command VC as the myRIO's 12-bit analog output writes it "
-               f"(held over each control tick), for {', '.join(lbl for lbl, _ in items)}; "
-               "dashed: the output's range.")
+    caption = (f"{arm}: the speed command VC as the myRIO's {out.bits}-bit analog output writes "
+               f"it (held over each control tick), for "
+               f"{', '.join(f'{lbl} ({h.trial_id})' for lbl, h in items)}; dashed: the "
+               f"output's range; right: a zoom on the peak of the first, where the "
+               f"{out.lsb_v * 1e3:.3f} mV steps show.")
     return _render(fig, name=name, title=title, caption=caption)
 
 
 # -- RMS against the design parameters --------------------------------------------------------
+
+def _minor_log_label(value: float, _pos: object) -> str:
+    """Label the 2× and 5× minor ticks of a log axis (plain numbers, no powers of ten)."""
+    if not (math.isfinite(value) and value > 0.0):
+        return ""
+    mantissa = value / 10.0 ** math.floor(math.log10(value) + 1e-12)
+    return f"{value:g}" if round(mantissa) in (2, 5) else ""
+
 
 def _x_param(table: FamilyTable) -> str:
     for candidate in ("zeta", "r_n"):
@@ -180,17 +204,25 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
     ax = fig.subplots()
     any_rms = False
     infeasible_x: list[float] = []
+    colour_keys = sorted({k[0] for k in groups} if groups_of else {()}, key=repr)
+    style_keys = sorted({k[1] for k in groups} if len(groups_of) > 1 else {()}, key=repr)
     for key, rows in groups.items():
         pts = sorted((t.params[x_name], t.rms_mps2) for t in rows
                      if t.has_rms and t.rms_mps2 is not None)
         if pts:
             xs, ys = zip(*pts, strict=True)
-            ax.plot(xs, ys, marker="o", ms=4, lw=1.2,
-                    label=_group_label(groups_of, key) if groups_of else "RMS")
+            colour = f"C{colour_keys.index(key[0]) % 10}" if groups_of else "C0"
+            style = (LINE_STYLES[style_keys.index(key[1]) % len(LINE_STYLES)]
+                     if len(groups_of) > 1 else "-")
+            ax.plot(xs, ys, marker="o", ms=4, lw=1.3, color=colour, ls=style,
+                    label=_group_label(groups_of, key) if groups_of else "residual RMS")
             any_rms = True
         infeasible_x += [t.params[x_name] for t in rows if not t.has_rms]
     if any_rms:
         ax.set_yscale("log")
+        plain = FuncFormatter(lambda v, _pos: f"{v:g}")
+        ax.yaxis.set_major_formatter(plain)
+        ax.yaxis.set_minor_formatter(FuncFormatter(_minor_log_label))
     if reference_rms_mps2 is not None and reference_rms_mps2 > 0.0:
         ax.axhline(reference_rms_mps2, color=REFERENCE_COLOUR, lw=1.0, ls="--",
                    label=f"reference {reference_rms_mps2:.4f} m/s²")
@@ -248,12 +280,17 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
         else:
             colours.append("#d35400" if v < 0.0 else FILTERED_COLOUR)
     ax.bar(xs, values, color=colours, width=0.8)
+    refs = [i for i, t in enumerate(table.rows) if t.is_reference]
+    if refs:
+        ax.plot(refs, [values[i] for i in refs], ls="none", marker="v", ms=8,
+                color=REFERENCE_COLOUR, label="reference (0 % by definition)")
     missing = [i for i, t in enumerate(table.rows) if t.reduction_pct is None]
     if missing:
         ax.plot(missing, [0.0] * len(missing), ls="none", marker="x", ms=7,
                 color=INFEASIBLE_COLOUR,
                 label=f"no RMS: infeasible or failed ({len(missing)})")
-        ax.legend(loc="lower right", fontsize=8)
+    if refs or missing:
+        ax.legend(loc="best", fontsize=8, framealpha=0.9)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xticks(xs, [_short_label(t, table.param_names) for t in table.rows], rotation=90,
                   fontsize=7)

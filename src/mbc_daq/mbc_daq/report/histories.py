@@ -157,11 +157,11 @@ def history_from_bag(bag_dir: str | os.PathLike[str], *,
     reference (/mbc/reference velocity) and joint speed (/mbc/joint_states velocity) are
     read when the bag has them, on the same time base.
     """
-    from mbc_daq.bag import iter_bag_messages, read_bag_metadata
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
+    from mbc_daq.bag import iter_bag_messages, read_bag_metadata
     from mbc_daq.offline import AXES, NS_PER_S, analyze_bag, read_imu_series, stamps_to_s
     from mbc_plant.rig_topics import JOINT_STATES, REFERENCE, SPEED_COMMAND
 

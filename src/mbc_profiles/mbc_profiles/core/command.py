@@ -29,7 +29,9 @@ here: the plant enforces the real torque limits at run time.
 :class:`CommandStream` emits the command at the control rate f_c: tick k is at
 t_k = k / f_c (from the integer k, no accumulated sum) and carries the quantised
 voltage of ω(t_k), held over [t_k, t_k+1) (zero-order hold), for
-k = 0 … round((t_m + t_r) f_c) − 1. Every value is an element-wise function of k,
+k = 0 … round((t_m + t_r) f_c) inclusive: the last tick sits at t_m + t_r, so the
+record (and every sensor sample before t_m + t_r, which the G-Link emits once the
+following tick exists) covers the whole residual window. Every value is an element-wise function of k,
 so any blocking gives bit-identical results to :func:`command_batch`.
 """
 
@@ -203,12 +205,16 @@ class CommandBlock:
 
 
 def trial_tick_count(*, t_m_s: float, t_r_s: float, control_rate_hz: float) -> int:
-    """Number of control ticks of a trial: round((t_m + t_r) f_c) (Python round)."""
+    """Number of control ticks of a trial: round((t_m + t_r) f_c) + 1 (ticks 0 … t_m + t_r).
+
+    The tick at t_m + t_r itself is included so that a sensor sample in the last
+    control period before t_m + t_r is emitted (the G-Link needs the tick after it).
+    """
     if not (math.isfinite(t_r_s) and t_r_s >= 0.0):
         raise CommandError(f"t_r_s = {t_r_s!r} is outside the allowed range [0, inf)")
     if not (math.isfinite(t_m_s) and t_m_s > 0.0):
         raise CommandError(f"t_m_s = {t_m_s!r} is outside the allowed range (0, inf)")
-    return round((t_m_s + t_r_s) * control_rate_hz)
+    return round((t_m_s + t_r_s) * control_rate_hz) + 1
 
 
 def _block(design: ProfileDesign, rig: Rig, k0: int, k1: int) -> CommandBlock:

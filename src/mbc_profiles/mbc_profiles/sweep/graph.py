@@ -12,6 +12,7 @@ is recorded failed with the reason, and the sweep goes on.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import sys
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -89,8 +91,9 @@ class GraphRunner:
                 from mbc_plant.plant_node import PlantNode
 
                 params = node_parameters or {}
-                for factory, name in ((PlantNode, rt.PLANT), (GLinkNode, rt.GLINK),
-                                      (AnalyzerNode, rt.ANALYZER)):
+                factories: tuple[tuple[Callable[..., Node], str], ...] = (
+                    (PlantNode, rt.PLANT), (GLinkNode, rt.GLINK), (AnalyzerNode, rt.ANALYZER))
+                for factory, name in factories:
                     node = factory(context=context, use_global_arguments=False,
                                    parameter_overrides=list(params.get(name, ())))
                     self._owned.append(node)
@@ -110,6 +113,8 @@ class GraphRunner:
             outcome = future.result()
             if not isinstance(outcome, TrialOutcome):
                 raise RuntimeError(f"trial {job.descriptor.trial_id} ended without an outcome")
+        except ExternalShutdownException:
+            raise  # Ctrl-C / context shut down: the sweep ends, not just this trial
         except Exception as error:  # a callback raised: fail this trial, keep the sweep
             last = traceback.extract_tb(error.__traceback__)[-1]
             reason = f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})"
@@ -128,10 +133,8 @@ class GraphRunner:
         executor = getattr(self, "executor", None)
         for node in reversed(self._nodes):
             if executor is not None:
-                try:
+                with contextlib.suppress(Exception):  # already removed / shut down
                     executor.remove_node(node)
-                except Exception:  # already removed or executor shut down
-                    pass
         for node in reversed(self._owned):
             node.destroy_node()
         self._nodes.clear()
@@ -228,6 +231,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                 record = graph_record(trial, plant=plants[trial.arm_key], settings=settings,
                                       runner=runner, sweep_id=sweep_id, trial_index=i,
                                       output_dir=output_dir, progress_every=progress_every)
+            except ExternalShutdownException:
+                raise
             except Exception as error:  # one trial's failure must not end the sweep
                 last = traceback.extract_tb(error.__traceback__)[-1]
                 record = TrialRecord.failed(

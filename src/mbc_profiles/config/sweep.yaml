@@ -1,0 +1,33 @@
+# Parameters of the graph sweep and of the profile server:
+#   ros2 run mbc_profiles sweep  --ros-args --params-file <prefix>/share/mbc_profiles/config/sweep.yaml
+#   ros2 run mbc_profiles server --ros-args --params-file <prefix>/share/mbc_profiles/config/sweep.yaml
+# The values below are the defaults (the paper's design of experiments, SPEC §3).
+sweep:
+  ros__parameters:
+    arms: "L363,L500"
+    families: "M1,M2,M3"
+    t_r_s: 3.0              # residual time, s (one value for every trial)
+    control_rate_hz: 1000.0
+    daq_rate_hz: 617.0      # 50, 100, 256, 512 or 617
+    noise_rms_mg: 1.5
+    noise_seed: 0
+    calibrate_plant: true
+    output_dir: ""          # empty: bags/<sweep-id>/ and the bags/latest link
+    window: 200             # flow control, ticks ahead of the analyzer
+    progress_every: 50      # progress period M, ticks (<= window / 2)
+    trial_timeout_s: 30.0   # wall seconds of silence before a trial fails
+    real_time: false        # true: pace ticks on the wall clock (live viewing)
+    external_nodes: false   # true: plant, glink, analyzer run as separate processes
+    # Grid overrides for every arm (double arrays), e.g. m1_r_z: [1.0, 2.0]; unset = paper's.
+server:
+  ros__parameters:
+    window: 200
+    progress_every: 50
+    trial_timeout_s: 30.0
+    real_time: false
+    ready_nodes: ["plant", "glink", "analyzer"]
+    # Standalone only (ros2 run mbc_profiles server): one trial of the paper's design.
+    trial_id: "L363-M1-rz1-z0.1-rc0"
+    output_dir: "bags"
+    t_r_s: 3.0
+    noise_seed: 0

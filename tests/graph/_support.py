@@ -1,0 +1,162 @@
+"""Shared pieces of the graph tests: the small sweep both engines run, and bag readers."""
+
+from __future__ import annotations
+
+import functools
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mbc_daq.bag import BagMessage, iter_bag_messages
+from mbc_plant import rig_topics as rt
+from mbc_profiles.core.doe import DoeGrid
+from mbc_profiles.core.results import SweepSummary
+from mbc_profiles.core.trial import SweepSettings, TrialRun
+from mbc_profiles.sweep.request import SweepRequest
+
+REPO = Path(__file__).resolve().parents[2]
+SWEEP_ID = "graph-test"
+T_R_S = 0.5
+"""Short residual time: the trials stay fast, and the window still holds ~300 samples."""
+
+REFERENCE_TRIAL = "L363-M1-rz1-z0.1-rc0"
+
+
+def small_request(*, arms: Sequence[str] = ("L363", "L500"), t_r_s: float = T_R_S,
+                  families: Sequence[str] = ("M1", "M2", "M3")) -> SweepRequest:
+    """5 feasible trials (L363 M1 reference, M2, M3; L500 M1, M3) and 2 infeasible ones."""
+    grids = {
+        "L363": DoeGrid(m1_r_z=(1.0,), m1_zeta=(0.1,), m1_r_c=(0.0,), m2_r_n=(1.5,),
+                        m3_r_z=(2.0, 3.0), m3_zeta=(0.9,)),
+        "L500": DoeGrid(m1_r_z=(2.0,), m1_zeta=(0.3,), m1_r_c=(2.0,), m2_r_n=(7.0,),
+                        m3_r_z=(1.0,), m3_zeta=(0.5,)),
+    }
+    return SweepRequest(arms=tuple(arms), families=tuple(families),
+                        grids=tuple((a, grids[a]) for a in arms),
+                        settings=SweepSettings(t_r_s=t_r_s))
+
+
+def reference_request() -> SweepRequest:
+    """Only the L363 reference trial (M1 r_z 1, ζ 0.1, r_c 0)."""
+    return small_request(arms=("L363",), families=("M1",))
+
+
+@dataclass(frozen=True)
+class EngineRuns:
+    """The small sweep through the graph (bags in out_dir) and through the batch engine."""
+
+    request: SweepRequest
+    graph: SweepSummary
+    batch: SweepSummary
+    batch_runs: dict[str, TrialRun]
+    out_dir: Path
+    wall_s: float
+
+
+def messages(bag: Path | str, topic: str) -> list[BagMessage]:
+    return list(iter_bag_messages(bag, topics=[topic]))
+
+
+def decoded(bag: Path | str, topic: str) -> list[Any]:
+    """Every message of a topic, deserialized, in log-time order (cached per bag and topic:
+    bags are immutable once closed)."""
+    return list(_decoded(str(bag), topic))
+
+
+@functools.lru_cache(maxsize=256)
+def _decoded(bag: str, topic: str) -> tuple[Any, ...]:
+    from rclpy.serialization import deserialize_message
+
+    msg_type = rt.topic_spec(topic).msg_type
+    return tuple(deserialize_message(m.cdr_bytes, msg_type) for m in messages(bag, topic))
+
+
+def recording(bag: Path) -> list[BagMessage]:
+    """All messages in the order they were written (not sorted)."""
+    return list(iter_bag_messages(bag, log_time_order=False))
+
+
+def stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+# -- external node processes -------------------------------------------------------------------
+
+NODE_MODULES = {rt.PLANT: "mbc_plant.plant_node", rt.GLINK: "mbc_daq.glink_node",
+                rt.ANALYZER: "mbc_daq.analyzer_node"}
+
+
+def node_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    paths = [str(REPO / "src" / p) for p in ("mbc_plant", "mbc_daq", "mbc_profiles")]
+    env["PYTHONPATH"] = os.pathsep.join([*paths, env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
+class NodeProcesses:
+    """plant, glink and analyzer as separate processes; always torn down by close()."""
+
+    def __init__(self, domain_id: int, *, log_dir: Path,
+                 names: Sequence[str] = (rt.PLANT, rt.GLINK, rt.ANALYZER),
+                 extra_args: Sequence[str] = ()) -> None:
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._logs: dict[str, Path] = {}
+        env = node_env(domain_id)
+        try:
+            for name in names:
+                log = log_dir / f"{name}.log"
+                self._logs[name] = log
+                with open(log, "wb") as handle:
+                    self.procs[name] = subprocess.Popen(
+                        [sys.executable, "-m", NODE_MODULES[name], "--ros-args",
+                         "-r", f"__node:={name}", *extra_args],
+                        env=env, stdout=handle, stderr=subprocess.STDOUT, cwd=REPO)
+        except BaseException:
+            self.close()
+            raise
+
+    def stop(self, name: str, *, timeout_s: float = 10.0) -> int | None:
+        """SIGINT (clean rclpy shutdown), then SIGKILL if it does not exit in time."""
+        proc = self.procs.get(name)
+        if proc is None:
+            return None
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=timeout_s)
+        return proc.returncode
+
+    def log(self, name: str) -> str:
+        path = self._logs.get(name)
+        return path.read_text(errors="replace") if path and path.exists() else ""
+
+    def alive(self) -> dict[str, bool]:
+        return {name: proc.poll() is None for name, proc in self.procs.items()}
+
+    def close(self) -> None:
+        for name in list(self.procs):
+            self.stop(name)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.procs)
+
+
+def wait_until(predicate: Any, *, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
