@@ -24,6 +24,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- The bag writer/readers also need the PyPI packages mcap and
        mcap-ros2-support: rosdep has no key for them, so they come from
        requirements/runtime.txt (pip) in both the venv and colcon set-ups. -->

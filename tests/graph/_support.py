@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import signal
@@ -160,3 +161,51 @@ def wait_until(predicate: Any, *, timeout_s: float, what: str) -> None:
             return
         time.sleep(0.05)
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def same_cdr(a: bytes, b: bytes, *, allow_transport_padding: bool) -> bool:
+    """Equal CDR bytes; with allow_transport_padding also when one is the other plus the 1–3
+    zero bytes DDS appends between processes to align a payload to 4 bytes (the message
+    is the same: the CDR length is implied by its content)."""
+    if a == b:
+        return True
+    if not allow_transport_padding:
+        return False
+    short, long_ = sorted((a, b), key=len)
+    extra = long_[len(short):]
+    return (long_.startswith(short) and 0 < len(extra) < 4 and len(long_) % 4 == 0
+            and extra == bytes(len(extra)))
+
+
+def assert_same_recording(bag_a: Path | str, bag_b: Path | str, *,
+                          allow_transport_padding: bool = False) -> None:
+    """Two bags hold the same messages, bytes and log times, written in the same order.
+
+    The only difference allowed is where they are: the descriptor's bag_dir (and therefore
+    the /mbc/trial bytes) and the file names; across processes also the transport's trailing
+    alignment padding (same_cdr).
+    """
+    from rclpy.serialization import deserialize_message
+
+    from mbc_daq.bag import read_bag_metadata
+    from mbc_plant.trial_descriptor import descriptor_from_status
+
+    a, b = recording(Path(bag_a)), recording(Path(bag_b))
+    assert len(a) == len(b), f"{len(a)} vs {len(b)} messages"
+    for i, (ma, mb) in enumerate(zip(a, b, strict=True)):
+        assert (ma.topic, ma.log_time_ns) == (mb.topic, mb.log_time_ns), f"message {i}"
+        if ma.topic == rt.TRIAL:
+            da = descriptor_from_status(deserialize_message(ma.cdr_bytes, rt.topic_spec(
+                rt.TRIAL).msg_type))
+            db = descriptor_from_status(deserialize_message(mb.cdr_bytes, rt.topic_spec(
+                rt.TRIAL).msg_type))
+            assert dataclasses.replace(da, bag_dir="<bag>") == \
+                dataclasses.replace(db, bag_dir="<bag>")
+        else:
+            assert same_cdr(ma.cdr_bytes, mb.cdr_bytes,
+                            allow_transport_padding=allow_transport_padding), \
+                f"message {i} on {ma.topic} differs"
+    meta_a, meta_b = read_bag_metadata(bag_a), read_bag_metadata(bag_b)
+    assert meta_a.topics == meta_b.topics
+    assert (meta_a.message_count, meta_a.starting_time_ns, meta_a.duration_ns) == \
+        (meta_b.message_count, meta_b.starting_time_ns, meta_b.duration_ns)

@@ -178,7 +178,8 @@ def test_program_prints_the_headline(full: FullRuns) -> None:
                 f"{arm.plant_f1_hz:.3f} Hz; reference {arm.reference_trial_id} RMS "
                 f"{arm.reference_rms_mps2:.4f} m/s²") in out
     assert out.count("    best M") == 6
-    assert headline(full.summary).splitlines()[1:] == out.splitlines()[1:-1]
+    assert headline(full.summary).splitlines()[1:] == out.splitlines()[1:-2]
+    assert out.splitlines()[-1].startswith("report: ")
 
 
 @pytest.mark.slow
@@ -303,7 +304,8 @@ def test_program_for_one_arm_and_family(tmp_path: Path, full: FullRuns) -> None:
     assert lines[0].endswith("(batch): 7 trials, t_r = 3 s")
     assert "L363: design f1 6.839 Hz, plant f1 6.850 Hz; reference none" in lines[1]
     assert lines[2] == "    best M2: none comparable"
-    assert lines[-1] == f"results: {out / 'summary.json'}"
+    assert lines[-2] == f"results: {out / 'summary.json'}"
+    assert lines[-1].startswith(f"report: {out / 'report.html'}")
     assert not (tmp_path / "latest").exists()     # an explicit --output-dir gets no link
 
 

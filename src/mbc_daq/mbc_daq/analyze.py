@@ -111,6 +111,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", dest="json_path", default=None,
                    help="also write machine-readable results to this file ('-' = stdout, "
                         "instead of the text)")
+    p.add_argument("--report", action="store_true",
+                   help="also (re)write the sweep's report (report.html, tables/, figures/; "
+                        "docs/REPORTS.md) from the bags alone")
+    p.add_argument("--report-dir", type=Path, default=None,
+                   help="with --report: write it here instead of into the sweep directory")
     p.add_argument("--check-live", action="store_true",
                    help=f"exit {EXIT_LIVE_MISMATCH} unless every bag's recomputed RMS equals "
                         f"the live one in its custom_data[{LIVE_RMS_KEY}] exactly")
@@ -285,8 +290,15 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
         print(f"analyze: {error}", file=err)
         return EXIT_USAGE
     target: Path = args.target
+    if args.report_dir is not None and not args.report:
+        print("analyze: --report-dir needs --report", file=err)
+        return EXIT_USAGE
     try:
         single = target.exists() and is_bag_dir(target.resolve())
+        if args.report and single:
+            print(f"analyze: --report needs a sweep directory; {target} is one bag",
+                  file=err)
+            return EXIT_USAGE
         bags = find_bags(target)
         if not bags:
             print(f"analyze: no bags under {target} (a bag is a directory with "
@@ -304,6 +316,17 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
             print(format_sweep(sweep), file=out)
     if args.json_path is not None:
         _write_json(args.json_path, results_document(sweep, mode=mode, options=options), out)
+    if args.report:
+        from mbc_daq.report import render_report_from_analysis, summary_paths
+
+        try:
+            files = render_report_from_analysis(target, sweep, options=options,
+                                                output_dir=args.report_dir)
+        except (OSError, ValueError) as error:
+            print(f"analyze: the report could not be written: {error}", file=err)
+            return EXIT_BAG_PROBLEM
+        for line in summary_paths(files):
+            print(line, file=err if args.json_path == "-" else out)
     for problem in sweep.problems:
         print(f"analyze: {problem.reason}", file=err)
     if sweep.problems:

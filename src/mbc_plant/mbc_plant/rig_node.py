@@ -279,6 +279,22 @@ class RigNode(Node):
 
 
 
+SPIN_SLICE_S = 0.1
+
+
+def spin_forever(executor: Any, context: Any) -> None:
+    """Spin until the context shuts down, in slices with a timeout.
+
+    rclpy 7.1's EventsExecutor fires timers only while a spin call has a timeout; a plain
+    ``executor.spin()`` would never run this node's timers (match polling, heartbeats).
+    """
+    from rclpy.task import Future
+
+    never = Future()
+    while context.ok():
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+
+
 def run_node_main(factory: Callable[[], Node], *, args: Sequence[str] | None,
                   program: str) -> int:
     """Body of a node's ``main``: init, build, spin on an EventsExecutor, always shut down.
@@ -299,7 +315,7 @@ def run_node_main(factory: Callable[[], Node], *, args: Sequence[str] | None,
             return 2
         executor = EventsExecutor()
         executor.add_node(node)
-        executor.spin()
+        spin_forever(executor, node.context)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0

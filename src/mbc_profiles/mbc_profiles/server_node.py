@@ -25,6 +25,7 @@ the paper's design against plant, glink and analyzer nodes running elsewhere.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -171,6 +172,7 @@ class ProfileServer(Node):
         self._ready: dict[str, tuple[int, str]] = {}
         self._last_event = 0.0
         self._started = 0.0
+        self._pace_start = 0.0
         self._next_tick = 0
         self._acked_tick = -1
         self._progress: dict[str, str] = {}
@@ -251,6 +253,7 @@ class ProfileServer(Node):
             self.state = ServerState.RUNNING
             self._last_event = now
             if self.real_time:
+                self._pace_start = now
                 self._pace_timer = self.create_timer(
                     1.0 / self._job.descriptor.control_rate_hz, self._on_pace,
                     clock=self._steady)
@@ -441,11 +444,13 @@ class ProfileServer(Node):
             self.state = ServerState.WAIT_RESULT
 
     def _on_pace(self) -> None:
-        """Real-time mode: one tick per control period, still within the window."""
+        """Real-time mode: publish the ticks whose time has come on the wall clock (tick k at
+        k / f_c after the first), still within the window."""
         job = self._job
         if job is None or self.state is not ServerState.RUNNING:
             return
-        self._pump(max_ticks=1)
+        due = math.floor((time.monotonic() - self._pace_start) * job.descriptor.control_rate_hz)
+        self._pump(max_ticks=due + 1 - self._next_tick)
 
     # -- ending ----------------------------------------------------------------------------------
 

@@ -117,6 +117,10 @@ class SweepNode(Node):
                 "paper's grid.")).value
             if value is not None:
                 grids[name] = tuple(float(v) for v in value)
+        if float(daq_rate_hz) not in GLINK_SAMPLE_RATES_HZ:
+            raise ParameterOverrideError(
+                f"node {self.get_name()}: parameter daq_rate_hz = {daq_rate_hz!r} is not a "
+                f"G-Link rate; allowed: {', '.join(f'{r:g}' for r in GLINK_SAMPLE_RATES_HZ)}")
         try:
             rig = Rig(control_rate_hz=float(control_rate_hz))
             glink = GLinkConfig(sample_rate_hz=float(daq_rate_hz),

@@ -30,7 +30,7 @@ from mbc_daq.core.filters import (
 )
 
 if TYPE_CHECKING:
-    from mbc_daq.offline import OfflineOptions
+    from mbc_daq.offline import BagAnalysis, OfflineOptions
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -148,61 +148,69 @@ class HistorySource(Protocol):
 
 
 def history_from_bag(bag_dir: str | os.PathLike[str], *,
-                     options: OfflineOptions | None = None) -> TrialHistory:
+                     options: OfflineOptions | None = None,
+                     analysis: BagAnalysis | None = None) -> TrialHistory:
     """A trial's history read back from its bag (ROS side: deserialises with rclpy).
 
     The acceleration, t_m, t_r, rate and filter are those of
     :func:`mbc_daq.offline.analyze_bag` with the same ``options``
-    (:class:`mbc_daq.offline.OfflineOptions`); the command (/mbc/speed_command vector.x),
+    (:class:`mbc_daq.offline.OfflineOptions`), or of ``analysis`` when the caller has
+    already analysed this bag with them; the command (/mbc/speed_command vector.x),
     reference (/mbc/reference velocity) and joint speed (/mbc/joint_states velocity) are
-    read when the bag has them, on the same time base.
+    read when the bag has them, on the same time base, in the same single pass over the bag.
+    The acceleration samples are ordered by stamp as mbc_daq.offline.read_imu_series
+    orders them, so the window's RMS is the analysis's own.
     """
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import Imu, JointState
 
     from mbc_daq.bag import iter_bag_messages, read_bag_metadata
-    from mbc_daq.offline import AXES, NS_PER_S, analyze_bag, read_imu_series, stamps_to_s
+    from mbc_daq.offline import AXES, NS_PER_S, analyze_bag, stamps_to_s
     from mbc_plant.rig_topics import JOINT_STATES, REFERENCE, SPEED_COMMAND
 
-    msg_types: dict[str, Any] = {VECTOR3_STAMPED: Vector3Stamped, JOINT_STATE: JointState}
-    analysis = analyze_bag(bag_dir, options=options)
-    series = read_imu_series(bag_dir, topic=analysis.topic)
-    t_start = analysis.t_start_ns
-    metadata = read_bag_metadata(bag_dir)
-    types = {t.name: t.type for t in metadata.topics}
+    a = analysis if analysis is not None else analyze_bag(bag_dir, options=options)
+    types = {t.name: t.type for t in read_bag_metadata(bag_dir).topics}
+    wanted = {SPEED_COMMAND: VECTOR3_STAMPED, REFERENCE: JOINT_STATE,
+              JOINT_STATES: JOINT_STATE}
+    streams = [topic for topic, type_name in wanted.items() if types.get(topic) == type_name]
+    msg_types: dict[str, Any] = {SPEED_COMMAND: Vector3Stamped, REFERENCE: JointState,
+                                 JOINT_STATES: JointState, a.topic: Imu}
+    stamps: dict[str, list[int]] = {topic: [] for topic in (*streams, a.topic)}
+    values: dict[str, list[Any]] = {topic: [] for topic in (*streams, a.topic)}
+    for item in iter_bag_messages(bag_dir, topics=[*streams, a.topic]):
+        msg = deserialize_message(item.cdr_bytes, msg_types[item.topic])
+        if item.topic == a.topic:
+            acc = msg.linear_acceleration
+            value: Any = (float(acc.x), float(acc.y), float(acc.z))
+        elif item.topic == SPEED_COMMAND:
+            value = float(msg.vector.x)
+        elif len(msg.velocity):
+            value = float(msg.velocity[0])
+        else:
+            continue
+        stamps[item.topic].append(int(msg.header.stamp.sec) * NS_PER_S
+                                  + int(msg.header.stamp.nanosec))
+        values[item.topic].append(value)
 
-    def read(topic: str, type_name: str) -> tuple[FloatArray, FloatArray]:
-        if types.get(topic) != type_name:
+    def series(topic: str) -> tuple[FloatArray, FloatArray]:
+        if topic not in stamps:
             return _empty(), _empty()
-        stamps: list[int] = []
-        values: list[float] = []
-        for item in iter_bag_messages(bag_dir, topics=[topic]):
-            msg = deserialize_message(item.cdr_bytes, msg_types[type_name])
-            if type_name == VECTOR3_STAMPED:
-                value = float(msg.vector.x)
-            elif len(msg.velocity):
-                value = float(msg.velocity[0])
-            else:
-                continue
-            stamps.append(int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec))
-            values.append(value)
-        rel = np.asarray(stamps, dtype=np.int64) - np.int64(t_start)
-        order = np.argsort(rel, kind="stable")
-        sec, nanosec = np.divmod(rel[order], NS_PER_S)
-        return stamps_to_s(sec, nanosec), np.asarray(values, dtype=np.float64)[order]
+        ns = np.asarray(stamps[topic], dtype=np.int64)
+        order = np.argsort(ns, kind="stable")
+        sec, nanosec = np.divmod(ns[order] - np.int64(a.t_start_ns), NS_PER_S)
+        return stamps_to_s(sec, nanosec), np.asarray(values[topic], dtype=np.float64)[order]
 
-    cmd_t, cmd_v = read(SPEED_COMMAND, VECTOR3_STAMPED)
-    ref_t, ref_w = read(REFERENCE, JOINT_STATE)
-    joint_t, joint_w = read(JOINT_STATES, JOINT_STATE)
+    accel_t, accel = series(a.topic)
+    cmd_t, cmd_v = series(SPEED_COMMAND)
+    ref_t, ref_w = series(REFERENCE)
+    joint_t, joint_w = series(JOINT_STATES)
     return TrialHistory(
-        trial_id=analysis.trial_id, t_m_s=analysis.t_m_s, t_r_s=analysis.t_r_s,
-        accel_t_s=series.times_s(t_start_ns=t_start),
-        accel_mps2=series.accel_mps2[:, AXES[analysis.axis]],
-        sample_rate_hz=analysis.sample_rate_hz, command_t_s=cmd_t, command_v=cmd_v,
-        reference_t_s=ref_t, reference_speed_radps=ref_w, joint_t_s=joint_t,
-        joint_speed_radps=joint_w, cutoff_hz=analysis.cutoff_hz,
-        filter_order=analysis.filter_order, source=f"bag {bag_dir}")
+        trial_id=a.trial_id, t_m_s=a.t_m_s, t_r_s=a.t_r_s, accel_t_s=accel_t,
+        accel_mps2=accel.reshape(-1, 3)[:, AXES[a.axis]], sample_rate_hz=a.sample_rate_hz,
+        command_t_s=cmd_t, command_v=cmd_v, reference_t_s=ref_t, reference_speed_radps=ref_w,
+        joint_t_s=joint_t, joint_speed_radps=joint_w, cutoff_hz=a.cutoff_hz,
+        filter_order=a.filter_order, source=f"bag {bag_dir}")
 
 
 __all__ = ["HistoryError", "HistorySource", "TrialHistory", "history_from_bag"]

@@ -45,6 +45,7 @@ h3 { font-size: 1.1em; margin-top: 1.5em; }
 table { border-collapse: collapse; margin: .6em 0; font-size: .85em; }
 th, td { border: 1px solid #c8c8c8; padding: .2em .5em; text-align: left; vertical-align: top; }
 th { background: #e8eef5; }
+table.family td:first-child, table.overview td, table.bags td { white-space: nowrap; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tr.reference td { background: #fdecea; font-weight: bold; }
 tr.best td { background: #e6f4ea; }
@@ -184,7 +185,7 @@ def arm_rows(arms: Sequence[ReportArm]) -> list[list[str]]:
 
 def family_table_html(table: FamilyTable) -> str:
     header = ["trial", *(PARAM_LABELS.get(p, p) for p in table.param_names), RMS_HEADER,
-              REDUCTION_HEADER, "", "note"]
+              REDUCTION_HEADER, "mark", "note"]
     n_params = len(table.param_names)
     rows, classes = [], []
     for t in table.rows:

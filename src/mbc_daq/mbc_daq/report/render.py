@@ -54,7 +54,7 @@ from mbc_daq.report.tables import (
 from mbc_plant.core.table2 import ModalComparison, render_markdown
 
 if TYPE_CHECKING:
-    from mbc_daq.offline import OfflineOptions, SweepAnalysis
+    from mbc_daq.offline import BagAnalysis, OfflineOptions, SweepAnalysis
 
 REPORT_HTML = "report.html"
 REPORT_MD = "report.md"
@@ -126,14 +126,18 @@ def bag_link(sweep_dir: Path, bag: str) -> str:
 
 
 def get_history(trial: ReportTrial, *, sweep_dir: Path, histories: HistorySource | None,
-                bag_options: OfflineOptions | None, warnings: list[str]) -> TrialHistory | None:
-    """The trial's history from its bag, else from `histories`; None (and a warning) if none."""
+                bag_options: OfflineOptions | None, warnings: list[str],
+                analysis: BagAnalysis | None = None) -> TrialHistory | None:
+    """The trial's history from its bag, else from `histories`; None (and a warning) if none.
+
+    ``analysis``: the bag's offline analysis when the caller has it (saves a pass).
+    """
     errors = []
     if trial.bag is not None:
         path = resolve_bag(sweep_dir, trial.bag)
         if path is not None:
             try:
-                return history_from_bag(path, options=bag_options)
+                return history_from_bag(path, options=bag_options, analysis=analysis)
             except Exception as err:  # a bad bag costs its figure, never the report
                 errors.append(f"its bag {trial.bag} could not be read ({err})")
         else:
@@ -179,13 +183,16 @@ def _modal_caption(c: ModalComparison, settings: Mapping[str, Any]) -> str:
 def render_report(sweep_dir: str | os.PathLike[str], summary: ReportData | Mapping[str, Any],
                   *, histories: HistorySource | None = None,
                   bag_options: OfflineOptions | None = None,
+                  bag_analyses: Mapping[str, BagAnalysis] | None = None,
                   modal_table: bool = True) -> ReportFiles:
     """Write the sweep's report into sweep_dir (see the module doc) and say what was written.
 
     ``summary``: the summary.json mapping (schema_version 1) or a :class:`ReportData`
     (e.g. from :func:`report_data_from_bags`). ``histories``: where time histories come
     from for trials without a bag (the batch sweep re-runs them). ``bag_options``: the
-    offline options the bags are read with (topic, axis, t_start...), as for the analysis.
+    offline options the bags are read with (topic, axis, t_start...), as for the analysis;
+    ``bag_analyses`` (trial id → :class:`mbc_daq.offline.BagAnalysis` with those options)
+    spares re-analysing the bags whose figures are drawn.
     """
     base = Path(sweep_dir)
     if base.exists() and not base.is_dir():
@@ -229,7 +236,8 @@ def render_report(sweep_dir: str | os.PathLike[str], summary: ReportData | Mappi
         plotted: list[tuple[str, TrialHistory]] = []
         for label, trial in _plotted_trials(ov):
             h = get_history(trial, sweep_dir=base, histories=histories,
-                            bag_options=bag_options, warnings=warnings)
+                            bag_options=bag_options, warnings=warnings,
+                            analysis=(bag_analyses or {}).get(trial.trial_id))
             if h is None:
                 continue
             try:
@@ -324,7 +332,8 @@ def render_report_from_analysis(sweep_dir: str | os.PathLike[str], analysis: Swe
     if out.resolve() != Path(sweep_dir).resolve():
         # bag links and bag paths stay relative to the sweep directory: make them absolute
         data = _absolute_bags(data, Path(sweep_dir))
-    return render_report(out, data, bag_options=options)
+    return render_report(out, data, bag_options=options,
+                         bag_analyses={a.trial_id: a for a in analysis.described})
 
 
 def render_report_from_bags(sweep_dir: str | os.PathLike[str], *,
@@ -353,9 +362,8 @@ def _absolute_bags(data: ReportData, sweep_dir: Path) -> ReportData:
 
 def summary_paths(files: ReportFiles) -> Sequence[str]:
     """Lines a sweep prints when its report is written."""
-    lines = [f"report: {files.html}",
-             f"tables: {files.sweep_dir / TABLES_DIR}/ ({len(files.tables)} files), "
-             f"figures: {files.sweep_dir / FIGURES_DIR}/ ({len(files.figures)} PNG)"]
+    lines = [f"report: {files.html} ({len(files.tables)} tables in {TABLES_DIR}/, "
+             f"{len(files.figures)} figures in {FIGURES_DIR}/)"]
     lines += [f"report warning: {w}" for w in files.warnings]
     return lines
 

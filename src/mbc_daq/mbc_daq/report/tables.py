@@ -246,7 +246,7 @@ def extremes_text(ex: Extremes) -> str:
 def table_markdown(table: FamilyTable) -> str:
     """The family's table in the paper's form, reference row in bold, then best/worst."""
     header = ["trial", *(PARAM_LABELS.get(p, p) for p in table.param_names), RMS_HEADER,
-              REDUCTION_HEADER, "", "note"]
+              REDUCTION_HEADER, "mark", "note"]
     lines = [f"#### {table.title}", "", _md_row(header),
              "|" + "|".join(["---"] * (1 + len(table.param_names))
                             + ["---:", "---:", "---", "---"]) + "|"]

@@ -34,6 +34,7 @@ class ModeRow:
 class ModalComparison:
     arm: ArmCase
     stiffness_scale: float
+    target_f1_hz: float
     rows: tuple[ModeRow, ...]
 
 
@@ -44,7 +45,9 @@ def compare_with_table2(arm: ArmCase, *, rig: Rig | None = None, max_hz: float =
 
     Matching is by first-principles frequency, over every kind of mode, so which
     physical mode the paper's modes 2 and 3 are is a result, not an input.
-    The calibration target defaults to the arm's experimental mode 1.
+    The calibration target defaults to the arm's experimental mode 1; the
+    calibrated column scales every modulus of the laminate by the same factor
+    (a calibration of the material), so out-of-plane and torsion modes move too.
     """
     rig = rig if rig is not None else Rig()
     k_m = rig.gearbox.stiffness_nm_per_rad
@@ -72,14 +75,15 @@ def compare_with_table2(arm: ArmCase, *, rig: Rig | None = None, max_hz: float =
             paper_mode=None if paper is None else paper + 1,
             paper_sim_hz=None if paper is None else arm.table2_sim_hz[paper],
             paper_exp_hz=None if paper is None else arm.table2_exp_hz[paper]))
-    return ModalComparison(arm=arm, stiffness_scale=scale, rows=tuple(rows))
+    return ModalComparison(arm=arm, stiffness_scale=scale, target_f1_hz=target,
+                           rows=tuple(rows))
 
 
 def render_markdown(comparison: ModalComparison) -> str:
     """The comparison as a Markdown table with a one-line caption."""
     arm = comparison.arm
     lines = [f"**{arm.key}** (L = {arm.length_mm} mm): calibrated bending stiffness × "
-             f"{comparison.stiffness_scale:.4f} (mode 1 → {arm.plant_f1_hz} Hz)", "",
+             f"{comparison.stiffness_scale:.4f} (mode 1 → {comparison.target_f1_hz} Hz)", "",
              "| model mode | planar motion excites | first principles (Hz) | calibrated (Hz) "
              "| paper mode | paper sim (Hz) | paper exp (Hz) | first principles vs exp |",
              "|---|---|---|---|---|---|---|---|"]

@@ -20,6 +20,7 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import rclpy
 from rclpy.context import Context
@@ -27,6 +28,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.plant import PlantModel
@@ -50,6 +52,8 @@ from mbc_profiles.sweep.request import SweepRequest
 from mbc_profiles.trial_msg import build_descriptor
 
 ProgressCallback = Callable[[int, int, Trial], None]
+
+SPIN_SLICE_S = 0.1
 
 DEFAULT_SETTLE_S = 0.2
 """After a failed trial, wall time to let its messages still in flight drain (and be dropped
@@ -109,7 +113,7 @@ class GraphRunner:
         """Run one trial to its outcome (the server's watchdog bounds the wait)."""
         try:
             future = self.server.start_trial(job)
-            self.executor.spin_until_future_complete(future)
+            spin_until_done(self.executor, future)
             outcome = future.result()
             if not isinstance(outcome, TrialOutcome):
                 raise RuntimeError(f"trial {job.descriptor.trial_id} ended without an outcome")
@@ -125,6 +129,7 @@ class GraphRunner:
         return outcome
 
     def spin_for(self, duration_s: float) -> None:
+        """Spin for a while (wall clock), e.g. to let messages of a failed trial drain."""
         deadline = time.monotonic() + duration_s
         while (remaining := deadline - time.monotonic()) > 0.0:
             self.executor.spin_once(timeout_sec=remaining)
@@ -149,6 +154,17 @@ class GraphRunner:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def spin_until_done(executor: Any, future: Future) -> None:
+    """Spin until the future is done, in slices.
+
+    rclpy 7.1's EventsExecutor runs timers only while a spin call has a timeout (a plain
+    ``spin()`` or ``spin_until_future_complete(f)`` never fires them), and the server's
+    watchdog and pacing are timers: so spin in bounded slices.
+    """
+    while not future.done():
+        executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE_S)
 
 
 def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,

@@ -1,0 +1,63 @@
+"""Four processes (issue 4): plant, glink and analyzer as separate processes give the same
+RMS and the same recorded messages as one process; a missing node fails its trials within the
+timeout, naming the node, and the sweep goes on."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import pytest
+
+from mbc_plant import rig_topics as rt
+from mbc_profiles.core.results import STATUS_FAILED, STATUS_OK
+from mbc_profiles.sweep.graph import DEFAULT_SETTLE_S, run_graph_sweep
+from tests.graph._support import (
+    REFERENCE_TRIAL,
+    SWEEP_ID,
+    EngineRuns,
+    NodeProcesses,
+    assert_same_recording,
+    reference_request,
+    small_request,
+)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+TIMEOUT_S = 2.0
+
+
+def test_four_processes_equal_one_and_a_missing_plant_times_out(
+        engine_runs: EngineRuns, graph_domain_id: int, tmp_path: Path) -> None:
+    nodes = NodeProcesses(graph_domain_id, log_dir=tmp_path)
+    try:
+        summary = run_graph_sweep(reference_request(), sweep_id=SWEEP_ID,
+                                  output_dir=tmp_path / "four", external_nodes=True,
+                                  domain_id=graph_domain_id, trial_timeout_s=30.0)
+        [record] = summary.trials
+        logs = {name: nodes.log(name)[-2000:] for name in nodes}
+        assert record.status == STATUS_OK, (record.reason, logs)
+        one = engine_runs.graph.trial(REFERENCE_TRIAL)
+        assert record.rms_mps2 == one.rms_mps2
+        assert dataclasses.replace(record, bag=None) == dataclasses.replace(one, bag=None)
+        assert record.bag is not None and one.bag is not None
+        # Same messages in the same order; DDS pads payloads to 4 bytes between processes.
+        assert_same_recording(one.bag, record.bag, allow_transport_padding=True)
+
+        assert nodes.stop(rt.PLANT) is not None
+        request = small_request(arms=("L363",), families=("M1", "M2"))
+        start = time.monotonic()
+        failed = run_graph_sweep(request, sweep_id="graph-test-missing-plant",
+                                 output_dir=tmp_path / "missing", external_nodes=True,
+                                 domain_id=graph_domain_id, trial_timeout_s=TIMEOUT_S)
+        elapsed = time.monotonic() - start
+        assert [t.status for t in failed.trials] == [STATUS_FAILED, STATUS_FAILED]
+        for trial in failed.trials:
+            assert "plant" in trial.reason, trial.reason
+            assert "timed out" in trial.reason
+        assert elapsed < len(failed.trials) * (TIMEOUT_S + DEFAULT_SETTLE_S + 1.5)
+        assert nodes.alive() == {rt.PLANT: False, rt.GLINK: True, rt.ANALYZER: True}
+    finally:
+        nodes.close()
+    assert not any(nodes.alive().values())

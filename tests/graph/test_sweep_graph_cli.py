@@ -1,0 +1,92 @@
+"""`ros2 run mbc_profiles sweep` (python -m mbc_profiles.sweep_graph): outputs and refusals."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mbc_daq.bag import check_bag
+from mbc_profiles.core.results import load_summary
+from tests.graph._support import REPO, node_env
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def _sweep(domain_id: int, *params: str, timeout_s: float = 120.0
+           ) -> subprocess.CompletedProcess[str]:
+    args = [sys.executable, "-m", "mbc_profiles.sweep_graph", "--ros-args"]
+    for param in params:
+        args += ["-p", param]
+    return subprocess.run(args, env=node_env(domain_id), cwd=REPO, capture_output=True,
+                          text=True, timeout=timeout_s, check=False)
+
+
+def test_sweep_writes_bags_summary_and_headline(graph_domain_id: int, tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    done = _sweep(graph_domain_id, "arms:=L363", "families:=M2", "m2_r_n:=[0.5, 1.0]",
+                  "t_r_s:=0.3", f"output_dir:={out}")
+    assert done.returncode == 0, done.stderr
+    summary = load_summary(out / "summary.json")
+    assert summary["engine"] == "graph"
+    assert [t["trial_id"] for t in summary["trials"]] == ["L363-M2-rn0.5", "L363-M2-rn1"]
+    assert summary["settings"]["t_r_s"] == 0.3
+    for trial in summary["trials"]:
+        assert trial["status"] == "ok"
+        assert trial["rms_mps2"] > 0.0
+        assert check_bag(trial["bag"]).complete
+        assert Path(trial["bag"]).parent == out
+    assert summary["extra"]["ticks_run"] == 2 * 1300
+    assert "best M2" in done.stdout and str(out / "summary.json") in done.stdout
+    assert "2/2" in done.stderr  # the progress bar
+    json.dumps(summary)
+
+
+def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) -> None:
+    done = _sweep(graph_domain_id, "bogus_param:=1", "window:=100", timeout_s=60.0)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert "unknown parameter(s) bogus_param; valid parameters: arms" in done.stderr
+    assert "window" in done.stderr.split("valid parameters:")[1]
+
+
+@pytest.mark.parametrize(("param", "value", "needle"), [
+    ("window", 1, "window"),
+    ("daq_rate_hz", 600.0, "daq_rate_hz = 600.0 is not a G-Link rate"),
+    ("arms", "L363,L999", "unknown arm 'L999'"),
+    ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
+    ("t_r_s", 0.0, "t_r_s"),
+    ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),
+])
+def test_bad_parameter_values_are_refused_naming_the_parameter(
+        graph_domain_id: int, param: str, value: object, needle: str) -> None:
+    from rclpy.parameter import Parameter
+
+    from mbc_plant.ros_params import ParameterOverrideError
+    from mbc_profiles.sweep_graph import SweepNode
+    from tests.ros_harness import ros_test_graph
+
+    with ros_test_graph(domain_id=graph_domain_id) as graph, \
+            pytest.raises(ParameterOverrideError, match=needle.replace("(", r"\(")):
+        SweepNode(context=graph.context, parameter_overrides=[Parameter(param, value=value)])
+
+
+def test_grid_parameters_override_the_paper_grid(graph_domain_id: int) -> None:
+    from rclpy.parameter import Parameter
+
+    from mbc_profiles.sweep_graph import SweepNode
+    from tests.ros_harness import ros_test_graph
+
+    with ros_test_graph(domain_id=graph_domain_id) as graph:
+        node = SweepNode(context=graph.context, parameter_overrides=[
+            Parameter("arms", value="L500"), Parameter("m2_r_n", value=[0.0, 2.5]),
+            Parameter("families", value="M1,M2"), Parameter("m1_r_c", value=[2.0])])
+        try:
+            ids = [t.trial_id for t in node.options.request.trials()]
+        finally:
+            node.destroy_node()
+    assert len(ids) == 3 * 9 * 1 + 2
+    assert ids[-2:] == ["L500-M2-rn0", "L500-M2-rn2.5"]
+    assert all(i.endswith("rc2") for i in ids[:-2])
