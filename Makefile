@@ -49,12 +49,14 @@ unexport PYTHONHOME
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 SWEEP_ARGS ?=
+BENCH_ARGS ?=
 PYTEST_ARGS ?=
 
-.PHONY: help venv browser sweep test lint typecheck pytest lock clean distclean
+.PHONY: help venv browser sweep bench test lint typecheck pytest lock clean distclean
 
 help:
 	@echo "make sweep      run the main job (ros2 run mbc_profiles sweep_batch) [SWEEP_ARGS=...]"
+	@echo "make bench      every benchmark figure side by side (benchmarks/run.py) [BENCH_ARGS=...]"
 	@echo "make test       ruff check, mypy and pytest (what .ci/run runs) [PYTEST_ARGS=...]"
 	@echo "make venv       create/update .venv (pinned requirements + the three packages)"
 	@echo "make browser    install Debian's chromium if missing (the report's headless test)"
@@ -103,6 +105,11 @@ browser:
 
 sweep: venv
 	ros2 run mbc_profiles sweep_batch $(SWEEP_ARGS)
+
+# Figures, never timed tests: batch, graph (+ peak memory), transport floor and real-time timer
+# error, printed as figures and ratios and written to benchmarks/results/ (see README).
+bench: venv
+	$(VENV_PY) -m benchmarks.run $(BENCH_ARGS)
 
 test: lint typecheck pytest
 

@@ -25,7 +25,9 @@ from tests.graph._support import (
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-TIMEOUT_S = 2.0
+TIMEOUT_S = 5.0
+"""Above the ~3.5 s DDS discovery of other processes here, so the reason can single out the
+one node that is really missing."""
 
 
 def test_four_processes_equal_one_and_a_missing_plant_times_out(
@@ -54,8 +56,9 @@ def test_four_processes_equal_one_and_a_missing_plant_times_out(
         elapsed = time.monotonic() - start
         assert [t.status for t in failed.trials] == [STATUS_FAILED, STATUS_FAILED]
         for trial in failed.trials:
-            assert "plant" in trial.reason, trial.reason
-            assert "timed out" in trial.reason
+            assert "timed out after 5 s" in trial.reason, trial.reason
+            assert "node(s) plant not found in the ROS graph" in trial.reason, trial.reason
+            assert "/mbc/ready has 2 of 3 matched publishers" in trial.reason, trial.reason
         assert elapsed < len(failed.trials) * (TIMEOUT_S + DEFAULT_SETTLE_S + 1.5)
         assert nodes.alive() == {rt.PLANT: False, rt.GLINK: True, rt.ANALYZER: True}
     finally:

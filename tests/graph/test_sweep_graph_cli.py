@@ -39,7 +39,9 @@ def test_sweep_writes_bags_summary_and_headline(graph_domain_id: int, tmp_path: 
         assert trial["rms_mps2"] > 0.0
         assert check_bag(trial["bag"]).complete
         assert Path(trial["bag"]).parent == out
-    assert summary["extra"]["ticks_run"] == 2 * 1300
+    from mbc_profiles.core.command import trial_tick_count
+    n_ticks = trial_tick_count(t_m_s=1.0, t_r_s=0.3, control_rate_hz=1000.0)
+    assert summary["extra"]["ticks_run"] == 2 * n_ticks
     assert "best M2" in done.stdout and str(out / "summary.json") in done.stdout
     assert "2/2" in done.stderr  # the progress bar
     json.dumps(summary)

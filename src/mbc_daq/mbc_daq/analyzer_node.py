@@ -147,7 +147,8 @@ class AnalyzerNode(RigNode):
             if spec.name == rt.TRIAL:
                 continue  # recorded from the RigNode's own raw subscription
             self._subs[spec.name] = self.create_subscription(
-                spec.msg_type, spec.name, self._callback_for(spec.name), spec.qos(), raw=True)
+                spec.msg_type, spec.name, self._guarded(spec.name, self._callback_for(spec.name)),
+                spec.qos(), raw=True)
         self._heartbeat = self.create_timer(
             heartbeat_s, self._on_heartbeat, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.finish_init()
@@ -193,6 +194,17 @@ class AnalyzerNode(RigNode):
                 f"({reason})")
 
     # -- receiving ---------------------------------------------------------------------------
+
+    def _guarded(self, topic: str, callback: Callable[[bytes], None]
+                 ) -> Callable[[bytes], None]:
+        """Any error while recording (e.g. the disk is full) is a fault of the trial, reported
+        on /diagnostics, not an exception that would take the node down."""
+        def guarded(data: bytes) -> None:
+            try:
+                callback(data)
+            except Exception as err:
+                self.fault(f"{topic}: {type(err).__name__}: {err}")
+        return guarded
 
     def _callback_for(self, topic: str) -> Callable[[bytes], None]:
         rank = RANK[topic]

@@ -4,11 +4,12 @@ One rule everywhere: control tick k is at
 
     ns_k = round(k · 10⁹ / f_c)
 
-computed in float64 from the integer k (exact whenever f_c divides 10⁹, e.g. 1 kHz, and
-within half a nanosecond otherwise; Python ``round`` = ties to even). Never accumulated, so
-tick 4000 is as exact as tick 1. A G-Link sample's stamp is ``round(t_j · 10⁹)`` of its
-aligned instant t_j (the same rounding as ``mbc_daq.core.analysis``, whose window is decided
-on whole nanoseconds). No ROS import: stamps are written into messages by the callers.
+computed *exactly* in integer arithmetic from the integer k and the exact binary value of the
+float f_c (so always the nearest nanosecond, ties to even; k · 10⁶ at 1 kHz). Never
+accumulated, so tick 4000 is as exact as tick 1. A G-Link sample's stamp is
+``round(t_j · 10⁹)`` of its aligned instant t_j in float64 (the same rounding as
+``mbc_daq.core.analysis``, whose window is decided on whole nanoseconds). No ROS import:
+stamps are written into messages by the callers.
 """
 
 from __future__ import annotations
@@ -32,17 +33,32 @@ def tick_ns(tick: int, control_rate_hz: float) -> int:
     """Stamp of control tick `tick` in nanoseconds: round(tick · 10⁹ / f_c)."""
     if tick < 0:
         raise SimTimeError(f"tick = {tick} must be ≥ 0")
-    if not (math.isfinite(control_rate_hz) and control_rate_hz > 0.0):
-        raise SimTimeError(f"control_rate_hz = {control_rate_hz!r} must be finite and > 0")
-    return round(tick * 1e9 / control_rate_hz)
+    num, den = _rate_ratio(control_rate_hz)
+    return _round_div(tick * NS_PER_S * den, num)
 
 
 def tick_ns_table(n_ticks: int, control_rate_hz: float) -> list[int]:
     """tick_ns(k) for k = 0 … n_ticks − 1 (precomputed once per trial by the nodes)."""
     if n_ticks < 0:
         raise SimTimeError(f"n_ticks = {n_ticks} must be ≥ 0")
-    tick_ns(0, control_rate_hz)  # validates the rate
-    return [round(k * 1e9 / control_rate_hz) for k in range(n_ticks)]
+    num, den = _rate_ratio(control_rate_hz)
+    step = NS_PER_S * den
+    return [_round_div(k * step, num) for k in range(n_ticks)]
+
+
+def _rate_ratio(control_rate_hz: float) -> tuple[int, int]:
+    if not (math.isfinite(control_rate_hz) and control_rate_hz > 0.0):
+        raise SimTimeError(f"control_rate_hz = {control_rate_hz!r} must be finite and > 0")
+    return float(control_rate_hz).as_integer_ratio()
+
+
+def _round_div(numerator: int, denominator: int) -> int:
+    """numerator / denominator rounded to the nearest integer, ties to even (exact)."""
+    q, r = divmod(numerator, denominator)
+    twice = 2 * r
+    if twice > denominator or (twice == denominator and q % 2 == 1):
+        q += 1
+    return q
 
 
 def seconds_to_ns(t_s: float) -> int:

@@ -33,6 +33,7 @@ identify the reference are configurable in ``ReferenceRule`` (defaults: family
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -102,7 +103,7 @@ def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s
     if not in_record.any():
         raise AnalysisError(
             f"no samples in the record 0 ≤ t < t_m + t_r = {t_m_s + t_r_s:g} s")
-    design = ButterworthDesign(sample_rate_hz=sample_rate_hz, cutoff_hz=cutoff_hz, order=order)
+    design = _butterworth(float(sample_rate_hz), float(cutoff_hz), order)
     y = zero_phase_lowpass(a[in_record], design=design, padtype=padtype, padlen=padlen)
     t_rec = t_ns[in_record]
     in_window = t_rec >= m_ns
@@ -116,6 +117,13 @@ def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s
         rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=t_m_s, t_r_s=t_r_s,
         n_record=int(y.shape[0]), n_window=n_window,
         window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]))
+
+
+@functools.lru_cache(maxsize=32)
+def _butterworth(sample_rate_hz: float, cutoff_hz: float, order: int) -> ButterworthDesign:
+    """One design per (rate, cut-off, order): immutable, and designing it costs more than
+    filtering a trial's record (a sweep asks for the same one every trial)."""
+    return ButterworthDesign(sample_rate_hz=sample_rate_hz, cutoff_hz=cutoff_hz, order=order)
 
 
 class TrialLike(Protocol):

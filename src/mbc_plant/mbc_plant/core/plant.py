@@ -21,6 +21,7 @@ update, which already sees the command V_k).
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +40,9 @@ from mbc_plant.core.rig import ArmGeometry, Rig
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+_MAX_LINEAR_RUN = 512
+"""Ticks taken as the linear map before their torques are checked (see DrivePlant.step)."""
 
 
 class PlantInputError(ValueError):
@@ -209,6 +213,26 @@ def _build_matrices(model: PlantModel) -> _Matrices:
                      t_max_nm=model.rig.servo.max_torque_nm)
 
 
+_MATRICES: dict[int, tuple[weakref.ref[PlantModel], _Matrices]] = {}
+
+
+def _matrices_of(model: PlantModel) -> _Matrices:
+    """_build_matrices(model), once per model object (a sweep runs every trial of an arm on
+    one model; the matrix exponentials cost more than a short trial). Keyed by identity,
+    as the model is immutable but holds arrays, and dropped when the model is collected."""
+    key = id(model)
+    hit = _MATRICES.get(key)
+    if hit is not None and hit[0]() is model:
+        return hit[1]
+    matrices = _build_matrices(model)
+
+    def forget(_ref: weakref.ref[PlantModel]) -> None:
+        _MATRICES.pop(key, None)
+
+    _MATRICES[key] = (weakref.ref(model, forget), matrices)
+    return matrices
+
+
 @dataclass
 class DrivePlant:
     """Streaming plant: `step(command_v)` advances one control tick per input value."""
@@ -219,7 +243,7 @@ class DrivePlant:
     _tick: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
-        self._m = _build_matrices(self.model)
+        self._m = _matrices_of(self.model)
         self.reset()
 
     def reset(self) -> None:
@@ -233,33 +257,76 @@ class DrivePlant:
         return self._tick
 
     def step(self, command_v: FloatArray) -> PlantOutputs:
-        """Consume one speed-command value (V) per control tick; outputs at those ticks."""
+        """Consume one speed-command value (V) per control tick; outputs at those ticks.
+
+        Every tick is first taken as the exact linear map ``tick @ [z, V]`` (the very same
+        matrix-vector product, so the same bits, whatever the blocking); the torques of a
+        run of ticks are then checked at once, and from the first tick that would exceed
+        the motor's limit on the clamped path resumes (see _run_linear).
+        """
         v = np.asarray(command_v, dtype=float).ravel()
         if not np.all(np.isfinite(v)):
             bad = int(np.flatnonzero(~np.isfinite(v))[0])
             raise PlantInputError(f"command_v[{bad}] = {v[bad]} is not a finite voltage")
         m = self._m
+        dim_z = m.dim_z
         n_ticks = v.size
-        states = np.empty((n_ticks, m.dim_z))
+        # Row k: [z_k, V_k, T1_{k-1}, T2_{k-1}, ...]; tick k reads row k[: dim_z + 1] and
+        # writes [z_{k+1}, T0_k, T1_k, ...] over row k + 1, whose V slot (holding T0_k
+        # after the product) is then given back V_{k+1}.
+        width = dim_z + m.substeps
+        rows = np.zeros((n_ticks + 1, width))
+        rows[0, :dim_z] = self._z
+        rows[:n_ticks, dim_z] = v
         torque0 = np.empty(n_ticks)
         saturated = np.zeros(n_ticks, dtype=bool)
-        zv = np.empty(m.dim_z + 1)
-        z = self._z
-        for k in range(n_ticks):
-            states[k] = z
-            zv[: m.dim_z] = z
-            zv[m.dim_z] = v[k]
-            out = m.tick @ zv
-            torques = out[m.dim_z:]
-            if np.max(np.abs(torques)) <= m.t_max_nm:
-                torque0[k] = torques[0]
-                z = out[: m.dim_z]
-            else:
-                saturated[k] = True
-                z, torque0[k] = self._clamped_tick(z, float(v[k]))
-        self._z = z
+        k = 0
+        chunk = 1
+        while k < n_ticks:
+            end = min(n_ticks, k + chunk)
+            first_bad = self._run_linear(rows, torque0, k, end)
+            if first_bad is None:
+                k = end
+                chunk = min(2 * chunk, _MAX_LINEAR_RUN)
+                continue
+            z_next, torque0[first_bad] = self._clamped_tick(rows[first_bad, :dim_z].copy(),
+                                                            float(v[first_bad]))
+            saturated[first_bad] = True
+            rows[first_bad + 1, :dim_z] = z_next
+            rows[first_bad + 1, dim_z] = v[first_bad + 1] if first_bad + 1 < n_ticks else 0.0
+            k = first_bad + 1
+            chunk = 1
+        self._z = rows[n_ticks, :dim_z].copy()
         self._tick += n_ticks
-        return self._outputs(states, torque0, saturated)
+        return self._outputs(rows[:n_ticks, :dim_z], torque0, saturated)
+
+    def _run_linear(self, rows: FloatArray, torque0: FloatArray, start: int,
+                    end: int) -> int | None:
+        """Ticks start … end − 1 as the unclamped linear map; the first whose torques
+        exceed the limit (its successors' rows are then garbage), or None."""
+        m = self._m
+        dim_z = m.dim_z
+        width = rows.shape[1]
+        product = m.tick.dot
+        flat = memoryview(rows.reshape(-1).data)
+        v_next = rows[start + 1: end + 1, dim_z].tolist()
+        inputs = rows[start:end, : dim_z + 1]
+        outputs = rows[start + 1: end + 1, : dim_z + m.substeps]
+        first_slot = (start + 1) * width + dim_z  # the V slot of row start + 1
+        slots = range(first_slot, first_slot + (end - start) * width, width)
+        t0: list[float] = []
+        keep = t0.append
+        for x, out, v, slot in zip(inputs, outputs, v_next, slots, strict=True):
+            product(x, out)
+            keep(flat[slot])
+            flat[slot] = v
+        torques = rows[start + 1: end + 1, dim_z: dim_z + m.substeps].copy()
+        torques[:, 0] = t0
+        within = np.max(np.abs(torques), axis=1) <= m.t_max_nm
+        torque0[start:end] = t0
+        if bool(within.all()):
+            return None
+        return start + int(np.argmin(within))
 
     def _clamped_tick(self, z: FloatArray, v: float) -> tuple[FloatArray, float]:
         """One control period update by update, torque clamped, integrator held while

@@ -32,6 +32,7 @@ from rclpy.task import Future
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.plant import PlantModel
+from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.results import (
     STATUS_FAILED,
@@ -256,8 +257,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     params=profile_params(trial.design.params),
                     reason=f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})")
             if record.status != STATUS_FAILED and record.bag is not None:
-                ticks += round((trial.design.t_m_s + settings.t_r_s)
-                               * settings.rig.control_rate_hz)
+                ticks += trial_tick_count(t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
+                                          control_rate_hz=settings.rig.control_rate_hz)
             records.append(record)
     if progress is not None and trials:
         progress(len(trials), len(trials), trials[-1])

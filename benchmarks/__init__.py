@@ -1,0 +1,1 @@
+"""The benchmark suite of issue 6 (`make bench`): figures side by side, never timed tests."""

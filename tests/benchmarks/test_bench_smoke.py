@@ -1,0 +1,57 @@
+"""The benchmark suite runs end to end with tiny sizes and writes every figure (issue 6).
+
+Not a timed test: it checks that `make bench` works and what it writes, never how fast.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from benchmarks.run import TOP_KEYS
+
+ROOT = Path(__file__).resolve().parents[2]
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "benchmarks.run", "--graph-trials", "1", "--batch-trials", "2",
+         "--floor-ticks", "300", "--rt-seconds", "0.3", "--output-dir", str(tmp_path)],
+        cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr[-3000:]
+    latest = json.loads((tmp_path / "latest.json").read_text())
+    stamped = [p for p in tmp_path.glob("*.json") if p.name != "latest.json"]
+    assert len(stamped) == 1 and json.loads(stamped[0].read_text()) == latest
+    assert set(TOP_KEYS) <= set(latest)
+    assert set(latest["batch"]) >= {"wall_s", "simulated_s", "sim_s_per_wall_s", "trials"}
+    assert latest["batch"]["trials"] == 2
+    # Two feasible trials of L363 (t_m 1 s + t_r 3 s each, plus the closing tick).
+    assert latest["batch"]["simulated_s"] == pytest.approx(8.0, abs=0.01)
+    assert set(latest["graph"]) >= {"wall_s", "us_per_tick", "real_time_factor",
+                                    "peak_rss_mb", "executor", "ticks"}
+    assert latest["graph"]["ok_trials"] == 1 and latest["graph"]["failed_trials"] == []
+    assert latest["graph"]["peak_rss_mb"] > 10.0
+    for kind in ("events", "single"):
+        floor = latest["floor"][kind]
+        assert floor["ticks"] == 300 and floor["us_per_tick"] > 0.0
+        # 617 samples per 1000 ticks: sample j needs tick floor(j·1000/617) + 1 ≤ 299.
+        assert floor["samples"] == 185
+        rt = latest["realtime"][kind]
+        assert {"error_median_ms", "error_p99_ms", "error_max_ms"} <= set(rt)
+        assert rt["error_median_ms"] <= rt["error_p99_ms"] <= rt["error_max_ms"]
+    assert set(latest["ratios"]) >= {"graph_over_floor", "floor_single_over_events",
+                                     "graph_over_batch_per_tick"}
+    assert latest["ratios"]["graph_over_floor"] == pytest.approx(
+        latest["graph"]["us_per_tick"] / latest["floor"]["events"]["us_per_tick"])
+    # Subset runs never claim the full-design targets.
+    assert latest["targets"]["batch_full_le_2s"] is None
+    assert latest["targets"]["graph_full_le_60s"] is None
+    for line in ("batch ", "graph ", "floor   events", "floor   single", "rt 1kHz events",
+                 "ratios ", "SUBSET"):
+        assert line in done.stdout, done.stdout
