@@ -9,7 +9,8 @@ under ``output_dir``. A progress bar shows trials done, the current trial and th
 elapsed/remaining; at the end it prints the headline and where the results are.
 
 Exit status: 0 when every trial ran or was infeasible, 1 when some trial failed (the summary
-is written all the same and says why), 2 for invalid parameters.
+is written all the same and says why), 2 for invalid parameters, 130 when interrupted
+(Ctrl-C: the summary of the trials done is written, the rest listed as missing).
 """
 
 from __future__ import annotations
@@ -185,6 +186,10 @@ def main(args: Sequence[str] | None = None) -> int:
               f"wall ({extra['ticks_run']} ticks"
               + (f", {extra['us_per_tick']:.0f} µs per tick)" if extra["us_per_tick"] else ")"))
         print(f"results: {summary_path} (bags in {out_dir}/<trial_id>/)")
+        if summary.missing_trials:
+            print(f"sweep: interrupted; {len(summary.missing_trials)} trial(s) not run "
+                  f"(listed in summary.json missing_trials)", file=sys.stderr)
+            return 130
         failed = [t.trial_id for t in summary.trials if t.status == STATUS_FAILED]
         if failed:
             print(f"sweep: {len(failed)} trial(s) failed: {', '.join(failed[:5])}"

@@ -31,8 +31,9 @@ t_k = k / f_c (from the integer k, no accumulated sum) and carries the quantised
 voltage of ω(t_k), held over [t_k, t_k+1) (zero-order hold), for
 k = 0 … round((t_m + t_r) f_c) inclusive: the last tick sits at t_m + t_r, so the
 record (and every sensor sample before t_m + t_r, which the G-Link emits once the
-following tick exists) covers the whole residual window. Every value is an element-wise function of k,
-so any blocking gives bit-identical results to :func:`command_batch`.
+following tick exists) covers the whole residual window. Every value is an
+element-wise function of k, so any blocking gives bit-identical results to
+:func:`command_batch`.
 """
 
 from __future__ import annotations

@@ -114,7 +114,7 @@ class GraphRunner:
         """Run one trial to its outcome (the server's watchdog bounds the wait)."""
         try:
             future = self.server.start_trial(job)
-            spin_until_done(self.executor, future)
+            spin_until_done(self.executor, future, context=self.context)
             outcome = future.result()
             if not isinstance(outcome, TrialOutcome):
                 raise RuntimeError(f"trial {job.descriptor.trial_id} ended without an outcome")
@@ -157,14 +157,17 @@ class GraphRunner:
         self.close()
 
 
-def spin_until_done(executor: Any, future: Future) -> None:
+def spin_until_done(executor: Any, future: Future, *, context: Context) -> None:
     """Spin until the future is done, in slices.
 
     rclpy 7.1's EventsExecutor runs timers only while a spin call has a timeout (a plain
     ``spin()`` or ``spin_until_future_complete(f)`` never fires them), and the server's
-    watchdog and pacing are timers: so spin in bounded slices.
+    watchdog and pacing are timers: so spin in bounded slices. Raises
+    ExternalShutdownException when the context shuts down (Ctrl-C).
     """
     while not future.done():
+        if not context.ok():
+            raise ExternalShutdownException()
         executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE_S)
 
 
@@ -228,7 +231,9 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     ``context`` reuses an initialised rclpy Context (then ``domain_id`` is ignored);
     ``extra_nodes`` are spun with the graph (e.g. the sweep node, for its parameter services);
     ``node_parameters`` gives parameter overrides of the in-process plant/glink/analyzer nodes.
-    ``summary.extra`` holds wall time, simulated time and µs per tick.
+    If the context shuts down (Ctrl-C) the sweep stops: the summary lists the trials not run
+    in ``missing_trials`` (complete = False). ``summary.extra`` holds the wall time, the
+    simulated time (Σ t_m + t_r of the trials run), the ticks run and the wall µs per tick.
     """
     settings = request.settings
     trials = request.trials()
@@ -236,6 +241,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     records: list[TrialRecord] = []
     start = time.monotonic()
     ticks = 0
+    simulated_s = 0.0
+    missing: list[str] = []
     with GraphRunner(context=context, domain_id=domain_id, external_nodes=external_nodes,
                      server_parameters=graph_parameters(
                          window=window, progress_every=progress_every,
@@ -245,11 +252,16 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
             if progress is not None:
                 progress(i, len(trials), trial)
             try:
+                if not runner.context.ok():
+                    raise ExternalShutdownException()
                 record = graph_record(trial, plant=plants[trial.arm_key], settings=settings,
                                       runner=runner, sweep_id=sweep_id, trial_index=i,
                                       output_dir=output_dir, progress_every=progress_every)
-            except ExternalShutdownException:
-                raise
+                if not runner.context.ok():  # shut down during the trial: not a result
+                    raise ExternalShutdownException()
+            except (ExternalShutdownException, KeyboardInterrupt):
+                missing = [t.trial_id for t in trials[i:]]
+                break
             except Exception as error:  # one trial's failure must not end the sweep
                 last = traceback.extract_tb(error.__traceback__)[-1]
                 record = TrialRecord.failed(
@@ -259,16 +271,18 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
             if record.status != STATUS_FAILED and record.bag is not None:
                 ticks += trial_tick_count(t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
                                           control_rate_hz=settings.rig.control_rate_hz)
+                simulated_s += trial.design.t_m_s + settings.t_r_s
             records.append(record)
-    if progress is not None and trials:
+    if progress is not None and trials and not missing:
         progress(len(trials), len(trials), trials[-1])
     wall_s = time.monotonic() - start
     summary = summarise(records, settings=settings, plants=plants,
                         design_f1_hz={a: request.design_f1(a) for a in request.arms},
-                        sweep_id=sweep_id, engine="graph", software=software_versions())
+                        sweep_id=sweep_id, engine="graph", software=software_versions(),
+                        missing_trials=missing)
     return dataclasses.replace(summary, extra={
         "wall_time_s": wall_s,
-        "simulated_time_s": ticks / settings.rig.control_rate_hz,
+        "simulated_time_s": simulated_s,
         "ticks_run": ticks,
         "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
         "external_nodes": external_nodes,
