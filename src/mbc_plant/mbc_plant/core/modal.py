@@ -175,10 +175,16 @@ def calibrate_stiffness_scale(geometry: ArmGeometry, *, target_f1_hz: float,
                                n_modes=1, n_elements=n_elements, stiffness_scale=scale)
         return float(modes.frequencies_hz[0]) - target_f1_hz
 
-    low, high = 1e-3, 1e3
+    # f1 ∝ √scale while the joint spring is far stiffer than the link, so the first guess is
+    # nearly exact and a narrow bracket keeps the number of eigen-solves small.
+    guess = (target_f1_hz / (f1_error(1.0) + target_f1_hz)) ** 2
+    low, high = 0.98 * guess, 1.02 * guess
     if f1_error(low) > 0.0 or f1_error(high) < 0.0:
-        raise ModalError(f"target_f1_hz = {target_f1_hz} is not reachable by scaling the arm's "
-                         "bending stiffness within ×[0.001, 1000] (the joint spring limits it)")
+        low, high = 1e-3, 1e3
+        if f1_error(low) > 0.0 or f1_error(high) < 0.0:
+            raise ModalError(f"target_f1_hz = {target_f1_hz} is not reachable by scaling the "
+                             "arm's bending stiffness within ×[0.001, 1000] (the joint spring "
+                             "limits it)")
     return float(scipy.optimize.brentq(f1_error, low, high, xtol=1e-14, rtol=1e-13))
 
 
