@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from rclpy.node import Node
 
 from mbc_plant import rig_topics as rt
 from mbc_profiles.core.results import STATUS_FAILED, STATUS_OK
@@ -21,13 +22,13 @@ from tests.graph._support import (
     assert_same_recording,
     reference_request,
     small_request,
+    wait_until,
 )
+from tests.ros_harness import init_context
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-TIMEOUT_S = 5.0
-"""Above the ~3.5 s DDS discovery of other processes here, so the reason can single out the
-one node that is really missing."""
+TIMEOUT_S = 2.0
 
 
 def test_four_processes_equal_one_and_a_missing_plant_times_out(
@@ -48,15 +49,25 @@ def test_four_processes_equal_one_and_a_missing_plant_times_out(
         assert_same_recording(one.bag, record.bag, allow_transport_padding=True)
 
         assert nodes.stop(rt.PLANT) is not None
-        request = small_request(arms=("L363",), families=("M1", "M2"))
-        start = time.monotonic()
-        failed = run_graph_sweep(request, sweep_id="graph-test-missing-plant",
-                                 output_dir=tmp_path / "missing", external_nodes=True,
-                                 domain_id=graph_domain_id, trial_timeout_s=TIMEOUT_S)
-        elapsed = time.monotonic() - start
+        # Discovery of other processes takes seconds here: let a context see glink and
+        # analyzer first, so that the timeout's reason can be exact about the one missing.
+        context = init_context(graph_domain_id)
+        try:
+            probe = Node("probe", context=context)
+            wait_until(lambda: {rt.GLINK, rt.ANALYZER} <= set(probe.get_node_names()),
+                       timeout_s=30.0, what="glink and analyzer in the ROS graph")
+            probe.destroy_node()
+            request = small_request(arms=("L363",), families=("M1", "M2"))
+            start = time.monotonic()
+            failed = run_graph_sweep(request, sweep_id="graph-test-missing-plant",
+                                     output_dir=tmp_path / "missing", external_nodes=True,
+                                     context=context, trial_timeout_s=TIMEOUT_S)
+            elapsed = time.monotonic() - start
+        finally:
+            context.try_shutdown()
         assert [t.status for t in failed.trials] == [STATUS_FAILED, STATUS_FAILED]
         for trial in failed.trials:
-            assert "timed out after 5 s" in trial.reason, trial.reason
+            assert "timed out after 2 s" in trial.reason, trial.reason
             assert "node(s) plant not found in the ROS graph" in trial.reason, trial.reason
             assert "/mbc/ready has 2 of 3 matched publishers" in trial.reason, trial.reason
         assert elapsed < len(failed.trials) * (TIMEOUT_S + DEFAULT_SETTLE_S + 1.5)

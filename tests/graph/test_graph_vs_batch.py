@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,7 +165,7 @@ def test_bags_are_complete_with_descriptor_and_live_rms(engine_runs: EngineRuns)
         assert stored == descriptor.to_mapping()
         assert descriptor.trial_id == record.trial_id
         assert descriptor.sweep_id == engine_runs.graph.sweep_id
-        assert descriptor.bag_dir == record.bag
+        assert Path(descriptor.bag_dir) == Path(record.bag).absolute()
         assert descriptor.noise_seed != engine_runs.request.settings.glink.seed  # own seed
         [plant_status] = decoded(record.bag, rt.PLANT_STATUS)
         assert plant_status.message == record.trial_id

@@ -45,7 +45,12 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
 from mbc_daq.bag import MessageDefinitionSource, Rosbag2McapWriter
-from mbc_daq.core.analysis import AnalysisError, residual_rms
+from mbc_daq.core.analysis import (
+    AnalysisError,
+    TrialMeasurement,
+    reduction_table,
+    residual_rms,
+)
 from mbc_daq.offline import DESCRIPTOR_KEY, LIVE_RMS_KEY, LIVE_SATURATION_KEY, stamps_to_s
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_node import (
@@ -136,6 +141,8 @@ class AnalyzerNode(RigNode):
                         "only to diagnose a stalled trial, never for flow control."))
         self._definitions = MessageDefinitionSource()
         self._rec: _Recording | None = None
+        self._reduction_sweep: str | None = None
+        self._measurements: dict[str, TrialMeasurement] = {}
         self.last_result: DiagnosticStatus | None = None
 
         self._progress_pub = self.create_publisher(DiagnosticStatus, rt.ANALYZER_PROGRESS,
@@ -373,6 +380,22 @@ class AnalyzerNode(RigNode):
         if rec is not None and self.state is TrialState.RUNNING:
             self._publish_progress(rec)
 
+    def _live_reduction(self, d: TrialDescriptor, rms: float | None, saturation: int
+                        ) -> tuple[float | None, str | None]:
+        """Reduction vs the arm's reference among this sweep's trials so far (SPEC §3, via
+        mbc_daq.core.analysis.reduction_table). Provisional until every reference candidate
+        has run; in the paper's order they are each arm's first trials. The sweep's
+        summary.json holds the final figures."""
+        if d.sweep_id != self._reduction_sweep:
+            self._reduction_sweep = d.sweep_id
+            self._measurements = {}
+        self._measurements[d.trial_id] = TrialMeasurement(
+            trial_id=d.trial_id, arm=d.arm, family=d.family, params=dict(d.params),
+            rms_mps2=rms, saturation_count=saturation)
+        report = reduction_table(self._measurements.values())
+        row = next(r for r in report.rows if r.trial_id == d.trial_id)
+        return row.reduction_pct, report.reference(d.arm).trial_id
+
     def _finish(self, rec: _Recording) -> None:
         assert rec.glink_final is not None and rec.plant_status is not None
         final = rec.glink_final
@@ -408,9 +431,12 @@ class AnalyzerNode(RigNode):
             rec.writer.abort()
             status, reason = STATUS_FAILED, f"closing bag {d.bag_dir}: {type(err).__name__}: " \
                                             f"{err}"
+        reduction, reference = self._live_reduction(d, rms, saturation)
         values = {
             "status": status, "reason": reason,
             "rms_mps2": "none" if rms is None else repr(rms),
+            "reduction_pct": "none" if reduction is None else repr(reduction),
+            "reference_trial_id": reference or "none",
             "n_samples": str(n), "n_window": str(n_window),
             "saturation_count": str(saturation),
             "saturation_y": str(final.saturation[1]), "saturation_z": str(final.saturation[2]),

@@ -148,7 +148,8 @@ RIG_TOPICS: tuple[TopicSpec, ...] = (
     _spec(ANALYZER_PROGRESS, DiagnosticStatus, ANALYZER, (SERVER,), "event", "progress",
           "message = trial_id; values tick (last fully recorded) and received counts"),
     _spec(TRIAL_RESULT, DiagnosticStatus, ANALYZER, (SERVER,), "event", "trial",
-          "name = trial_id; values rms_mps2, n_samples, saturation_count, bag, status"),
+          "name = trial_id; values status, rms_mps2, reduction_pct, n_samples, "
+          "saturation_count, bag"),
     _spec(DIAGNOSTICS, DiagnosticArray, "any node", (SERVER,), "event", "fault",
           "fault reports: level ERROR, name = node, hardware_id = trial_id"),
 )

@@ -181,8 +181,10 @@ def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,
     if not rig_check.feasible:
         return base
     bag_dir = output_dir / trial.trial_id
+    # Absolute for the analyzer (it may run in another process and directory); the record
+    # keeps the path as the caller gave it (relative to the sweep's working directory).
     descriptor = build_descriptor(trial, settings=settings, sweep_id=sweep_id,
-                                  trial_index=trial_index, bag_dir=bag_dir,
+                                  trial_index=trial_index, bag_dir=bag_dir.absolute(),
                                   progress_every_ticks=progress_every)
     outcome = runner.run_job(TrialJob(trial=trial, rig=settings.rig, t_r_s=settings.t_r_s,
                                       descriptor=descriptor))
@@ -190,10 +192,10 @@ def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,
         return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, family=trial.family.value,
                                   params=profile_params(trial.design.params),
                                   reason=outcome.reason)
-    return record_from_result(base, outcome.result)
+    return record_from_result(base, outcome.result, bag=str(bag_dir))
 
 
-def record_from_result(base: TrialRecord, result: dict[str, str]) -> TrialRecord:
+def record_from_result(base: TrialRecord, result: dict[str, str], *, bag: str) -> TrialRecord:
     """Fill a record's measured fields from the analyzer's /mbc/trial_result values."""
     def number(key: str) -> float:
         value = float(result[key])
@@ -206,7 +208,7 @@ def record_from_result(base: TrialRecord, result: dict[str, str]) -> TrialRecord
         torque_saturated_ticks=int(result["torque_saturated_ticks"]),
         peak_motor_torque_nm=number("peak_motor_torque_nm"),
         peak_gearbox_torque_nm=number("peak_gearbox_torque_nm"),
-        n_samples=int(result["n_samples"]), bag=result["bag"])
+        n_samples=int(result["n_samples"]), bag=bag)
 
 
 def graph_parameters(*, window: int, progress_every: int, trial_timeout_s: float,
