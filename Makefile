@@ -1,6 +1,6 @@
 # mbc-rig: the two commands of README.md, and the venv they bootstrap.
 #
-#   make sweep   the main job (bootstraps .venv on first use)
+#   make sweep   the main job: the paper's sweep through the node graph (bootstraps .venv)
 #   make test    ruff + mypy + pytest (bootstraps .venv on first use); what CI runs
 #   make venv    only (re)build what changed in .venv
 #
@@ -55,7 +55,8 @@ PYTEST_ARGS ?=
 .PHONY: help venv browser sweep bench test lint typecheck pytest lock clean distclean
 
 help:
-	@echo "make sweep      run the main job (ros2 run mbc_profiles sweep_batch) [SWEEP_ARGS=...]"
+	@echo "make sweep      run the main job: the paper's sweep through the node graph"
+	@echo "                (ros2 run mbc_profiles sweep) [SWEEP_ARGS='--ros-args -p arms:=L363']"
 	@echo "make bench      every benchmark figure side by side (benchmarks/run.py) [BENCH_ARGS=...]"
 	@echo "make test       ruff check, mypy and pytest (what .ci/run runs) [PYTEST_ARGS=...]"
 	@echo "make venv       create/update .venv (pinned requirements + the three packages)"
@@ -104,7 +105,7 @@ browser:
 	  exit 1; }
 
 sweep: venv
-	ros2 run mbc_profiles sweep_batch $(SWEEP_ARGS)
+	ros2 run mbc_profiles sweep $(SWEEP_ARGS)
 
 # Figures, never timed tests: batch, graph (+ peak memory), transport floor and real-time timer
 # error, printed as figures and ratios and written to benchmarks/results/ (see README).

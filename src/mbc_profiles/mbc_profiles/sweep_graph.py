@@ -44,6 +44,7 @@ from mbc_profiles.server_node import DEFAULT_TRIAL_TIMEOUT_S
 from mbc_profiles.sweep.console import ProgressBar, headline
 from mbc_profiles.sweep.graph import run_graph_sweep
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
+from mbc_profiles.sweep.report import write_sweep_report
 from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
 
 GRID_PARAMETERS = ("m1_r_z", "m1_zeta", "m1_r_c", "m2_r_n", "m3_r_z", "m3_zeta")
@@ -61,6 +62,7 @@ class SweepOptions:
     trial_timeout_s: float
     real_time: bool
     external_nodes: bool
+    report: bool
 
 
 class SweepNode(Node):
@@ -111,6 +113,8 @@ class SweepNode(Node):
         external = p("external_nodes", False,
                      "Run only the server here; plant, glink and analyzer run as separate "
                      "processes on the same ROS domain.")
+        report = p("report", True, "Write report.html, tables/ and figures/ after the sweep "
+                   "(docs/REPORTS.md).")
         grids: dict[str, Any] = {}
         for name in GRID_PARAMETERS:
             value = self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, _descriptor(
@@ -144,7 +148,7 @@ class SweepNode(Node):
                             output_dir=Path(output_dir) if output_dir else None,
                             window=int(window), progress_every=int(progress_every),
                             trial_timeout_s=float(timeout), real_time=bool(real_time),
-                            external_nodes=bool(external))
+                            external_nodes=bool(external), report=bool(report))
 
 
 def _descriptor(description: str) -> Any:
@@ -186,6 +190,14 @@ def main(args: Sequence[str] | None = None) -> int:
               f"wall ({extra['ticks_run']} ticks"
               + (f", {extra['us_per_tick']:.0f} µs per tick)" if extra["us_per_tick"] else ")"))
         print(f"results: {summary_path} (bags in {out_dir}/<trial_id>/)")
+        if options.report:
+            try:
+                write_sweep_report(summary, out_dir)
+            except Exception as error:  # summary.json and the bags are complete regardless
+                print(f"sweep: the report could not be written ({type(error).__name__}: "
+                      f"{error}); re-run `ros2 run mbc_daq analyze {out_dir} --report`",
+                      file=sys.stderr)
+                return 1
         if summary.missing_trials:
             print(f"sweep: interrupted; {len(summary.missing_trials)} trial(s) not run "
                   f"(listed in summary.json missing_trials)", file=sys.stderr)
