@@ -212,7 +212,8 @@ def arm_from_mapping(data: Mapping[str, Any], *, where: str = "arm") -> ReportAr
         reference_trial_id=(None if data.get("reference_trial_id") is None
                             else str(data["reference_trial_id"])),
         reference_rms_mps2=f("reference_rms_mps2"),
-        reference_candidates=tuple(str(c) for c in data.get("reference_candidates") or ()))
+        reference_candidates=tuple(str(c) for c in data.get("reference_candidates") or ()),
+        reference_note=str(data.get("reference_note") or ""))
 
 
 def report_data_from_summary(data: Mapping[str, Any]) -> ReportData:

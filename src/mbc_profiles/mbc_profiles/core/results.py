@@ -128,6 +128,8 @@ class ArmSummary:
     reference_trial_id: str | None
     reference_rms_mps2: float | None
     reference_candidates: tuple[str, ...]
+    reference_note: str = ""
+    """Why there is no reference (or what is odd about it); empty when all is well."""
 
 
 @dataclass(frozen=True)
@@ -214,7 +216,8 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
             stiffness_scale=plant.modes.stiffness_scale,
             reference_trial_id=None if ref is None else ref.trial_id,
             reference_rms_mps2=None if ref is None else ref.rms_mps2,
-            reference_candidates=() if ref is None else ref.candidate_ids))
+            reference_candidates=() if ref is None else ref.candidate_ids,
+            reference_note="" if ref is None else ref.note))
     missing = tuple(missing_trials)
     return SweepSummary(sweep_id=sweep_id, engine=engine, software=dict(software),
                         settings=settings_dict(settings), arms=tuple(arms), trials=rows,
