@@ -9,8 +9,14 @@ under ``output_dir``. A progress bar shows trials done, the current trial and th
 elapsed/remaining; at the end it prints the headline and where the results are.
 
 Exit status: 0 when every trial ran or was infeasible, 1 when some trial failed (the summary
-is written all the same and says why), 2 for invalid parameters, 130 when interrupted
-(Ctrl-C: the summary of the trials done is written, the rest listed as missing).
+is written all the same and says why), 2 for invalid parameters, an output_dir that cannot be
+written or lacks disk space, or an output_dir holding another request's sweep; 130 when
+interrupted (Ctrl-C or SIGTERM: the trial in progress is dropped with its bag, the summary of
+the trials done is written, the rest listed as missing).
+
+The same command on the same ``output_dir`` resumes (mbc_profiles.sweep.resume): verified
+trials are kept, the rest run. summary.json is rewritten after every trial, so ``kill -9``
+loses at most the trial in progress.
 """
 
 from __future__ import annotations
@@ -38,14 +44,27 @@ from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import ARMS, Rig
 from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
 from mbc_profiles.core.doe import paper_grid
-from mbc_profiles.core.results import STATUS_FAILED, write_json_atomic
+from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, write_json_atomic
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.server_node import DEFAULT_TRIAL_TIMEOUT_S
 from mbc_profiles.sweep.console import ProgressBar, headline
 from mbc_profiles.sweep.graph import run_graph_sweep
-from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
+from mbc_profiles.sweep.output import (
+    DEFAULT_OUTPUT_ROOT,
+    new_sweep_id,
+    software_versions,
+    update_latest_link,
+)
 from mbc_profiles.sweep.report import write_sweep_report
 from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
+from mbc_profiles.sweep.resume import (
+    SUMMARY_NAME,
+    OutputDirError,
+    ResumeMismatchError,
+    check_output_dir,
+    estimated_bag_bytes,
+    load_resume_state,
+)
 
 GRID_PARAMETERS = ("m1_r_z", "m1_zeta", "m1_r_c", "m2_r_n", "m3_r_z", "m3_zeta")
 """DoeGrid fields settable as double arrays; unset = the paper's grid of each arm."""
@@ -171,16 +190,35 @@ def main(args: Sequence[str] | None = None) -> int:
         sweep_id = new_sweep_id("graph")
         out_dir = options.output_dir if options.output_dir is not None \
             else DEFAULT_OUTPUT_ROOT / sweep_id
+        summary_path = out_dir / SUMMARY_NAME
+        try:
+            resume = load_resume_state(out_dir, options.request, software=software_versions())
+            check_output_dir(out_dir, need_bytes=estimated_bag_bytes(
+                options.request, skip=list(resume.kept) if resume is not None else ()))
+        except (ResumeMismatchError, OutputDirError) as err:
+            print(f"sweep: {err}", file=sys.stderr)
+            return 2
+        if resume is not None:
+            sweep_id = resume.sweep_id or sweep_id
+            print(f"sweep: resuming {summary_path}: {len(resume.kept)} trial(s) verified and "
+                  f"kept, {len(options.request.trials()) - len(resume.kept)} to run"
+                  + (f" ({len(resume.redo)} recorded but redone, e.g. "
+                     f"{next(iter(resume.redo))}: {next(iter(resume.redo.values()))})"
+                     if resume.redo else ""), file=sys.stderr)
         out_dir.mkdir(parents=True, exist_ok=True)
+
+        def checkpoint(partial: SweepSummary) -> None:
+            write_json_atomic(summary_path, partial.to_json())
+
         start = time.monotonic()
         summary = run_graph_sweep(
             options.request, sweep_id=sweep_id, output_dir=out_dir, progress=ProgressBar(),
             external_nodes=options.external_nodes, trial_timeout_s=options.trial_timeout_s,
             real_time=options.real_time, window=options.window,
-            progress_every=options.progress_every, context=node.context, extra_nodes=[node])
+            progress_every=options.progress_every, context=node.context, extra_nodes=[node],
+            resume=resume, checkpoint=checkpoint)
         summary = dataclasses.replace(
             summary, extra={**summary.extra, "wall_time_s": time.monotonic() - start})
-        summary_path = out_dir / "summary.json"
         write_json_atomic(summary_path, summary.to_json())
         if options.output_dir is None:
             update_latest_link(out_dir)
@@ -189,8 +227,14 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"simulated {extra['simulated_time_s']:.1f} s in {extra['wall_time_s']:.1f} s "
               f"wall ({extra['ticks_run']} ticks"
               + (f", {extra['us_per_tick']:.0f} µs per tick)" if extra["us_per_tick"] else ")"))
+        if extra.get("trials_kept"):
+            print(f"resumed: {extra['trials_kept']} trial(s) kept from the previous run in "
+                  f"{out_dir}")
         print(f"results: {summary_path} (bags in {out_dir}/<trial_id>/)")
-        if options.report:
+        if options.report and summary.missing_trials:
+            print("sweep: no report for an incomplete sweep; re-run the same command to "
+                  "resume it (the report is written when it completes)", file=sys.stderr)
+        elif options.report:
             try:
                 write_sweep_report(summary, out_dir)
             except Exception as error:  # summary.json and the bags are complete regardless

@@ -50,6 +50,7 @@ from mbc_profiles.server_node import (
 )
 from mbc_profiles.sweep.output import software_versions
 from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep.resume import ResumeState, remove_stale_bag, request_identity
 from mbc_profiles.trial_msg import build_descriptor
 
 ProgressCallback = Callable[[int, int, Trial], None]
@@ -121,6 +122,8 @@ class GraphRunner:
         except ExternalShutdownException:
             raise  # Ctrl-C / context shut down: the sweep ends, not just this trial
         except Exception as error:  # a callback raised: fail this trial, keep the sweep
+            if not self.context.ok():  # e.g. a publish on the context SIGTERM shut down
+                raise ExternalShutdownException() from error
             last = traceback.extract_tb(error.__traceback__)[-1]
             reason = f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})"
             self.server.abort(reason)
@@ -226,7 +229,9 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     window: int = rt.DEFAULT_WINDOW_TICKS,
                     progress_every: int = rt.DEFAULT_PROGRESS_EVERY_TICKS,
                     context: Context | None = None, extra_nodes: Sequence[Node] = (),
-                    node_parameters: dict[str, Sequence[Parameter]] | None = None
+                    node_parameters: dict[str, Sequence[Parameter]] | None = None,
+                    resume: ResumeState | None = None,
+                    checkpoint: Callable[[SweepSummary], None] | None = None
                     ) -> SweepSummary:
     """Run every trial through the graph; bags under output_dir/<trial_id>/.
 
@@ -236,6 +241,13 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     If the context shuts down (Ctrl-C) the sweep stops: the summary lists the trials not run
     in ``missing_trials`` (complete = False). ``summary.extra`` holds the wall time, the
     simulated time (Σ t_m + t_r of the trials run), the ticks run and the wall µs per tick.
+
+    ``resume`` (from :func:`mbc_profiles.sweep.resume.load_resume_state`) keeps its verified
+    records in place and runs only the other trials; a stale bag directory of a trial to run
+    is removed first if it holds only bag files. ``checkpoint`` is called with the summary so
+    far (``complete`` False, the rest in ``missing_trials``) after every trial, so that a
+    SIGKILL loses at most the trial in progress. The trial in progress when the context shuts
+    down is not recorded and its unfinished bag is removed.
     """
     settings = request.settings
     trials = request.trials()
@@ -244,7 +256,21 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     start = time.monotonic()
     ticks = 0
     simulated_s = 0.0
-    missing: list[str] = []
+    interrupted_at: int | None = None
+    kept = dict(resume.kept) if resume is not None else {}
+    interrupted_bag: Path | None = None
+
+    def summary_after(done: int) -> SweepSummary:
+        """The records of trials[:done] plus the kept ones after; the rest missing."""
+        later = trials[done:]
+        rows = [*records, *(kept[t.trial_id] for t in later if t.trial_id in kept)]
+        summary = summarise(rows, settings=settings, plants=plants,
+                            design_f1_hz={a: request.design_f1(a) for a in request.arms},
+                            sweep_id=sweep_id, engine="graph", software=software_versions(),
+                            missing_trials=[t.trial_id for t in later
+                                            if t.trial_id not in kept])
+        return dataclasses.replace(summary, extra={"request": request_identity(request)})
+
     with GraphRunner(context=context, domain_id=domain_id, external_nodes=external_nodes,
                      server_parameters=graph_parameters(
                          window=window, progress_every=progress_every,
@@ -253,18 +279,32 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
         for i, trial in enumerate(trials):
             if progress is not None:
                 progress(i, len(trials), trial)
+            if trial.trial_id in kept:
+                records.append(kept[trial.trial_id])
+                continue
+            bag_dir = output_dir / trial.trial_id
+            interrupted_bag = None
             try:
                 if not runner.context.ok():
                     raise ExternalShutdownException()
+                if not remove_stale_bag(bag_dir, output_dir=output_dir):
+                    raise FileExistsError(
+                        f"{bag_dir} exists and holds files other than a bag; move them away "
+                        "and re-run the sweep to redo this trial")
+                interrupted_bag = bag_dir
                 record = graph_record(trial, plant=plants[trial.arm_key], settings=settings,
                                       runner=runner, sweep_id=sweep_id, trial_index=i,
                                       output_dir=output_dir, progress_every=progress_every)
                 if not runner.context.ok():  # shut down during the trial: not a result
                     raise ExternalShutdownException()
+                interrupted_bag = None
             except (ExternalShutdownException, KeyboardInterrupt):
-                missing = [t.trial_id for t in trials[i:]]
+                interrupted_at = i
                 break
             except Exception as error:  # one trial's failure must not end the sweep
+                if not runner.context.ok():  # the error is the shutdown's: not a result
+                    interrupted_at = i
+                    break
                 last = traceback.extract_tb(error.__traceback__)[-1]
                 record = TrialRecord.failed(
                     trial.trial_id, arm=trial.arm_key, family=trial.family.value,
@@ -275,14 +315,18 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                                           control_rate_hz=settings.rig.control_rate_hz)
                 simulated_s += trial.design.t_m_s + settings.t_r_s
             records.append(record)
-    if progress is not None and trials and not missing:
+            if checkpoint is not None and i + 1 < len(trials):
+                checkpoint(summary_after(i + 1))
+    summary = summary_after(len(trials) if interrupted_at is None else interrupted_at)
+    if interrupted_at is not None and interrupted_bag is not None:
+        # the trial in progress is not a result: never leave its (half) bag behind
+        remove_stale_bag(interrupted_bag, output_dir=output_dir)
+    if progress is not None and trials and not summary.missing_trials:
         progress(len(trials), len(trials), trials[-1])
     wall_s = time.monotonic() - start
-    summary = summarise(records, settings=settings, plants=plants,
-                        design_f1_hz={a: request.design_f1(a) for a in request.arms},
-                        sweep_id=sweep_id, engine="graph", software=software_versions(),
-                        missing_trials=missing)
     return dataclasses.replace(summary, extra={
+        **summary.extra,
+        "trials_kept": len(kept),
         "wall_time_s": wall_s,
         "simulated_time_s": simulated_s,
         "ticks_run": ticks,
