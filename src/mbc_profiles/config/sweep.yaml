@@ -18,6 +18,8 @@ sweep:
     trial_timeout_s: 30.0   # wall seconds of silence before a trial fails
     real_time: false        # true: pace ticks on the wall clock (live viewing)
     external_nodes: false   # true: plant, glink, analyzer run as separate processes
+    on_failure: "continue"  # or "stop": end the sweep at the first failed trial
+    report: true            # write report.html, tables/ and figures/ at the end
     # Grid overrides for every arm (double arrays), e.g. m1_r_z: [1.0, 2.0]; unset = paper's.
 server:
   ros__parameters:

@@ -9,7 +9,8 @@ under ``output_dir``. A progress bar shows trials done, the current trial and th
 elapsed/remaining; at the end it prints the headline and where the results are.
 
 Exit status: 0 when every trial ran or was infeasible, 1 when some trial failed (the summary
-is written all the same and says why), 2 for invalid parameters, an output_dir that cannot be
+is written all the same and says why; with ``-p on_failure:=stop`` the sweep ends at the first
+failed trial, the rest listed as missing), 2 for invalid parameters, an output_dir that cannot be
 written or lacks disk space, or an output_dir holding another request's sweep; 130 when
 interrupted (Ctrl-C or SIGTERM: the trial in progress is dropped with its bag, the summary of
 the trials done is written, the rest listed as missing).
@@ -48,7 +49,7 @@ from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, write_json_at
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.server_node import DEFAULT_TRIAL_TIMEOUT_S
 from mbc_profiles.sweep.console import ProgressBar, headline
-from mbc_profiles.sweep.graph import run_graph_sweep
+from mbc_profiles.sweep.graph import ON_FAILURE_CHOICES, run_graph_sweep
 from mbc_profiles.sweep.output import (
     DEFAULT_OUTPUT_ROOT,
     new_sweep_id,
@@ -82,6 +83,7 @@ class SweepOptions:
     real_time: bool
     external_nodes: bool
     report: bool
+    on_failure: str
 
 
 class SweepNode(Node):
@@ -132,6 +134,10 @@ class SweepNode(Node):
         external = p("external_nodes", False,
                      "Run only the server here; plant, glink and analyzer run as separate "
                      "processes on the same ROS domain.")
+        on_failure = p("on_failure", ON_FAILURE_CHOICES[0],
+                       "After a failed trial: 'continue' with the next one, or 'stop' the "
+                       "sweep (the rest listed as missing in summary.json; exit status 1).",
+                       choices=ON_FAILURE_CHOICES)
         report = p("report", True, "Write report.html, tables/ and figures/ after the sweep "
                    "(docs/REPORTS.md).")
         grids: dict[str, Any] = {}
@@ -167,7 +173,8 @@ class SweepNode(Node):
                             output_dir=Path(output_dir) if output_dir else None,
                             window=int(window), progress_every=int(progress_every),
                             trial_timeout_s=float(timeout), real_time=bool(real_time),
-                            external_nodes=bool(external), report=bool(report))
+                            external_nodes=bool(external), report=bool(report),
+                            on_failure=str(on_failure))
 
 
 def _descriptor(description: str) -> Any:
@@ -216,7 +223,7 @@ def main(args: Sequence[str] | None = None) -> int:
             external_nodes=options.external_nodes, trial_timeout_s=options.trial_timeout_s,
             real_time=options.real_time, window=options.window,
             progress_every=options.progress_every, context=node.context, extra_nodes=[node],
-            resume=resume, checkpoint=checkpoint)
+            resume=resume, checkpoint=checkpoint, on_failure=options.on_failure)
         summary = dataclasses.replace(
             summary, extra={**summary.extra, "wall_time_s": time.monotonic() - start})
         write_json_atomic(summary_path, summary.to_json())
@@ -231,6 +238,7 @@ def main(args: Sequence[str] | None = None) -> int:
             print(f"resumed: {extra['trials_kept']} trial(s) kept from the previous run in "
                   f"{out_dir}")
         print(f"results: {summary_path} (bags in {out_dir}/<trial_id>/)")
+        stopped_on = extra.get("stopped_on_failure")
         if options.report and summary.missing_trials:
             print("sweep: no report for an incomplete sweep; re-run the same command to "
                   "resume it (the report is written when it completes)", file=sys.stderr)
@@ -242,6 +250,11 @@ def main(args: Sequence[str] | None = None) -> int:
                       f"{error}); re-run `ros2 run mbc_daq analyze {out_dir} --report`",
                       file=sys.stderr)
                 return 1
+        if stopped_on:
+            print(f"sweep: stopped after trial {stopped_on} failed (on_failure = stop); "
+                  f"{len(summary.missing_trials)} trial(s) not run (listed in summary.json "
+                  "missing_trials)", file=sys.stderr)
+            return 1
         if summary.missing_trials:
             print(f"sweep: interrupted; {len(summary.missing_trials)} trial(s) not run "
                   f"(listed in summary.json missing_trials)", file=sys.stderr)

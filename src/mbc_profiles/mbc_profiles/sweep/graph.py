@@ -7,7 +7,8 @@ a test). Either way the server drives each trial in simulated lock-step
 (docs/ARCHITECTURE.md), so the results are bit-identical to the batch engine and between runs.
 
 Infeasible trials are recorded without running; a trial that fails (timeout, a node's error)
-is recorded failed with the reason, and the sweep goes on.
+is recorded failed with the reason, and the sweep goes on (``on_failure="continue"``) or ends
+cleanly with the rest listed as missing (``on_failure="stop"``).
 """
 
 from __future__ import annotations
@@ -56,6 +57,11 @@ from mbc_profiles.trial_msg import build_descriptor
 ProgressCallback = Callable[[int, int, Trial], None]
 
 SPIN_SLICE_S = 0.1
+
+ON_FAILURE_CONTINUE = "continue"
+ON_FAILURE_STOP = "stop"
+ON_FAILURE_CHOICES = (ON_FAILURE_CONTINUE, ON_FAILURE_STOP)
+"""What the sweep does after a failed trial: run the next one, or stop (rest missing)."""
 
 DEFAULT_SETTLE_S = 0.2
 """After a failed trial, wall time to let its messages still in flight drain (and be dropped
@@ -231,8 +237,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     context: Context | None = None, extra_nodes: Sequence[Node] = (),
                     node_parameters: dict[str, Sequence[Parameter]] | None = None,
                     resume: ResumeState | None = None,
-                    checkpoint: Callable[[SweepSummary], None] | None = None
-                    ) -> SweepSummary:
+                    checkpoint: Callable[[SweepSummary], None] | None = None,
+                    on_failure: str = ON_FAILURE_CONTINUE) -> SweepSummary:
     """Run every trial through the graph; bags under output_dir/<trial_id>/.
 
     ``context`` reuses an initialised rclpy Context (then ``domain_id`` is ignored);
@@ -248,7 +254,14 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     far (``complete`` False, the rest in ``missing_trials``) after every trial, so that a
     SIGKILL loses at most the trial in progress. The trial in progress when the context shuts
     down is not recorded and its unfinished bag is removed.
+
+    ``on_failure`` is ``"continue"`` (a failed trial is recorded and the sweep goes on) or
+    ``"stop"``: the first failed trial is recorded and the sweep ends there, the trials not
+    run listed in ``missing_trials`` and ``summary.extra["stopped_on_failure"]`` naming it.
     """
+    if on_failure not in ON_FAILURE_CHOICES:
+        raise ValueError(f"on_failure = {on_failure!r} is not allowed; allowed: "
+                         + ", ".join(ON_FAILURE_CHOICES))
     settings = request.settings
     trials = request.trials()
     plants: dict[str, PlantModel] = {key: settings.build_plant(key) for key in request.arms}
@@ -259,6 +272,7 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     interrupted_at: int | None = None
     kept = dict(resume.kept) if resume is not None else {}
     interrupted_bag: Path | None = None
+    stopped_on: str | None = None
 
     def summary_after(done: int) -> SweepSummary:
         """The records of trials[:done] plus the kept ones after; the rest missing."""
@@ -315,6 +329,11 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                                           control_rate_hz=settings.rig.control_rate_hz)
                 simulated_s += trial.design.t_m_s + settings.t_r_s
             records.append(record)
+            if record.status == STATUS_FAILED and on_failure == ON_FAILURE_STOP:
+                stopped_on = trial.trial_id
+                interrupted_at = i + 1  # this trial is recorded; the rest are missing
+                interrupted_bag = None
+                break
             if checkpoint is not None and i + 1 < len(trials):
                 checkpoint(summary_after(i + 1))
     summary = summary_after(len(trials) if interrupted_at is None else interrupted_at)
@@ -333,6 +352,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
         "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
         "external_nodes": external_nodes,
         "real_time": real_time,
+        "on_failure": on_failure,
+        "stopped_on_failure": stopped_on,
     })
 
 
@@ -377,4 +398,5 @@ def run_server_main(args: Sequence[str] | None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["GraphRunner", "graph_record", "record_from_result", "run_graph_sweep"]
+__all__ = ["ON_FAILURE_CHOICES", "GraphRunner", "graph_record", "record_from_result",
+           "run_graph_sweep"]
