@@ -1,41 +1,18 @@
-"""What the benchmark modules share: a claimed ROS domain, executors and percentiles."""
+"""What the benchmark modules share: executors, memory and percentiles. Domain ids come from
+mbc_plant.ros_domain, the same claims the test harness makes."""
 
 from __future__ import annotations
 
-import fcntl
-import os
 import resource
-import tempfile
-from pathlib import Path
 from typing import Any
 
 EXECUTOR_KINDS = ("events", "single")
 """`events`: rclpy.experimental.EventsExecutor (what the graph uses); `single`:
 SingleThreadedExecutor."""
 
-_LOCK_DIR = Path(os.environ.get("MBC_TEST_ROS_DOMAIN_LOCK_DIR",
-                                Path(tempfile.gettempdir()) / "ros_domain_id_locks"))
-
 
 class BenchmarkError(RuntimeError):
     """A benchmark could not run (no free domain, a stalled chain, a bad option)."""
-
-
-def claim_domain_id() -> tuple[int, int]:
-    """(domain id, lock fd): the first id in 1…101 free by the test harness's flock
-    convention (tests/ros_harness.py), so a benchmark never shares a domain with a test run."""
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    for domain_id in range(1, 102):
-        if str(domain_id) == os.environ.get("ROS_DOMAIN_ID"):
-            continue
-        fd = os.open(_LOCK_DIR / f"domain-{domain_id:03d}.lock", os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        return domain_id, fd
-    raise BenchmarkError(f"no free ROS domain id in 1…101 (lock files in {_LOCK_DIR})")
 
 
 def make_executor(kind: str, context: Any) -> Any:

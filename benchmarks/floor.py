@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 from typing import Any
 
@@ -31,8 +30,9 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, TimeReference
 
-from benchmarks._common import BenchmarkError, claim_domain_id, make_executor
+from benchmarks._common import BenchmarkError, make_executor
 from mbc_plant import rig_topics as rt
+from mbc_plant.ros_domain import DomainClaim, claim_domain_id
 
 SAMPLE_RATE_HZ = 617
 CONTROL_RATE_HZ = 1000
@@ -194,9 +194,10 @@ def run(*, n_ticks: int = 20_000, executor: str = "events", window: int = rt.DEF
         progress_every: int = rt.DEFAULT_PROGRESS_EVERY_TICKS, domain_id: int | None = None,
         timeout_s: float = 120.0) -> dict[str, Any]:
     """µs per tick of the bare chain over n_ticks on the given executor."""
-    lock_fd = None
+    claim: DomainClaim | None = None
     if domain_id is None:
-        domain_id, lock_fd = claim_domain_id()
+        claim = claim_domain_id()
+        domain_id = claim.domain_id
     context = Context()
     rclpy.init(args=[], context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -227,8 +228,8 @@ def run(*, n_ticks: int = 20_000, executor: str = "events", window: int = rt.DEF
                 "progress_every": progress_every}
     finally:
         context.try_shutdown()
-        if lock_fd is not None:
-            os.close(lock_fd)
+        if claim is not None:
+            claim.release()
 
 
 def main() -> None:

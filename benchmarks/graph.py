@@ -12,17 +12,19 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks._common import claim_domain_id, peak_rss_mb
+from benchmarks._common import peak_rss_mb
 from benchmarks.batch import simulated_seconds, subset_request
+from mbc_plant.ros_domain import DomainClaim, claim_domain_id
 from mbc_profiles.core.results import STATUS_OK
 from mbc_profiles.sweep.graph import run_graph_sweep
 
 
 def run(*, trials: int = 0, domain_id: int | None = None) -> dict[str, Any]:
     request = subset_request(trials)
-    lock_fd = None
+    claim: DomainClaim | None = None
     if domain_id is None:
-        domain_id, lock_fd = claim_domain_id()
+        claim = claim_domain_id()
+        domain_id = claim.domain_id
     with tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as out:
         start = time.perf_counter()
         summary = run_graph_sweep(request, sweep_id="bench-graph", output_dir=Path(out),
@@ -38,9 +40,8 @@ def run(*, trials: int = 0, domain_id: int | None = None) -> dict[str, Any]:
               "ticks": ticks, "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
               "executor": "events", "executor_selectable": False,
               "peak_rss_mb": peak_rss_mb()}
-    if lock_fd is not None:
-        import os
-        os.close(lock_fd)
+    if claim is not None:
+        claim.release()
     return result
 
 

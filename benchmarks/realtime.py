@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import os
 import statistics
 import time
 from typing import Any
@@ -21,7 +20,8 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from benchmarks._common import BenchmarkError, claim_domain_id, make_executor, percentile
+from benchmarks._common import BenchmarkError, make_executor, percentile
+from mbc_plant.ros_domain import DomainClaim, claim_domain_id
 
 RATE_HZ = 1000.0
 
@@ -30,9 +30,10 @@ def run(*, seconds: float = 10.0, executor: str = "events",
         domain_id: int | None = None) -> dict[str, Any]:
     if not 0.0 < seconds <= 600.0:
         raise BenchmarkError(f"seconds = {seconds!r} is outside (0, 600]")
-    lock_fd = None
+    claim: DomainClaim | None = None
     if domain_id is None:
-        domain_id, lock_fd = claim_domain_id()
+        claim = claim_domain_id()
+        domain_id = claim.domain_id
     context = Context()
     rclpy.init(args=[], context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -50,8 +51,8 @@ def run(*, seconds: float = 10.0, executor: str = "events",
         node.destroy_node()
     finally:
         context.try_shutdown()
-        if lock_fd is not None:
-            os.close(lock_fd)
+        if claim is not None:
+            claim.release()
     period_ms = 1e3 / RATE_HZ
     errors = [abs((b - a) * 1e3 - period_ms) for a, b in itertools.pairwise(stamps)]
     if not errors:

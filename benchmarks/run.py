@@ -18,7 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from benchmarks._common import EXECUTOR_KINDS, BenchmarkError, claim_domain_id
+from benchmarks._common import EXECUTOR_KINDS, BenchmarkError
+from mbc_plant.ros_domain import claim_domain_id
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 QUICK_GRAPH_TRIALS = 6
@@ -143,11 +144,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rt-seconds", type=float, default=10.0)
     parser.add_argument("--output-dir", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)
-    domain_id, fd = claim_domain_id()
+    claim = claim_domain_id()
     try:
-        res = collect(args, domain_id)
+        res = collect(args, claim.domain_id)
     finally:
-        os.close(fd)
+        claim.release()
     print(render(res))
     args.output_dir.mkdir(parents=True, exist_ok=True)
     stamp = res["created_utc"].replace("-", "").replace(":", "")

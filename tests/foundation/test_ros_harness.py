@@ -14,15 +14,18 @@ import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from tests.ros_harness import (
+from mbc_plant.ros_domain import (
     DOMAIN_ID_MAX,
     DOMAIN_ID_MIN,
     DOMAIN_RANGE_ENV,
+    DomainIdError,
     DomainIdUnavailableError,
-    HarnessError,
-    RosTestGraph,
     claim_domain_id,
     domain_id_candidates,
+)
+from tests.ros_harness import (
+    HarnessError,
+    RosTestGraph,
     ros_test_graph,
     spin_for,
     spin_until,
@@ -218,7 +221,7 @@ _OTHER_RUN = textwrap.dedent("""
     import sys
     sys.path.insert(0, sys.argv[1])
     from pathlib import Path
-    from tests.ros_harness import DomainIdUnavailableError, claim_domain_id
+    from mbc_plant.ros_domain import DomainIdUnavailableError, claim_domain_id
     candidates = [int(x) for x in sys.argv[3].split(",")]
     try:
         claim = claim_domain_id(candidates=candidates, lock_dir=Path(sys.argv[2]))
@@ -256,7 +259,7 @@ def test_a_concurrent_run_never_gets_a_held_id(tmp_path: Path) -> None:
 
 def test_the_session_id_is_held_against_other_runs(ros_domain_id: int) -> None:
     # Another process using the default lock folder cannot get this session's id.
-    from tests.ros_harness import DEFAULT_LOCK_DIR, LOCK_DIR_ENV
+    from mbc_plant.ros_domain import DEFAULT_LOCK_DIR, LOCK_DIR_ENV
 
     lock_dir = Path(os.environ.get(LOCK_DIR_ENV, DEFAULT_LOCK_DIR))
     assert _claim_in_other_process(lock_dir, [ros_domain_id]) == "none"
@@ -270,5 +273,5 @@ def test_domain_candidates_from_environment() -> None:
     assert domain_id_candidates({DOMAIN_RANGE_ENV: "60-62", "ROS_DOMAIN_ID": "61"}) == \
         [60, 62]
     for bad in ("60", "x-y", "62-60", "0-300"):
-        with pytest.raises(HarnessError, match=DOMAIN_RANGE_ENV):
+        with pytest.raises(DomainIdError, match=DOMAIN_RANGE_ENV):
             domain_id_candidates({DOMAIN_RANGE_ENV: bad})
