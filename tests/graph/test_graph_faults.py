@@ -24,7 +24,10 @@ from tests.ros_harness import init_context
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-TIMEOUT_S = 3.0
+TIMEOUT_S = 10.0
+"""Trial timeout of the fault sweeps. Under CI load the server's view of the ROS graph can lose
+a healthy node for a few seconds (seen once at 3 s: "glink not found in the ROS graph" before
+the killed trial), so the timeout leaves room for discovery; the assertions do not depend on it."""
 DISCOVERY_S = 30.0
 ALL_NODES = {rt.PLANT, rt.GLINK, rt.ANALYZER}
 
