@@ -1,0 +1,143 @@
+"""rig_cdr: encoders write exactly rclpy's bytes; decoders read back what rclpy wrote."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from geometry_msgs.msg import AccelStamped, Vector3Stamped
+from hypothesis import given
+from hypothesis import strategies as st
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, TimeReference
+
+from mbc_daq.imu_msgs import UNKNOWN_COVARIANCE, prepare_imu
+from mbc_plant import rig_cdr as cdr
+from mbc_plant import rig_topics as rt
+
+secs = st.integers(min_value=0, max_value=2**31 - 1)
+nanos = st.integers(min_value=0, max_value=999_999_999)
+floats = st.floats(allow_nan=False, width=64)
+frames = st.text(alphabet=st.characters(min_codepoint=32, max_codepoint=126), max_size=23)
+
+
+def _assert_same_message(encoder: cdr.CdrEncoder, values: tuple[object, ...],
+                         msg: object) -> None:
+    """rclpy's bytes except the padding, which the encoder zeroes; and rclpy reads it back."""
+    got = encoder.encode(*values)
+    rclpy_bytes = bytes(serialize_message(msg))
+    assert len(got) == len(rclpy_bytes)
+    assert got == encoder.canonical(rclpy_bytes)
+    assert deserialize_message(got, type(msg)) == msg
+    assert encoder.encode(*values) == got  # the same values, the same bytes
+
+
+def _imu_template(covariance: tuple[float, ...]) -> Imu:
+    msg = Imu()
+    prepare_imu(msg, frame_id=rt.GLINK_FRAME, linear_covariance=covariance)
+    return msg
+
+
+@given(secs, nanos)
+def test_clock_bytes_are_rclpys(sec: int, nanosec: int) -> None:
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = sec, nanosec
+    _assert_same_message(cdr.clock_encoder(), (sec, nanosec), msg)
+
+
+@given(secs, nanos, floats, floats, floats, frames)
+def test_speed_command_bytes_are_rclpys_and_decode_back(
+        sec: int, nanosec: int, x: float, y: float, z: float, frame: str) -> None:
+    msg = Vector3Stamped()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.vector.x, msg.vector.y, msg.vector.z = x, y, z
+    data = bytes(serialize_message(msg))
+    _assert_same_message(cdr.speed_command_encoder(frame_id=frame), (sec, nanosec, x, y, z), msg)
+    assert cdr.decode_vector3_stamped(data) == (sec * 1_000_000_000 + nanosec, x, y, z)
+    # DDS pads payloads to 4 bytes across processes: trailing bytes are ignored
+    assert cdr.decode_vector3_stamped(data + b"\0\0\0") == cdr.decode_vector3_stamped(data)
+
+
+@given(secs, nanos, floats, floats, floats)
+def test_joint_state_bytes_are_rclpys(sec: int, nanosec: int, p: float, v: float,
+                                      e: float) -> None:
+    msg = JointState(name=[rt.JOINT_NAME], position=[p], velocity=[v], effort=[e])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    _assert_same_message(cdr.joint_state_encoder(), (sec, nanosec, p, v, e), msg)
+
+
+@given(secs, nanos, st.lists(floats, min_size=6, max_size=6), frames)
+def test_sensor_truth_bytes_are_rclpys_and_decode_back(
+        sec: int, nanosec: int, values: list[float], frame: str) -> None:
+    msg = AccelStamped()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    lin, ang = msg.accel.linear, msg.accel.angular
+    lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = values
+    data = bytes(serialize_message(msg))
+    _assert_same_message(cdr.sensor_truth_encoder(frame_id=frame), (sec, nanosec, *values), msg)
+    assert cdr.decode_accel_stamped(data) == (sec * 1_000_000_000 + nanosec, tuple(values))
+
+
+@given(secs, nanos, floats, floats, floats,
+       st.lists(st.floats(min_value=0.0, max_value=1.0), min_size=3, max_size=3))
+def test_imu_bytes_are_rclpys_and_decode_back(sec: int, nanosec: int, ax: float, ay: float,
+                                              az: float, diag: list[float]) -> None:
+    covariance = (diag[0], 0.0, 0.0, 0.0, diag[1], 0.0, 0.0, 0.0, diag[2])
+    msg = _imu_template(covariance)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    a = msg.linear_acceleration
+    a.x, a.y, a.z = ax, ay, az
+    data = bytes(serialize_message(msg))
+    encoder = cdr.imu_encoder(_imu_template(covariance))
+    _assert_same_message(encoder, (sec, nanosec, ax, ay, az), msg)
+    assert cdr.decode_imu_linear_acceleration(data) == (sec * 1_000_000_000 + nanosec,
+                                                        ax, ay, az)
+    back = deserialize_message(encoder.encode(sec, nanosec, ax, ay, az), Imu)
+    assert list(back.orientation_covariance) == list(UNKNOWN_COVARIANCE)
+    assert list(back.linear_acceleration_covariance) == list(covariance)
+
+
+@given(secs, nanos, secs, nanos)
+def test_time_reference_bytes_are_rclpys(sec: int, nanosec: int, ref_sec: int,
+                                         ref_nanosec: int) -> None:
+    msg = TimeReference(source=rt.TIME_REFERENCE_SOURCE)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.time_ref.sec, msg.time_ref.nanosec = ref_sec, ref_nanosec
+    _assert_same_message(cdr.time_reference_encoder(), (sec, nanosec, ref_sec, ref_nanosec), msg)
+
+
+def test_a_wrong_layout_fails_at_construction() -> None:
+    """The self-check: an encoder whose double slot is 8 bytes off is refused at once."""
+    msg = Vector3Stamped()
+    msg.header.frame_id = rt.COMMAND_FRAME
+    good = cdr.speed_command_encoder()
+    (stamp_slot, (at, packer)) = good._slots
+    with pytest.raises(cdr.CdrCodecError, match="disagrees with rclpy"):
+        cdr.CdrEncoder(msg, slots=[stamp_slot, (at + 8, packer)],
+                       setters=[cdr._set("header.stamp.sec"),
+                                cdr._set("header.stamp.nanosec"),
+                                cdr._set("vector.x"), cdr._set("vector.y"),
+                                cdr._set("vector.z")])
+
+
+def test_decoders_refuse_what_is_not_the_message() -> None:
+    with pytest.raises(cdr.CdrCodecError, match="too short"):
+        cdr.decode_vector3_stamped(b"\x00\x01\x00\x00" + bytes(8))
+    with pytest.raises(cdr.CdrCodecError, match="encapsulation"):
+        cdr.decode_accel_stamped(b"\x00\x00\x00\x00" + bytes(60))
+    data = cdr.clock_encoder().encode(1, 2)  # a Clock is not an Imu
+    with pytest.raises(cdr.CdrCodecError):
+        cdr.decode_imu_linear_acceleration(data)
+    assert math.isfinite(cdr.decode_vector3_stamped(cdr.speed_command_encoder().encode(
+        0, 0, 1.0, 2.0, 3.0))[1])
+
+
+def test_padding_is_zero_whatever_rclpy_left_there() -> None:
+    """rclpy leaves the 2 alignment bytes after "myrio_ao0\\0" uninitialised; ours are 0."""
+    data = cdr.speed_command_encoder().encode(1, 2, 3.0, 4.0, 5.0)
+    frame_end = 4 + 8 + 4 + len(rt.COMMAND_FRAME) + 1
+    assert data[frame_end:frame_end + 2] == b"\0\0"
+    assert len(data) == frame_end + 2 + 24
