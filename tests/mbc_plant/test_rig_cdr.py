@@ -66,6 +66,10 @@ def test_joint_state_bytes_are_rclpys(sec: int, nanosec: int, p: float, v: float
     msg = JointState(name=[rt.JOINT_NAME], position=[p], velocity=[v], effort=[e])
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     _assert_same_message(cdr.joint_state_encoder(), (sec, nanosec, p, v, e), msg)
+    reference = JointState(name=[rt.JOINT_NAME], position=[p], velocity=[v])
+    reference.header.stamp = msg.header.stamp
+    _assert_same_message(cdr.joint_state_encoder(fields=("position", "velocity")),
+                         (sec, nanosec, p, v), reference)
 
 
 @given(secs, nanos, st.lists(floats, min_size=6, max_size=6), frames)
@@ -104,9 +108,15 @@ def test_imu_bytes_are_rclpys_and_decode_back(sec: int, nanosec: int, ax: float,
 def test_time_reference_bytes_are_rclpys(sec: int, nanosec: int, ref_sec: int,
                                          ref_nanosec: int) -> None:
     msg = TimeReference(source=rt.TIME_REFERENCE_SOURCE)
+    msg.header.frame_id = rt.GLINK_FRAME
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     msg.time_ref.sec, msg.time_ref.nanosec = ref_sec, ref_nanosec
     _assert_same_message(cdr.time_reference_encoder(), (sec, nanosec, ref_sec, ref_nanosec), msg)
+
+
+def test_joint_state_fields_are_checked() -> None:
+    with pytest.raises(cdr.CdrCodecError, match="each must be one of"):
+        cdr.joint_state_encoder(fields=("angle",))
 
 
 def test_a_wrong_layout_fails_at_construction() -> None:

@@ -2,7 +2,9 @@
 
 A thin adapter around mbc_daq.core.glink.GLink and mbc_daq.core.filters.CausalButterworth.
 Per ``/mbc/sensor_truth`` message (tick k, checked to be the next tick) it calls
-``GLink.step(row)`` and publishes every sample that tick completes:
+``GLink.step`` and publishes every sample that tick completes (truth messages already waiting
+behind tick k are taken in the same callback and stepped as runs ending at the progress
+reports, ``ros_take.take_queued``; the cores are bit-identical for any blocking):
 
 * ``/glink/imu`` sensor_msgs/Imu, frame "glink_link", stamp = aligned true instant t_j
   (ns-rounded), linear_acceleration = the quantised reading (m/s²), orientation and angular
@@ -25,7 +27,7 @@ the noise generator (seeded with the trial's seed).
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,10 +43,11 @@ from mbc_daq.imu_msgs import (
     glink_config,
     prepare_imu,
     reading_variance_mps2_sq,
-    set_stamp_s,
     stream_filter_design,
 )
+from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
+from mbc_plant.rig_cdr import decode_accel_stamped
 from mbc_plant.rig_node import (
     Endpoint,
     RigNode,
@@ -53,7 +56,8 @@ from mbc_plant.rig_node import (
     run_node_main,
     subscription_endpoint,
 )
-from mbc_plant.sim_time import join_ns, tick_ns_table
+from mbc_plant.ros_take import take_queued
+from mbc_plant.sim_time import seconds_to_ns, split_ns, tick_ns_table
 from mbc_plant.trial_descriptor import LEVEL_OK, TrialDescriptor, key_values
 
 
@@ -65,7 +69,6 @@ class GLinkNode(RigNode):
         self._glink: GLink | None = None
         self._filter: CausalButterworth | None = None
         self._designs: dict[tuple[float, float, int], ButterworthDesign] = {}
-        self._row = np.zeros((1, 3))
         self._next_tick = 0
         self._n_ticks = 0
         self._every = 1
@@ -78,11 +81,13 @@ class GLinkNode(RigNode):
         self._progress_pub = self.create_publisher(DiagnosticStatus, rt.GLINK_PROGRESS,
                                                    rt.event_qos())
         self._truth_sub = self.create_subscription(AccelStamped, rt.SENSOR_TRUTH,
-                                                   self._on_truth, qos)
-        self._imu = Imu()
-        self._filtered = Imu()
-        self._timeref = TimeReference()
-        self._timeref.source = rt.TIME_REFERENCE_SOURCE
+                                                   self._on_truth, qos, raw=True)
+        # Per-sample messages go out as CDR bytes (mbc_plant.rig_cdr: same types, same bytes);
+        # the Imu encoders carry the trial's covariances, so prepare_trial builds them.
+        self._encode_imu: Callable[..., bytes] | None = None
+        self._encode_filtered: Callable[..., bytes] | None = None
+        self._encode_timeref = rig_cdr.time_reference_encoder(
+            frame_id=rt.GLINK_FRAME, source=rt.TIME_REFERENCE_SOURCE).encode
         self.finish_init()
 
     # -- RigNode -----------------------------------------------------------------------------
@@ -96,10 +101,12 @@ class GLinkNode(RigNode):
             self._designs[key] = design
         self._glink = GLink(config=config)
         self._filter = CausalButterworth(design=design, initial="steady")
-        prepare_imu(self._imu, frame_id=rt.GLINK_FRAME,
+        imu, filtered = Imu(), Imu()
+        prepare_imu(imu, frame_id=rt.GLINK_FRAME,
                     linear_covariance=covariance_diagonal(reading_variance_mps2_sq(config)))
-        prepare_imu(self._filtered, frame_id=rt.GLINK_FRAME, linear_covariance=ZERO_COVARIANCE)
-        self._timeref.header.frame_id = rt.GLINK_FRAME
+        prepare_imu(filtered, frame_id=rt.GLINK_FRAME, linear_covariance=ZERO_COVARIANCE)
+        self._encode_imu = rig_cdr.imu_encoder(imu).encode
+        self._encode_filtered = rig_cdr.imu_encoder(filtered).encode
         self._next_tick = 0
         self._n_ticks = descriptor.n_ticks
         self._every = descriptor.progress_every_ticks
@@ -123,54 +130,72 @@ class GLinkNode(RigNode):
 
     # -- per tick ----------------------------------------------------------------------------
 
-    def _on_truth(self, msg: AccelStamped) -> None:
+    def _on_truth(self, data: bytes) -> None:
         if self.state is not TrialState.RUNNING:
             self.stray(rt.SENSOR_TRUTH)
             return
-        k = self._next_tick
-        stamp = msg.header.stamp
-        stamp_ns = join_ns(stamp.sec, stamp.nanosec)
-        if k >= self._n_ticks or stamp_ns != self._tick_ns[k]:
-            expected = self._tick_ns[k] if k < self._n_ticks else None
-            self.fault(f"{rt.SENSOR_TRUTH}: got a message stamped {stamp_ns} ns, expected "
-                       f"tick {k} of {self._n_ticks} at {expected} ns")
-            return
+        k0 = self._next_tick
+        # This tick and the ones already waiting, stepped as runs that end where a progress
+        # report is due (GLink and the filter are bit-identical for any blocking).
+        batch = [data, *take_queued(self._truth_sub, limit=max(self._n_ticks - k0 - 1, 0))]
+        rows: list[tuple[float, ...]] = []
+        fault: str | None = None
+        for i, raw in enumerate(batch):
+            k = k0 + i
+            stamp_ns, accel = decode_accel_stamped(raw)
+            if k >= self._n_ticks or stamp_ns != self._tick_ns[k]:
+                expected = self._tick_ns[k] if k < self._n_ticks else None
+                fault = (f"{rt.SENSOR_TRUTH}: got a message stamped {stamp_ns} ns, expected "
+                         f"tick {k} of {self._n_ticks} at {expected} ns")
+                break
+            rows.append(accel[:3])
+        start = 0
+        while start < len(rows) and self.state is TrialState.RUNNING:
+            k = k0 + start
+            to_report = self._every - k % self._every  # ticks until progress is due
+            end = min(len(rows), start + to_report)
+            if not self._step(k, np.array(rows[start:end])):
+                return
+            start = end
+        if fault is not None:
+            self.fault(fault)
+
+    def _step(self, k0: int, rows: Any) -> bool:
+        """Ticks k0 … k0 + len(rows) − 1 through the G-Link and filter, their samples
+        published, then progress if due; False if the step failed (trial faulted)."""
         assert self._glink is not None and self._filter is not None
-        linear = msg.accel.linear
-        row = self._row
-        row[0, 0] = linear.x
-        row[0, 1] = linear.y
-        row[0, 2] = linear.z
+        k_last = k0 + rows.shape[0] - 1
         try:
-            samples = self._glink.step(row)
+            samples = self._glink.step(rows)
             filtered = self._filter.step(samples.accel_mps2) if len(samples) else None
         except Exception as err:
-            self.fault(f"G-Link step at tick {k} failed: {type(err).__name__}: {err}")
-            return
+            self.fault(f"G-Link step at ticks {k0}…{k_last} failed: "
+                       f"{type(err).__name__}: {err}")
+            return False
         if filtered is not None:
             self._publish_samples(samples.t_true_s, samples.t_sensor_s, samples.accel_mps2,
                                   filtered)
-        self._next_tick = k + 1
+        self._next_tick = k_last + 1
         if self._next_tick == self._n_ticks or self._next_tick % self._every == 0:
-            self._publish_progress(k, final=self._next_tick == self._n_ticks)
+            self._publish_progress(k_last, final=self._next_tick == self._n_ticks)
         if self._next_tick == self._n_ticks:
             self.trial_finished()
+        return True
 
     def _publish_samples(self, t_true_s: Any, t_sensor_s: Any, readings: Any,
                          filtered: Any) -> None:
-        imu, filt, timeref = self._imu, self._filtered, self._timeref
-        for i in range(t_true_s.shape[0]):
-            set_stamp_s(imu.header.stamp, float(t_true_s[i]))
-            acc = imu.linear_acceleration
-            acc.x, acc.y, acc.z = (float(v) for v in readings[i])
-            self._imu_pub.publish(imu)
-            filt.header.stamp = imu.header.stamp
-            facc = filt.linear_acceleration
-            facc.x, facc.y, facc.z = (float(v) for v in filtered[i])
-            self._filtered_pub.publish(filt)
-            timeref.header.stamp = imu.header.stamp
-            set_stamp_s(timeref.time_ref, float(t_sensor_s[i]))
-            self._timeref_pub.publish(timeref)
+        publish_imu, publish_filtered = self._imu_pub.publish, self._filtered_pub.publish
+        publish_timeref = self._timeref_pub.publish
+        encode_imu, encode_filtered = self._encode_imu, self._encode_filtered
+        assert encode_imu is not None and encode_filtered is not None
+        encode_timeref = self._encode_timeref
+        for t_true, t_sensor, (ax, ay, az), (fx, fy, fz) in zip(
+                t_true_s.tolist(), t_sensor_s.tolist(), readings.tolist(), filtered.tolist(),
+                strict=True):
+            sec, nanosec = split_ns(seconds_to_ns(t_true))
+            publish_imu(encode_imu(sec, nanosec, ax, ay, az))
+            publish_filtered(encode_filtered(sec, nanosec, fx, fy, fz))
+            publish_timeref(encode_timeref(sec, nanosec, *split_ns(seconds_to_ns(t_sensor))))
 
     def _publish_progress(self, tick: int, *, final: bool) -> None:
         assert self._glink is not None and self.trial is not None

@@ -1,8 +1,10 @@
 """`ros2 run mbc_plant plant`: the drive + arm plant as a node (SPEC §4, docs/ARCHITECTURE.md).
 
 A thin adapter around mbc_plant.core.plant.DrivePlant: per ``/mbc/speed_command`` message
-(tick k) it checks k is the next tick, calls ``DrivePlant.step([volts])`` and publishes the
-plant's outputs at t_k:
+(tick k) it checks k is the next tick, calls ``DrivePlant.step`` and publishes the plant's
+outputs at t_k. Commands already waiting behind tick k are taken in the same callback and
+stepped as one run (``ros_take.take_queued``; DrivePlant is bit-identical for any blocking),
+each tick still published on its own:
 
 * ``/mbc/joint_states`` sensor_msgs/JointState: position φ (rad), velocity φ̇ (rad/s),
   effort = gearbox output torque (N·m), name ["arm_joint"];
@@ -26,9 +28,11 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from sensor_msgs.msg import JointState
 
+from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.plant import DrivePlant, PlantModel
 from mbc_plant.core.rig import Rig, arm_case
+from mbc_plant.rig_cdr import decode_vector3_stamped
 from mbc_plant.rig_node import (
     Endpoint,
     RigNode,
@@ -37,7 +41,8 @@ from mbc_plant.rig_node import (
     run_node_main,
     subscription_endpoint,
 )
-from mbc_plant.sim_time import join_ns, tick_ns_table
+from mbc_plant.ros_take import take_queued
+from mbc_plant.sim_time import split_ns, tick_ns_table
 from mbc_plant.trial_descriptor import LEVEL_OK, TrialDescriptor, key_values
 
 PlantKey = tuple[str, Rig, float | None, int, int]
@@ -64,7 +69,6 @@ class PlantNode(RigNode):
         super().__init__(node_name, **node_kwargs)
         self._plants: dict[PlantKey, DrivePlant] = {}
         self._plant: DrivePlant | None = None
-        self._v = np.zeros(1)
         self._next_tick = 0
         self._n_ticks = 0
         self._tick_ns: list[int] = []
@@ -78,12 +82,10 @@ class PlantNode(RigNode):
         self._status_pub = self.create_publisher(DiagnosticStatus, rt.PLANT_STATUS,
                                                  rt.event_qos())
         self._command_sub = self.create_subscription(
-            Vector3Stamped, rt.SPEED_COMMAND, self._on_command, qos)
-
-        self._joint = JointState()
-        self._joint.name = [rt.JOINT_NAME]
-        self._truth = AccelStamped()
-        self._truth.header.frame_id = rt.GLINK_FRAME
+            Vector3Stamped, rt.SPEED_COMMAND, self._on_command, qos, raw=True)
+        # Per-tick messages go out as CDR bytes (mbc_plant.rig_cdr: same types, same bytes).
+        self._encode_joint = rig_cdr.joint_state_encoder(joint_name=rt.JOINT_NAME).encode
+        self._encode_truth = rig_cdr.sensor_truth_encoder(frame_id=rt.GLINK_FRAME).encode
         self.finish_init()
 
     # -- RigNode -----------------------------------------------------------------------------
@@ -119,51 +121,55 @@ class PlantNode(RigNode):
 
     # -- per tick ----------------------------------------------------------------------------
 
-    def _on_command(self, msg: Vector3Stamped) -> None:
+    def _on_command(self, data: bytes) -> None:
         if self.state is not TrialState.RUNNING:
             self.stray(rt.SPEED_COMMAND)
             return
-        k = self._next_tick
-        stamp = msg.header.stamp
-        if msg.vector.z != k or k >= self._n_ticks or \
-                join_ns(stamp.sec, stamp.nanosec) != self._tick_ns[k]:
-            expected = self._tick_ns[k] if k < self._n_ticks else None
-            self.fault(f"{rt.SPEED_COMMAND}: got tick {msg.vector.z!r} stamped "
-                       f"{join_ns(stamp.sec, stamp.nanosec)} ns, expected tick {k} of "
-                       f"{self._n_ticks} at {expected} ns")
-            return
-        assert self._plant is not None
-        self._v[0] = msg.vector.x
-        try:
-            out = self._plant.step(self._v)
-        except Exception as err:
-            self.fault(f"plant step at tick {k} failed: {type(err).__name__}: {err}")
-            return
-        gear_nm = float(out.gearbox_torque_nm[0])
-        joint = self._joint
-        joint.header.stamp = stamp
-        joint.position = [float(out.joint_angle_rad[0])]
-        joint.velocity = [float(out.joint_speed_radps[0])]
-        joint.effort = [gear_nm]
-        self._joint_pub.publish(joint)
-        force = out.sensor_specific_force_mps2[0]
-        truth = self._truth
-        truth.header.stamp = stamp
-        linear = truth.accel.linear
-        linear.x = float(force[0])
-        linear.y = float(force[1])
-        linear.z = float(force[2])
-        truth.accel.angular.z = float(out.joint_accel_radps2[0])
-        self._truth_pub.publish(truth)
+        k0 = self._next_tick
+        # This tick and the ones already waiting: one DrivePlant.step over the run (bit for
+        # bit the same as tick by tick), then each tick's messages in order.
+        batch = [data, *take_queued(self._command_sub, limit=max(self._n_ticks - k0 - 1, 0))]
+        volts: list[float] = []
+        fault: str | None = None
+        for i, raw in enumerate(batch):
+            k = k0 + i
+            stamp_ns, v, _code, tick = decode_vector3_stamped(raw)
+            if tick != k or k >= self._n_ticks or stamp_ns != self._tick_ns[k]:
+                expected = self._tick_ns[k] if k < self._n_ticks else None
+                fault = (f"{rt.SPEED_COMMAND}: got tick {tick!r} stamped {stamp_ns} ns, "
+                         f"expected tick {k} of {self._n_ticks} at {expected} ns")
+                break
+            volts.append(v)
+        if volts:
+            self._step(k0, volts)
+        if fault is not None:
+            self.fault(fault)
 
-        motor_nm = abs(float(out.motor_torque_nm[0]))
-        if motor_nm > self._peak_motor_nm:
-            self._peak_motor_nm = motor_nm
-        if abs(gear_nm) > self._peak_gearbox_nm:
-            self._peak_gearbox_nm = abs(gear_nm)
-        if out.torque_saturated[0]:
-            self._saturated_ticks += 1
-        self._next_tick = k + 1
+    def _step(self, k0: int, volts: list[float]) -> None:
+        """Ticks k0 … k0 + len(volts) − 1 through the plant, their outputs published."""
+        assert self._plant is not None
+        try:
+            out = self._plant.step(np.array(volts))
+        except Exception as err:
+            self.fault(f"plant step at ticks {k0}…{k0 + len(volts) - 1} failed: "
+                       f"{type(err).__name__}: {err}")
+            return
+        gear_nm = out.gearbox_torque_nm
+        force = out.sensor_specific_force_mps2
+        publish_joint, publish_truth = self._joint_pub.publish, self._truth_pub.publish
+        encode_joint, encode_truth = self._encode_joint, self._encode_truth
+        tick_ns = self._tick_ns
+        for k, phi, phi_dot, gear, (fx, fy, fz), phi_dd in zip(
+                range(k0, k0 + len(volts)), out.joint_angle_rad.tolist(),
+                out.joint_speed_radps.tolist(), gear_nm.tolist(), force.tolist(),
+                out.joint_accel_radps2.tolist(), strict=True):
+            sec, nanosec = split_ns(tick_ns[k])
+            publish_joint(encode_joint(sec, nanosec, phi, phi_dot, gear))
+            publish_truth(encode_truth(sec, nanosec, fx, fy, fz, 0.0, 0.0, phi_dd))
+        self._peak_motor_nm = max(self._peak_motor_nm, float(np.max(np.abs(out.motor_torque_nm))))
+        self._peak_gearbox_nm = max(self._peak_gearbox_nm, float(np.max(np.abs(gear_nm))))
+        self._saturated_ticks += int(np.count_nonzero(out.torque_saturated))
+        self._next_tick = k0 + len(volts)
         if self._next_tick == self._n_ticks:
             self._publish_status()
             self.trial_finished()

@@ -196,20 +196,28 @@ def speed_command_encoder(*, frame_id: str = rt.COMMAND_FRAME) -> CdrEncoder:
                                _set("vector.z")])
 
 
-def joint_state_encoder(*, joint_name: str = rt.JOINT_NAME) -> CdrEncoder:
-    """sensor_msgs/JointState of one joint: encode(sec, nanosec, position, velocity, effort)."""
-    msg = JointState(name=[joint_name], position=[0.0], velocity=[0.0], effort=[0.0])
+def joint_state_encoder(*, joint_name: str = rt.JOINT_NAME,
+                        fields: Sequence[str] = ("position", "velocity", "effort")
+                        ) -> CdrEncoder:
+    """sensor_msgs/JointState of one joint, ``fields`` one value each and the other
+    sequences empty: encode(sec, nanosec, *one value per field, in JointState's order)."""
+    order = ("position", "velocity", "effort")
+    unknown = set(fields) - set(order)
+    if unknown or not fields:
+        raise CdrCodecError(f"fields = {tuple(fields)!r}: each must be one of {order}")
+    msg = JointState(name=[joint_name], **{name: [0.0] for name in fields})
     c = _Cursor()
     stamp = c.header("")
     c.field(4)  # name: sequence length
     c.string(joint_name)
     slots: list[_Slot] = [(stamp, _STAMP)]
-    for _ in ("position", "velocity", "effort"):
+    for name in order:
         c.field(4)  # sequence length
-        slots.append((c.field(8), _D1))
+        if name in fields:
+            slots.append((c.field(8), _D1))
     return CdrEncoder(msg, slots=slots, padding=c.padding,
-                      setters=[*_STAMP_SETTERS, _set("position[0]"), _set("velocity[0]"),
-                               _set("effort[0]")])
+                      setters=[*_STAMP_SETTERS, *(_set(f"{name}[0]") for name in order
+                                                  if name in fields)])
 
 
 def sensor_truth_encoder(*, frame_id: str = rt.GLINK_FRAME) -> CdrEncoder:
@@ -237,11 +245,13 @@ def imu_encoder(template: Imu) -> CdrEncoder:
                                                   for a in "xyz")])
 
 
-def time_reference_encoder(*, source: str = rt.TIME_REFERENCE_SOURCE) -> CdrEncoder:
+def time_reference_encoder(*, frame_id: str = rt.GLINK_FRAME,
+                           source: str = rt.TIME_REFERENCE_SOURCE) -> CdrEncoder:
     """sensor_msgs/TimeReference: encode(sec, nanosec, time_ref sec, time_ref nanosec)."""
     msg = TimeReference(source=source)
+    msg.header.frame_id = frame_id
     c = _Cursor()
-    stamp = c.header("")
+    stamp = c.header(frame_id)
     time_ref = c.field(4, count=2)
     c.string(source)
     return CdrEncoder(msg, slots=[(stamp, _STAMP), (time_ref, _STAMP)], padding=c.padding,

@@ -42,6 +42,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
 from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
@@ -157,11 +158,11 @@ class ProfileServer(Node):
                                                   self._on_diagnostics, event)
         self._reset_srv = self.create_service(Trigger, "~/reset", self._on_reset)
 
-        self._clock_msg = ClockMsg()
-        self._command_msg = Vector3Stamped()
-        self._command_msg.header.frame_id = rt.COMMAND_FRAME
-        self._reference_msg = JointState()
-        self._reference_msg.name = [rt.JOINT_NAME]
+        # Per-tick messages go out as CDR bytes (mbc_plant.rig_cdr: same types, same bytes).
+        self._encode_clock = rig_cdr.clock_encoder().encode
+        self._encode_command = rig_cdr.speed_command_encoder(frame_id=rt.COMMAND_FRAME).encode
+        self._encode_reference = rig_cdr.joint_state_encoder(
+            joint_name=rt.JOINT_NAME, fields=("position", "velocity")).encode
 
         self.state = ServerState.IDLE
         self._job: TrialJob | None = None
@@ -421,23 +422,18 @@ class ProfileServer(Node):
         start = time.perf_counter()
         block = stream.step(count)
         rate = job.descriptor.control_rate_hz
-        clock, command, reference = self._clock_msg, self._command_msg, self._reference_msg
-        clock_stamp, command_stamp = clock.clock, command.header.stamp
-        reference_stamp = reference.header.stamp
-        vector = command.vector
-        for i in range(count):
-            k = int(block.tick[i])
+        publish_clock = self._clock_pub.publish
+        publish_command = self._command_pub.publish
+        publish_reference = self._reference_pub.publish
+        encode_clock, encode_command = self._encode_clock, self._encode_command
+        encode_reference = self._encode_reference
+        for k, volts, code, theta, omega in zip(
+                block.tick.tolist(), block.volts_v.tolist(), block.dac_code.tolist(),
+                block.theta_rad.tolist(), block.omega_radps.tolist(), strict=True):
             sec, nanosec = split_ns(tick_ns(k, rate))
-            clock_stamp.sec = command_stamp.sec = reference_stamp.sec = sec
-            clock_stamp.nanosec = command_stamp.nanosec = reference_stamp.nanosec = nanosec
-            self._clock_pub.publish(clock)
-            vector.x = float(block.volts_v[i])
-            vector.y = float(block.dac_code[i])
-            vector.z = float(k)
-            self._command_pub.publish(command)
-            reference.position = [float(block.theta_rad[i])]
-            reference.velocity = [float(block.omega_radps[i])]
-            self._reference_pub.publish(reference)
+            publish_clock(encode_clock(sec, nanosec))
+            publish_command(encode_command(sec, nanosec, volts, float(code), float(k)))
+            publish_reference(encode_reference(sec, nanosec, theta, omega))
         self._next_tick = limit
         self.tick_wall_s += time.perf_counter() - start
         if self._next_tick == n_ticks:
