@@ -1,7 +1,8 @@
 """Figure `batch`: the default design of experiments through the batch engine.
 
 Simulated seconds per wall second sums each feasible trial's duration t_m + t_r (its ticks
-over the control rate).
+over the control rate). cpu_s is the process's CPU time over the same span: well below wall_s,
+the machine was busy with something else.
 """
 
 from __future__ import annotations
@@ -45,12 +46,15 @@ def simulated_seconds(request: SweepRequest, feasible_ids: set[str]) -> float:
 def run(*, trials: int = 0) -> dict[str, Any]:
     request = subset_request(trials)
     start = time.perf_counter()
+    cpu_start = time.process_time()
     summary = run_batch_sweep(request, sweep_id="bench-batch")
     wall_s = time.perf_counter() - start
+    cpu_s = time.process_time() - cpu_start
     feasible = {r.trial_id for r in summary.trials if r.status == STATUS_OK}
     sim_s = simulated_seconds(request, feasible)
     return {"trials": len(summary.trials), "feasible_trials": len(feasible),
-            "wall_s": wall_s, "simulated_s": sim_s, "sim_s_per_wall_s": sim_s / wall_s}
+            "wall_s": wall_s, "cpu_s": cpu_s, "simulated_s": sim_s,
+            "sim_s_per_wall_s": sim_s / wall_s}
 
 
 def main() -> None:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
 import scipy.linalg
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from mbc_plant.core.modal import (
+    all_modes,
     calibrate_stiffness_scale,
     in_plane_fe,
     in_plane_modes,
@@ -104,3 +107,26 @@ def test_free_vibration_energy_decays_at_the_rayleigh_modal_damping() -> None:
         assert energy(y) / e0 == pytest.approx(expected, rel=1e-7)
     modes = in_plane_modes(geometry, joint_stiffness_nm_per_rad=K_M, n_elements=8)
     assert modes.damping_ratios[0] == pytest.approx(zeta1, rel=1e-9)
+
+
+def _blas_threads() -> list[int]:
+    return [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
+
+
+def test_eigen_solves_run_on_one_blas_thread_and_leave_the_callers_limit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Tiny eigenproblems are far slower threaded (issue 6); the limit is scoped to them."""
+    during: list[list[int]] = []
+    real = scipy.linalg.eigh
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        during.append(_blas_threads())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(scipy.linalg, "eigh", spy)
+    with threadpool_limits(limits=2, user_api="blas"):
+        assert _blas_threads() and set(_blas_threads()) == {2}
+        modes = all_modes(ARMS["L363"].geometry, joint_stiffness_nm_per_rad=K_M)
+        assert set(_blas_threads()) == {2}
+    assert len(modes) == 9 and len(during) == 3
+    assert all(set(threads) == {1} for threads in during)

@@ -30,9 +30,10 @@ from mbc_daq.offline import (
     s_to_stamp,
     trial_status_message,
 )
+from mbc_plant.core.plant import simulate
 from mbc_profiles import sweep_batch
 from mbc_profiles.core import trial as trial_module
-from mbc_profiles.core.doe import DoeGrid, Trial
+from mbc_profiles.core.doe import DoeGrid
 from mbc_profiles.core.results import (
     SCHEMA_VERSION,
     STATUS_FAILED,
@@ -244,20 +245,35 @@ def test_noise_seed_depends_only_on_sweep_seed_and_trial_id() -> None:
 
 # -- a failing trial -------------------------------------------------------------------------
 
+def _small_request() -> SweepRequest:
+    grid = DoeGrid(m1_r_z=(1.0, 2.0), m1_zeta=(0.1,), m1_r_c=(0.0, 2.0), m2_r_n=(1.0,))
+    return SweepRequest(arms=("L363",), families=("M1", "M2"), grids=(("L363", grid),))
+
+
+def _assert_others_as_in_full(summary: SweepSummary, full: FullRuns, doomed: str) -> None:
+    """Every trial but the doomed one has exactly its result of the full sweep."""
+    reference = {t.trial_id: t for t in full.summary.trials}
+    for record in summary.trials:
+        if record.trial_id != doomed:
+            assert record.status == STATUS_OK
+            assert record.rms_mps2 == reference[record.trial_id].rms_mps2
+            assert record.peak_motor_torque_nm == reference[record.trial_id].peak_motor_torque_nm
+
+
 @pytest.mark.slow
 def test_a_trial_that_raises_is_recorded_failed(monkeypatch: pytest.MonkeyPatch,
                                                 full: FullRuns) -> None:
-    grid = DoeGrid(m1_r_z=(1.0, 2.0), m1_zeta=(0.1,), m1_r_c=(0.0, 2.0), m2_r_n=(1.0,))
-    request = SweepRequest(arms=("L363",), families=("M1", "M2"), grids=(("L363", grid),))
+    request = _small_request()
     doomed = "L363-M1-rz1-z0.1-rc2"
-    real = batch.run_trial
+    real = batch.finish_trial
 
-    def flaky(trial: Trial, **kwargs: Any) -> trial_module.TrialRun:
-        if trial.trial_id == doomed:
+    def flaky(plan: trial_module.TrialPlan, *args: Any, **kwargs: Any
+              ) -> trial_module.TrialRun:
+        if plan.trial.trial_id == doomed:
             raise FloatingPointError("plant diverged (test)")
-        return real(trial, **kwargs)
+        return real(plan, *args, **kwargs)
 
-    monkeypatch.setattr(batch, "run_trial", flaky)
+    monkeypatch.setattr(batch, "finish_trial", flaky)
     summary = run_batch_sweep(request, sweep_id="test-failing")
     by_id = {t.trial_id: t for t in summary.trials}
     assert list(by_id) == ["L363-M1-rz1-z0.1-rc0", doomed, "L363-M1-rz2-z0.1-rc0",
@@ -268,11 +284,7 @@ def test_a_trial_that_raises_is_recorded_failed(monkeypatch: pytest.MonkeyPatch,
     assert failed.params == {"r_z": 1.0, "zeta": 0.1, "r_c": 2.0}
     assert failed.reduction_pct is None and not failed.is_reference
     # The others keep exactly the results they have in the full sweep (seeds per trial id).
-    reference = {t.trial_id: t for t in full.summary.trials}
-    for trial_id, record in by_id.items():
-        if trial_id != doomed:
-            assert record.status == STATUS_OK
-            assert record.rms_mps2 == reference[trial_id].rms_mps2
+    _assert_others_as_in_full(summary, full, doomed)
     # Only the surviving candidate can be the reference now.
     [arm] = summary.arms
     assert arm.reference_trial_id == "L363-M1-rz1-z0.1-rc0"
@@ -281,6 +293,89 @@ def test_a_trial_that_raises_is_recorded_failed(monkeypatch: pytest.MonkeyPatch,
     assert by_id["L363-M2-rn1"].reduction_pct == pytest.approx(
         (ref - by_id["L363-M2-rn1"].rms_mps2) / ref * 100.0, rel=1e-13)
     assert "1 failed" in headline(summary)
+
+
+@pytest.mark.slow
+def test_a_trial_whose_command_the_plant_rejects_fails_alone(monkeypatch: pytest.MonkeyPatch,
+                                                              full: FullRuns) -> None:
+    """One bad command fails the arm's trials stepped side by side: they are then stepped one
+    by one, so only that trial fails, with the plant's own message."""
+    doomed = "L363-M1-rz2-z0.1-rc0"
+    real = trial_module.command_batch
+
+    def corrupted(design: Any, **kwargs: Any) -> Any:
+        block = real(design, **kwargs)
+        if profile_params(design.params) == full.summary.trial(doomed).params:
+            volts = block.volts_v.copy()
+            volts[7] = math.nan
+            return dataclasses.replace(block, volts_v=volts)
+        return block
+
+    monkeypatch.setattr(trial_module, "command_batch", corrupted)
+    summary = run_batch_sweep(_small_request(), sweep_id="test-bad-command")
+    failed = summary.trial(doomed)
+    assert failed.status == STATUS_FAILED
+    assert failed.reason.startswith("PlantInputError: command_v[7] = nan is not a finite")
+    _assert_others_as_in_full(summary, full, doomed)
+
+
+@pytest.mark.slow
+def test_stepping_side_by_side_failing_midway_steps_the_rest_alone(
+        monkeypatch: pytest.MonkeyPatch, full: FullRuns) -> None:
+    real = batch.simulate_many
+    broke: list[int] = []
+
+    def breaks_after_two(model: Any, commands: Any) -> Iterator[Any]:
+        outputs = real(model, commands)
+
+        def gen() -> Iterator[Any]:
+            yield next(outputs)
+            yield next(outputs)
+            broke.append(len(commands))
+            raise FloatingPointError("group diverged (test)")
+
+        return gen()
+
+    monkeypatch.setattr(batch, "simulate_many", breaks_after_two)
+    summary = run_batch_sweep(_small_request(), sweep_id="test-midway")
+    assert broke == [5] and len(summary.trials) == 5
+    _assert_others_as_in_full(summary, full, doomed="")
+
+
+SWEEP_LEVEL = ("reduction_pct", "comparable", "is_reference", "note")
+"""Record fields the summary fills in from the other trials (not from the trial's run)."""
+
+
+@pytest.mark.slow
+def test_records_equal_the_trials_run_one_by_one(full: FullRuns) -> None:
+    """The batch engine steps an arm's trials side by side; run_trial runs one alone."""
+    request = SweepRequest()
+    plants = {arm: request.settings.build_plant(arm) for arm in request.arms}
+    for trial in request.trials()[::9]:
+        alone = TrialRecord.from_run(run_trial(trial, plant=plants[trial.arm_key],
+                                               settings=request.settings))
+        in_sweep = dataclasses.asdict(full.summary.trial(trial.trial_id))
+        assert {k: v for k, v in dataclasses.asdict(alone).items() if k not in SWEEP_LEVEL} == {
+            k: v for k, v in in_sweep.items() if k not in SWEEP_LEVEL}
+
+
+def test_finishing_a_plan_needs_outputs_exactly_when_feasible() -> None:
+    request = _small_request()
+    settings = request.settings
+    plant = settings.build_plant("L363")
+    [feasible, *_] = request.trials()
+    plan = trial_module.plan_trial(feasible, plant=plant, settings=settings)
+    assert plan.command is not None
+    with pytest.raises(trial_module.TrialPlanError, match="exactly when the plan has a command"):
+        trial_module.finish_trial(plan, None, settings=settings)
+    short = simulate(plant, plan.command.volts_v[:-1])
+    with pytest.raises(trial_module.TrialPlanError, match="ticks of plant outputs"):
+        trial_module.finish_trial(plan, short, settings=settings)
+    infeasible = dataclasses.replace(plan, command=None)
+    with pytest.raises(trial_module.TrialPlanError, match="exactly when the plan has a command"):
+        trial_module.finish_trial(infeasible, short, settings=settings)
+    run = trial_module.finish_trial(infeasible, None, settings=settings)
+    assert run.plant is None and run.samples is None and run.residual is None
 
 
 # -- the executable --------------------------------------------------------------------------

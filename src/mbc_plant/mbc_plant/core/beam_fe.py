@@ -101,19 +101,19 @@ def assemble_bending(*, nodes_m: FloatArray, ei_nm2: float, mass_per_length_kgpm
     for e in range(n_nodes - 1):
         ke, me = hermite_bending_element(ei_nm2=ei_nm2, mass_per_length_kgpm=mass_per_length_kgpm,
                                          length_m=float(nodes_m[e + 1] - nodes_m[e]))
-        idx = np.arange(2 * e, 2 * e + 4)
-        k_full[np.ix_(idx, idx)] += ke
-        m_full[np.ix_(idx, idx)] += me
+        block = slice(2 * e, 2 * e + 4)
+        k_full[block, block] += ke
+        m_full[block, block] += me
     matches = np.flatnonzero(np.isclose(nodes_m, sensor_at_m, rtol=0.0, atol=1e-12))
     if matches.size != 1 or matches[0] == 0:
         raise MeshError(f"no mesh node at the sensor position {sensor_at_m} m")
     sensor_node = int(matches[0])
     m_full[2 * sensor_node, 2 * sensor_node] += sensor_mass_kg
     m_full[2 * sensor_node + 1, 2 * sensor_node + 1] += sensor_rotary_inertia_kgm2
-    keep = np.arange(1, full)  # drop the root translation: the root is on the joint axis
+    # Drop the root translation (DOF 0): the root is on the joint axis.
     return BendingModel(nodes_m=np.asarray(nodes_m, dtype=float),
-                        stiffness=k_full[np.ix_(keep, keep)],
-                        mass=m_full[np.ix_(keep, keep)],
+                        stiffness=k_full[1:, 1:].copy(),
+                        mass=m_full[1:, 1:].copy(),
                         sensor_node=sensor_node)
 
 
@@ -126,9 +126,9 @@ def assemble_torsion(*, nodes_m: FloatArray, gj_nm2: float, polar_inertia_per_le
     m_full = np.zeros((n_nodes, n_nodes))
     for e in range(n_nodes - 1):
         h = float(nodes_m[e + 1] - nodes_m[e])
-        idx = np.array([e, e + 1])
-        k_full[np.ix_(idx, idx)] += gj_nm2 / h * np.array([[1.0, -1.0], [-1.0, 1.0]])
-        m_full[np.ix_(idx, idx)] += polar_inertia_per_length_kgm * h / 6.0 * np.array(
+        block = slice(e, e + 2)
+        k_full[block, block] += gj_nm2 / h * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        m_full[block, block] += polar_inertia_per_length_kgm * h / 6.0 * np.array(
             [[2.0, 1.0], [1.0, 2.0]])
     sensor_node = int(np.argmin(np.abs(nodes_m - sensor_at_m)))
     m_full[sensor_node, sensor_node] += sensor_polar_inertia_kgm2

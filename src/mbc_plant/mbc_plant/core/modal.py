@@ -9,13 +9,17 @@ joint motion does not excite them, so they are reported, not simulated.
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 from numpy.typing import NDArray
+from threadpoolctl import ThreadpoolController
 
 from mbc_plant.core.beam_fe import (
     BendingModel,
@@ -36,6 +40,28 @@ DEFAULT_N_MODES = 3
 
 class ModalError(ValueError):
     """A modal model cannot be built with the requested settings."""
+
+
+_BLAS_LIMIT_LOCK = threading.Lock()
+
+
+@functools.cache
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()
+
+
+def _eigh_one_blas_thread(a: FloatArray, b: FloatArray, **kwargs: Any) -> Any:
+    """scipy.linalg.eigh(a, b, **kwargs) with BLAS limited to one thread for the call.
+
+    Why: these FE eigenproblems are tiny (~50 DOF), yet OpenBLAS hands parts of the solver
+    (its dsygst and dsyev steps) to its threads at this size. On the 2-core machine, partly
+    busy, a 49-DOF solve took 5.7 ms threaded against 0.5 ms on one thread, and a calibrated
+    plant build makes ~23 of them (issue 6). One thread gives the same bits as the threaded
+    solve did here, and the same on any core count. Scoped: the caller's limits come back on
+    exit; the lock keeps concurrent calls from restoring each other's limits.
+    """
+    with _BLAS_LIMIT_LOCK, _blas_controller().limit(limits=1, user_api="blas"):
+        return scipy.linalg.eigh(a, b, **kwargs)
 
 
 def in_plane_fe(geometry: ArmGeometry, *, n_elements: int = DEFAULT_N_ELEMENTS,
@@ -141,7 +167,7 @@ def in_plane_modes(geometry: ArmGeometry, *, joint_stiffness_nm_per_rad: float,
         raise ModalError(f"joint_stiffness_nm_per_rad = {joint_stiffness_nm_per_rad} must be > 0")
     k = fe.with_root_spring(joint_stiffness_nm_per_rad)
     # The full solver: the subset driver loses ~1e-6 on mode 1 on fine meshes.
-    eigval, shapes = scipy.linalg.eigh(k, fe.mass, driver="gv")
+    eigval, shapes = _eigh_one_blas_thread(k, fe.mass, driver="gv")
     omega = np.sqrt(eigval[:n_modes])
     shapes = shapes[:, :n_modes]
     # Sign convention: positive sensor displacement in each mode.
@@ -223,14 +249,14 @@ def all_modes(geometry: ArmGeometry, *, joint_stiffness_nm_per_rad: float,
                            sensor_rotary_inertia_kgm2=geometry.sensor_inertia_outofplane_kgm2)
     # Clamped root out of plane: drop the root rotation DOF too.
     k_out, m_out = out.stiffness[1:, 1:], out.mass[1:, 1:]
-    w2 = scipy.linalg.eigh(k_out, m_out, eigvals_only=True, driver="gv")[:n_per_kind]
+    w2 = _eigh_one_blas_thread(k_out, m_out, eigvals_only=True, driver="gv")[:n_per_kind]
     named += [NamedMode(float(np.sqrt(v) / (2 * np.pi)), "out-of-plane bending", i + 1, False)
               for i, v in enumerate(w2)]
     k_t, m_t = assemble_torsion(nodes_m=nodes, gj_nm2=section.gj_nm2 * stiffness_scale,
                                 polar_inertia_per_length_kgm=section.polar_inertia_per_length_kgm,
                                 sensor_at_m=geometry.sensor_position_m,
                                 sensor_polar_inertia_kgm2=geometry.sensor_inertia_polar_kgm2)
-    w2t = scipy.linalg.eigh(k_t, m_t, eigvals_only=True, driver="gv")[:n_per_kind]
+    w2t = _eigh_one_blas_thread(k_t, m_t, eigvals_only=True, driver="gv")[:n_per_kind]
     named += [NamedMode(float(np.sqrt(v) / (2 * np.pi)), "torsion", i + 1, False)
               for i, v in enumerate(w2t)]
     return sorted(named, key=lambda m: m.frequency_hz)

@@ -115,19 +115,58 @@ def check_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> 
                             rig=settings.rig)
 
 
-def run_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> TrialRun:
-    """Run one trial in batch; an infeasible trial returns its reason and no streams."""
+class TrialPlanError(ValueError):
+    """A trial plan was finished with plant outputs that are not its command's."""
+
+
+@dataclass(frozen=True)
+class TrialPlan:
+    """A trial checked against the rig and, when feasible, its command: what the plant is fed.
+
+    The batch engine plans every trial of an arm, steps their plants side by side
+    (simulate_many), then finishes each (finish_trial); run_trial does the three for one.
+    """
+
+    trial: Trial
+    rig_check: RigCheck
+    command: CommandBlock | None
+    """None when the trial is infeasible."""
+
+
+def plan_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> TrialPlan:
+    """The trial's rig check and, when feasible, its myRIO command."""
     rig_check = check_trial(trial, plant=plant, settings=settings)
-    if not rig_check.feasible:
-        return TrialRun(trial=trial, rig_check=rig_check, command=None, plant=None,
+    command = (command_batch(trial.design, rig=settings.rig, t_r_s=settings.t_r_s)
+               if rig_check.feasible else None)
+    return TrialPlan(trial=trial, rig_check=rig_check, command=command)
+
+
+def finish_trial(plan: TrialPlan, outputs: PlantOutputs | None, *,
+                 settings: SweepSettings) -> TrialRun:
+    """The trial from its plant's outputs for plan.command: G-Link samples and residual RMS.
+    An infeasible plan (no command, outputs None) returns its reason and no streams."""
+    command = plan.command
+    if command is None or outputs is None:
+        if command is not None or outputs is not None:
+            raise TrialPlanError(f"trial {plan.trial.trial_id}: plant outputs are given exactly "
+                                 "when the plan has a command (a feasible trial)")
+        return TrialRun(trial=plan.trial, rig_check=plan.rig_check, command=None, plant=None,
                         samples=None, residual=None)
-    command = command_batch(trial.design, rig=settings.rig, t_r_s=settings.t_r_s)
-    outputs = simulate(plant, command.volts_v)
-    config = trial_glink_config(settings, trial.trial_id)
+    if len(outputs) != len(command):
+        raise TrialPlanError(f"trial {plan.trial.trial_id}: {len(outputs)} ticks of plant "
+                             f"outputs for a command of {len(command)} ticks")
+    config = trial_glink_config(settings, plan.trial.trial_id)
     samples = glink_batch(outputs.sensor_specific_force_mps2, config=config)
     residual = residual_rms(samples.t_true_s, samples.accel_mps2[:, 0],
-                            t_m_s=trial.design.t_m_s, sample_rate_hz=config.sample_rate_hz,
+                            t_m_s=plan.trial.design.t_m_s, sample_rate_hz=config.sample_rate_hz,
                             t_r_s=settings.t_r_s, cutoff_hz=settings.cutoff_hz,
                             order=settings.filter_order)
-    return TrialRun(trial=trial, rig_check=rig_check, command=command, plant=outputs,
+    return TrialRun(trial=plan.trial, rig_check=plan.rig_check, command=command, plant=outputs,
                     samples=samples, residual=residual)
+
+
+def run_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> TrialRun:
+    """Run one trial in batch; an infeasible trial returns its reason and no streams."""
+    plan = plan_trial(trial, plant=plant, settings=settings)
+    outputs = None if plan.command is None else simulate(plant, plan.command.volts_v)
+    return finish_trial(plan, outputs, settings=settings)
