@@ -1,45 +1,132 @@
-"""Figure `graph`: the default design through the ROS 2 graph in one process (as it is:
-mbc_profiles.sweep.graph.run_graph_sweep, whose executor is the EventsExecutor, not
-selectable), with this process's peak memory. Run as its own process so the peak is the
-graph sweep's alone."""
+"""Figures `graph`, `graph_jobs`, `graph_executors`: the default design (or its first N trials)
+through the ROS 2 graph (mbc_profiles.sweep.graph.run_graph_sweep) with ``--jobs`` worker
+processes (1: the composed graph in this process) on ``--executor`` (events:
+EventsExecutor, single: SingleThreadedExecutor), with the peak memory. Run as its own process
+so the peak is the graph sweep's alone.
+
+Memory: ``peak_rss_mb`` is this process's ``ru_maxrss`` with jobs=1; with jobs > 1 it is the
+largest sum of RSS over this process and its workers, sampled every :data:`RSS_SAMPLE_S` from
+/proc/<pid>/smaps_rollup. That sum counts the pages the processes share (libraries) once per
+process; ``peak_pss_tree_sampled_mb`` (Σ PSS, shared pages split between their users) is the
+memory the tree really takes. Also reported: this process's own peak, the largest worker's
+``ru_maxrss`` (RUSAGE_CHILDREN) and the bound parent + jobs × largest worker."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks._common import peak_rss_mb
+from benchmarks._common import EXECUTOR_KINDS, peak_rss_mb
 from benchmarks.batch import simulated_seconds, subset_request
 from mbc_plant.ros_domain import DomainClaim, claim_domain_id
 from mbc_profiles.core.results import STATUS_OK
-from mbc_profiles.sweep.graph import run_graph_sweep
+from mbc_profiles.sweep.graph import MAX_JOBS, run_graph_sweep
+
+RSS_SAMPLE_S = 0.2
 
 
-def run(*, trials: int = 0, domain_id: int | None = None) -> dict[str, Any]:
+def _rss_pss_kib(pid: int) -> tuple[int, int]:
+    """(RSS, PSS) of a process in KiB; (0, 0) if it is gone."""
+    rss = pss = 0
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Rss:"):
+                rss = int(line.split()[1])
+            elif line.startswith("Pss:"):
+                pss = int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return rss, pss
+
+
+def _descendants(root: int) -> list[int]:
+    """Every live process below root (by /proc/<pid>/stat parent ids)."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(entry.name))
+    out: list[int] = []
+    todo = [root]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+class TreeRssSampler:
+    """Largest Σ RSS and Σ PSS of this process and its descendants, sampled in a thread."""
+
+    def __init__(self, period_s: float = RSS_SAMPLE_S) -> None:
+        self.peak_kib = 0
+        self.peak_pss_kib = 0
+        self.samples = 0
+        self._period_s = period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        me = os.getpid()
+        while not self._stop.is_set():
+            sizes = [_rss_pss_kib(pid) for pid in [me, *_descendants(me)]]
+            self.peak_kib = max(self.peak_kib, sum(rss for rss, _ in sizes))
+            self.peak_pss_kib = max(self.peak_pss_kib, sum(pss for _, pss in sizes))
+            self.samples += 1
+            self._stop.wait(self._period_s)
+
+    def __enter__(self) -> TreeRssSampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def run(*, trials: int = 0, domain_id: int | None = None, jobs: int = 1,
+        executor: str = "events") -> dict[str, Any]:
     request = subset_request(trials)
     claim: DomainClaim | None = None
     if domain_id is None:
         claim = claim_domain_id()
         domain_id = claim.domain_id
-    with tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as out:
+    with tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as out, \
+            TreeRssSampler() as sampler:
         start = time.perf_counter()
         summary = run_graph_sweep(request, sweep_id="bench-graph", output_dir=Path(out),
-                                  domain_id=domain_id)
+                                  domain_id=domain_id, jobs=jobs, executor=executor)
         wall_s = time.perf_counter() - start
     ok = {r.trial_id for r in summary.trials if r.status == STATUS_OK}
     failed = [r.trial_id for r in summary.trials if r.status == "failed"]
     sim_s = simulated_seconds(request, ok)
     ticks = int(summary.extra.get("ticks_run") or 0)
+    parent_mb = peak_rss_mb()
+    worker_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    tree_mb = sampler.peak_kib / 1024.0
     result = {"trials": len(summary.trials), "ok_trials": len(ok), "failed_trials": failed,
               "wall_s": wall_s, "simulated_s": sim_s,
               "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
               "ticks": ticks, "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
-              "executor": "events", "executor_selectable": False,
-              "peak_rss_mb": peak_rss_mb()}
+              "executor": executor, "jobs": jobs,
+              "peak_rss_mb": parent_mb if jobs == 1 else tree_mb,
+              "peak_rss_parent_mb": parent_mb,
+              "peak_rss_tree_sampled_mb": tree_mb,
+              "peak_pss_tree_sampled_mb": sampler.peak_pss_kib / 1024.0,
+              "rss_samples": sampler.samples,
+              "peak_rss_largest_worker_mb": worker_mb if jobs > 1 else None,
+              "peak_rss_bound_mb": parent_mb + jobs * worker_mb if jobs > 1 else parent_mb}
     if claim is not None:
         claim.release()
     return result
@@ -49,8 +136,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--trials", type=int, default=0, help="first N trials only (0: all)")
     parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--jobs", type=int, default=1, choices=range(1, MAX_JOBS + 1),
+                        metavar=f"1..{MAX_JOBS}", help="worker processes (1: in this process)")
+    parser.add_argument("--executor", choices=EXECUTOR_KINDS, default="events")
     args = parser.parse_args()
-    print(json.dumps(run(trials=args.trials, domain_id=args.domain_id)))
+    print(json.dumps(run(trials=args.trials, domain_id=args.domain_id, jobs=args.jobs,
+                         executor=args.executor)))
 
 
 if __name__ == "__main__":

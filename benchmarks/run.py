@@ -1,9 +1,13 @@
 """`make bench`: every figure of issue 6 in one run, each in its own process, side by side.
 
-Figures: batch (benchmarks.batch), graph with its peak memory (benchmarks.graph), the
-transport floor on both executors (benchmarks.floor) and the real-time timer error on both
-(benchmarks.realtime). Printed as figures and ratios; written to
-benchmarks/results/<UTC timestamp>.json and benchmarks/results/latest.json.
+Figures: batch (benchmarks.batch); graph (benchmarks.graph: jobs=1, EventsExecutor, the
+per-tick cost compared with the floor) with its peak memory; graph_jobs (the same trials with
+jobs=2 worker processes: wall time, µs per tick, real-time factor, peak RSS summed over the
+parent and its workers; the 60 s target is judged on it); graph_executors (the first
+EXECUTOR_TRIALS trials through the same graph on the EventsExecutor and on the
+SingleThreadedExecutor); the transport floor on both executors (benchmarks.floor) and the
+real-time timer error on both (benchmarks.realtime). Printed as figures and ratios; written
+to benchmarks/results/<UTC timestamp>.json and benchmarks/results/latest.json.
 """
 
 from __future__ import annotations
@@ -23,8 +27,13 @@ from mbc_plant.ros_domain import claim_domain_id
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 QUICK_GRAPH_TRIALS = 6
-TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "floor", "realtime",
-            "ratios", "targets")
+EXECUTOR_TRIALS = 8
+"""graph_executors: the first 8 trials (both arms' first M1 trials), or fewer if the graph
+figures run a smaller subset."""
+JOBS = 2
+"""graph_jobs: one worker per core of the 2-core development machine."""
+TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_jobs",
+            "graph_executors", "floor", "realtime", "ratios", "targets")
 
 
 def _module(name: str, *args: str, timeout_s: float) -> dict[str, Any]:
@@ -46,11 +55,14 @@ def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
     d = ["--domain-id", str(domain_id)]
     graph_trials = args.graph_trials if args.graph_trials is not None else (
         QUICK_GRAPH_TRIALS if args.quick else 0)
+    executor_trials = args.executor_trials if args.executor_trials is not None else (
+        min(EXECUTOR_TRIALS, graph_trials) if graph_trials else EXECUTOR_TRIALS)
     out: dict[str, Any] = {
         "created_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "platform": platform.platform()},
         "options": {"quick": args.quick, "graph_trials": graph_trials or "all",
+                    "graph_jobs": JOBS, "executor_trials": executor_trials,
                     "batch_trials": args.batch_trials or "all", "floor_ticks": args.floor_ticks,
                     "rt_seconds": args.rt_seconds},
     }
@@ -58,6 +70,14 @@ def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
     out["batch"] = _module("batch", "--trials", str(args.batch_trials), timeout_s=600)
     print("graph ...", file=sys.stderr, flush=True)
     out["graph"] = _module("graph", "--trials", str(graph_trials), *d, timeout_s=3600)
+    print(f"graph (jobs={JOBS}) ...", file=sys.stderr, flush=True)
+    out["graph_jobs"] = _module("graph", "--trials", str(graph_trials), "--jobs", str(JOBS),
+                                *d, timeout_s=3600)
+    out["graph_executors"] = {}
+    for kind in EXECUTOR_KINDS:
+        print(f"graph executors ({kind}) ...", file=sys.stderr, flush=True)
+        out["graph_executors"][kind] = _module("graph", "--trials", str(executor_trials),
+                                               "--executor", kind, *d, timeout_s=3600)
     out["floor"] = {}
     out["realtime"] = {}
     for kind in EXECUTOR_KINDS:
@@ -68,6 +88,7 @@ def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
         out["realtime"][kind] = _module("realtime", "--seconds", str(args.rt_seconds),
                                         "--executor", kind, *d, timeout_s=600 + args.rt_seconds)
     graph, batch, floor = out["graph"], out["batch"], out["floor"]
+    jobs, execs = out["graph_jobs"], out["graph_executors"]
     graph_floor = floor[graph["executor"]]["us_per_tick"]
     batch_us = batch["wall_s"] / (batch["simulated_s"] * 1000.0) * 1e6 if batch[
         "simulated_s"] else None
@@ -79,14 +100,20 @@ def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
         "batch_sim_rate_over_graph": _ratio(batch["sim_s_per_wall_s"],
                                             graph["real_time_factor"]),
         "batch_us_per_tick": batch_us,
+        "graph_jobs_speedup": _ratio(graph["wall_s"], jobs["wall_s"]),
+        "graph_jobs_over_floor": _ratio(jobs["us_per_tick"], graph_floor),
+        "graph_single_over_events": _ratio(execs["single"]["us_per_tick"],
+                                           execs["events"]["us_per_tick"]),
     }
     full_graph = not graph_trials
     rt_events = out["realtime"]["events"]
     out["targets"] = {
         "batch_full_le_2s": (batch["wall_s"] <= 2.0) if not args.batch_trials else None,
-        "graph_full_le_60s": (graph["wall_s"] <= 60.0) if full_graph else None,
+        "graph_full_le_60s": (jobs["wall_s"] <= 60.0) if full_graph else None,
         "graph_over_floor_le_1_3": (out["ratios"]["graph_over_floor"] or 1e9) <= 1.3,
         "graph_peak_rss_le_400mb": graph["peak_rss_mb"] <= 400.0,
+        # jobs > 1: the memory the process tree takes (Σ PSS: shared library pages once)
+        "graph_jobs_peak_pss_le_400mb": jobs["peak_pss_tree_sampled_mb"] <= 400.0,
         "realtime_p99_le_0_5ms": rt_events["error_p99_ms"] <= 0.5,
     }
     return out
@@ -105,11 +132,26 @@ def render(res: dict[str, Any]) -> str:
     subset = "" if opts["graph_trials"] == "all" else (
         f", SUBSET: first {opts['graph_trials']} trials"
         f"{' (--quick)' if opts['quick'] else ''}")
-    lines.append(f"graph   {g['trials']} trials ({g['ok_trials']} ok{subset}), executor "
-                 f"{g['executor']} (run_graph_sweep has no executor choice): wall "
-                 f"{g['wall_s']:.1f} s, {g['us_per_tick'] or float('nan'):.1f} µs per tick, "
-                 f"real-time factor {g['real_time_factor'] or float('nan'):.2f}, "
+    nan = float("nan")
+    lines.append(f"graph   {g['trials']} trials ({g['ok_trials']} ok{subset}), jobs 1, "
+                 f"executor {g['executor']}: wall "
+                 f"{g['wall_s']:.1f} s, {g['us_per_tick'] or nan:.1f} µs per tick, "
+                 f"real-time factor {g['real_time_factor'] or nan:.2f}, "
                  f"peak RSS {g['peak_rss_mb']:.0f} MB")
+    j = res["graph_jobs"]
+    lines.append(f"graph   {j['trials']} trials ({j['ok_trials']} ok{subset}), jobs "
+                 f"{j['jobs']}, executor {j['executor']}: wall {j['wall_s']:.1f} s, "
+                 f"{j['us_per_tick'] or nan:.1f} µs per tick (wall / ticks), real-time factor "
+                 f"{j['real_time_factor'] or nan:.2f}, peak RSS {j['peak_rss_mb']:.0f} MB "
+                 f"summed over parent + workers (sampled; Σ PSS "
+                 f"{j['peak_pss_tree_sampled_mb']:.0f} MB; parent "
+                 f"{j['peak_rss_parent_mb']:.0f} MB, largest worker "
+                 f"{j['peak_rss_largest_worker_mb'] or nan:.0f} MB)")
+    for kind in EXECUTOR_KINDS:
+        e = res["graph_executors"][kind]
+        lines.append(f"graph   executor {kind:6s} first {e['trials']} trials "
+                     f"({e['ok_trials']} ok), jobs 1: wall {e['wall_s']:.1f} s, "
+                     f"{e['us_per_tick'] or nan:.1f} µs per tick")
     for kind in EXECUTOR_KINDS:
         lines.append(f"floor   {kind:6s} {f[kind]['ticks']} ticks: "
                      f"{f[kind]['us_per_tick']:.1f} µs per tick")
@@ -125,6 +167,10 @@ def render(res: dict[str, Any]) -> str:
                  f"graph/batch per tick {fmt(q['graph_over_batch_per_tick'])}, "
                  f"batch/graph simulated rate {fmt(q['batch_sim_rate_over_graph'])}, "
                  f"floor single/events {fmt(q['floor_single_over_events'])}")
+    lines.append(f"ratios  graph jobs 1/jobs {j['jobs']} wall (speed-up) "
+                 f"{fmt(q['graph_jobs_speedup'])}, graph jobs {j['jobs']} (wall/tick)/floor "
+                 f"{fmt(q['graph_jobs_over_floor'])}, graph single/events per tick "
+                 f"{fmt(q['graph_single_over_events'])}")
     lines.append("targets " + ", ".join(
         f"{k} {'n/a (subset)' if v is None else ('OK' if v else 'MISSED')}"
         for k, v in res["targets"].items()))
@@ -138,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"graph: the first {QUICK_GRAPH_TRIALS} trials only")
     parser.add_argument("--graph-trials", type=int, default=None,
                         help="graph: the first N trials (0: all; overrides --quick)")
+    parser.add_argument("--executor-trials", type=int, default=None,
+                        help=f"graph_executors: the first N trials (default {EXECUTOR_TRIALS}, "
+                        "or fewer with a smaller graph subset)")
     parser.add_argument("--batch-trials", type=int, default=0,
                         help="batch: the first N trials (0: all, the default)")
     parser.add_argument("--floor-ticks", type=int, default=20_000)

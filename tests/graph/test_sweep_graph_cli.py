@@ -51,7 +51,9 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     done = _sweep(graph_domain_id, "bogus_param:=1", "window:=100", timeout_s=60.0)
     assert done.returncode == 2, (done.stdout, done.stderr)
     assert "unknown parameter(s) bogus_param; valid parameters: arms" in done.stderr
-    assert "window" in done.stderr.split("valid parameters:")[1]
+    valid = done.stderr.split("valid parameters:")[1]
+    for name in ("window", "jobs", "executor", "external_nodes", "on_failure"):
+        assert name in valid, name
 
 
 @pytest.mark.parametrize(("param", "value", "needle"), [
@@ -61,6 +63,9 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
     ("t_r_s", 0.0, "t_r_s"),
     ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),
+    ("jobs", 0, "parameter jobs"),
+    ("jobs", 17, "parameter jobs"),
+    ("executor", "multi", "executor = 'multi' is not one of events, single"),
 ])
 def test_bad_parameter_values_are_refused_naming_the_parameter(
         graph_domain_id: int, param: str, value: object, needle: str) -> None:
@@ -73,6 +78,26 @@ def test_bad_parameter_values_are_refused_naming_the_parameter(
     with ros_test_graph(domain_id=graph_domain_id) as graph, \
             pytest.raises(ParameterOverrideError, match=needle.replace("(", r"\(")):
         SweepNode(context=graph.context, parameter_overrides=[Parameter(param, value=value)])
+
+
+def test_jobs_and_executor_parameters_have_descriptors(graph_domain_id: int) -> None:
+    from rclpy.parameter import Parameter
+
+    from mbc_profiles.sweep_graph import SweepNode
+    from tests.ros_harness import ros_test_graph
+
+    with ros_test_graph(domain_id=graph_domain_id) as graph:
+        node = SweepNode(context=graph.context, parameter_overrides=[
+            Parameter("jobs", value=2), Parameter("executor", value="single")])
+        try:
+            jobs, executor = node.describe_parameters(["jobs", "executor"])
+            assert (node.options.jobs, node.options.executor) == (2, "single")
+        finally:
+            node.destroy_node()
+    assert jobs.read_only and (jobs.integer_range[0].from_value,
+                               jobs.integer_range[0].to_value) == (1, 16)
+    assert "ROS domain" in jobs.description
+    assert executor.read_only and "one of: events, single" in executor.additional_constraints
 
 
 def test_grid_parameters_override_the_paper_grid(graph_domain_id: int) -> None:

@@ -20,6 +20,8 @@ sweep:
     external_nodes: false   # true: plant, glink, analyzer run as separate processes
     on_failure: "continue"  # or "stop": end the sweep at the first failed trial
     report: true            # write report.html, tables/ and figures/ at the end
+    jobs: 1                 # 1..16 worker processes (own ROS domain each); 2 = both cores here
+    executor: "events"      # or "single": SingleThreadedExecutor (same results, slower)
     # Grid overrides for every arm (double arrays), e.g. m1_r_z: [1.0, 2.0]; unset = paper's.
 server:
   ros__parameters:

@@ -2,11 +2,14 @@
 
 The ``sweep`` node declares the sweep's parameters (``--ros-args -p name:=value`` or
 ``--params-file share/mbc_profiles/config/sweep.yaml``), runs every trial through the composed
-graph (server, plant, glink, analyzer on one EventsExecutor; or, with ``external_nodes``, only
-the server here and the other three as separate processes), and writes one bag per trial plus
-``summary.json`` (docs/RESULTS.md) under ``bags/<sweep-id>/`` with a ``bags/latest`` link, or
-under ``output_dir``. A progress bar shows trials done, the current trial and the time
-elapsed/remaining; at the end it prints the headline and where the results are.
+graph (server, plant, glink, analyzer on one EventsExecutor, or ``executor:=single``; or, with
+``external_nodes``, only the server here and the other three as separate processes; or, with
+``jobs:=N``, N worker processes each composing the graph on a ROS domain of its own, trials
+merged in design order, results and bags the same as ``jobs:=1``), and writes one bag per
+trial plus ``summary.json`` (docs/RESULTS.md) under ``bags/<sweep-id>/`` with a
+``bags/latest`` link, or under ``output_dir``. A progress bar shows trials done, the current
+trial and the time elapsed/remaining; at the end it prints the headline and where the results
+are.
 
 Exit status: 0 when every trial ran or was infeasible, 1 when some trial failed (the summary
 is written all the same and says why; with ``-p on_failure:=stop`` the sweep ends at the first
@@ -49,7 +52,12 @@ from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, write_json_at
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.server_node import DEFAULT_TRIAL_TIMEOUT_S
 from mbc_profiles.sweep.console import ProgressBar, headline
-from mbc_profiles.sweep.graph import ON_FAILURE_CHOICES, run_graph_sweep
+from mbc_profiles.sweep.graph import (
+    EXECUTOR_CHOICES,
+    MAX_JOBS,
+    ON_FAILURE_CHOICES,
+    run_graph_sweep,
+)
 from mbc_profiles.sweep.output import (
     DEFAULT_OUTPUT_ROOT,
     new_sweep_id,
@@ -84,6 +92,8 @@ class SweepOptions:
     external_nodes: bool
     report: bool
     on_failure: str
+    jobs: int
+    executor: str
 
 
 class SweepNode(Node):
@@ -140,6 +150,13 @@ class SweepNode(Node):
                        choices=ON_FAILURE_CHOICES)
         report = p("report", True, "Write report.html, tables/ and figures/ after the sweep "
                    "(docs/REPORTS.md).")
+        jobs = p("jobs", 1, "Worker processes running trials at once, each a composed graph "
+                 "on a ROS domain of its own; results and bags are the same as with 1 (one "
+                 "per core is fastest). Not with external_nodes.", int_range=(1, MAX_JOBS))
+        executor = p("executor", EXECUTOR_CHOICES[0],
+                     "The graph's executor: 'events' (rclpy.experimental.EventsExecutor) or "
+                     "'single' (SingleThreadedExecutor); same results, different speed.",
+                     choices=EXECUTOR_CHOICES)
         grids: dict[str, Any] = {}
         for name in GRID_PARAMETERS:
             value = self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, _descriptor(
@@ -165,6 +182,11 @@ class SweepNode(Node):
                                    grids=arm_grids, settings=settings)
         except ValueError as err:
             raise ParameterOverrideError(f"node {self.get_name()}: {err}") from None
+        if int(jobs) > 1 and bool(external):
+            raise ParameterOverrideError(
+                f"node {self.get_name()}: jobs = {jobs} and external_nodes = true cannot be "
+                "combined (external plant, glink and analyzer nodes serve one graph): set "
+                "jobs:=1 or external_nodes:=false")
         if int(progress_every) * 2 > int(window):
             raise ParameterOverrideError(
                 f"node {self.get_name()}: progress_every = {progress_every} must be ≤ "
@@ -174,7 +196,8 @@ class SweepNode(Node):
                             window=int(window), progress_every=int(progress_every),
                             trial_timeout_s=float(timeout), real_time=bool(real_time),
                             external_nodes=bool(external), report=bool(report),
-                            on_failure=str(on_failure))
+                            on_failure=str(on_failure), jobs=int(jobs),
+                            executor=str(executor))
 
 
 def _descriptor(description: str) -> Any:
@@ -223,7 +246,8 @@ def main(args: Sequence[str] | None = None) -> int:
             external_nodes=options.external_nodes, trial_timeout_s=options.trial_timeout_s,
             real_time=options.real_time, window=options.window,
             progress_every=options.progress_every, context=node.context, extra_nodes=[node],
-            resume=resume, checkpoint=checkpoint, on_failure=options.on_failure)
+            resume=resume, checkpoint=checkpoint, on_failure=options.on_failure,
+            jobs=options.jobs, executor=options.executor)
         summary = dataclasses.replace(
             summary, extra={**summary.extra, "wall_time_s": time.monotonic() - start})
         write_json_atomic(summary_path, summary.to_json())

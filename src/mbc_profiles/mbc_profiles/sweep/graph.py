@@ -1,10 +1,13 @@
 """The graph engine: every trial of a request through the ROS 2 node graph, one bag per trial.
 
 In one process (default) the server, plant, G-Link and analyzer nodes share one Context and one
-rclpy EventsExecutor; with ``external_nodes=True`` only the server runs here and the plant,
-glink and analyzer nodes are separate processes on the same ROS domain (started by the user or
-a test). Either way the server drives each trial in simulated lock-step
-(docs/ARCHITECTURE.md), so the results are bit-identical to the batch engine and between runs.
+executor (rclpy's EventsExecutor, or ``executor="single"``: SingleThreadedExecutor); with
+``external_nodes=True`` only the server runs here and the plant, glink and analyzer nodes are
+separate processes on the same ROS domain (started by the user or a test); with ``jobs=N > 1``
+N worker processes (mbc_profiles.sweep.jobs) each run such a composed graph on a ROS domain
+of their own and take the trials from a queue. Either way the server drives each trial in
+simulated lock-step (docs/ARCHITECTURE.md), so the results are bit-identical to the batch
+engine and between runs, whatever ``jobs`` is.
 
 Infeasible trials are recorded without running; a trial that fails (timeout, a node's error)
 is recorded failed with the reason, and the sweep goes on (``on_failure="continue"``) or ends
@@ -25,7 +28,7 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -63,21 +66,43 @@ ON_FAILURE_STOP = "stop"
 ON_FAILURE_CHOICES = (ON_FAILURE_CONTINUE, ON_FAILURE_STOP)
 """What the sweep does after a failed trial: run the next one, or stop (rest missing)."""
 
+EXECUTOR_EVENTS = "events"
+EXECUTOR_SINGLE = "single"
+EXECUTOR_CHOICES = (EXECUTOR_EVENTS, EXECUTOR_SINGLE)
+"""The graph's executor: rclpy.experimental.EventsExecutor (default) or SingleThreadedExecutor.
+Results and bags are the same on both; only the speed differs (benchmarks/graph.py)."""
+
+MAX_JOBS = 16
+"""Most worker processes of one sweep (``jobs``)."""
+
 DEFAULT_SETTLE_S = 0.2
 """After a failed trial, wall time to let its messages still in flight drain (and be dropped
 by the idle nodes) before the next descriptor."""
 
 
+def make_executor(kind: str, context: Context) -> Executor:
+    """An executor of the given kind (EXECUTOR_CHOICES) on the context."""
+    if kind == EXECUTOR_EVENTS:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    if kind == EXECUTOR_SINGLE:
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor = {kind!r} is not allowed; allowed: "
+                     + ", ".join(EXECUTOR_CHOICES))
+
+
 class GraphRunner:
-    """A Context, an EventsExecutor, the server and (unless external) the three rig nodes."""
+    """A Context, an executor, the server and (unless external) the three rig nodes."""
 
     def __init__(self, *, context: Context | None = None, domain_id: int | None = None,
                  external_nodes: bool = False, server: ProfileServer | None = None,
                  server_parameters: Sequence[Parameter] = (),
                  node_parameters: dict[str, Sequence[Parameter]] | None = None,
-                 extra_nodes: Sequence[Node] = (), settle_s: float = DEFAULT_SETTLE_S) -> None:
-        from rclpy.experimental import EventsExecutor
-
+                 extra_nodes: Sequence[Node] = (), settle_s: float = DEFAULT_SETTLE_S,
+                 executor: str = EXECUTOR_EVENTS) -> None:
+        if executor not in EXECUTOR_CHOICES:
+            raise ValueError(f"executor = {executor!r} is not allowed; allowed: "
+                             + ", ".join(EXECUTOR_CHOICES))
         self._own_context = context is None and server is None
         if server is not None:
             context = server.context
@@ -86,11 +111,12 @@ class GraphRunner:
             rclpy.init(args=[], context=context, domain_id=domain_id,
                        signal_handler_options=SignalHandlerOptions.NO)
         self.context = context
+        self.executor_kind = executor
         self._settle_s = settle_s
         self._nodes: list[Node] = []
         self._owned: list[Node] = []
         try:
-            self.executor = EventsExecutor(context=context)
+            self.executor = make_executor(executor, context)
             if server is None:
                 server = ProfileServer(context=context, use_global_arguments=False,
                                        parameter_overrides=list(server_parameters))
@@ -130,8 +156,7 @@ class GraphRunner:
         except Exception as error:  # a callback raised: fail this trial, keep the sweep
             if not self.context.ok():  # e.g. a publish on the context SIGTERM shut down
                 raise ExternalShutdownException() from error
-            last = traceback.extract_tb(error.__traceback__)[-1]
-            reason = f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})"
+            reason = error_reason(error)
             self.server.abort(reason)
             outcome = TrialOutcome(trial_id=job.descriptor.trial_id, ok=False, reason=reason)
         if not outcome.ok:
@@ -180,32 +205,76 @@ def spin_until_done(executor: Any, future: Future, *, context: Context) -> None:
         executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE_S)
 
 
-def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,
-                 runner: GraphRunner, sweep_id: str, trial_index: int, output_dir: Path,
-                 progress_every: int) -> TrialRecord:
-    """One trial through the graph as a results row (same fields as the batch engine's)."""
+def error_reason(error: BaseException) -> str:
+    """A failed trial's reason from an exception: type, message and where it was raised."""
+    last = traceback.extract_tb(error.__traceback__)[-1]
+    return f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})"
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannedTrial:
+    """One trial of a sweep before it runs: its record so far and, if feasible, its job."""
+
+    index: int
+    """Position in the design (the descriptor's trial_index)."""
+    trial: Trial
+    base: TrialRecord
+    """The record without measured fields; the whole record of an infeasible trial."""
+    job: TrialJob | None
+    """What the server runs; None when the trial is infeasible (nothing to run)."""
+    bag_dir: Path
+    """Where its bag goes, as the caller gave output_dir (the descriptor has it absolute)."""
+
+
+def plan_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings, sweep_id: str,
+               trial_index: int, output_dir: Path, progress_every: int) -> PlannedTrial:
+    """Check a trial's feasibility and, if feasible, build its descriptor and server job."""
     rig_check = check_trial(trial, plant=plant, settings=settings)
     base = TrialRecord.from_run(TrialRun(trial=trial, rig_check=rig_check, command=None,
                                          plant=None, samples=None, residual=None))
-    if not rig_check.feasible:
-        return base
     bag_dir = output_dir / trial.trial_id
+    if not rig_check.feasible:
+        return PlannedTrial(index=trial_index, trial=trial, base=base, job=None, bag_dir=bag_dir)
     # Absolute for the analyzer (it may run in another process and directory); the record
     # keeps the path as the caller gave it (relative to the sweep's working directory).
     descriptor = build_descriptor(trial, settings=settings, sweep_id=sweep_id,
                                   trial_index=trial_index, bag_dir=bag_dir.absolute(),
                                   progress_every_ticks=progress_every)
-    outcome = runner.run_job(TrialJob(trial=trial, rig=settings.rig, t_r_s=settings.t_r_s,
-                                      descriptor=descriptor))
+    job = TrialJob(trial=trial, rig=settings.rig, t_r_s=settings.t_r_s, descriptor=descriptor)
+    return PlannedTrial(index=trial_index, trial=trial, base=base, job=job, bag_dir=bag_dir)
+
+
+def record_of_outcome(planned: PlannedTrial, outcome: TrialOutcome) -> TrialRecord:
+    """The results row of a trial that ran: the analyzer's figures, or failed with the reason."""
     if not outcome.ok:
-        return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, family=trial.family.value,
-                                  params=profile_params(trial.design.params),
-                                  reason=outcome.reason)
-    return record_from_result(base, outcome.result, bag=str(bag_dir))
+        return failed_record(planned.trial, outcome.reason)
+    return record_from_result(planned.base, outcome.result, bag=str(planned.bag_dir))
+
+
+def failed_record(trial: Trial, reason: str) -> TrialRecord:
+    return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, family=trial.family.value,
+                              params=profile_params(trial.design.params), reason=reason)
+
+
+def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,
+                 runner: GraphRunner, sweep_id: str, trial_index: int, output_dir: Path,
+                 progress_every: int) -> TrialRecord:
+    """One trial through the graph as a results row (same fields as the batch engine's)."""
+    planned = plan_trial(trial, plant=plant, settings=settings, sweep_id=sweep_id,
+                         trial_index=trial_index, output_dir=output_dir,
+                         progress_every=progress_every)
+    if planned.job is None:
+        return planned.base
+    return record_of_outcome(planned, runner.run_job(planned.job))
 
 
 def record_from_result(base: TrialRecord, result: dict[str, str], *, bag: str) -> TrialRecord:
-    """Fill a record's measured fields from the analyzer's /mbc/trial_result values."""
+    """Fill a record's measured fields from the analyzer's /mbc/trial_result values.
+
+    Only per-trial values are used: the result's live ``reduction_pct`` and
+    ``reference_trial_id`` depend on which trials the analyzer saw before (summarise computes
+    the final ones over the whole sweep), so a record never depends on the order trials ran.
+    """
     def number(key: str) -> float:
         value = float(result[key])
         if not math.isfinite(value):
@@ -228,6 +297,56 @@ def graph_parameters(*, window: int, progress_every: int, trial_timeout_s: float
             Parameter("real_time", value=bool(real_time))]
 
 
+class SweepBook:
+    """The records of a sweep by design position, kept ones included; the summary so far."""
+
+    def __init__(self, request: SweepRequest, *, sweep_id: str, plants: dict[str, PlantModel],
+                 kept: dict[str, TrialRecord]) -> None:
+        self.request = request
+        self.trials = request.trials()
+        self.sweep_id = sweep_id
+        self.plants = plants
+        self.kept = kept
+        self.records: dict[int, TrialRecord] = {}
+        self.ticks = 0
+        self.simulated_s = 0.0
+
+    def add(self, index: int, record: TrialRecord) -> None:
+        trial = self.trials[index]
+        self.records[index] = record
+        if record.status != STATUS_FAILED and record.bag is not None:
+            settings = self.request.settings
+            self.ticks += trial_tick_count(t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
+                                           control_rate_hz=settings.rig.control_rate_hz)
+            self.simulated_s += trial.design.t_m_s + settings.t_r_s
+
+    def record(self, index: int) -> TrialRecord | None:
+        return self.records.get(index, self.kept.get(self.trials[index].trial_id))
+
+    @property
+    def done(self) -> int:
+        return sum(self.record(i) is not None for i in range(len(self.trials)))
+
+    def summary(self) -> SweepSummary:
+        """Every known record in design order; the trials without one in missing_trials."""
+        rows = [r for i in range(len(self.trials)) if (r := self.record(i)) is not None]
+        missing = [t.trial_id for i, t in enumerate(self.trials) if self.record(i) is None]
+        request = self.request
+        summary = summarise(rows, settings=request.settings, plants=self.plants,
+                            design_f1_hz={a: request.design_f1(a) for a in request.arms},
+                            sweep_id=self.sweep_id, engine="graph", software=software_versions(),
+                            missing_trials=missing)
+        return dataclasses.replace(summary, extra={"request": request_identity(request)})
+
+
+def clear_bag_dir(bag_dir: Path, *, output_dir: Path) -> None:
+    """Remove a stale bag of a trial about to run; refuse a directory holding other files."""
+    if not remove_stale_bag(bag_dir, output_dir=output_dir):
+        raise FileExistsError(
+            f"{bag_dir} exists and holds files other than a bag; move them away "
+            "and re-run the sweep to redo this trial")
+
+
 def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     progress: ProgressCallback | None = None, external_nodes: bool = False,
                     trial_timeout_s: float = DEFAULT_TRIAL_TIMEOUT_S,
@@ -238,7 +357,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     node_parameters: dict[str, Sequence[Parameter]] | None = None,
                     resume: ResumeState | None = None,
                     checkpoint: Callable[[SweepSummary], None] | None = None,
-                    on_failure: str = ON_FAILURE_CONTINUE) -> SweepSummary:
+                    on_failure: str = ON_FAILURE_CONTINUE, jobs: int = 1,
+                    executor: str = EXECUTOR_EVENTS) -> SweepSummary:
     """Run every trial through the graph; bags under output_dir/<trial_id>/.
 
     ``context`` reuses an initialised rclpy Context (then ``domain_id`` is ignored);
@@ -258,88 +378,57 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     ``on_failure`` is ``"continue"`` (a failed trial is recorded and the sweep goes on) or
     ``"stop"``: the first failed trial is recorded and the sweep ends there, the trials not
     run listed in ``missing_trials`` and ``summary.extra["stopped_on_failure"]`` naming it.
+
+    ``executor`` is the graph's executor (EXECUTOR_CHOICES). ``jobs`` > 1 runs the trials in
+    that many worker processes (mbc_profiles.sweep.jobs), each a composed graph on a ROS
+    domain of its own (never ``domain_id`` or the context's), longest trials first; the
+    records and bags are the same as with ``jobs=1`` and summary.json lists them in design
+    order. Not with ``external_nodes`` (one set of external nodes serves one graph).
     """
     if on_failure not in ON_FAILURE_CHOICES:
         raise ValueError(f"on_failure = {on_failure!r} is not allowed; allowed: "
                          + ", ".join(ON_FAILURE_CHOICES))
+    if executor not in EXECUTOR_CHOICES:
+        raise ValueError(f"executor = {executor!r} is not allowed; allowed: "
+                         + ", ".join(EXECUTOR_CHOICES))
+    if not 1 <= jobs <= MAX_JOBS:
+        raise ValueError(f"jobs = {jobs!r} is outside [1, {MAX_JOBS}]")
+    if jobs > 1 and external_nodes:
+        raise ValueError(f"jobs = {jobs} needs the composed graph, but external_nodes is true "
+                         "(the external plant, glink and analyzer serve one graph): set "
+                         "jobs to 1 or external_nodes to false")
     settings = request.settings
-    trials = request.trials()
     plants: dict[str, PlantModel] = {key: settings.build_plant(key) for key in request.arms}
-    records: list[TrialRecord] = []
-    start = time.monotonic()
-    ticks = 0
-    simulated_s = 0.0
-    interrupted_at: int | None = None
     kept = dict(resume.kept) if resume is not None else {}
-    interrupted_bag: Path | None = None
-    stopped_on: str | None = None
+    book = SweepBook(request, sweep_id=sweep_id, plants=plants, kept=kept)
+    start = time.monotonic()
 
-    def summary_after(done: int) -> SweepSummary:
-        """The records of trials[:done] plus the kept ones after; the rest missing."""
-        later = trials[done:]
-        rows = [*records, *(kept[t.trial_id] for t in later if t.trial_id in kept)]
-        summary = summarise(rows, settings=settings, plants=plants,
-                            design_f1_hz={a: request.design_f1(a) for a in request.arms},
-                            sweep_id=sweep_id, engine="graph", software=software_versions(),
-                            missing_trials=[t.trial_id for t in later
-                                            if t.trial_id not in kept])
-        return dataclasses.replace(summary, extra={"request": request_identity(request)})
+    def prepare(index: int, trial: Trial) -> PlannedTrial:
+        clear_bag_dir(output_dir / trial.trial_id, output_dir=output_dir)
+        return plan_trial(trial, plant=plants[trial.arm_key], settings=settings,
+                          sweep_id=sweep_id, trial_index=index, output_dir=output_dir,
+                          progress_every=progress_every)
 
-    with GraphRunner(context=context, domain_id=domain_id, external_nodes=external_nodes,
-                     server_parameters=graph_parameters(
-                         window=window, progress_every=progress_every,
-                         trial_timeout_s=trial_timeout_s, real_time=real_time),
-                     node_parameters=node_parameters, extra_nodes=extra_nodes) as runner:
-        for i, trial in enumerate(trials):
-            if progress is not None:
-                progress(i, len(trials), trial)
-            if trial.trial_id in kept:
-                records.append(kept[trial.trial_id])
-                continue
-            bag_dir = output_dir / trial.trial_id
-            interrupted_bag = None
-            try:
-                if not runner.context.ok():
-                    raise ExternalShutdownException()
-                if not remove_stale_bag(bag_dir, output_dir=output_dir):
-                    raise FileExistsError(
-                        f"{bag_dir} exists and holds files other than a bag; move them away "
-                        "and re-run the sweep to redo this trial")
-                interrupted_bag = bag_dir
-                record = graph_record(trial, plant=plants[trial.arm_key], settings=settings,
-                                      runner=runner, sweep_id=sweep_id, trial_index=i,
-                                      output_dir=output_dir, progress_every=progress_every)
-                if not runner.context.ok():  # shut down during the trial: not a result
-                    raise ExternalShutdownException()
-                interrupted_bag = None
-            except (ExternalShutdownException, KeyboardInterrupt):
-                interrupted_at = i
-                break
-            except Exception as error:  # one trial's failure must not end the sweep
-                if not runner.context.ok():  # the error is the shutdown's: not a result
-                    interrupted_at = i
-                    break
-                last = traceback.extract_tb(error.__traceback__)[-1]
-                record = TrialRecord.failed(
-                    trial.trial_id, arm=trial.arm_key, family=trial.family.value,
-                    params=profile_params(trial.design.params),
-                    reason=f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})")
-            if record.status != STATUS_FAILED and record.bag is not None:
-                ticks += trial_tick_count(t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
-                                          control_rate_hz=settings.rig.control_rate_hz)
-                simulated_s += trial.design.t_m_s + settings.t_r_s
-            records.append(record)
-            if record.status == STATUS_FAILED and on_failure == ON_FAILURE_STOP:
-                stopped_on = trial.trial_id
-                interrupted_at = i + 1  # this trial is recorded; the rest are missing
-                interrupted_bag = None
-                break
-            if checkpoint is not None and i + 1 < len(trials):
-                checkpoint(summary_after(i + 1))
-    summary = summary_after(len(trials) if interrupted_at is None else interrupted_at)
-    if interrupted_at is not None and interrupted_bag is not None:
-        # the trial in progress is not a result: never leave its (half) bag behind
-        remove_stale_bag(interrupted_bag, output_dir=output_dir)
+    server_parameters = graph_parameters(window=window, progress_every=progress_every,
+                                         trial_timeout_s=trial_timeout_s, real_time=real_time)
+    if jobs == 1:
+        stopped_on = _run_in_process(
+            book, prepare=prepare, output_dir=output_dir, progress=progress,
+            checkpoint=checkpoint, on_failure=on_failure,
+            runner_args={"context": context, "domain_id": domain_id,
+                         "external_nodes": external_nodes, "executor": executor,
+                         "server_parameters": server_parameters,
+                         "node_parameters": node_parameters, "extra_nodes": extra_nodes})
+    else:
+        from mbc_profiles.sweep.jobs import run_in_workers
+
+        stopped_on = run_in_workers(
+            book, prepare=prepare, output_dir=output_dir, progress=progress,
+            checkpoint=checkpoint, on_failure=on_failure, jobs=jobs, executor=executor,
+            server_parameters=server_parameters, node_parameters=node_parameters,
+            context=context, domain_id=domain_id, extra_nodes=extra_nodes)
+    summary = book.summary()
+    trials = book.trials
     if progress is not None and trials and not summary.missing_trials:
         progress(len(trials), len(trials), trials[-1])
     wall_s = time.monotonic() - start
@@ -347,14 +436,61 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
         **summary.extra,
         "trials_kept": len(kept),
         "wall_time_s": wall_s,
-        "simulated_time_s": simulated_s,
-        "ticks_run": ticks,
-        "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
+        "simulated_time_s": book.simulated_s,
+        "ticks_run": book.ticks,
+        "us_per_tick": wall_s / book.ticks * 1e6 if book.ticks else None,
         "external_nodes": external_nodes,
         "real_time": real_time,
         "on_failure": on_failure,
         "stopped_on_failure": stopped_on,
+        "jobs": jobs,
+        "executor": executor,
     })
+
+
+def _run_in_process(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTrial],
+                    output_dir: Path, progress: ProgressCallback | None,
+                    checkpoint: Callable[[SweepSummary], None] | None, on_failure: str,
+                    runner_args: dict[str, Any]) -> str | None:
+    """jobs = 1: the trials one after the other on one graph in this process (or against
+    external nodes). Returns the trial the sweep stopped on (on_failure = stop) or None."""
+    trials = book.trials
+    interrupted_bag: Path | None = None
+    stopped_on: str | None = None
+    with GraphRunner(**runner_args) as runner:
+        for i, trial in enumerate(trials):
+            if progress is not None:
+                progress(i, len(trials), trial)
+            if trial.trial_id in book.kept:
+                continue
+            interrupted_bag = None
+            try:
+                if not runner.context.ok():
+                    raise ExternalShutdownException()
+                interrupted_bag = output_dir / trial.trial_id
+                planned = prepare(i, trial)
+                record = planned.base if planned.job is None else \
+                    record_of_outcome(planned, runner.run_job(planned.job))
+                if not runner.context.ok():  # shut down during the trial: not a result
+                    raise ExternalShutdownException()
+                interrupted_bag = None
+            except (ExternalShutdownException, KeyboardInterrupt):
+                break
+            except Exception as error:  # one trial's failure must not end the sweep
+                if not runner.context.ok():  # the error is the shutdown's: not a result
+                    break
+                interrupted_bag = None
+                record = failed_record(trial, error_reason(error))
+            book.add(i, record)
+            if record.status == STATUS_FAILED and on_failure == ON_FAILURE_STOP:
+                stopped_on = trial.trial_id  # this trial is recorded; the rest are missing
+                break
+            if checkpoint is not None and i + 1 < len(trials):
+                checkpoint(book.summary())
+    if interrupted_bag is not None:
+        # the trial in progress is not a result: never leave its (half) bag behind
+        remove_stale_bag(interrupted_bag, output_dir=output_dir)
+    return stopped_on
 
 
 def run_server_main(args: Sequence[str] | None) -> int:
@@ -398,5 +534,6 @@ def run_server_main(args: Sequence[str] | None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["ON_FAILURE_CHOICES", "GraphRunner", "graph_record", "record_from_result",
-           "run_graph_sweep"]
+__all__ = ["EXECUTOR_CHOICES", "MAX_JOBS", "ON_FAILURE_CHOICES", "GraphRunner", "PlannedTrial",
+           "graph_record", "make_executor", "plan_trial", "record_from_result",
+           "record_of_outcome", "run_graph_sweep"]

@@ -1,0 +1,116 @@
+"""One worker of a ``jobs`` > 1 graph sweep: ``python -m mbc_profiles.sweep.worker <number>``.
+
+Started by :class:`mbc_profiles.sweep.jobs.WorkerPool` (never by hand): reads its
+:class:`~mbc_profiles.sweep.jobs.WorkerConfig` and then trial jobs from stdin, claims a ROS
+domain id of its own, composes the graph (server, plant, glink, analyzer on one executor) and
+answers every job with its :class:`~mbc_profiles.server_node.TrialOutcome` on stdout. Whatever
+else writes to stdout (a print, a C library) goes to stderr instead, so the protocol stays
+clean. SIGTERM (rclpy's handler shuts the graph's context down, as in the sweep itself) or the
+end of its input ends it; SIGINT is ignored (the parent decides about Ctrl-C); it gets SIGTERM
+when its parent dies.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+from collections.abc import Sequence
+from typing import IO
+
+PR_SET_PDEATHSIG = 1
+EXIT_TERMINATED = 128 + signal.SIGTERM
+
+
+class ParentGoneError(RuntimeError):
+    """The sweep that started this worker is no longer its parent."""
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """SIGTERM this process when its parent dies (Linux), so no worker outlives a sweep
+    that was killed with SIGKILL."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent_pid:  # the parent died before the prctl
+        raise ParentGoneError(f"parent {parent_pid} is gone")
+
+
+def _protocol_streams() -> tuple[IO[bytes], IO[bytes]]:
+    """(in, out) of the protocol; fd 1 is pointed at stderr for everything else."""
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    return sys.stdin.buffer, out
+
+
+def serve(inp: IO[bytes], out: IO[bytes]) -> int:
+    """Build the graph from the config message, then run jobs until quit or end of input."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    from mbc_plant.ros_domain import claim_domain_id, domain_id_candidates
+    from mbc_profiles.server_node import TrialJob, TrialOutcome
+    from mbc_profiles.sweep.graph import GraphRunner, error_reason
+    from mbc_profiles.sweep.jobs import WorkerConfig, WorkerProtocolError, encode_frame, read_frame
+
+    def send(message: object) -> None:
+        out.write(encode_frame(message))
+        out.flush()
+
+    message = read_frame(inp)
+    if message is None:
+        return 0
+    if not (isinstance(message, tuple) and message[0] == "config"
+            and isinstance(message[1], WorkerConfig)):
+        raise WorkerProtocolError(f"expected the config, got {message!r}")
+    config: WorkerConfig = message[1]
+    _die_with_parent(config.parent_pid)
+    claim = claim_domain_id(candidates=[d for d in domain_id_candidates()
+                                        if d not in config.exclude_domain_ids])
+    context = Context()
+    try:
+        rclpy.init(args=[], context=context, domain_id=claim.domain_id,
+                   signal_handler_options=SignalHandlerOptions.SIGTERM)
+        with GraphRunner(
+                context=context, executor=config.executor,
+                server_parameters=[Parameter(n, value=v) for n, v in config.server_parameters],
+                node_parameters={name: [Parameter(n, value=v) for n, v in params]
+                                 for name, params in config.node_parameters.items()}) as runner:
+            send(("ready", claim.domain_id))
+            while (message := read_frame(inp)) is not None:
+                if message == ("quit",):
+                    break
+                if not (isinstance(message, tuple) and len(message) == 3
+                        and message[0] == "job" and isinstance(message[2], TrialJob)):
+                    raise WorkerProtocolError(f"expected a job, got {message!r}")
+                _, index, job = message
+                try:
+                    outcome = runner.run_job(job)
+                except ExternalShutdownException:  # SIGTERM: the trial is no result
+                    return EXIT_TERMINATED
+                except Exception as error:  # one trial's failure, reported as its outcome
+                    outcome = TrialOutcome(trial_id=job.descriptor.trial_id, ok=False,
+                                           reason=error_reason(error))
+                send(("done", index, outcome))
+    finally:
+        context.try_shutdown()
+        claim.release()
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Serve until quit, end of input or SIGTERM (argv: the worker number, for ps only)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides about Ctrl-C
+    inp, out = _protocol_streams()
+    try:
+        return serve(inp, out)
+    except (BrokenPipeError, ParentGoneError):  # the parent is gone
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,404 @@
+"""``jobs`` (issue 6): the graph sweep's trials in worker processes give the jobs=1 results.
+
+The small sweep of tests/graph/_support.py (both arms, 5 feasible trials of ~1.5–2 k ticks
+and 2 infeasible ones) runs with jobs=2 and with jobs=1 into the same output path (one after
+the other, the first moved away), so the descriptors, bag paths and metadata.yaml are the
+same bytes. Faults: a worker killed mid-trial fails that trial only; an interrupted jobs=2
+sweep (the CLI, SIGINT) stops its workers, drops the unfinished trials and resumes with
+jobs=2; external_nodes with jobs > 1 is refused naming both.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from mbc_daq.bag import check_bag
+from mbc_plant import rig_topics as rt
+from mbc_profiles.core.command import trial_tick_count
+from mbc_profiles.core.results import STATUS_FAILED, STATUS_OK, SweepSummary, TrialRecord
+from mbc_profiles.sweep.graph import run_graph_sweep
+from mbc_profiles.sweep.jobs import WORKER_MODULE
+from mbc_profiles.sweep.request import SweepRequest
+from tests.graph._support import (
+    REFERENCE_TRIAL,
+    REPO,
+    SWEEP_ID,
+    node_env,
+    recording,
+    reference_request,
+    small_request,
+    wait_until,
+)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+DIAGNOSTIC_STATUS_TOPICS = (rt.TRIAL, rt.GLINK_PROGRESS, rt.PLANT_STATUS)
+EXIT_WITHIN_S = 5.0
+"""Ctrl-C to exit of a jobs=2 sweep: the workers get SIGTERM, SIGKILL after 2 s."""
+
+
+@dataclasses.dataclass(frozen=True)
+class JobsRuns:
+    request: SweepRequest
+    jobs1: SweepSummary
+    jobs2: SweepSummary
+    jobs1_dir: Path
+    """Bags of jobs=1, at the path both runs wrote to."""
+    jobs2_dir: Path
+    """Bags of jobs=2, moved here after the run."""
+
+
+@pytest.fixture(scope="module")
+def jobs_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[JobsRuns]:
+    from tests.ros_harness import claim_domain_id
+
+    request = small_request()
+    base = tmp_path_factory.mktemp("jobs")
+    out, moved = base / "sweep", base / "jobs2"
+    claim = claim_domain_id()
+    try:
+        jobs2 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out, jobs=2,
+                                trial_timeout_s=20.0, domain_id=claim.domain_id)
+        out.rename(moved)
+        jobs1 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out,
+                                trial_timeout_s=20.0, domain_id=claim.domain_id)
+    finally:
+        claim.release()
+    yield JobsRuns(request=request, jobs1=jobs1, jobs2=jobs2, jobs1_dir=out, jobs2_dir=moved)
+
+
+def _without_extra(summary: SweepSummary) -> SweepSummary:
+    return dataclasses.replace(summary, extra={})
+
+
+def test_jobs2_records_equal_jobs1(jobs_runs: JobsRuns) -> None:
+    one, two = jobs_runs.jobs1, jobs_runs.jobs2
+    assert [t.status for t in one.trials].count(STATUS_OK) == 5
+    assert _without_extra(two) == _without_extra(one)  # rows in design order, every field
+    assert two.to_json() != one.to_json()  # only the extra differs ...
+    assert json.loads(two.to_json()) | {"extra": None} == json.loads(one.to_json()) | {
+        "extra": None}
+    assert two.extra["jobs"] == 2 and one.extra["jobs"] == 1
+    for key in ("ticks_run", "simulated_time_s", "request"):
+        assert two.extra[key] == one.extra[key], key
+
+
+def test_jobs2_descriptors_keep_the_global_trial_index(jobs_runs: JobsRuns) -> None:
+    from rclpy.serialization import deserialize_message
+
+    from mbc_plant.trial_descriptor import descriptor_from_status
+
+    trials = jobs_runs.request.trials()
+    for index, trial in enumerate(trials):
+        bag = jobs_runs.jobs2_dir / trial.trial_id
+        if not bag.exists():
+            continue
+        [message] = [m for m in recording(bag) if m.topic == rt.TRIAL]
+        descriptor = descriptor_from_status(
+            deserialize_message(message.cdr_bytes, rt.topic_spec(rt.TRIAL).msg_type))
+        assert (descriptor.trial_id, descriptor.trial_index) == (trial.trial_id, index)
+        assert descriptor.bag_dir == str((jobs_runs.jobs1_dir / trial.trial_id).absolute())
+
+
+def zero_diagnostic_status_padding(cdr: bytes) -> bytes:
+    """A diagnostic_msgs/DiagnosticStatus CDR with every alignment padding byte zeroed.
+
+    The publishers' serializer (Fast CDR into a reused payload buffer) leaves the padding
+    after each string as whatever an earlier message left there, so these bytes depend on
+    which trials ran before in the process; nothing else in the bag does (asserted below).
+    """
+    out = bytearray(cdr)
+    fmt = "<I" if cdr[1] == 1 else ">I"
+
+    def align4(pos: int) -> int:
+        end = 4 + ((pos - 4 + 3) & ~3)  # XCDR1 alignment counts from after the 4-byte header
+        out[pos:end] = bytes(end - pos)
+        return end
+
+    def string(pos: int) -> int:
+        pos = align4(pos)
+        (length,) = struct.unpack_from(fmt, out, pos)
+        return pos + 4 + int(length)
+
+    pos = 5  # header, level (byte)
+    for _ in range(3):  # name, message, hardware_id
+        pos = string(pos)
+    pos = align4(pos)
+    (count,) = struct.unpack_from(fmt, out, pos)
+    pos += 4
+    for _ in range(2 * count):  # KeyValue key, value
+        pos = string(pos)
+    out[pos:] = bytes(len(out) - pos)
+    return bytes(out)
+
+
+def test_jobs2_bags_equal_jobs1_bags(jobs_runs: JobsRuns) -> None:
+    """metadata.yaml byte for byte; the MCAP's messages in the same order with the same log
+    times and CDR bytes, except DiagnosticStatus alignment padding (see
+    zero_diagnostic_status_padding), which must differ somewhere for this test to mean it."""
+    padding_differs = 0
+    for record in jobs_runs.jobs1.trials:
+        if record.bag is None:
+            assert not (jobs_runs.jobs2_dir / record.trial_id).exists()
+            continue
+        one, two = jobs_runs.jobs1_dir / record.trial_id, jobs_runs.jobs2_dir / record.trial_id
+        assert sorted(p.name for p in one.iterdir()) == sorted(p.name for p in two.iterdir())
+        assert (one / "metadata.yaml").read_bytes() == (two / "metadata.yaml").read_bytes()
+        a, b = recording(one), recording(two)
+        assert len(a) == len(b), record.trial_id
+        for i, (ma, mb) in enumerate(zip(a, b, strict=True)):
+            assert (ma.topic, ma.log_time_ns) == (mb.topic, mb.log_time_ns), (record.trial_id, i)
+            if ma.topic in DIAGNOSTIC_STATUS_TOPICS:
+                assert len(ma.cdr_bytes) == len(mb.cdr_bytes)
+                assert zero_diagnostic_status_padding(ma.cdr_bytes) == \
+                    zero_diagnostic_status_padding(mb.cdr_bytes), (record.trial_id, i)
+                padding_differs += ma.cdr_bytes != mb.cdr_bytes
+            else:
+                assert ma.cdr_bytes == mb.cdr_bytes, (record.trial_id, i, ma.topic)
+    assert padding_differs > 0, "the bags are byte-identical: tighten this test to .mcap bytes"
+
+
+@pytest.mark.xfail(strict=True, reason="DiagnosticStatus CDR padding carries bytes of earlier "
+                   "trials until the recorder zeroes it (test_jobs2_bags_equal_jobs1_bags)")
+def test_jobs2_mcap_files_are_byte_identical(jobs_runs: JobsRuns) -> None:
+    for record in jobs_runs.jobs1.trials:
+        if record.bag is None:
+            continue
+        name = f"{record.trial_id}/{record.trial_id}_0.mcap"
+        assert (jobs_runs.jobs1_dir / name).read_bytes() == \
+            (jobs_runs.jobs2_dir / name).read_bytes(), name
+
+
+# -- faults -------------------------------------------------------------------------------------
+
+
+def _worker_pids(parent_pid: int) -> dict[int, int]:
+    """Worker number → pid of the sweep workers whose parent is parent_pid."""
+    found: dict[int, int] = {}
+    module = WORKER_MODULE.encode()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        if module in argv and int(stat.rsplit(")", 1)[1].split()[1]) == parent_pid:
+            found[int(argv[argv.index(module) + 1])] = int(entry.name)
+    return found
+
+
+def _longest_first(request: SweepRequest) -> list[str]:
+    """The order the pool hands out the feasible trials."""
+    from mbc_profiles.core.trial import check_trial
+
+    settings = request.settings
+    plants = {arm: settings.build_plant(arm) for arm in request.arms}
+    feasible = [(i, t) for i, t in enumerate(request.trials())
+                if check_trial(t, plant=plants[t.arm_key], settings=settings).feasible]
+    ticks = {t.trial_id: trial_tick_count(t_m_s=t.design.t_m_s, t_r_s=settings.t_r_s,
+                                          control_rate_hz=settings.rig.control_rate_hz)
+             for _, t in feasible}
+    return [t.trial_id for i, t in sorted(feasible, key=lambda it: (-ticks[it[1].trial_id],
+                                                                    it[0]))]
+
+
+def test_a_killed_worker_fails_only_its_trial(jobs_runs: JobsRuns, graph_domain_id: int,
+                                              tmp_path: Path) -> None:
+    """SIGKILL worker 1 while it records the first trial handed out: that trial fails naming
+    the worker and its exit code, every other trial gives the jobs=1 record. A trial whose
+    directory holds a user's file fails too (not run), and the sweep goes on."""
+    request = jobs_runs.request
+    order = _longest_first(request)
+    victim, blocked = order[0], order[-1]
+    out = tmp_path / "sweep"
+    (out / blocked).mkdir(parents=True)
+    (out / blocked / "notes.txt").write_text("mine\n", encoding="utf-8")
+    killed: dict[str, int] = {}
+    stop = threading.Event()
+
+    def killer() -> None:
+        while not stop.is_set() and not killed:
+            pid = _worker_pids(os.getpid()).get(1)
+            if pid is not None and any((out / victim).glob("*.mcap")):
+                os.kill(pid, signal.SIGKILL)
+                killed["pid"] = pid
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    try:
+        summary = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out, jobs=2,
+                                  trial_timeout_s=20.0, domain_id=graph_domain_id)
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)
+    assert killed, "worker 1 was never seen recording the first trial"
+    assert summary.complete
+    dead = summary.trial(victim)
+    assert dead.status == STATUS_FAILED
+    assert f"sweep worker 1 (pid {killed['pid']}, ROS domain " in (dead.reason or "")
+    assert "killed by SIGKILL (signal 9, exit code -9)" in (dead.reason or ""), dead.reason
+    assert not check_bag(out / victim).complete
+    mine = summary.trial(blocked)
+    assert mine.status == STATUS_FAILED and "holds files other than a bag" in (mine.reason or "")
+    assert (out / blocked / "notes.txt").read_text(encoding="utf-8") == "mine\n"
+    reference = {t.trial_id: t for t in jobs_runs.jobs1.trials}
+    for record in summary.trials:
+        if record.trial_id in (victim, blocked):
+            continue
+        expected = reference[record.trial_id]
+        assert dataclasses.replace(record, bag=None) == dataclasses.replace(expected, bag=None)
+        if record.bag is not None:
+            assert Path(record.bag) == out / record.trial_id and check_bag(record.bag).complete
+    assert _worker_pids(os.getpid()) == {}
+
+
+def test_on_failure_stop_dispatches_nothing_after_a_failure(tmp_path: Path) -> None:
+    """A trial that fails before running (its directory holds a user's file) with
+    on_failure=stop: nothing is started, the feasible trials are missing."""
+    request = small_request(arms=("L363",))
+    first = request.trials()[0].trial_id
+    (tmp_path / first).mkdir()
+    (tmp_path / first / "notes.txt").write_text("mine\n", encoding="utf-8")
+    summary = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=tmp_path, jobs=2,
+                              on_failure="stop")
+    assert summary.extra["stopped_on_failure"] == first
+    assert [(t.trial_id, t.status) for t in summary.trials] == [(first, STATUS_FAILED)]
+    assert summary.missing_trials == ("L363-M2-rn1.5", "L363-M3-rz2-z0.9", "L363-M3-rz3-z0.9")
+    assert summary.extra["ticks_run"] == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [first]
+
+
+def test_external_nodes_with_jobs_is_refused_naming_both(graph_domain_id: int,
+                                                         tmp_path: Path) -> None:
+    from rclpy.parameter import Parameter
+
+    from mbc_plant.ros_params import ParameterOverrideError
+    from mbc_profiles.sweep_graph import SweepNode
+    from tests.ros_harness import ros_test_graph
+
+    with pytest.raises(ValueError, match="jobs = 2 needs the composed graph, but "
+                                         "external_nodes is true"):
+        run_graph_sweep(reference_request(), sweep_id=SWEEP_ID, output_dir=tmp_path, jobs=2,
+                        external_nodes=True)
+    assert list(tmp_path.iterdir()) == []
+    with ros_test_graph(domain_id=graph_domain_id) as graph, pytest.raises(
+            ParameterOverrideError, match="jobs = 3 and external_nodes = true cannot be "
+                                          "combined"):
+        SweepNode(context=graph.context, parameter_overrides=[
+            Parameter("jobs", value=3), Parameter("external_nodes", value=True)])
+
+
+def test_single_threaded_executor_gives_the_same_record(jobs_runs: JobsRuns,
+                                                        graph_domain_id: int,
+                                                        tmp_path: Path) -> None:
+    summary = run_graph_sweep(reference_request(), sweep_id=SWEEP_ID, output_dir=tmp_path,
+                              executor="single", trial_timeout_s=20.0,
+                              domain_id=graph_domain_id)
+    [record] = summary.trials
+    assert summary.extra["executor"] == "single"
+    expected = jobs_runs.jobs1.trial(REFERENCE_TRIAL)
+    assert dataclasses.replace(record, bag=None, reduction_pct=None, is_reference=False,
+                               comparable=False, note="") == \
+        dataclasses.replace(expected, bag=None, reduction_pct=None, is_reference=False,
+                            comparable=False, note="")
+
+
+# -- the CLI: interrupt a jobs=2 sweep, resume it with jobs=2 ------------------------------------
+
+CLI_REQUEST = ("arms:=L363", "families:=M2", "m2_r_n:=[0.5, 1.0, 1.5, 2.0]", "t_r_s:=0.5",
+               "report:=false", "jobs:=2")
+CLI_TRIALS = ["L363-M2-rn0.5", "L363-M2-rn1", "L363-M2-rn1.5", "L363-M2-rn2"]
+
+
+def _cli(*params: str) -> list[str]:
+    args = [sys.executable, "-m", "mbc_profiles.sweep_graph", "--ros-args"]
+    for param in params:
+        args += ["-p", param]
+    return args
+
+
+def _rows(out: Path) -> list[dict[str, Any]]:
+    try:
+        rows: list[dict[str, Any]] = json.loads(
+            (out / "summary.json").read_text(encoding="utf-8"))["trials"]
+    except (FileNotFoundError, json.JSONDecodeError):
+        return []
+    return rows
+
+
+def test_cli_interrupt_then_resume_with_jobs2(graph_domain_id: int, tmp_path: Path) -> None:
+    from mbc_profiles.core.doe import paper_grid
+    from mbc_profiles.core.trial import SweepSettings
+    from mbc_profiles.sweep.batch import run_batch_sweep
+
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen(_cli(*CLI_REQUEST, f"output_dir:={out}"),
+                            env=node_env(graph_domain_id), cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    workers: dict[int, int] = {}
+    try:
+        def one_done_one_running() -> bool:
+            workers.update(_worker_pids(proc.pid))
+            done = {r["trial_id"] for r in _rows(out)}
+            running = [t for t in CLI_TRIALS if t not in done and (out / t).exists()]
+            return (bool(done) and bool(running)) or proc.poll() is not None
+
+        wait_until(one_done_one_running, timeout_s=60.0,
+                   what="a finished trial in summary.json and another one running")
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        assert workers, "no sweep worker seen"
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=30.0)
+        exit_s = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, stderr
+    assert exit_s < EXIT_WITHIN_S, f"took {exit_s:.2f} s to exit after SIGINT"
+    for pid in workers.values():
+        assert not Path(f"/proc/{pid}").exists(), f"worker {pid} outlived the sweep"
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    recorded = [r["trial_id"] for r in summary["trials"]]
+    assert summary["complete"] is False and recorded
+    assert sorted(recorded + summary["missing_trials"]) == sorted(CLI_TRIALS)
+    assert recorded == [t for t in CLI_TRIALS if t in recorded]  # design order
+    for row in summary["trials"]:
+        assert row["status"] == STATUS_OK and check_bag(row["bag"]).complete, row
+    leftovers = [p.name for p in out.iterdir() if p.is_dir() and p.name not in recorded]
+    assert leftovers == [], f"unfinished bags left behind: {leftovers}"
+
+    done = subprocess.run(_cli(*CLI_REQUEST, f"output_dir:={out}"),
+                          env=node_env(graph_domain_id), cwd=REPO, capture_output=True,
+                          text=True, timeout=120.0, check=False)
+    assert done.returncode == 0, done.stderr
+    assert f"{len(recorded)} trial(s) verified and kept" in done.stderr
+    final = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert final["complete"] and final["extra"]["trials_kept"] == len(recorded)
+    assert [r["trial_id"] for r in final["trials"]] == CLI_TRIALS
+    grid = dataclasses.replace(paper_grid("L363"), m2_r_n=(0.5, 1.0, 1.5, 2.0))
+    batch = run_batch_sweep(SweepRequest(arms=("L363",), families=("M2",),
+                                         grids=(("L363", grid),),
+                                         settings=SweepSettings(t_r_s=0.5)), sweep_id="b")
+    for row, expected in zip(final["trials"], batch.trials, strict=True):
+        assert row["bag"] == str(out / row["trial_id"]) and check_bag(row["bag"]).complete
+        assert dataclasses.replace(TrialRecord(**row), bag=None) == expected
+    shutil.rmtree(out)
