@@ -16,6 +16,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 
 from mbc_plant import rig_topics as rt
+from mbc_plant.sim_time import cdr_stamp_ns
 from mbc_profiles.core.results import STATUS_FAILED, STATUS_OK, SweepSummary, load_summary
 from mbc_profiles.sweep.graph import DEFAULT_SETTLE_S, run_graph_sweep
 from mbc_profiles.sweep.request import SweepRequest
@@ -47,8 +48,10 @@ def _wait_for_nodes(context: Context, names: set[str]) -> None:
 
 
 class KillMidTrial:
-    """SIGKILL a node once `after` /mbc/joint_states messages were seen after arm() (the
-    server is ticking: mid-trial), watched from its own context and thread."""
+    """SIGKILL a node once `after` /mbc/joint_states messages of the first trial started after
+    arm() were seen (the server is ticking: mid-trial), watched from its own context and
+    thread. Messages before that trial's tick 0 (a backlog of an earlier trial, which this
+    slower watcher may still be working through) do not count."""
 
     def __init__(self, nodes: NodeProcesses, name: str, *, domain_id: int,
                  after: int = 50) -> None:
@@ -56,13 +59,14 @@ class KillMidTrial:
 
         self.seen = 0
         self.armed = False
+        self._trial_started = False
         self.killed_at_seen: int | None = None
         self._nodes, self._name, self._after = nodes, name, after
         self._context = init_context(domain_id)
         self._node = Node("fault_killer", context=self._context)
         spec = rt.topic_spec(rt.JOINT_STATES)
         self._sub = self._node.create_subscription(spec.msg_type, rt.JOINT_STATES,
-                                                   self._on_message, spec.qos())
+                                                   self._on_message, spec.qos(), raw=True)
         wait_until(lambda: self._sub.get_publisher_count() >= 1, timeout_s=DISCOVERY_S,
                    what="the killer's subscription matched to the plant")
         self._executor = SingleThreadedExecutor(context=self._context)
@@ -73,11 +77,16 @@ class KillMidTrial:
 
     def arm(self) -> None:
         self.seen = 0
+        self._trial_started = False
         self.armed = True
 
-    def _on_message(self, _msg: object) -> None:
+    def _on_message(self, data: bytes) -> None:
         if not self.armed:
             return
+        if not self._trial_started:
+            if cdr_stamp_ns(data) != 0:
+                return
+            self._trial_started = True
         self.seen += 1
         if self.seen >= self._after and self.killed_at_seen is None:
             self._nodes.procs[self._name].kill()

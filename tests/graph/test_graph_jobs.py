@@ -15,7 +15,6 @@ import json
 import os
 import shutil
 import signal
-import struct
 import subprocess
 import sys
 import threading
@@ -46,7 +45,6 @@ from tests.graph._support import (
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-DIAGNOSTIC_STATUS_TOPICS = (rt.TRIAL, rt.GLINK_PROGRESS, rt.PLANT_STATUS)
 EXIT_WITHIN_S = 5.0
 """Ctrl-C to exit of a jobs=2 sweep: the workers get SIGTERM, SIGKILL after 2 s."""
 
@@ -114,43 +112,11 @@ def test_jobs2_descriptors_keep_the_global_trial_index(jobs_runs: JobsRuns) -> N
         assert descriptor.bag_dir == str((jobs_runs.jobs1_dir / trial.trial_id).absolute())
 
 
-def zero_diagnostic_status_padding(cdr: bytes) -> bytes:
-    """A diagnostic_msgs/DiagnosticStatus CDR with every alignment padding byte zeroed.
-
-    The publishers' serializer (Fast CDR into a reused payload buffer) leaves the padding
-    after each string as whatever an earlier message left there, so these bytes depend on
-    which trials ran before in the process; nothing else in the bag does (asserted below).
-    """
-    out = bytearray(cdr)
-    fmt = "<I" if cdr[1] == 1 else ">I"
-
-    def align4(pos: int) -> int:
-        end = 4 + ((pos - 4 + 3) & ~3)  # XCDR1 alignment counts from after the 4-byte header
-        out[pos:end] = bytes(end - pos)
-        return end
-
-    def string(pos: int) -> int:
-        pos = align4(pos)
-        (length,) = struct.unpack_from(fmt, out, pos)
-        return pos + 4 + int(length)
-
-    pos = 5  # header, level (byte)
-    for _ in range(3):  # name, message, hardware_id
-        pos = string(pos)
-    pos = align4(pos)
-    (count,) = struct.unpack_from(fmt, out, pos)
-    pos += 4
-    for _ in range(2 * count):  # KeyValue key, value
-        pos = string(pos)
-    out[pos:] = bytes(len(out) - pos)
-    return bytes(out)
-
-
-def test_jobs2_bags_equal_jobs1_bags(jobs_runs: JobsRuns) -> None:
-    """metadata.yaml byte for byte; the MCAP's messages in the same order with the same log
-    times and CDR bytes, except DiagnosticStatus alignment padding (see
-    zero_diagnostic_status_padding), which must differ somewhere for this test to mean it."""
-    padding_differs = 0
+def test_jobs2_bags_are_byte_identical_to_jobs1_bags(jobs_runs: JobsRuns) -> None:
+    """metadata.yaml and the MCAP file byte for byte: nothing in a trial's bag depends on
+    which process ran it or what ran before it there (rig_cdr zeroes the CDR padding that
+    rclpy's serializer leaves as leftovers of earlier messages)."""
+    compared = 0
     for record in jobs_runs.jobs1.trials:
         if record.bag is None:
             assert not (jobs_runs.jobs2_dir / record.trial_id).exists()
@@ -158,29 +124,14 @@ def test_jobs2_bags_equal_jobs1_bags(jobs_runs: JobsRuns) -> None:
         one, two = jobs_runs.jobs1_dir / record.trial_id, jobs_runs.jobs2_dir / record.trial_id
         assert sorted(p.name for p in one.iterdir()) == sorted(p.name for p in two.iterdir())
         assert (one / "metadata.yaml").read_bytes() == (two / "metadata.yaml").read_bytes()
-        a, b = recording(one), recording(two)
-        assert len(a) == len(b), record.trial_id
-        for i, (ma, mb) in enumerate(zip(a, b, strict=True)):
-            assert (ma.topic, ma.log_time_ns) == (mb.topic, mb.log_time_ns), (record.trial_id, i)
-            if ma.topic in DIAGNOSTIC_STATUS_TOPICS:
-                assert len(ma.cdr_bytes) == len(mb.cdr_bytes)
-                assert zero_diagnostic_status_padding(ma.cdr_bytes) == \
-                    zero_diagnostic_status_padding(mb.cdr_bytes), (record.trial_id, i)
-                padding_differs += ma.cdr_bytes != mb.cdr_bytes
-            else:
-                assert ma.cdr_bytes == mb.cdr_bytes, (record.trial_id, i, ma.topic)
-    assert padding_differs > 0, "the bags are byte-identical: tighten this test to .mcap bytes"
-
-
-@pytest.mark.xfail(strict=True, reason="DiagnosticStatus CDR padding carries bytes of earlier "
-                   "trials until the recorder zeroes it (test_jobs2_bags_equal_jobs1_bags)")
-def test_jobs2_mcap_files_are_byte_identical(jobs_runs: JobsRuns) -> None:
-    for record in jobs_runs.jobs1.trials:
-        if record.bag is None:
-            continue
-        name = f"{record.trial_id}/{record.trial_id}_0.mcap"
-        assert (jobs_runs.jobs1_dir / name).read_bytes() == \
-            (jobs_runs.jobs2_dir / name).read_bytes(), name
+        name = f"{record.trial_id}_0.mcap"
+        if (one / name).read_bytes() != (two / name).read_bytes():
+            a, b = recording(one), recording(two)
+            assert len(a) == len(b), record.trial_id
+            first = next(i for i, (ma, mb) in enumerate(zip(a, b, strict=True)) if ma != mb)
+            pytest.fail(f"{record.trial_id}: message {first} differs: {a[first]} != {b[first]}")
+        compared += 1
+    assert compared > 0
 
 
 # -- faults -------------------------------------------------------------------------------------

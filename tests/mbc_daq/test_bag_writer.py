@@ -1,12 +1,14 @@
 """Bags written by mbc_daq.bag, checked against independent readers and hand-built references.
 
 Independent references: rosbags (its own rosbag2 reader, CDR decoder, typestores and RIHS01
-implementation), mcap + mcap_ros2 (their own MCAP parser and ros2msg schema parser), PyYAML,
-and the interface files installed with the ROS 2 wheels.
+implementation), mcap + mcap_ros2 (their own MCAP parser and ros2msg schema parser), the mcap
+library's own writer (our MCAP files must be byte for byte what it writes for the same
+records), PyYAML, and the interface files installed with the ROS 2 wheels.
 """
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import shutil
@@ -23,6 +25,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
+from mcap.records import Channel, DataEnd, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, IndexType
+from mcap.writer import Writer as LibraryMcapWriter
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.duration import Duration, Infinite
 from rclpy.qos import (
@@ -58,6 +64,7 @@ from mbc_daq.bag import (
     read_bag_metadata,
     ros_type_name,
 )
+from mbc_daq.bag.mcap_file import Compression, McapFileWriter
 from mbc_daq.bag.metadata import dump_yaml
 from mbc_daq.bag.qos import qos_description
 from mbc_daq.bag.schema import (
@@ -428,6 +435,131 @@ def test_complete_bag_is_reported_complete(recorded: Recorded) -> None:
     assert not any(p.name.endswith(".tmp") for p in recorded.bag_dir.iterdir())
 
 
+# -- the same bytes as the mcap library's writer ----------------------------------------------
+
+_LIBRARY_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                        "none": CompressionType.NONE}
+
+
+def _library_writer(stream: io.BytesIO, *, chunk_size: int, compression: Compression
+                    ) -> LibraryMcapWriter:
+    """mcap.writer.Writer configured as Rosbag2McapWriter used it before it packed its own."""
+    return LibraryMcapWriter(stream, chunk_size=chunk_size,
+                             compression=_LIBRARY_COMPRESSION[compression],
+                             index_types=IndexType.ALL, repeat_channels=True,
+                             repeat_schemas=True, use_chunking=True, use_statistics=True,
+                             use_summary_offsets=True, enable_crcs=True)
+
+
+def _replay_through_library(mcap_bytes: bytes, *, chunk_size: int,
+                            compression: Compression) -> bytes:
+    """The data section's records in file order, fed to the mcap library's writer."""
+    records = StreamReader(io.BytesIO(mcap_bytes), skip_magic=False).records
+    header = next(r for r in records if not isinstance(r, bytes))
+    out = io.BytesIO()
+    writer = _library_writer(out, chunk_size=chunk_size, compression=compression)
+    writer.start(profile=header.profile, library=header.library)  # type: ignore[attr-defined]
+    for record in records:
+        if isinstance(record, Schema):
+            assert writer.register_schema(record.name, record.encoding, record.data) == \
+                record.id
+        elif isinstance(record, Channel):
+            assert writer.register_channel(record.topic, record.message_encoding,
+                                           record.schema_id, record.metadata) == record.id
+        elif isinstance(record, Message):
+            writer.add_message(record.channel_id, record.log_time, record.data,
+                               record.publish_time, record.sequence)
+        elif isinstance(record, Metadata):
+            writer.add_metadata(record.name, record.metadata)
+        elif isinstance(record, DataEnd):
+            break
+    writer.finish()  # type: ignore[no-untyped-call,unused-ignore]
+    return out.getvalue()
+
+
+def test_recorded_mcap_is_byte_identical_to_the_mcap_library_writer(recorded: Recorded) -> None:
+    mcap_bytes = (recorded.bag_dir / "trial_m1_rz1_0.mcap").read_bytes()
+    again = _replay_through_library(mcap_bytes, chunk_size=16 * 1024, compression="zstd")
+    assert len(again) == len(mcap_bytes)
+    assert again == mcap_bytes
+
+
+_op = st.one_of(
+    st.tuples(st.just("schema"), st.text(max_size=12), st.binary(max_size=300)),
+    st.tuples(st.just("channel"), st.text(max_size=12),
+              st.dictionaries(st.text(max_size=8), st.text(max_size=20), max_size=3)),
+    st.tuples(st.just("metadata"), st.text(max_size=8),
+              st.dictionaries(st.text(max_size=8), st.text(max_size=40), max_size=3)),
+    *[st.tuples(st.just("message"), st.integers(0, 7),
+                st.integers(0, INT64_MAX), st.integers(0, INT64_MAX),
+                st.integers(0, (1 << 32) - 1), st.binary(max_size=700))] * 6,
+)
+
+
+def _assert_same_as_library(ops: list[tuple[Any, ...]], compression: Compression,
+                            chunk_size: int) -> None:
+    ours, theirs = io.BytesIO(), io.BytesIO()
+    mine = McapFileWriter(ours, profile="ros2", library="test", chunk_size_bytes=chunk_size,
+                          compression=compression)
+    library = _library_writer(theirs, chunk_size=chunk_size, compression=compression)
+    library.start(profile="ros2", library="test")
+    n_schemas = n_channels = 0
+    for op in ops:
+        if op[0] == "schema":
+            n_schemas += 1
+            assert mine.add_schema(name=op[1], encoding="ros2msg", data=op[2]) == \
+                library.register_schema(op[1], "ros2msg", op[2]) == n_schemas
+        elif op[0] == "channel":
+            n_channels += 1
+            assert mine.add_channel(topic=op[1], message_encoding="cdr", schema_id=n_schemas,
+                                    metadata=op[2]) == \
+                library.register_channel(op[1], "cdr", n_schemas, op[2]) == n_channels
+        elif op[0] == "metadata":
+            mine.add_metadata(op[1], op[2])
+            library.add_metadata(op[1], op[2])
+        elif n_channels:
+            _, channel, log_ns, pub_ns, sequence, data = op
+            channel_id = 1 + channel % n_channels
+            mine.add_message(channel_id, log_ns, pub_ns, sequence, data)
+            library.add_message(channel_id, log_ns, data, pub_ns, sequence)
+    mine.finish()
+    library.finish()  # type: ignore[no-untyped-call,unused-ignore]
+    assert ours.getvalue() == theirs.getvalue()
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow])
+@given(ops=st.lists(_op, max_size=120), compression=st.sampled_from(["zstd", "lz4", "none"]),
+       chunk_size=st.integers(1, 6000))
+def test_mcap_file_writer_writes_what_the_mcap_library_writes(
+        ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int) -> None:
+    """Random interleavings of schemas, channels, messages (any log time order, channels
+    with and without messages, several chunks) and metadata records."""
+    _assert_same_as_library(ops, compression, chunk_size)
+
+
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+@pytest.mark.parametrize("last", ["message", "channel"])
+def test_a_chunk_exactly_at_the_size_limit_stays_open_as_in_the_library(
+        compression: Compression, last: str) -> None:
+    # channel records: 9 + 2 + 2 + (4 + 2) + (4 + 3) + 4 = 30 bytes; message records 100 bytes
+    messages = [("message", 0, 10 * k, 10 * k, k, bytes(69)) for k in range(7)]
+    ops: list[tuple[Any, ...]] = [("channel", "/a", {}), *messages[:3]]
+    if last == "channel":  # the record that reaches the limit is a channel, not a message
+        ops.append(("channel", "/b", {}))
+    _assert_same_as_library([*ops, *messages[3:]], compression,
+                            chunk_size=30 + 3 * 100 + (30 if last == "channel" else 0))
+
+
+def test_mcap_file_writer_time_range_and_count_cover_open_and_closed_chunks() -> None:
+    writer = McapFileWriter(io.BytesIO(), profile="", library="", chunk_size_bytes=100,
+                            compression="none")
+    assert writer.time_range_ns() is None and writer.message_count == 0
+    writer.add_channel(topic="/a", message_encoding="cdr", schema_id=0, metadata={})
+    for log_ns in (50, 7, 900, 30):  # 31-byte records of 40 bytes of data: chunks of three
+        writer.add_message(1, log_ns, log_ns, 1, bytes(40))
+    assert writer.time_range_ns() == (7, 900) and writer.message_count == 4
+
+
 # -- crash safety ---------------------------------------------------------------------------
 
 def test_killed_writer_leaves_a_recognisably_incomplete_bag(tmp_path: Path) -> None:
@@ -540,6 +672,39 @@ def test_writer_rejects_misuse_with_specific_errors(tmp_path: Path) -> None:
         bag.write("/x", data, 11)
     with pytest.raises(BagClosedError):
         bag.add_topic("/z", F64_ARRAY, qos=qos_profile(depth=1))
+
+
+def test_write_many_records_what_write_records(recorded: Recorded, tmp_path: Path) -> None:
+    bag_dir = tmp_path / "trial_m1_rz1"  # same name: same file names inside the MCAP
+    with Rosbag2McapWriter(bag_dir, chunk_size_bytes=16 * 1024,
+                           custom_data=recorded.custom_data) as bag:
+        bag.add_topic("/clock", CLOCK, qos=qos_profile(
+            depth=1, history=HistoryPolicy.KEEP_LAST,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL, deadline=Infinite))
+        qos_reliable = qos_profile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        bag.add_topic("/profile/command", F64_ARRAY, qos=qos_reliable)
+        bag.add_topic("/plant/joint_states", JOINT_STATE, qos=[qos_reliable, qos_reliable])
+        bag.add_topic("/glink/imu", IMU, qos=QosDescription(depth=50))
+        half = len(recorded.sent) // 2
+        bag.write_many((s.topic, s.data, s.log_time_ns) for s in recorded.sent[:half])
+        bag.write_many([(s.topic, memoryview(s.data), s.log_time_ns)
+                        for s in recorded.sent[half:]])
+    for name in ("trial_m1_rz1_0.mcap", "metadata.yaml"):
+        assert (bag_dir / name).read_bytes() == (recorded.bag_dir / name).read_bytes(), name
+
+
+def test_write_many_stops_at_the_first_invalid_message(tmp_path: Path) -> None:
+    data = serialize_message(Float64MultiArray(data=[1.0]))
+    bag = Rosbag2McapWriter(tmp_path / "many", compression="none")
+    bag.add_topic("/x", F64_ARRAY, qos=QosDescription())
+    with pytest.raises(UnknownTopicError, match="/nope"):
+        bag.write_many([("/x", data, 1), ("/nope", data, 2), ("/x", data, 3)])
+    for bad_time in (-1, 1 << 63, 1.5):
+        with pytest.raises(InvalidTimestampError):
+            bag.write_many([("/x", data, 4), ("/x", data, bad_time)])  # type: ignore[list-item]
+    bag.write_many([("/x", data, True)])  # an int-like time, as write() accepts
+    assert bag.close().message_count == 5
+    assert [m.log_time_ns for m in iter_bag_messages(tmp_path / "many")] == [1, 1, 4, 4, 4]
 
 
 def test_existing_directory_rules(tmp_path: Path) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from hypothesis import given
 from hypothesis import strategies as st
@@ -151,3 +152,34 @@ def test_padding_is_zero_whatever_rclpy_left_there() -> None:
     frame_end = 4 + 8 + 4 + len(rt.COMMAND_FRAME) + 1
     assert data[frame_end:frame_end + 2] == b"\0\0"
     assert len(data) == frame_end + 2 + 24
+
+
+# any unicode but NUL (a ROS string cannot hold it): lengths are in UTF-8 bytes
+texts = st.text(alphabet=st.characters(blacklist_characters="\x00"), max_size=12)
+
+
+@given(st.integers(min_value=0, max_value=3), texts, texts, texts,
+       st.lists(st.tuples(texts, texts), max_size=4))
+def test_diagnostic_status_bytes_are_rclpys_with_zero_padding(
+        level: int, name: str, message: str, hardware_id: str,
+        values: list[tuple[str, str]]) -> None:
+    status = DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=v) for k, v in values])
+    rclpy_bytes = bytes(serialize_message(status))
+    got = cdr.diagnostic_status_cdr(status)
+    assert len(got) == len(rclpy_bytes)
+    assert deserialize_message(got, DiagnosticStatus) == status
+    # only padding differs, and ours is zero: every differing byte is a zero of ours
+    assert all(g == 0 for g, r in zip(got, rclpy_bytes, strict=True) if g != r)
+
+
+def test_diagnostic_status_padding_is_zero() -> None:
+    """After the level octet come 3 padding bytes before the name's length (offset 4)."""
+    got = cdr.diagnostic_status_cdr(DiagnosticStatus(level=b"\x01", name="plant"))
+    assert got[4:8] == b"\x01\0\0\0"
+
+
+def test_diagnostic_status_with_nul_is_refused() -> None:
+    with pytest.raises(cdr.CdrCodecError, match="NUL"):
+        cdr.diagnostic_status_cdr(DiagnosticStatus(name="a\x00b"))

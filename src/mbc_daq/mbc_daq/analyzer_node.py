@@ -21,6 +21,15 @@ descriptor and the live RMS in custom_data under the keys of mbc_daq.offline) an
 /glink/imu bending axis with times converted by mbc_daq.offline.stamps_to_s: what
 ``ros2 run mbc_daq analyze`` computes from the bag, bit for bit.
 
+Per message the recorder only reads the stamp (and, for /glink/imu, the bending-axis value:
+mbc_plant.rig_cdr, no message objects), appends to its topic's pending list and compares the
+topic's count with a trigger; the watermark is re-evaluated only when a count reaches the
+value that can move it (a tick topic reaching the next progress tick or the last, a sample
+topic reaching the oldest unconfirmed G-Link progress's count) or on a progress or status
+message. Each topic's pending list is in bag order as it arrives (tick and /glink/imu stamps
+are checked on arrival; a topic whose order is not checked is sorted before a flush if it
+ever went backwards), so a flush merges the lists' prefixes below the watermark.
+
 Flow control: after each watermark advance of at least M ticks (and at the end) it publishes
 ``/mbc/analyzer/progress`` (DiagnosticStatus, message = trial_id, values ``tick`` = last fully
 recorded tick and the received counts); a heartbeat with the same content every
@@ -31,6 +40,7 @@ from __future__ import annotations
 
 import bisect
 import json
+import struct
 import sys
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -42,7 +52,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import Imu
 
 from mbc_daq.bag import MessageDefinitionSource, Rosbag2McapWriter
 from mbc_daq.core.analysis import (
@@ -53,6 +62,7 @@ from mbc_daq.core.analysis import (
 )
 from mbc_daq.offline import DESCRIPTOR_KEY, LIVE_RMS_KEY, LIVE_SATURATION_KEY, stamps_to_s
 from mbc_plant import rig_topics as rt
+from mbc_plant.rig_cdr import decode_imu_linear_acceleration
 from mbc_plant.rig_node import (
     Endpoint,
     RigNode,
@@ -62,7 +72,8 @@ from mbc_plant.rig_node import (
     subscription_endpoint,
 )
 from mbc_plant.ros_params import declare
-from mbc_plant.sim_time import cdr_stamp_ns, tick_ns_table
+from mbc_plant.ros_take import take_queued
+from mbc_plant.sim_time import NS_PER_S, cdr_stamp_ns, tick_ns_table
 from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
     LEVEL_OK,
@@ -74,7 +85,8 @@ from mbc_plant.trial_descriptor import (
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
 
-RANK = {spec.name: i for i, spec in enumerate(rt.RECORDED_TOPICS)}
+TOPICS = tuple(spec.name for spec in rt.RECORDED_TOPICS)
+RANK = {name: i for i, name in enumerate(TOPICS)}
 TICK_TOPICS = (rt.CLOCK, rt.SPEED_COMMAND, rt.REFERENCE, rt.JOINT_STATES, rt.SENSOR_TRUTH)
 SAMPLE_TOPICS = (rt.GLINK_IMU, rt.GLINK_IMU_FILTERED, rt.GLINK_TIME_REFERENCE)
 COUNT_KEYS = {rt.CLOCK: "clock", rt.SPEED_COMMAND: "commands", rt.REFERENCE: "references",
@@ -85,6 +97,12 @@ COUNT_KEYS = {rt.CLOCK: "clock", rt.SPEED_COMMAND: "commands", rt.REFERENCE: "re
 WATERMARK_MARGIN_NS = 2
 """A sample completed by a later tick than G is stamped ≥ t_G − 1 ns (rounding)."""
 COMPRESSIONS = ("zstd", "lz4", "none")
+NEVER = sys.maxsize
+"""A trigger no count reaches."""
+_RUNNING = TrialState.RUNNING
+_CDR_LE = b"\x00\x01"
+_STAMP_LE = struct.Struct("<iI").unpack_from
+"""The stamp of a little-endian CDR message (sim_time.cdr_stamp_ns without its checks)."""
 
 
 @dataclass
@@ -95,6 +113,29 @@ class _GLinkProgress:
     saturation: tuple[int, int, int]
 
 
+_Pending = tuple[int, int, int, bytes]
+"""A message waiting for the bag: (log time ns, topic rank, index on its topic, bytes); the
+bag order is the order of these tuples."""
+
+
+@dataclass(slots=True, eq=False)
+class _Stream:
+    """One recorded topic of the trial being recorded."""
+
+    rank: int
+    count: int = 0
+    """Messages received (the next one's index)."""
+    pending: list[_Pending] = field(default_factory=list)
+    """Received, not yet written; in bag order unless ``in_order`` is False."""
+    in_order: bool = True
+    """False once a message came with an earlier log time than the last pending one (possible
+    only on topics whose stamp order is not checked on arrival): the next flush sorts."""
+    stamps_ns: list[int] = field(default_factory=list)
+    """Every stamp received (sample topics), for the completeness check."""
+    trigger: int = NEVER
+    """Re-evaluate the watermark when ``count`` reaches this."""
+
+
 @dataclass
 class _Recording:
     """One trial being recorded."""
@@ -102,12 +143,11 @@ class _Recording:
     descriptor: TrialDescriptor
     writer: Rosbag2McapWriter
     tick_ns: list[int]
-    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(RANK, 0))
-    pending: list[tuple[int, int, int, bytes]] = field(default_factory=list)
-    sample_ns: dict[str, list[int]] = field(
-        default_factory=lambda: {name: [] for name in SAMPLE_TOPICS})
-    imu_sec: list[int] = field(default_factory=list)
-    imu_nanosec: list[int] = field(default_factory=list)
+    """tick_ns(k) for every tick of the trial: its length is n_ticks."""
+    n_ticks: int
+    streams: tuple[_Stream, ...] = field(
+        default_factory=lambda: tuple(_Stream(rank=rank) for rank in range(len(TOPICS))))
+    """By topic rank."""
     imu_x: list[float] = field(default_factory=list)
     unconfirmed: deque[_GLinkProgress] = field(default_factory=deque)
     glink_tick: int = -1
@@ -116,9 +156,11 @@ class _Recording:
     reported_tick: int = -1
     written: int = 0
 
-    @property
-    def n_ticks(self) -> int:
-        return self.descriptor.n_ticks
+    def stream(self, topic: str) -> _Stream:
+        return self.streams[RANK[topic]]
+
+    def count(self, topic: str) -> int:
+        return self.streams[RANK[topic]].count
 
 
 class AnalyzerNode(RigNode):
@@ -154,8 +196,7 @@ class AnalyzerNode(RigNode):
             if spec.name == rt.TRIAL:
                 continue  # recorded from the RigNode's own raw subscription
             self._subs[spec.name] = self.create_subscription(
-                spec.msg_type, spec.name, self._guarded(spec.name, self._callback_for(spec.name)),
-                spec.qos(), raw=True)
+                spec.msg_type, spec.name, self._callback_for(spec.name), spec.qos(), raw=True)
         self._heartbeat = self.create_timer(
             heartbeat_s, self._on_heartbeat, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.finish_init()
@@ -174,9 +215,12 @@ class AnalyzerNode(RigNode):
             writer.abort()
             raise
         rec = _Recording(descriptor=descriptor, writer=writer,
-                         tick_ns=tick_ns_table(descriptor.n_ticks, descriptor.control_rate_hz))
-        rec.pending.append((0, RANK[rt.TRIAL], 0, bytes(cdr_bytes)))
-        rec.counts[rt.TRIAL] = 1
+                         tick_ns=tick_ns_table(descriptor.n_ticks, descriptor.control_rate_hz),
+                         n_ticks=descriptor.n_ticks)
+        trial = rec.stream(rt.TRIAL)
+        trial.pending.append((0, trial.rank, 0, bytes(cdr_bytes)))
+        trial.count = 1
+        _set_triggers(rec)
         self._rec = rec
 
     def reset_to_rest(self) -> None:
@@ -210,71 +254,87 @@ class AnalyzerNode(RigNode):
             try:
                 callback(data)
             except Exception as err:
-                self.fault(f"{topic}: {type(err).__name__}: {err}")
+                self._recording_error(topic, err)
         return guarded
 
+    def _recording_error(self, topic: str, err: Exception) -> None:
+        self.fault(f"{topic}: {type(err).__name__}: {err}")
+
     def _callback_for(self, topic: str) -> Callable[[bytes], None]:
-        rank = RANK[topic]
-        if topic in TICK_TOPICS:
-            def on_tick(data: bytes) -> None:
-                rec = self._rec
-                if rec is None or self.state is not TrialState.RUNNING:
-                    self.stray(topic)
-                    return
-                i = rec.counts[topic]
-                ns = cdr_stamp_ns(data)
-                if i >= rec.n_ticks or ns != rec.tick_ns[i]:
-                    self.fault(f"{topic}: message {i} stamped {ns} ns, expected tick {i} of "
-                               f"{rec.n_ticks} at "
-                               f"{rec.tick_ns[i] if i < rec.n_ticks else None} ns")
-                    return
-                rec.counts[topic] = i + 1
-                rec.pending.append((ns, rank, i, data))
-                self._advance(rec)
-            return on_tick
-        if topic == rt.GLINK_IMU:
-            return self._on_imu
-        if topic in SAMPLE_TOPICS:
-            def on_sample(data: bytes) -> None:
-                rec = self._rec
-                if rec is None or self.state is not TrialState.RUNNING:
-                    self.stray(topic)
-                    return
-                i = rec.counts[topic]
-                ns = cdr_stamp_ns(data)
-                rec.sample_ns[topic].append(ns)
-                rec.counts[topic] = i + 1
-                rec.pending.append((ns, rank, i, data))
-                self._advance(rec)
-            return on_sample
+        if topic in TICK_TOPICS or topic in SAMPLE_TOPICS:
+            return self._stamped_callback(topic)  # guards itself: the per-message path
         if topic == rt.GLINK_PROGRESS:
-            return self._on_glink_progress
+            return self._guarded(topic, self._on_glink_progress)
         if topic == rt.PLANT_STATUS:
-            return self._on_plant_status
+            return self._guarded(topic, self._on_plant_status)
         raise KeyError(f"no recorder for {topic}")
 
-    def _on_imu(self, data: bytes) -> None:
-        rec = self._rec
-        if rec is None or self.state is not TrialState.RUNNING:
-            self.stray(rt.GLINK_IMU)
-            return
-        msg = deserialize_message(data, Imu)
-        stamp = msg.header.stamp
-        sec, nanosec = int(stamp.sec), int(stamp.nanosec)
-        ns = sec * 1_000_000_000 + nanosec
-        times = rec.sample_ns[rt.GLINK_IMU]
-        if times and ns <= times[-1]:
-            self.fault(f"{rt.GLINK_IMU}: sample {len(times)} stamped {ns} ns is not after the "
-                       f"previous one ({times[-1]} ns)")
-            return
-        i = rec.counts[rt.GLINK_IMU]
-        times.append(ns)
-        rec.imu_sec.append(sec)
-        rec.imu_nanosec.append(nanosec)
-        rec.imu_x.append(float(msg.linear_acceleration.x))
-        rec.counts[rt.GLINK_IMU] = i + 1
-        rec.pending.append((ns, RANK[rt.GLINK_IMU], i, data))
-        self._advance(rec)
+    def _stamped_callback(self, topic: str) -> Callable[[bytes], None]:
+        """The recorder of a tick topic (message i must be stamped tick i) or a G-Link sample
+        topic (/glink/imu: stamps strictly increasing, bending-axis value kept for the RMS;
+        the others' stamps are compared with /glink/imu's at the end).
+
+        The messages already waiting behind the one the executor hands over are taken in the
+        same call (ros_take.take_queued: a loop here instead of an executor dispatch each);
+        each is handled as if it had been handed over on its own, a tick topic never takes
+        more than the trial's ticks, and once the trial is over (finished or faulted) the rest
+        are strays.
+        """
+        rank = RANK[topic]
+        is_tick = topic in TICK_TOPICS
+        is_imu = topic == rt.GLINK_IMU
+
+        def on_message(first: bytes) -> None:
+            messages = [first]
+            handled = 0
+            try:
+                rec = self._rec
+                if rec is None or self.state is not _RUNNING:
+                    self.stray(topic)
+                    return
+                stream = rec.streams[rank]
+                limit = rec.n_ticks - stream.count - 1 if is_tick else rt.STREAM_DEPTH
+                if limit > 0:
+                    messages += take_queued(self._subs[topic], limit=limit)
+                for data in messages:
+                    if self._rec is not rec or self.state is not _RUNNING:
+                        self.stray(topic)  # the trial ended (finished, faulted) in this batch
+                        return
+                    handled += 1
+                    i = stream.count
+                    if is_imu:
+                        ns, x, _, _ = decode_imu_linear_acceleration(data)
+                    elif data[:2] == _CDR_LE and len(data) >= 12:
+                        sec, nanosec = _STAMP_LE(data, 4)
+                        ns = sec * NS_PER_S + nanosec
+                    else:
+                        ns = cdr_stamp_ns(data)  # big endian, or the error naming the problem
+                    if is_tick:
+                        if i >= rec.n_ticks or ns != rec.tick_ns[i]:
+                            self.fault(f"{topic}: message {i} stamped {ns} ns, expected tick "
+                                       f"{i} of {rec.n_ticks} at "
+                                       f"{rec.tick_ns[i] if i < rec.n_ticks else None} ns")
+                            continue
+                    else:
+                        stamps = stream.stamps_ns
+                        if is_imu:
+                            if stamps and ns <= stamps[-1]:
+                                self.fault(f"{topic}: sample {i} stamped {ns} ns is not after "
+                                           f"the previous one ({stamps[-1]} ns)")
+                                continue
+                            rec.imu_x.append(x)
+                        elif stream.pending and ns < stream.pending[-1][0]:
+                            stream.in_order = False
+                        stamps.append(ns)
+                    stream.count = i + 1
+                    stream.pending.append((ns, rank, i, data))
+                    if i + 1 >= stream.trigger:
+                        self._advance(rec)
+            except Exception as err:
+                self._recording_error(topic, err)
+                if handled < len(messages):
+                    self.stray(topic)
+        return on_message
 
     def _on_glink_progress(self, data: bytes) -> None:
         rec = self._rec
@@ -300,10 +360,14 @@ class AnalyzerNode(RigNode):
             self.fault(f"{rt.GLINK_PROGRESS}: tick {progress.tick} outside the trial's "
                        f"{rec.n_ticks} ticks")
             return
-        i = rec.counts[rt.GLINK_PROGRESS]
-        rec.counts[rt.GLINK_PROGRESS] = i + 1
+        stream = rec.stream(rt.GLINK_PROGRESS)
+        ns = rec.tick_ns[progress.tick]
+        if stream.pending and ns < stream.pending[-1][0]:
+            stream.in_order = False
+        i = stream.count
+        stream.count = i + 1
         rec.unconfirmed.append(progress)
-        rec.pending.append((rec.tick_ns[progress.tick], RANK[rt.GLINK_PROGRESS], i, data))
+        stream.pending.append((ns, stream.rank, i, data))
         self._advance(rec)
 
     def _on_plant_status(self, data: bytes) -> None:
@@ -316,56 +380,68 @@ class AnalyzerNode(RigNode):
             self.fault(f"{rt.PLANT_STATUS}: unexpected status of trial {status.message!r}")
             return
         rec.plant_status = values_dict(status)
-        rec.counts[rt.PLANT_STATUS] = 1
-        rec.pending.append((rec.tick_ns[-1], RANK[rt.PLANT_STATUS], 0, data))
+        stream = rec.stream(rt.PLANT_STATUS)
+        stream.count = 1
+        stream.pending.append((rec.tick_ns[-1], stream.rank, 0, data))
         self._advance(rec)
 
     # -- watermark, flow control, completion ---------------------------------------------------
 
     def _advance(self, rec: _Recording) -> None:
-        counts = rec.counts
-        n_sample = min(counts[rt.GLINK_IMU], counts[rt.GLINK_IMU_FILTERED],
-                       counts[rt.GLINK_TIME_REFERENCE])
+        """Confirm G-Link progress, then finish the trial or flush up to the watermark when
+        it has moved by M ticks; then the triggers for the next evaluation (_set_triggers)."""
+        streams = rec.streams
+        n_sample = min(streams[RANK[topic]].count for topic in SAMPLE_TOPICS)
         while rec.unconfirmed and rec.unconfirmed[0].n_samples <= n_sample:
             progress = rec.unconfirmed.popleft()
             rec.glink_tick = progress.tick
             if progress.final:
                 rec.glink_final = progress
-        last_tick = min(counts[rt.CLOCK], counts[rt.SPEED_COMMAND], counts[rt.REFERENCE],
-                        counts[rt.JOINT_STATES], counts[rt.SENSOR_TRUTH]) - 1
+        last_tick = min(streams[RANK[topic]].count for topic in TICK_TOPICS) - 1
         recorded = min(last_tick, rec.glink_tick)
         if rec.glink_final is not None and rec.plant_status is not None and \
                 last_tick == rec.n_ticks - 1:
             self._finish(rec)
             return
-        if rec.glink_tick < 0 or \
-                recorded - rec.reported_tick < rec.descriptor.progress_every_ticks:
-            return
-        watermark = rec.tick_ns[rec.glink_tick] - WATERMARK_MARGIN_NS
-        if last_tick + 1 < rec.n_ticks:
-            watermark = min(watermark, rec.tick_ns[last_tick + 1])
-        self._flush(rec, watermark)
-        rec.reported_tick = recorded
-        self._publish_progress(rec)
+        if rec.glink_tick >= 0 and \
+                recorded - rec.reported_tick >= rec.descriptor.progress_every_ticks:
+            watermark = rec.tick_ns[rec.glink_tick] - WATERMARK_MARGIN_NS
+            if last_tick + 1 < rec.n_ticks:
+                watermark = min(watermark, rec.tick_ns[last_tick + 1])
+            self._flush(rec, watermark)
+            rec.reported_tick = recorded
+            self._publish_progress(rec)
+        _set_triggers(rec)
 
     def _flush(self, rec: _Recording, watermark_ns: int | None) -> None:
         """Write every pending message with log time < watermark (all if None), in order."""
-        pending = rec.pending
-        pending.sort()
-        end = len(pending) if watermark_ns is None else bisect.bisect_left(
-            pending, (watermark_ns,))
-        writer = rec.writer
-        topics = [spec.name for spec in rt.RECORDED_TOPICS]
-        for ns, rank, _, data in pending[:end]:
-            writer.write(topics[rank], data, ns)
-        rec.written += end
-        del pending[:end]
+        batch: list[_Pending] = []
+        for stream in rec.streams:
+            pending = stream.pending
+            if not pending:
+                continue
+            if not stream.in_order:
+                pending.sort()
+                stream.in_order = True
+            end = len(pending) if watermark_ns is None else bisect.bisect_left(
+                pending, (watermark_ns,))
+            if end == len(pending):
+                batch += pending
+                stream.pending = []
+            elif end:
+                batch += pending[:end]
+                del pending[:end]
+        # Sorted runs, one per topic: list.sort merges them (in C, several times faster than
+        # heapq.merge); ties are impossible, (log time, rank, index) is unique.
+        batch.sort()
+        rec.writer.write_many([(TOPICS[rank], data, ns) for ns, rank, _, data in batch])
+        rec.written += len(batch)
 
     def _progress_values(self, rec: _Recording) -> dict[str, str]:
         values = {"tick": str(rec.reported_tick), "n_ticks": str(rec.n_ticks),
                   "glink_tick": str(rec.glink_tick), "written": str(rec.written)}
         for topic, key in COUNT_KEYS.items():
-            values[key] = str(rec.counts[topic])
+            values[key] = str(rec.count(topic))
         return values
 
     def _publish_progress(self, rec: _Recording) -> None:
@@ -400,11 +476,11 @@ class AnalyzerNode(RigNode):
         assert rec.glink_final is not None and rec.plant_status is not None
         final = rec.glink_final
         n = final.n_samples
-        problems = [f"{topic} has {rec.counts[topic]} samples, the G-Link emitted {n}"
-                    for topic in SAMPLE_TOPICS if rec.counts[topic] != n]
-        imu_ns = rec.sample_ns[rt.GLINK_IMU]
+        problems = [f"{topic} has {rec.count(topic)} samples, the G-Link emitted {n}"
+                    for topic in SAMPLE_TOPICS if rec.count(topic) != n]
+        imu_ns = rec.stream(rt.GLINK_IMU).stamps_ns
         problems += [f"{topic} stamps differ from {rt.GLINK_IMU}" for topic in SAMPLE_TOPICS[1:]
-                     if rec.sample_ns[topic] != imu_ns]
+                     if rec.stream(topic).stamps_ns != imu_ns]
         if problems:
             self.fault("; ".join(problems))
             return
@@ -414,8 +490,9 @@ class AnalyzerNode(RigNode):
         d = rec.descriptor
         status, reason, rms, n_window = STATUS_OK, "", None, 0
         try:
-            t_s = stamps_to_s(np.asarray(rec.imu_sec, dtype=np.int64),
-                              np.asarray(rec.imu_nanosec, dtype=np.int64))
+            # (sec, nanosec) of each stamp, as mbc_daq.offline splits them
+            sec, nanosec = np.divmod(np.asarray(imu_ns, dtype=np.int64), NS_PER_S)
+            t_s = stamps_to_s(sec, nanosec)
             residual = residual_rms(t_s, np.asarray(rec.imu_x, dtype=np.float64),
                                     t_m_s=d.t_m_s, sample_rate_hz=d.daq_rate_hz,
                                     t_r_s=d.t_r_s, cutoff_hz=d.cutoff_hz, order=d.filter_order)
@@ -450,6 +527,27 @@ class AnalyzerNode(RigNode):
         rec.reported_tick = rec.n_ticks - 1
         self._publish_progress(rec)
         self._result_pub.publish(result)
+
+
+def _set_triggers(rec: _Recording) -> None:
+    """The counts at which a topic's next message can change what _advance does.
+
+    A tick topic matters when it reaches the tick count that allows the next progress report
+    (reported + M + 1) or, capped, all n_ticks; a sample topic when it reaches the sample
+    count of the oldest unconfirmed G-Link progress. A topic already at or past that value is
+    not what the watermark waits for (NEVER) until the next evaluation, which some other
+    topic's trigger, a progress or the plant status causes. So _advance runs at exactly the
+    messages where running it on every message would change something.
+    """
+    streams = rec.streams
+    target = min(rec.reported_tick + rec.descriptor.progress_every_ticks + 1, rec.n_ticks)
+    for topic in TICK_TOPICS:
+        stream = streams[RANK[topic]]
+        stream.trigger = target if stream.count < target else NEVER
+    head = rec.unconfirmed[0].n_samples if rec.unconfirmed else NEVER
+    for topic in SAMPLE_TOPICS:
+        stream = streams[RANK[topic]]
+        stream.trigger = head if stream.count < head else NEVER
 
 
 def live_custom_data(descriptor: TrialDescriptor, *, rms_mps2: float | None,

@@ -206,7 +206,7 @@ class GLinkNode(RigNode):
             values=key_values({"tick": str(tick), "n_samples": str(self._glink.n_samples),
                                "saturation_x": str(sx), "saturation_y": str(sy),
                                "saturation_z": str(sz), "final": "1" if final else "0"}))
-        self._progress_pub.publish(status)
+        self._progress_pub.publish(rig_cdr.diagnostic_status_cdr(status))
 
 
 def main(args: Sequence[str] | None = None) -> int:

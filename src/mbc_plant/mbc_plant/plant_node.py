@@ -185,7 +185,7 @@ class PlantNode(RigNode):
                 "peak_gearbox_torque_nm": repr(self._peak_gearbox_nm),
                 "torque_saturated_ticks": str(self._saturated_ticks),
             }))
-        self._status_pub.publish(status)
+        self._status_pub.publish(rig_cdr.diagnostic_status_cdr(status))
 
 
 def main(args: Sequence[str] | None = None) -> int:

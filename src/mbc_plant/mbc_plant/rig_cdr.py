@@ -25,6 +25,7 @@ import struct
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
@@ -258,6 +259,31 @@ def time_reference_encoder(*, frame_id: str = rt.GLINK_FRAME,
                       setters=[*_STAMP_SETTERS, _set("time_ref.sec"), _set("time_ref.nanosec")])
 
 
+def diagnostic_status_cdr(status: DiagnosticStatus) -> bytes:
+    """rclpy's bytes of a diagnostic_msgs/DiagnosticStatus with the alignment padding zeroed
+    (the rig's recorded once-per-trial messages: descriptor, G-Link progress, plant status)."""
+    texts = [status.name, status.message, status.hardware_id,
+             *(t for pair in status.values for t in (pair.key, pair.value))]
+    if any("\x00" in text for text in texts):
+        raise CdrCodecError("a DiagnosticStatus string contains NUL, which a ROS string "
+                            "cannot hold (the serializer would cut it there)")
+    data = bytearray(serialize_message(status))
+    c = _Cursor()
+    c.field(1)  # level (octet)
+    for text in (status.name, status.message, status.hardware_id):
+        c.string(text)
+    c.field(4)  # values: sequence length
+    for pair in status.values:
+        c.string(pair.key)
+        c.string(pair.value)
+    if c.offset + ENCAPSULATION_BYTES != len(data):
+        raise CdrCodecError(f"DiagnosticStatus layout walked {c.offset + ENCAPSULATION_BYTES} "
+                            f"bytes of rclpy's {len(data)}: fix diagnostic_status_cdr")
+    for start, end in c.padding:
+        data[start:end] = bytes(end - start)
+    return bytes(data)
+
+
 # -- decoding ---------------------------------------------------------------------------------
 
 def _order(data: bytes) -> str:
@@ -305,6 +331,7 @@ def decode_imu_linear_acceleration(data: bytes) -> tuple[int, float, float, floa
 
 
 __all__ = ["CdrCodecError", "CdrEncoder", "clock_encoder", "decode_accel_stamped",
+           "diagnostic_status_cdr",
            "decode_imu_linear_acceleration", "decode_vector3_stamped", "imu_encoder",
            "joint_state_encoder", "sensor_truth_encoder", "speed_command_encoder",
            "time_reference_encoder"]

@@ -247,7 +247,8 @@ class ProfileServer(Node):
         if self.state is ServerState.WAIT_GRAPH:
             missing = self._graph_missing()
             if not missing:
-                self._trial_pub.publish(descriptor_to_status(self._job.descriptor))
+                self._trial_pub.publish(rig_cdr.diagnostic_status_cdr(
+                    descriptor_to_status(self._job.descriptor)))
                 self.state = ServerState.WAIT_READY
                 self._last_event = now
         elif self.state is ServerState.WAIT_MATCH and not self._tick_topics_missing():
@@ -454,8 +455,9 @@ class ProfileServer(Node):
         job = self._job
         if job is None:
             return
-        self._trial_pub.publish(abort_status(trial_id=job.descriptor.trial_id,
-                                             sweep_id=job.descriptor.sweep_id, reason=reason))
+        self._trial_pub.publish(rig_cdr.diagnostic_status_cdr(abort_status(
+            trial_id=job.descriptor.trial_id, sweep_id=job.descriptor.sweep_id,
+            reason=reason)))
         self.get_logger().error(f"trial {job.descriptor.trial_id} failed: {reason}")
         self._finish(TrialOutcome(trial_id=job.descriptor.trial_id, ok=False, reason=reason,
                                   ticks_published=self._next_tick,

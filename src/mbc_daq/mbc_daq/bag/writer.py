@@ -14,6 +14,10 @@ and footer, fsyncs the file and only then writes metadata.yaml (temporary file +
 rename). A bag whose writer died therefore has no metadata.yaml and is reported incomplete by
 :func:`mbc_daq.bag.reader.bag_is_complete`.
 
+The MCAP records are packed by :class:`mbc_daq.bag.mcap_file.McapFileWriter` (the same bytes
+as ``mcap.writer.Writer``, several times faster per message); :meth:`Rosbag2McapWriter.write_many`
+records a batch under one lock.
+
 Chunk compression defaults to zstd: rosbag2's own default is none, but the rig's topics are
 dense float arrays sampled at 0.6 to 1 kHz and compress several-fold at a small CPU cost, and
 every reader the project relies on (rosbags, mcap + mcap_ros2, Foxglove, ``ros2 bag``) reads
@@ -25,14 +29,13 @@ from __future__ import annotations
 import operator
 import os
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Literal, Self
 
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType
-from mcap.writer import Writer as McapWriter
+from mcap.writer import LIBRARY_IDENTIFIER
 
 from mbc_daq.bag.errors import (
     BagClosedError,
@@ -42,6 +45,7 @@ from mbc_daq.bag.errors import (
     InvalidTopicError,
     UnknownTopicError,
 )
+from mbc_daq.bag.mcap_file import Compression, McapFileWriter
 from mbc_daq.bag.metadata import (
     METADATA_FILENAME,
     SERIALIZATION_FORMAT,
@@ -58,14 +62,12 @@ from mbc_daq.bag.schema import MessageDefinition, MessageDefinitionSource, TypeN
 
 MCAP_PROFILE = "ros2"
 LIBRARY = f"mbc_daq.bag rosbag2-mcap writer; {LIBRARY_IDENTIFIER}"
+"""The header's library field; names the mcap-python release whose file layout is reproduced."""
 DEFAULT_CHUNK_SIZE_BYTES = 768 * 1024
 """libmcap's default chunk size, which rosbag2's MCAP plugin keeps."""
 ROSBAG2_METADATA_RECORD = "rosbag2"
 MAX_TIME_NS = (1 << 63) - 1
-
-Compression = Literal["zstd", "lz4", "none"]
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
+COMPRESSIONS: tuple[Compression, ...] = ("zstd", "lz4", "none")
 
 
 @dataclass
@@ -103,9 +105,9 @@ class Rosbag2McapWriter:
         overwrite: bool = False,
         fsync: bool = True,
     ) -> None:
-        if compression not in _COMPRESSION:
+        if compression not in COMPRESSIONS:
             raise ValueError(
-                f"compression = {compression!r} must be one of {', '.join(_COMPRESSION)}")
+                f"compression = {compression!r} must be one of {', '.join(COMPRESSIONS)}")
         if not isinstance(chunk_size_bytes, int) or not 1024 <= chunk_size_bytes <= 1 << 30:
             raise ValueError(
                 f"chunk_size_bytes = {chunk_size_bytes!r} must be an integer in [1024, 2**30]")
@@ -125,28 +127,15 @@ class Rosbag2McapWriter:
         # The stream lives until close()/abort(), across calls: no context manager here.
         self._stream: IO[bytes] = open(self._bag_dir / self._file_name, "xb")  # noqa: SIM115
         try:
-            self._mcap = McapWriter(
-                self._stream,
-                chunk_size=chunk_size_bytes,
-                compression=_COMPRESSION[compression],
-                index_types=IndexType.ALL,
-                repeat_channels=True,
-                repeat_schemas=True,
-                use_chunking=True,
-                use_statistics=True,
-                use_summary_offsets=True,
-                enable_crcs=True,
-            )
-            self._mcap.start(profile=MCAP_PROFILE, library=LIBRARY)
+            self._mcap = McapFileWriter(self._stream, profile=MCAP_PROFILE, library=LIBRARY,
+                                        chunk_size_bytes=chunk_size_bytes,
+                                        compression=compression)
         except BaseException:  # e.g. the zstandard/lz4 module is missing: leave no stray file
             self._stream.close()
             (self._bag_dir / self._file_name).unlink(missing_ok=True)
             raise
         self._schema_ids: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
-        self._message_count = 0
-        self._first_ns = TIME_MAX_NS
-        self._last_ns = 0
         self._state: Literal["open", "closed", "aborted"] = "open"
         self._metadata: BagMetadata | None = None
 
@@ -166,7 +155,7 @@ class Rosbag2McapWriter:
 
     @property
     def message_count(self) -> int:
-        return self._message_count
+        return sum(t.message_count for t in self._topics.values())
 
     @property
     def topic_names(self) -> tuple[str, ...]:
@@ -213,11 +202,11 @@ class Rosbag2McapWriter:
                 raise DuplicateTopicError(f"topic {name!r} was already added to this bag")
             schema_id = self._schema_ids.get(definition.type_name)
             if schema_id is None:
-                schema_id = self._mcap.register_schema(
+                schema_id = self._mcap.add_schema(
                     name=definition.type_name, encoding=definition.encoding,
                     data=definition.text)
                 self._schema_ids[definition.type_name] = schema_id
-            channel_id = self._mcap.register_channel(
+            channel_id = self._mcap.add_channel(
                 topic=name,
                 message_encoding=serialization_format,
                 schema_id=schema_id,
@@ -244,15 +233,31 @@ class Rosbag2McapWriter:
             self._require_open()
             entry = self._topics.get(topic)
             if entry is None:
-                raise UnknownTopicError(
-                    f"topic {topic!r} was not added; call add_topic first (known: "
-                    f"{', '.join(self._topics) or 'none'})")
-            entry.message_count += 1
-            self._mcap.add_message(channel_id=entry.channel_id, log_time=log_ns, data=data,
-                                   publish_time=pub_ns, sequence=entry.message_count)
-            self._message_count += 1
-            self._first_ns = min(self._first_ns, log_ns)
-            self._last_ns = max(self._last_ns, log_ns)
+                raise self._unknown_topic(topic)
+            sequence = entry.message_count + 1
+            self._mcap.add_message(entry.channel_id, log_ns, pub_ns, sequence, data)
+            entry.message_count = sequence
+
+    def write_many(self, messages: Iterable[tuple[str, bytes | bytearray | memoryview, int]]
+                   ) -> None:
+        """:meth:`write` of each ``(topic, cdr_bytes, log_time_ns)`` in turn (publish time =
+        log time), under one lock: the recorder's per-message path. Stops at the first
+        invalid message, those before it recorded."""
+        with self._lock:
+            self._require_open()
+            topics = self._topics
+            add_message = self._mcap.add_message
+            for topic, data, log_ns in messages:
+                entry = topics.get(topic)
+                if entry is None:
+                    raise self._unknown_topic(topic)
+                if log_ns.__class__ is not int or not 0 <= log_ns <= MAX_TIME_NS:
+                    log_ns = _timestamp("log_time_ns", log_ns)
+                if data.__class__ is not bytes:
+                    data = bytes(data)
+                sequence = entry.message_count + 1
+                add_message(entry.channel_id, log_ns, log_ns, sequence, data)
+                entry.message_count = sequence
 
     def close(self) -> BagMetadata:
         """Finish the MCAP file, make it durable, then write metadata.yaml atomically.
@@ -268,7 +273,7 @@ class Rosbag2McapWriter:
             try:
                 self._mcap.add_metadata(ROSBAG2_METADATA_RECORD,
                                         {"serialized_metadata": metadata.serialized_metadata()})
-                self._mcap.finish()  # type: ignore[no-untyped-call,unused-ignore]
+                self._mcap.finish()
                 self._stream.flush()
                 if self._fsync:
                     os.fsync(self._stream.fileno())
@@ -295,7 +300,7 @@ class Rosbag2McapWriter:
                 return
             self._state = "aborted"
             try:
-                self._mcap.finish()  # type: ignore[no-untyped-call,unused-ignore]
+                self._mcap.finish()
             finally:
                 self._stream.close()
 
@@ -316,11 +321,17 @@ class Rosbag2McapWriter:
             raise BagClosedError(
                 f"bag {self._bag_dir} is {self._state}; open a new Rosbag2McapWriter")
 
+    def _unknown_topic(self, topic: str) -> UnknownTopicError:
+        return UnknownTopicError(f"topic {topic!r} was not added; call add_topic first (known: "
+                                 f"{', '.join(self._topics) or 'none'})")
+
     def _build_metadata(self) -> BagMetadata:
-        if self._message_count:
-            start_ns, duration_ns = self._first_ns, self._last_ns - self._first_ns
+        time_range = self._mcap.time_range_ns()
+        if time_range is not None:
+            start_ns, duration_ns = time_range[0], time_range[1] - time_range[0]
         else:
             start_ns, duration_ns = TIME_MAX_NS, 0
+        message_count = self.message_count
         topics = tuple(
             TopicInfo(name=t.name, type=t.definition.type_name,
                       type_description_hash=t.definition.type_hash,
@@ -329,11 +340,11 @@ class Rosbag2McapWriter:
         return BagMetadata(
             duration_ns=duration_ns,
             starting_time_ns=start_ns,
-            message_count=self._message_count,
+            message_count=message_count,
             topics=topics,
             relative_file_paths=(self._file_name,),
             files=(FileInfo(path=self._file_name, starting_time_ns=start_ns,
-                            duration_ns=duration_ns, message_count=self._message_count),),
+                            duration_ns=duration_ns, message_count=message_count),),
             custom_data=dict(self._custom_data),
         )
 
