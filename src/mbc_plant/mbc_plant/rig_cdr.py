@@ -330,8 +330,17 @@ def decode_imu_linear_acceleration(data: bytes) -> tuple[int, float, float, floa
     return stamp_ns, values[-3], values[-2], values[-1]
 
 
-__all__ = ["CdrCodecError", "CdrEncoder", "clock_encoder", "decode_accel_stamped",
-           "diagnostic_status_cdr",
-           "decode_imu_linear_acceleration", "decode_vector3_stamped", "imu_encoder",
-           "joint_state_encoder", "sensor_truth_encoder", "speed_command_encoder",
-           "time_reference_encoder"]
+__all__ = [
+    "CdrCodecError",
+    "CdrEncoder",
+    "clock_encoder",
+    "decode_accel_stamped",
+    "decode_imu_linear_acceleration",
+    "decode_vector3_stamped",
+    "diagnostic_status_cdr",
+    "imu_encoder",
+    "joint_state_encoder",
+    "sensor_truth_encoder",
+    "speed_command_encoder",
+    "time_reference_encoder",
+]
