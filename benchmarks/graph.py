@@ -9,7 +9,10 @@ largest sum of RSS over this process and its workers, sampled every :data:`RSS_S
 /proc/<pid>/smaps_rollup. That sum counts the pages the processes share (libraries) once per
 process; ``peak_pss_tree_sampled_mb`` (Σ PSS, shared pages split between their users) is the
 memory the tree really takes. Also reported: this process's own peak, the largest worker's
-``ru_maxrss`` (RUSAGE_CHILDREN) and the bound parent + jobs × largest worker."""
+``ru_maxrss`` (RUSAGE_CHILDREN) and the bound parent + jobs × largest worker.
+
+CPU: ``cpu_us_per_tick`` is the CPU time of this process and its workers per control tick, the
+figure to compare with the floor's ``cpu_us_per_tick`` when the machine is shared."""
 
 from __future__ import annotations
 
@@ -30,6 +33,14 @@ from mbc_profiles.core.results import STATUS_OK
 from mbc_profiles.sweep.graph import MAX_JOBS, run_graph_sweep
 
 RSS_SAMPLE_S = 0.2
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process (all its threads) and of its exited children: steadier than
+    wall time on a shared machine, where other jobs take turns on the cores."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def _rss_pss_kib(pid: int) -> tuple[int, int]:
@@ -104,10 +115,11 @@ def run(*, trials: int = 0, domain_id: int | None = None, jobs: int = 1,
         domain_id = claim.domain_id
     with tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as out, \
             TreeRssSampler() as sampler:
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), _cpu_s()
         summary = run_graph_sweep(request, sweep_id="bench-graph", output_dir=Path(out),
                                   domain_id=domain_id, jobs=jobs, executor=executor)
         wall_s = time.perf_counter() - start
+    cpu_s = _cpu_s() - cpu_start  # workers count once they have exited (jobs > 1)
     ok = {r.trial_id for r in summary.trials if r.status == STATUS_OK}
     failed = [r.trial_id for r in summary.trials if r.status == "failed"]
     sim_s = simulated_seconds(request, ok)
@@ -119,6 +131,7 @@ def run(*, trials: int = 0, domain_id: int | None = None, jobs: int = 1,
               "wall_s": wall_s, "simulated_s": sim_s,
               "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
               "ticks": ticks, "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
+              "cpu_s": cpu_s, "cpu_us_per_tick": cpu_s / ticks * 1e6 if ticks else None,
               "executor": executor, "jobs": jobs,
               "peak_rss_mb": parent_mb if jobs == 1 else tree_mb,
               "peak_rss_parent_mb": parent_mb,

@@ -94,6 +94,10 @@ def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
         "simulated_s"] else None
     out["ratios"] = {
         "graph_over_floor": _ratio(graph["us_per_tick"], graph_floor),
+        "graph_over_floor_cpu": _ratio(graph["cpu_us_per_tick"],
+                                       floor[graph["executor"]]["cpu_us_per_tick"]),
+        "graph_over_floor_typed": _ratio(graph["us_per_tick"],
+                                         floor[graph["executor"]]["typed_us_per_tick"]),
         "graph_over_batch_per_tick": _ratio(graph["us_per_tick"], batch_us),
         "floor_single_over_events": _ratio(floor["single"]["us_per_tick"],
                                            floor["events"]["us_per_tick"]),
@@ -135,7 +139,8 @@ def render(res: dict[str, Any]) -> str:
     nan = float("nan")
     lines.append(f"graph   {g['trials']} trials ({g['ok_trials']} ok{subset}), jobs 1, "
                  f"executor {g['executor']}: wall "
-                 f"{g['wall_s']:.1f} s, {g['us_per_tick'] or nan:.1f} µs per tick, "
+                 f"{g['wall_s']:.1f} s, {g['us_per_tick'] or nan:.1f} µs per tick "
+                 f"(CPU {g['cpu_us_per_tick'] or nan:.1f}), "
                  f"real-time factor {g['real_time_factor'] or nan:.2f}, "
                  f"peak RSS {g['peak_rss_mb']:.0f} MB")
     j = res["graph_jobs"]
@@ -153,8 +158,11 @@ def render(res: dict[str, Any]) -> str:
                      f"({e['ok_trials']} ok), jobs 1: wall {e['wall_s']:.1f} s, "
                      f"{e['us_per_tick'] or nan:.1f} µs per tick")
     for kind in EXECUTOR_KINDS:
-        lines.append(f"floor   {kind:6s} {f[kind]['ticks']} ticks: "
-                     f"{f[kind]['us_per_tick']:.1f} µs per tick")
+        lines.append(f"floor   {kind:6s} {f[kind]['ticks']} ticks: raw (the graph's I/O) "
+                     f"{f[kind]['us_per_tick']:.1f} µs per tick (CPU "
+                     f"{f[kind]['cpu_us_per_tick']:.1f}), typed messages "
+                     f"{f[kind]['typed_us_per_tick']:.1f} µs (typed/raw "
+                     f"{f[kind]['typed_over_raw']:.2f}×)")
     for kind in EXECUTOR_KINDS:
         lines.append(f"rt 1kHz {kind:6s} {r[kind]['seconds']:g} s, {r[kind]['callbacks']}/"
                      f"{r[kind]['expected_callbacks']} callbacks: period error median "
@@ -163,7 +171,9 @@ def render(res: dict[str, Any]) -> str:
 
     def fmt(x: float | None) -> str:
         return "n/a" if x is None else f"{x:.2f}×"
-    lines.append(f"ratios  graph/floor({g['executor']}) {fmt(q['graph_over_floor'])}, "
+    lines.append(f"ratios  graph/floor({g['executor']}) {fmt(q['graph_over_floor'])} (CPU "
+                 f"{fmt(q['graph_over_floor_cpu'])}), graph/typed floor "
+                 f"{fmt(q['graph_over_floor_typed'])}, "
                  f"graph/batch per tick {fmt(q['graph_over_batch_per_tick'])}, "
                  f"batch/graph simulated rate {fmt(q['batch_sim_rate_over_graph'])}, "
                  f"floor single/events {fmt(q['floor_single_over_events'])}")

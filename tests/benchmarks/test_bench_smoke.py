@@ -45,13 +45,23 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
         rt = latest["realtime"][kind]
         assert {"error_median_ms", "error_p99_ms", "error_max_ms"} <= set(rt)
         assert rt["error_median_ms"] <= rt["error_p99_ms"] <= rt["error_max_ms"]
+    jobs = latest["graph_jobs"]
+    assert jobs["jobs"] == 2 and jobs["ok_trials"] == 1 and jobs["failed_trials"] == []
+    assert jobs["peak_pss_tree_sampled_mb"] > 10.0
+    for kind in ("events", "single"):
+        assert latest["graph_executors"][kind]["executor"] == kind
+        assert latest["graph_executors"][kind]["ok_trials"] == 1
+        assert latest["floor"][kind]["typed_us_per_tick"] > 0.0
+    assert latest["graph"]["cpu_us_per_tick"] > 0.0
     assert set(latest["ratios"]) >= {"graph_over_floor", "floor_single_over_events",
-                                     "graph_over_batch_per_tick"}
+                                     "graph_over_batch_per_tick", "graph_over_floor_cpu",
+                                     "graph_over_floor_typed", "graph_jobs_speedup",
+                                     "graph_single_over_events"}
     assert latest["ratios"]["graph_over_floor"] == pytest.approx(
         latest["graph"]["us_per_tick"] / latest["floor"]["events"]["us_per_tick"])
     # Subset runs never claim the full-design targets.
     assert latest["targets"]["batch_full_le_2s"] is None
     assert latest["targets"]["graph_full_le_60s"] is None
-    for line in ("batch ", "graph ", "floor   events", "floor   single", "rt 1kHz events",
-                 "ratios ", "SUBSET"):
+    for line in ("batch ", "graph ", "jobs 2", "executor single", "floor   events",
+                 "floor   single", "typed messages", "rt 1kHz events", "ratios ", "SUBSET"):
         assert line in done.stdout, done.stdout
