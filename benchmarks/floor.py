@@ -21,7 +21,9 @@ Two variants, each on a context and nodes of its own, run one after the other:
   published as CDR bytes (``Publisher.publish(bytes)``) made by mbc_plant.rig_cdr's encoders
   and taken raw; the plant and the glink take every message already queued on their tick
   subscription in one callback (mbc_plant.ros_take.take_queued) and publish each tick's
-  messages, samples and progress in the order tick-by-tick processing would. The bytes of the
+  messages, samples and progress in the order tick-by-tick processing would; the analyzer
+  takes the messages queued on each topic in one callback too, as mbc_daq.analyzer_node does.
+  The bytes of the
   whole trial, every tick and sample with its own correct stamp, are encoded before timing
   starts: the timed loop encodes and decodes nothing (making the bytes is the graph's work,
   not transport).
@@ -153,9 +155,11 @@ class _Chain:
         self.samples_sent = 0
         # analyzer
         self.counts = dict.fromkeys(COUNTED_TOPICS, 0)
+        self.analyzer_subs: dict[str, Any] = {}
         for name in COUNTED_TOPICS:
             qos = event if name == rt.GLINK_PROGRESS else self.stream
-            analyzer.create_subscription(_TYPES[name], name, self._counter(name), qos, raw=True)
+            self.analyzer_subs[name] = analyzer.create_subscription(
+                _TYPES[name], name, self._counter(name), qos, raw=True)
         self.progress_pub = analyzer.create_publisher(DiagnosticStatus, rt.ANALYZER_PROGRESS,
                                                       event)
         self.report_ticks = progress_ticks(n_ticks, progress_every)
@@ -188,13 +192,21 @@ class _Chain:
         self.glink_progress_pub.publish(_status("glink", k))
 
     # analyzer --------------------------------------------------------------------------
+    drain_analyzer = False
+    """Whether the analyzer role takes the messages queued behind the one it is handed, as
+    mbc_daq.analyzer_node does (the raw variant) or counts one per callback (typed)."""
+
     def _counter(self, name: str) -> Any:
         counts = self.counts
+        drain = self.drain_analyzer and name != rt.GLINK_PROGRESS
 
         def count(_data: bytes) -> None:
-            c = counts[name] + 1
+            before = counts[name]
+            c = before + 1
+            if drain:
+                c += len(take_queued(self.analyzer_subs[name], limit=rt.STREAM_DEPTH))
             counts[name] = c
-            if c == self.need[name]:
+            if before < self.need[name] <= c:
                 self._maybe_report()
         return count
 
@@ -341,6 +353,8 @@ def trial_bytes(n_ticks: int) -> TrialBytes:
 
 class _RawChain(_Chain):
     """The graph's nodes' I/O: pre-encoded CDR bytes published, raw takes, drained runs."""
+
+    drain_analyzer = True
 
     def __init__(self, context: Context, **kwargs: int) -> None:
         super().__init__(context, **kwargs)
