@@ -64,7 +64,6 @@ from mbc_profiles.sweep.output import (
     software_versions,
     update_latest_link,
 )
-from mbc_profiles.sweep.report import write_sweep_report
 from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
 from mbc_profiles.sweep.resume import (
     SUMMARY_NAME,
@@ -267,6 +266,9 @@ def main(args: Sequence[str] | None = None) -> int:
             print("sweep: no report for an incomplete sweep; re-run the same command to "
                   "resume it (the report is written when it completes)", file=sys.stderr)
         elif options.report:
+            # imported here: matplotlib is ~30 MB the sweep process need not hold while the
+            # trials run (and with jobs > 1 every megabyte of the parent adds to the peak)
+            from mbc_profiles.sweep.report import write_sweep_report
             try:
                 write_sweep_report(summary, out_dir)
             except Exception as error:  # summary.json and the bags are complete regardless
