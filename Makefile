@@ -49,6 +49,8 @@ unexport PYTHONHOME
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 SWEEP_ARGS ?=
+# Worker processes of `make sweep` (the node's own default is 1): one per core here.
+SWEEP_JOBS ?= 2
 BENCH_ARGS ?=
 PYTEST_ARGS ?=
 
@@ -56,7 +58,8 @@ PYTEST_ARGS ?=
 
 help:
 	@echo "make sweep      run the main job: the paper's sweep through the node graph"
-	@echo "                (ros2 run mbc_profiles sweep) [SWEEP_ARGS='--ros-args -p arms:=L363']"
+	@echo "                (ros2 run mbc_profiles sweep, SWEEP_JOBS=2 worker processes)"
+	@echo "                [SWEEP_ARGS='--ros-args -p arms:=L363'] [SWEEP_JOBS=1]"
 	@echo "make bench      every benchmark figure side by side (benchmarks/run.py) [BENCH_ARGS=...]"
 	@echo "make test       ruff check, mypy and pytest (what .ci/run runs) [PYTEST_ARGS=...]"
 	@echo "make venv       create/update .venv (pinned requirements + the three packages)"
@@ -105,7 +108,7 @@ browser:
 	  exit 1; }
 
 sweep: venv
-	ros2 run mbc_profiles sweep $(SWEEP_ARGS)
+	ros2 run mbc_profiles sweep --ros-args -p jobs:=$(SWEEP_JOBS) $(SWEEP_ARGS)
 
 # Figures, never timed tests: batch, graph (+ peak memory), transport floor and real-time timer
 # error, printed as figures and ratios and written to benchmarks/results/ (see README).
