@@ -28,8 +28,10 @@ def _assert_same_message(encoder: cdr.CdrEncoder, values: tuple[object, ...],
     """rclpy's bytes except the padding, which the encoder zeroes; and rclpy reads it back."""
     got = encoder.encode(*values)
     rclpy_bytes = bytes(serialize_message(msg))
-    assert len(got) == len(rclpy_bytes)
     assert got == encoder.canonical(rclpy_bytes)
+    # rclpy's bytes but for zeros where it left padding (or bytes past the end) uninitialised
+    assert len(got) <= len(rclpy_bytes)
+    assert all(g == r or g == 0 for g, r in zip(got, rclpy_bytes, strict=False))
     assert deserialize_message(got, type(msg)) == msg
     assert encoder.encode(*values) == got  # the same values, the same bytes
 
@@ -113,6 +115,20 @@ def test_time_reference_bytes_are_rclpys(sec: int, nanosec: int, ref_sec: int,
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     msg.time_ref.sec, msg.time_ref.nanosec = ref_sec, ref_nanosec
     _assert_same_message(cdr.time_reference_encoder(), (sec, nanosec, ref_sec, ref_nanosec), msg)
+
+
+def test_reference_joint_state_ends_where_its_cdr_ends() -> None:
+    """rclpy's serialize_message gives this message 76 bytes, the last 4 uninitialised; its
+    CDR is 72: header (stamp 8, frame "" 4 + 1) → 16, name (count 4, "arm_joint" 4 + 10) → 34,
+    position (count at 36, 1 double at 40) → 48, velocity (52, 56) → 64, effort (count) → 68,
+    plus the 4-byte encapsulation."""
+    encoder = cdr.joint_state_encoder(fields=("position", "velocity"))
+    data = encoder.encode(1, 2, 0.5, 0.25)
+    assert len(data) == 72
+    back = deserialize_message(data, JointState)
+    assert (back.header.stamp.sec, back.header.stamp.nanosec) == (1, 2)
+    assert (back.name, list(back.position), list(back.velocity), list(back.effort)) == (
+        [rt.JOINT_NAME], [0.5], [0.25], [])
 
 
 def test_joint_state_fields_are_checked() -> None:

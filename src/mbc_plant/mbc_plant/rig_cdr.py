@@ -84,8 +84,9 @@ class CdrEncoder:
 
     def __init__(self, template: Any, *, slots: Sequence[_Slot],
                  setters: Sequence[Callable[[Any, Any], None]],
-                 padding: Sequence[tuple[int, int]] = ()) -> None:
+                 padding: Sequence[tuple[int, int]] = (), size: int | None = None) -> None:
         self._padding = tuple(padding)
+        self._size = size
         self._template = self.canonical(serialize_message(template))
         self._slots = tuple(slots)
         self._widths = tuple(len(s.unpack(bytes(s.size))) for _, s in self._slots)
@@ -126,12 +127,14 @@ class CdrEncoder:
                             "single-value slots")
 
     def canonical(self, data: bytes) -> bytes:
-        """``data`` (this message type, serialized by rclpy) with its alignment padding zeroed.
+        """``data`` (this message type, serialized by rclpy) with its alignment padding zeroed
+        and cut to the message's ``size``.
 
         rclpy's serializer leaves padding uninitialised (whatever its buffer held, which can
-        differ between processes); the encoder writes zeros, so the same values always give
-        the same bytes."""
-        buf = bytearray(data)
+        differ between processes), and for some messages (a JointState whose last sequence is
+        empty) it returns bytes beyond the message's end; the encoder writes zeros and stops
+        where the message ends, so the same values always give the same bytes."""
+        buf = bytearray(data if self._size is None else data[:self._size])
         for start, end in self._padding:
             buf[start:end] = bytes(end - start)
         return bytes(buf)
@@ -181,8 +184,10 @@ _D6 = struct.Struct("<6d")
 
 def clock_encoder() -> CdrEncoder:
     """rosgraph_msgs/Clock: encode(sec, nanosec)."""
-    return CdrEncoder(Clock(), slots=[(_Cursor().field(4, count=2), _STAMP)],
-                      setters=[_set("clock.sec"), _set("clock.nanosec")])  # no padding
+    c = _Cursor()
+    stamp = c.field(4, count=2)
+    return CdrEncoder(Clock(), slots=[(stamp, _STAMP)], size=c.offset + ENCAPSULATION_BYTES,
+                      setters=[_set("clock.sec"), _set("clock.nanosec")])
 
 
 def speed_command_encoder(*, frame_id: str = rt.COMMAND_FRAME) -> CdrEncoder:
@@ -193,6 +198,7 @@ def speed_command_encoder(*, frame_id: str = rt.COMMAND_FRAME) -> CdrEncoder:
     stamp = c.header(frame_id)
     vector = c.field(8, count=3)
     return CdrEncoder(msg, slots=[(stamp, _STAMP), (vector, _D3)], padding=c.padding,
+                      size=c.offset + ENCAPSULATION_BYTES,
                       setters=[*_STAMP_SETTERS, _set("vector.x"), _set("vector.y"),
                                _set("vector.z")])
 
@@ -217,6 +223,7 @@ def joint_state_encoder(*, joint_name: str = rt.JOINT_NAME,
         if name in fields:
             slots.append((c.field(8), _D1))
     return CdrEncoder(msg, slots=slots, padding=c.padding,
+                      size=c.offset + ENCAPSULATION_BYTES,
                       setters=[*_STAMP_SETTERS, *(_set(f"{name}[0]") for name in order
                                                   if name in fields)])
 
@@ -230,6 +237,7 @@ def sensor_truth_encoder(*, frame_id: str = rt.GLINK_FRAME) -> CdrEncoder:
     paths = [f"accel.{part}.{axis}" for part in ("linear", "angular") for axis in "xyz"]
     accel = c.field(8, count=6)
     return CdrEncoder(msg, slots=[(stamp, _STAMP), (accel, _D6)], padding=c.padding,
+                      size=c.offset + ENCAPSULATION_BYTES,
                       setters=[*_STAMP_SETTERS, *(_set(p) for p in paths)])
 
 
@@ -242,6 +250,7 @@ def imu_encoder(template: Imu) -> CdrEncoder:
     linear = c.field(8, count=3)
     c.field(8, count=9)  # linear acceleration covariance
     return CdrEncoder(template, slots=[(stamp, _STAMP), (linear, _D3)], padding=c.padding,
+                      size=c.offset + ENCAPSULATION_BYTES,
                       setters=[*_STAMP_SETTERS, *(_set(f"linear_acceleration.{a}")
                                                   for a in "xyz")])
 
@@ -256,6 +265,7 @@ def time_reference_encoder(*, frame_id: str = rt.GLINK_FRAME,
     time_ref = c.field(4, count=2)
     c.string(source)
     return CdrEncoder(msg, slots=[(stamp, _STAMP), (time_ref, _STAMP)], padding=c.padding,
+                      size=c.offset + ENCAPSULATION_BYTES,
                       setters=[*_STAMP_SETTERS, _set("time_ref.sec"), _set("time_ref.nanosec")])
 
 
