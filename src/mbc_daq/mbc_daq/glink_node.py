@@ -57,7 +57,7 @@ from mbc_plant.rig_node import (
     subscription_endpoint,
 )
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import seconds_to_ns, split_ns, tick_ns_table
+from mbc_plant.sim_time import stamps_of_seconds, tick_ns_table
 from mbc_plant.trial_descriptor import LEVEL_OK, TrialDescriptor, key_values
 
 
@@ -189,13 +189,12 @@ class GLinkNode(RigNode):
         encode_imu, encode_filtered = self._encode_imu, self._encode_filtered
         assert encode_imu is not None and encode_filtered is not None
         encode_timeref = self._encode_timeref
-        for t_true, t_sensor, (ax, ay, az), (fx, fy, fz) in zip(
-                t_true_s.tolist(), t_sensor_s.tolist(), readings.tolist(), filtered.tolist(),
-                strict=True):
-            sec, nanosec = split_ns(seconds_to_ns(t_true))
+        for (sec, nanosec), (ref_sec, ref_nanosec), (ax, ay, az), (fx, fy, fz) in zip(
+                stamps_of_seconds(t_true_s), stamps_of_seconds(t_sensor_s), readings.tolist(),
+                filtered.tolist(), strict=True):
             publish_imu(encode_imu(sec, nanosec, ax, ay, az))
             publish_filtered(encode_filtered(sec, nanosec, fx, fy, fz))
-            publish_timeref(encode_timeref(sec, nanosec, *split_ns(seconds_to_ns(t_sensor))))
+            publish_timeref(encode_timeref(sec, nanosec, ref_sec, ref_nanosec))
 
     def _publish_progress(self, tick: int, *, final: bool) -> None:
         assert self._glink is not None and self.trial is not None

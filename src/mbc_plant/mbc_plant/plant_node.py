@@ -42,7 +42,7 @@ from mbc_plant.rig_node import (
     subscription_endpoint,
 )
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import split_ns, tick_ns_table
+from mbc_plant.sim_time import tick_ns_table, tick_stamps
 from mbc_plant.trial_descriptor import LEVEL_OK, TrialDescriptor, key_values
 
 PlantKey = tuple[str, Rig, float | None, int, int]
@@ -72,6 +72,7 @@ class PlantNode(RigNode):
         self._next_tick = 0
         self._n_ticks = 0
         self._tick_ns: list[int] = []
+        self._stamps: tuple[tuple[int, int], ...] = ()
         self._peak_motor_nm = 0.0
         self._peak_gearbox_nm = 0.0
         self._saturated_ticks = 0
@@ -101,6 +102,7 @@ class PlantNode(RigNode):
         self._next_tick = 0
         self._n_ticks = descriptor.n_ticks
         self._tick_ns = tick_ns_table(descriptor.n_ticks, descriptor.control_rate_hz)
+        self._stamps = tick_stamps(descriptor.n_ticks, descriptor.control_rate_hz)
         self._peak_motor_nm = 0.0
         self._peak_gearbox_nm = 0.0
         self._saturated_ticks = 0
@@ -158,12 +160,12 @@ class PlantNode(RigNode):
         force = out.sensor_specific_force_mps2
         publish_joint, publish_truth = self._joint_pub.publish, self._truth_pub.publish
         encode_joint, encode_truth = self._encode_joint, self._encode_truth
-        tick_ns = self._tick_ns
+        stamps = self._stamps
         for k, phi, phi_dot, gear, (fx, fy, fz), phi_dd in zip(
                 range(k0, k0 + len(volts)), out.joint_angle_rad.tolist(),
                 out.joint_speed_radps.tolist(), gear_nm.tolist(), force.tolist(),
                 out.joint_accel_radps2.tolist(), strict=True):
-            sec, nanosec = split_ns(tick_ns[k])
+            sec, nanosec = stamps[k]
             publish_joint(encode_joint(sec, nanosec, phi, phi_dot, gear))
             publish_truth(encode_truth(sec, nanosec, fx, fy, fz, 0.0, 0.0, phi_dd))
         self._peak_motor_nm = max(self._peak_motor_nm, float(np.max(np.abs(out.motor_torque_nm))))

@@ -14,8 +14,12 @@ stamps are written into messages by the callers.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
+
+import numpy as np
+import numpy.typing as npt
 
 NS_PER_S = 1_000_000_000
 
@@ -39,11 +43,28 @@ def tick_ns(tick: int, control_rate_hz: float) -> int:
 
 def tick_ns_table(n_ticks: int, control_rate_hz: float) -> list[int]:
     """tick_ns(k) for k = 0 … n_ticks − 1 (precomputed once per trial by the nodes)."""
+    return list(_tick_ns_table(n_ticks, control_rate_hz))
+
+
+def tick_stamps(n_ticks: int, control_rate_hz: float) -> tuple[tuple[int, int], ...]:
+    """(sec, nanosec) of tick_ns(k) for k = 0 … n_ticks − 1: what the nodes write into the
+    stamps of a trial's tick messages (shared between trials of the same length)."""
+    return _tick_stamps(n_ticks, control_rate_hz)
+
+
+@functools.lru_cache(maxsize=8)
+def _tick_ns_table(n_ticks: int, control_rate_hz: float) -> tuple[int, ...]:
+    # A sweep's trials have a few lengths only: each table is computed once per process.
     if n_ticks < 0:
         raise SimTimeError(f"n_ticks = {n_ticks} must be ≥ 0")
     num, den = _rate_ratio(control_rate_hz)
     step = NS_PER_S * den
-    return [_round_div(k * step, num) for k in range(n_ticks)]
+    return tuple(_round_div(k * step, num) for k in range(n_ticks))
+
+
+@functools.lru_cache(maxsize=8)
+def _tick_stamps(n_ticks: int, control_rate_hz: float) -> tuple[tuple[int, int], ...]:
+    return tuple(divmod(ns, NS_PER_S) for ns in _tick_ns_table(n_ticks, control_rate_hz))
 
 
 def _rate_ratio(control_rate_hz: float) -> tuple[int, int]:
@@ -66,6 +87,20 @@ def seconds_to_ns(t_s: float) -> int:
     if not math.isfinite(t_s):
         raise SimTimeError(f"t_s = {t_s!r} must be finite to become a stamp")
     return round(t_s * 1e9)
+
+
+def stamps_of_seconds(t_s: npt.ArrayLike) -> list[tuple[int, int]]:
+    """(sec, nanosec) of seconds_to_ns for each time of an array (the G-Link's samples): the
+    same integers, rounded by numpy.rint on the same float64 products, in one call."""
+    t = np.asarray(t_s, dtype=np.float64)
+    if not np.all(np.isfinite(t)):
+        raise SimTimeError(f"t_s has non-finite times {t[~np.isfinite(t)][:3]!r}: a stamp needs "
+                           "a finite time")
+    ns = np.rint(t * 1e9)
+    if np.any(ns < 0):
+        raise SimTimeError(f"t_s has negative times {t[ns < 0][:3]!r}; simulated time starts "
+                           "at 0")
+    return [divmod(n, NS_PER_S) for n in ns.astype(np.int64).tolist()]
 
 
 def split_ns(ns: int) -> tuple[int, int]:

@@ -46,7 +46,7 @@ from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
 from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
-from mbc_plant.sim_time import split_ns, tick_ns
+from mbc_plant.sim_time import tick_stamps
 from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
     LEVEL_OK,
@@ -428,10 +428,11 @@ class ProfileServer(Node):
         publish_reference = self._reference_pub.publish
         encode_clock, encode_command = self._encode_clock, self._encode_command
         encode_reference = self._encode_reference
+        stamps = tick_stamps(job.descriptor.n_ticks, rate)
         for k, volts, code, theta, omega in zip(
                 block.tick.tolist(), block.volts_v.tolist(), block.dac_code.tolist(),
                 block.theta_rad.tolist(), block.omega_radps.tolist(), strict=True):
-            sec, nanosec = split_ns(tick_ns(k, rate))
+            sec, nanosec = stamps[k]
             publish_clock(encode_clock(sec, nanosec))
             publish_command(encode_command(sec, nanosec, volts, float(code), float(k)))
             publish_reference(encode_reference(sec, nanosec, theta, omega))
