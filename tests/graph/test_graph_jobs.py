@@ -58,6 +58,8 @@ class JobsRuns:
     """Bags of jobs=1, at the path both runs wrote to."""
     jobs2_dir: Path
     """Bags of jobs=2, moved here after the run."""
+    jobs2_progress: list[tuple[int, int]]
+    """(done, total) of every progress report of the jobs=2 run."""
 
 
 @pytest.fixture(scope="module")
@@ -68,15 +70,19 @@ def jobs_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[JobsRuns]:
     base = tmp_path_factory.mktemp("jobs")
     out, moved = base / "sweep", base / "jobs2"
     claim = claim_domain_id()
+    progress: list[tuple[int, int]] = []
     try:
         jobs2 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out, jobs=2,
-                                trial_timeout_s=20.0, domain_id=claim.domain_id)
+                                trial_timeout_s=20.0, domain_id=claim.domain_id,
+                                progress=lambda done, total, _trial: progress.append(
+                                    (done, total)))
         out.rename(moved)
         jobs1 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out,
                                 trial_timeout_s=20.0, domain_id=claim.domain_id)
     finally:
         claim.release()
-    yield JobsRuns(request=request, jobs1=jobs1, jobs2=jobs2, jobs1_dir=out, jobs2_dir=moved)
+    yield JobsRuns(request=request, jobs1=jobs1, jobs2=jobs2, jobs1_dir=out, jobs2_dir=moved,
+                   jobs2_progress=progress)
 
 
 def _without_extra(summary: SweepSummary) -> SweepSummary:
@@ -93,6 +99,16 @@ def test_jobs2_records_equal_jobs1(jobs_runs: JobsRuns) -> None:
     assert two.extra["jobs"] == 2 and one.extra["jobs"] == 1
     for key in ("ticks_run", "simulated_time_s", "request"):
         assert two.extra[key] == one.extra[key], key
+
+
+def test_jobs2_progress_reports_each_count_once_up_to_the_end(jobs_runs: JobsRuns) -> None:
+    """One report per finished trial (never the same count twice, as a report per dispatch
+    as well would give with two trials running), then the end."""
+    total = len(jobs_runs.request.trials())
+    done = [d for d, t in jobs_runs.jobs2_progress]
+    assert {t for _, t in jobs_runs.jobs2_progress} == {total}
+    assert done == sorted(set(done)) and done[-1] == total
+    assert len(done) >= 5  # the 5 feasible trials' outcomes (the last one as the end)
 
 
 def test_jobs2_descriptors_keep_the_global_trial_index(jobs_runs: JobsRuns) -> None:

@@ -229,7 +229,6 @@ class WorkerPool:
 
     def run(self, trials: Sequence[PlannedTrial], *,
             on_outcome: Callable[[PlannedTrial, TrialOutcome], bool],
-            on_dispatch: Callable[[PlannedTrial], None],
             should_stop: Callable[[], bool], idle: Callable[[], None]) -> PoolEnd:
         """Run every trial; ``on_outcome`` records one and says whether to go on dispatching
         (False: on_failure = stop; the trials running still finish)."""
@@ -255,7 +254,6 @@ class WorkerPool:
                     planned = pending.popleft()
                     assert planned.job is not None
                     worker.current = planned
-                    on_dispatch(planned)
                     worker.send(("job", planned.index, planned.job))  # a dead one: EOF below
                 if not dispatching or not pending:
                     for worker in [w for w in self._workers if w.current is None]:
@@ -421,10 +419,6 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
     def should_stop() -> bool:
         return parent_context is not None and not parent_context.ok()
 
-    def on_dispatch(planned: PlannedTrial) -> None:
-        if progress is not None:
-            progress(book.done, len(trials), planned.trial)
-
     def on_outcome(planned: PlannedTrial, outcome: TrialOutcome) -> bool:
         nonlocal stopped_on
         record = record_of_outcome(planned, outcome)
@@ -433,6 +427,8 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
                 and stopped_on is None:
             stopped_on = planned.trial.trial_id
         if book.done < len(trials):  # the last one: run_graph_sweep reports the end
+            # per finished trial only: several run at once, so a report per dispatch as well
+            # would print the same count twice
             if progress is not None:
                 progress(book.done, len(trials), planned.trial)
             if checkpoint is not None:
@@ -441,7 +437,7 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
 
     pool = WorkerPool(jobs=min(jobs, max(1, len(queue))), config=config)
     try:
-        end = pool.run(queue, on_outcome=on_outcome, on_dispatch=on_dispatch,
+        end = pool.run(queue, on_outcome=on_outcome,
                        should_stop=should_stop, idle=idle)
     finally:
         if spinner is not None:
