@@ -1,10 +1,15 @@
-"""What the benchmark modules share: executors, memory and percentiles. Domain ids come from
-mbc_plant.ros_domain, the same claims the test harness makes."""
+"""What the benchmark modules share: executors, a context on a claimed domain, memory and
+percentiles. Domain ids come from mbc_plant.ros_domain, the same claims the test harness
+makes."""
 
 from __future__ import annotations
 
+import contextlib
 import resource
+from collections.abc import Iterator
 from typing import Any
+
+from mbc_plant.ros_domain import given_or_claimed
 
 EXECUTOR_KINDS = ("events", "single")
 """`events`: rclpy.experimental.EventsExecutor (what the graph uses); `single`:
@@ -24,6 +29,24 @@ def make_executor(kind: str, context: Any) -> Any:
         from rclpy.executors import SingleThreadedExecutor
         return SingleThreadedExecutor(context=context)
     raise BenchmarkError(f"executor {kind!r} is not one of {', '.join(EXECUTOR_KINDS)}")
+
+
+@contextlib.contextmanager
+def ros_context(domain_id: int | None) -> Iterator[Any]:
+    """An initialised rclpy Context on ``domain_id`` (or on a domain claimed for the block),
+    shut down after the block; rclpy's signal handlers stay off (run.py owns the process)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    with given_or_claimed(domain_id) as domain:
+        context = Context()
+        rclpy.init(args=[], context=context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            yield context
+        finally:
+            context.try_shutdown()
 
 
 def peak_rss_mb() -> float:

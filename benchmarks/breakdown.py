@@ -25,7 +25,7 @@ import rclpy.publisher
 
 from benchmarks._common import EXECUTOR_KINDS
 from benchmarks.batch import subset_request
-from mbc_plant.ros_domain import claim_domain_id
+from mbc_plant.ros_domain import given_or_claimed
 from mbc_profiles.sweep import graph
 
 
@@ -60,22 +60,19 @@ def run(*, trials: int, executor: str = "events",
                 calls[key] += 1
         return timed
 
-    claim = claim_domain_id() if domain_id is None else None
     rclpy.publisher.Publisher.publish = publish  # type: ignore[method-assign]
     graph.GraphRunner.__init__ = init  # type: ignore[method-assign]
     try:
-        with tempfile.TemporaryDirectory(prefix="mbc-bench-breakdown-") as out:
+        with given_or_claimed(domain_id) as domain, \
+                tempfile.TemporaryDirectory(prefix="mbc-bench-breakdown-") as out:
             start = clock()
             summary = graph.run_graph_sweep(
                 subset_request(trials), sweep_id="bench-breakdown", output_dir=Path(out),
-                domain_id=claim.domain_id if claim is not None else domain_id,
-                executor=executor)
+                domain_id=domain, executor=executor)
             wall_s = clock() - start
     finally:
         rclpy.publisher.Publisher.publish = original_publish  # type: ignore[method-assign]
         graph.GraphRunner.__init__ = original_init  # type: ignore[method-assign]
-        if claim is not None:
-            claim.release()
     ticks = int(summary.extra.get("ticks_run") or 0)
 
     def per_tick(seconds: float) -> float:

@@ -49,20 +49,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, TimeReference
 
-from benchmarks._common import EXECUTOR_KINDS, BenchmarkError, make_executor
+from benchmarks._common import EXECUTOR_KINDS, BenchmarkError, make_executor, ros_context
 from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
-from mbc_plant.ros_domain import DomainClaim, claim_domain_id
+from mbc_plant.ros_domain import given_or_claimed
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import split_ns, tick_ns_table
 
@@ -457,44 +455,37 @@ def run(*, variant: str = "raw", n_ticks: int = 20_000, executor: str = "events"
     that loses a message stalls (the analyzer never reports its tick) and raises."""
     _check_options(variant=variant, n_ticks=n_ticks, executor=executor, window=window,
                    progress_every=progress_every)
-    claim: DomainClaim | None = None
-    if domain_id is None:
-        claim = claim_domain_id()
-        domain_id = claim.domain_id
-    context = Context()
-    rclpy.init(args=[], context=context, domain_id=domain_id,
-               signal_handler_options=SignalHandlerOptions.NO)
-    chain: _Chain | None = None
-    ex: Any = None
-    try:
-        chain = _CHAINS[variant](context, n_ticks=n_ticks, window=window,
-                                 progress_every=progress_every)
-        ex = make_executor(executor, context)
-        for node in chain.nodes:
-            ex.add_node(node)
-        deadline = time.monotonic() + match_timeout_s
-        while not chain.matched():
-            ex.spin_once(timeout_sec=0.01)
-            if time.monotonic() > deadline:
-                raise BenchmarkError(f"the {variant} floor chain's publishers never matched")
-        deadline = time.monotonic() + timeout_s
-        start, cpu_start = time.perf_counter(), time.process_time()
-        chain.pump()
-        while not chain.done:
-            ex.spin_once(timeout_sec=0.1)
-            if time.monotonic() > deadline:
-                raise BenchmarkError(f"the {variant} floor chain stalled at tick "
-                                     f"{chain.acked_tick} of {n_ticks}; counts {chain.counts}")
-        wall_s = time.perf_counter() - start
-        cpu_s = time.process_time() - cpu_start
-    finally:
-        if ex is not None:
-            ex.shutdown()
-        for node in chain.nodes if chain is not None else ():
-            node.destroy_node()
-        context.try_shutdown()
-        if claim is not None:
-            claim.release()
+    with ros_context(domain_id) as context:
+        chain: _Chain | None = None
+        ex: Any = None
+        try:
+            chain = _CHAINS[variant](context, n_ticks=n_ticks, window=window,
+                                     progress_every=progress_every)
+            ex = make_executor(executor, context)
+            for node in chain.nodes:
+                ex.add_node(node)
+            deadline = time.monotonic() + match_timeout_s
+            while not chain.matched():
+                ex.spin_once(timeout_sec=0.01)
+                if time.monotonic() > deadline:
+                    raise BenchmarkError(f"the {variant} floor chain's publishers never matched")
+            deadline = time.monotonic() + timeout_s
+            start, cpu_start = time.perf_counter(), time.process_time()
+            chain.pump()
+            while not chain.done:
+                ex.spin_once(timeout_sec=0.1)
+                if time.monotonic() > deadline:
+                    raise BenchmarkError(
+                        f"the {variant} floor chain stalled at tick {chain.acked_tick} of "
+                        f"{n_ticks}; counts {chain.counts}")
+            wall_s = time.perf_counter() - start
+            cpu_s = time.process_time() - cpu_start
+        finally:
+            if ex is not None:
+                ex.shutdown()
+            for node in chain.nodes if chain is not None else ():
+                node.destroy_node()
+    assert chain is not None
     check_counts(chain.counts, n_ticks=n_ticks, progress_every=progress_every, variant=variant)
     return {"variant": variant, "executor": executor, "ticks": n_ticks, "wall_s": wall_s,
             "us_per_tick": wall_s / n_ticks * 1e6, "cpu_us_per_tick": cpu_s / n_ticks * 1e6,
@@ -502,19 +493,13 @@ def run(*, variant: str = "raw", n_ticks: int = 20_000, executor: str = "events"
             "messages": sum(chain.counts.values()), "analyzer_reports": chain.reports,
             "window": window, "progress_every": progress_every, **chain.extra()}
 
+
 def measure(*, n_ticks: int = 20_000, executor: str = "events",
             domain_id: int | None = None, **options: Any) -> dict[str, Any]:
     """Both variants, raw then typed, on one domain; the raw one is the figure."""
-    claim: DomainClaim | None = None
-    if domain_id is None:
-        claim = claim_domain_id()
-        domain_id = claim.domain_id
-    try:
-        variants = {v: run(variant=v, n_ticks=n_ticks, executor=executor, domain_id=domain_id,
+    with given_or_claimed(domain_id) as domain:
+        variants = {v: run(variant=v, n_ticks=n_ticks, executor=executor, domain_id=domain,
                            **options) for v in VARIANTS}
-    finally:
-        if claim is not None:
-            claim.release()
     raw, typed = variants["raw"], variants["typed"]
     return {"executor": executor, "ticks": n_ticks, "variant": "raw",
             "us_per_tick": raw["us_per_tick"], "wall_s": raw["wall_s"],

@@ -14,14 +14,10 @@ import statistics
 import time
 from typing import Any
 
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
-from benchmarks._common import BenchmarkError, make_executor, percentile
-from mbc_plant.ros_domain import DomainClaim, claim_domain_id
+from benchmarks._common import BenchmarkError, make_executor, percentile, ros_context
 
 RATE_HZ = 1000.0
 
@@ -30,15 +26,8 @@ def run(*, seconds: float = 10.0, executor: str = "events",
         domain_id: int | None = None) -> dict[str, Any]:
     if not 0.0 < seconds <= 600.0:
         raise BenchmarkError(f"seconds = {seconds!r} is outside (0, 600]")
-    claim: DomainClaim | None = None
-    if domain_id is None:
-        claim = claim_domain_id()
-        domain_id = claim.domain_id
-    context = Context()
-    rclpy.init(args=[], context=context, domain_id=domain_id,
-               signal_handler_options=SignalHandlerOptions.NO)
     stamps: list[float] = []
-    try:
+    with ros_context(domain_id) as context:
         node = Node("bench_realtime", context=context)
         node.create_timer(1.0 / RATE_HZ, lambda: stamps.append(time.monotonic()),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -49,10 +38,6 @@ def run(*, seconds: float = 10.0, executor: str = "events",
             ex.spin_once(timeout_sec=0.1)
         ex.shutdown()
         node.destroy_node()
-    finally:
-        context.try_shutdown()
-        if claim is not None:
-            claim.release()
     period_ms = 1e3 / RATE_HZ
     errors = [abs((b - a) * 1e3 - period_ms) for a, b in itertools.pairwise(stamps)]
     if not errors:

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks._common import EXECUTOR_KINDS, BenchmarkError
-from mbc_plant.ros_domain import claim_domain_id
+from mbc_plant.ros_domain import given_or_claimed
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 QUICK_GRAPH_TRIALS = 6
@@ -203,11 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rt-seconds", type=float, default=10.0)
     parser.add_argument("--output-dir", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)
-    claim = claim_domain_id()
-    try:
-        res = collect(args, claim.domain_id)
-    finally:
-        claim.release()
+    with given_or_claimed(None) as domain_id:
+        res = collect(args, domain_id)
     print(render(res))
     args.output_dir.mkdir(parents=True, exist_ok=True)
     stamp = res["created_utc"].replace("-", "").replace(":", "")

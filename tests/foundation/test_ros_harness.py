@@ -275,3 +275,20 @@ def test_domain_candidates_from_environment() -> None:
     for bad in ("60", "x-y", "62-60", "0-300"):
         with pytest.raises(DomainIdError, match=DOMAIN_RANGE_ENV):
             domain_id_candidates({DOMAIN_RANGE_ENV: bad})
+
+
+def test_given_or_claimed_claims_only_when_not_given(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    from mbc_plant.ros_domain import DOMAIN_RANGE_ENV, LOCK_DIR_ENV, given_or_claimed
+
+    monkeypatch.setenv(LOCK_DIR_ENV, str(tmp_path))
+    monkeypatch.setenv(DOMAIN_RANGE_ENV, "30-30")
+    with given_or_claimed(55) as domain:
+        assert domain == 55
+        claim_domain_id(candidates=[30], lock_dir=tmp_path).release()  # 30 was not taken
+    with pytest.raises(RuntimeError, match="boom"), given_or_claimed(None) as domain:
+        assert domain == 30
+        with pytest.raises(DomainIdError):  # held for the block
+            claim_domain_id(candidates=[30], lock_dir=tmp_path)
+        raise RuntimeError("boom")
+    claim_domain_id(candidates=[30], lock_dir=tmp_path).release()  # released despite the raise

@@ -11,7 +11,7 @@ import contextlib
 import fcntl
 import os
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -113,3 +113,17 @@ def claim_domain_id(*, candidates: Sequence[int] | None = None,
         f"all {len(ids)} ROS domain ids {ids[0]}..{ids[-1]} are claimed by other test runs "
         f"(lock files in {directory}); wait for them, or widen the range with "
         f"{DOMAIN_RANGE_ENV}=LOW-HIGH")
+
+
+@contextlib.contextmanager
+def given_or_claimed(domain_id: int | None) -> Iterator[int]:
+    """``domain_id`` if the caller gives one, else a domain id claimed for the ``with`` block
+    and released after it (even when the block raises)."""
+    if domain_id is not None:
+        yield domain_id
+        return
+    claim = claim_domain_id()
+    try:
+        yield claim.domain_id
+    finally:
+        claim.release()
