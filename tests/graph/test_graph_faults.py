@@ -136,6 +136,22 @@ def _assert_runs(context: Context, out_dir: Path) -> None:
     assert ok.complete
 
 
+def _warm_up_then_kill_the_plant(context: Context, nodes: NodeProcesses, domain_id: int, *,
+                                 warm_up: Path, out: Path,
+                                 on_failure: str) -> tuple[SweepSummary, float]:
+    """A healthy sweep first (every endpoint discovered and matched, asserted), then a sweep
+    during whose first trial the plant is SIGKILLed; that sweep's summary and wall time."""
+    killer = KillMidTrial(nodes, rt.PLANT, domain_id=domain_id)
+    try:
+        _assert_runs(context, warm_up)
+        killer.arm()
+        result = _sweep(context, out, on_failure=on_failure)
+    finally:
+        killer.close()
+    assert killer.killed_at_seen is not None, killer.seen
+    return result
+
+
 def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
         graph_domain_id: int, tmp_path: Path) -> None:
     first, second = (t.trial_id for t in _request().trials())
@@ -151,18 +167,12 @@ def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
     try:
         _wait_for_nodes(context, ALL_NODES)
 
-        killer = KillMidTrial(nodes, rt.PLANT, domain_id=graph_domain_id)
-        try:
-            # a healthy graph first (every endpoint discovered and matched) ...
-            _assert_runs(context, tmp_path / "warm-up")
-            # ... then on_failure = continue: the killed trial fails naming the plant as the
-            # silent producer, the next one fails too (no plant)
-            out = tmp_path / "continue"
-            killer.arm()
-            summary, elapsed = _sweep(context, out, on_failure="continue")
-        finally:
-            killer.close()
-        assert killer.killed_at_seen is not None, killer.seen
+        # on_failure = continue: the killed trial fails naming the plant as the silent
+        # producer, the next one fails too (no plant)
+        out = tmp_path / "continue"
+        summary, elapsed = _warm_up_then_kill_the_plant(
+            context, nodes, graph_domain_id, warm_up=tmp_path / "warm-up", out=out,
+            on_failure="continue")
         print(f"continue sweep: {elapsed:.2f} s; reasons "
               f"{[t.reason for t in summary.trials]}")
         assert nodes.alive() == {rt.PLANT: False, rt.GLINK: True, rt.ANALYZER: True}
@@ -177,16 +187,11 @@ def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
         restarted.append(NodeProcesses(graph_domain_id, log_dir=tmp_path / "restart",
                                        names=(rt.PLANT,)))
         _wait_for_nodes(context, ALL_NODES)
-        killer = KillMidTrial(restarted[0], rt.PLANT, domain_id=graph_domain_id)
-        try:
-            _assert_runs(context, tmp_path / "rejoin")
-            # on_failure = stop: the killed trial fails, the sweep stops, the rest is missing
-            out = tmp_path / "stop"
-            killer.arm()
-            stopped, elapsed = _sweep(context, out, on_failure="stop")
-        finally:
-            killer.close()
-        assert killer.killed_at_seen is not None, killer.seen
+        # on_failure = stop: the killed trial fails, the sweep stops, the rest is missing
+        out = tmp_path / "stop"
+        stopped, elapsed = _warm_up_then_kill_the_plant(
+            context, restarted[0], graph_domain_id, warm_up=tmp_path / "rejoin", out=out,
+            on_failure="stop")
         print(f"stop sweep: {elapsed:.2f} s; reason {stopped.trials[0].reason}")
         assert [t.trial_id for t in stopped.trials] == [first]
         _assert_plant_failed(stopped, first, mid_trial=True)
