@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import bisect
 import json
-import struct
 import sys
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -100,9 +99,6 @@ COMPRESSIONS = ("zstd", "lz4", "none")
 NEVER = sys.maxsize
 """A trigger no count reaches."""
 _RUNNING = TrialState.RUNNING
-_CDR_LE = b"\x00\x01"
-_STAMP_LE = struct.Struct("<iI").unpack_from
-"""The stamp of a little-endian CDR message (sim_time.cdr_stamp_ns without its checks)."""
 
 
 @dataclass
@@ -304,11 +300,8 @@ class AnalyzerNode(RigNode):
                     i = stream.count
                     if is_imu:
                         ns, x, _, _ = decode_imu_linear_acceleration(data)
-                    elif data[:2] == _CDR_LE and len(data) >= 12:
-                        sec, nanosec = _STAMP_LE(data, 4)
-                        ns = sec * NS_PER_S + nanosec
                     else:
-                        ns = cdr_stamp_ns(data)  # big endian, or the error naming the problem
+                        ns = cdr_stamp_ns(data)
                     if is_tick:
                         if i >= rec.n_ticks or ns != rec.tick_ns[i]:
                             self.fault(f"{topic}: message {i} stamped {ns} ns, expected tick "
