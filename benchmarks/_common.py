@@ -1,6 +1,5 @@
-"""What the benchmark modules share: executors, a context on a claimed domain, memory and
-percentiles. Domain ids come from mbc_plant.ros_domain, the same claims the test harness
-makes."""
+"""What the benchmark modules share: executors, a private (or, asked for, public) context,
+memory and percentiles. Private contexts are mbc_plant.private_graph's, the sweep's own."""
 
 from __future__ import annotations
 
@@ -9,7 +8,7 @@ import resource
 from collections.abc import Iterator
 from typing import Any
 
-from mbc_plant.ros_domain import given_or_claimed
+from mbc_plant.private_graph import init_context
 
 EXECUTOR_KINDS = ("events", "single")
 """`events`: rclpy.experimental.EventsExecutor (what the graph uses); `single`:
@@ -17,7 +16,7 @@ SingleThreadedExecutor."""
 
 
 class BenchmarkError(RuntimeError):
-    """A benchmark could not run (no free domain, a stalled chain, a bad option)."""
+    """A benchmark could not run (a stalled chain, a bad option)."""
 
 
 def make_executor(kind: str, context: Any) -> Any:
@@ -33,20 +32,18 @@ def make_executor(kind: str, context: Any) -> Any:
 
 @contextlib.contextmanager
 def ros_context(domain_id: int | None) -> Iterator[Any]:
-    """An initialised rclpy Context on ``domain_id`` (or on a domain claimed for the block),
-    shut down after the block; rclpy's signal handlers stay off (run.py owns the process)."""
-    import rclpy
+    """An initialised rclpy Context, shut down after the block: private (no discovery, like
+    the sweep's composed graph) for None, else public on ``domain_id``; rclpy's signal
+    handlers stay off (run.py owns the process)."""
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
 
-    with given_or_claimed(domain_id) as domain:
-        context = Context()
-        rclpy.init(args=[], context=context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            yield context
-        finally:
-            context.try_shutdown()
+    context = init_context(private=domain_id is None, context=Context(), args=[],
+                           domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
 
 
 def peak_rss_mb() -> float:

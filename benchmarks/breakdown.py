@@ -25,7 +25,6 @@ import rclpy.publisher
 
 from benchmarks._common import EXECUTOR_KINDS
 from benchmarks.batch import subset_request
-from mbc_plant.ros_domain import given_or_claimed
 from mbc_profiles.sweep import graph
 
 
@@ -63,12 +62,11 @@ def run(*, trials: int, executor: str = "events",
     rclpy.publisher.Publisher.publish = publish  # type: ignore[method-assign]
     graph.GraphRunner.__init__ = init  # type: ignore[method-assign]
     try:
-        with given_or_claimed(domain_id) as domain, \
-                tempfile.TemporaryDirectory(prefix="mbc-bench-breakdown-") as out:
+        with tempfile.TemporaryDirectory(prefix="mbc-bench-breakdown-") as out:
             start = clock()
             summary = graph.run_graph_sweep(
                 subset_request(trials), sweep_id="bench-breakdown", output_dir=Path(out),
-                domain_id=domain, executor=executor)
+                domain_id=domain_id, executor=executor)
             wall_s = clock() - start
     finally:
         rclpy.publisher.Publisher.publish = original_publish  # type: ignore[method-assign]

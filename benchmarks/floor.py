@@ -60,7 +60,6 @@ from sensor_msgs.msg import Imu, JointState, TimeReference
 from benchmarks._common import EXECUTOR_KINDS, BenchmarkError, make_executor, ros_context
 from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
-from mbc_plant.ros_domain import given_or_claimed
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import split_ns, tick_ns_table
 
@@ -497,9 +496,8 @@ def run(*, variant: str = "raw", n_ticks: int = 20_000, executor: str = "events"
 def measure(*, n_ticks: int = 20_000, executor: str = "events",
             domain_id: int | None = None, **options: Any) -> dict[str, Any]:
     """Both variants, raw then typed, on one domain; the raw one is the figure."""
-    with given_or_claimed(domain_id) as domain:
-        variants = {v: run(variant=v, n_ticks=n_ticks, executor=executor, domain_id=domain,
-                           **options) for v in VARIANTS}
+    variants = {v: run(variant=v, n_ticks=n_ticks, executor=executor, domain_id=domain_id,
+                       **options) for v in VARIANTS}
     raw, typed = variants["raw"], variants["typed"]
     return {"executor": executor, "ticks": n_ticks, "variant": "raw",
             "us_per_tick": raw["us_per_tick"], "wall_s": raw["wall_s"],

@@ -28,7 +28,6 @@ from typing import Any
 
 from benchmarks._common import EXECUTOR_KINDS, peak_rss_mb
 from benchmarks.batch import simulated_seconds, subset_request
-from mbc_plant.ros_domain import given_or_claimed
 from mbc_profiles.core.results import STATUS_OK
 from mbc_profiles.sweep.graph import MAX_JOBS, run_graph_sweep
 
@@ -109,12 +108,11 @@ class TreeRssSampler:
 def run(*, trials: int = 0, domain_id: int | None = None, jobs: int = 1,
         executor: str = "events") -> dict[str, Any]:
     request = subset_request(trials)
-    with given_or_claimed(domain_id) as domain, \
-            tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as out, \
+    with tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as out, \
             TreeRssSampler() as sampler:
         start, cpu_start = time.perf_counter(), _cpu_s()
         summary = run_graph_sweep(request, sweep_id="bench-graph", output_dir=Path(out),
-                                  domain_id=domain, jobs=jobs, executor=executor)
+                                  domain_id=domain_id, jobs=jobs, executor=executor)
         wall_s = time.perf_counter() - start
     cpu_s = _cpu_s() - cpu_start  # workers count once they have exited (jobs > 1)
     ok = {r.trial_id for r in summary.trials if r.status == STATUS_OK}

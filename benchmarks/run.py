@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks._common import EXECUTOR_KINDS, BenchmarkError
-from mbc_plant.ros_domain import given_or_claimed
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 QUICK_GRAPH_TRIALS = 6
@@ -51,8 +50,8 @@ def _ratio(a: float | None, b: float | None) -> float | None:
     return None if a is None or b is None or b == 0 else a / b
 
 
-def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
-    d = ["--domain-id", str(domain_id)]
+def collect(args: argparse.Namespace) -> dict[str, Any]:
+    d: list[str] = []  # every figure on private contexts, like the sweep (no domain)
     graph_trials = args.graph_trials if args.graph_trials is not None else (
         QUICK_GRAPH_TRIALS if args.quick else 0)
     executor_trials = args.executor_trials if args.executor_trials is not None else (
@@ -203,8 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rt-seconds", type=float, default=10.0)
     parser.add_argument("--output-dir", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)
-    with given_or_claimed(None) as domain_id:
-        res = collect(args, domain_id)
+    res = collect(args)
     print(render(res))
     args.output_dir.mkdir(parents=True, exist_ok=True)
     stamp = res["created_utc"].replace("-", "").replace(":", "")

@@ -10,8 +10,8 @@ from mbc_plant import rig_topics as rt
 pytestmark = [pytest.mark.ros]
 
 
-def test_the_breakdown_adds_up_and_names_every_node(ros_domain_id: int) -> None:
-    res = breakdown.run(trials=1, domain_id=ros_domain_id)
+def test_the_breakdown_adds_up_and_names_every_node() -> None:
+    res = breakdown.run(trials=1)  # a private graph, like the sweep's
     assert res["trials"] == 1 and res["ticks"] == 4001
     parts = res["publish_us_per_tick"] + res["callbacks_us_per_tick"] + res["rest_us_per_tick"]
     assert parts == pytest.approx(res["us_per_tick"])

@@ -77,10 +77,10 @@ def test_pre_encoded_messages_carry_their_own_stamps_and_values() -> None:
 
 @pytest.mark.ros
 @pytest.mark.parametrize("executor", ["events", "single"])
-def test_both_variants_deliver_every_message(executor: str, ros_domain_id: int) -> None:
+def test_both_variants_deliver_every_message(executor: str) -> None:
     # Odd sizes: the last tick is not a multiple of M, windows refill many times.
     n_ticks, window, every = 137, 20, 7
-    out = floor.measure(n_ticks=n_ticks, executor=executor, domain_id=ros_domain_id,
+    out = floor.measure(n_ticks=n_ticks, executor=executor,  # private, like the sweep
                         window=window, progress_every=every, timeout_s=30.0)
     expected = floor.expected_counts(n_ticks, every)
     assert out["variant"] == "raw" and out["us_per_tick"] == out["variants"]["raw"]["us_per_tick"]
@@ -112,19 +112,18 @@ class _DropsOneReference(floor._RawChain):
 
 
 @pytest.mark.ros
-def test_a_lost_message_stalls_the_floor_and_fails(ros_domain_id: int,
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_lost_message_stalls_the_floor_and_fails(monkeypatch: pytest.MonkeyPatch) -> None:
     def dropping(context: Context, **kwargs: int) -> floor._Chain:
         return _DropsOneReference(context, **kwargs)
     monkeypatch.setitem(floor._CHAINS, "raw", dropping)
     # Counted, tick 3's gap looks filled by tick 4 until the end: the last report never comes.
     with pytest.raises(BenchmarkError, match=r"stalled at tick 54 of 60.*'/mbc/reference': 59,"):
         floor.run(variant="raw", n_ticks=60, window=20, progress_every=5,
-                  domain_id=ros_domain_id, timeout_s=1.0)
+                  timeout_s=1.0)
 
 
 @pytest.mark.ros
-def test_main_prints_one_json_line_with_both_variants(ros_domain_id: int,
+def test_main_prints_one_json_line_with_a_public_domain(ros_domain_id: int,
                                                       capfd: pytest.CaptureFixture[str]) -> None:
     floor.main(["--ticks", "60", "--executor", "events", "--domain-id", str(ros_domain_id)])
     lines = capfd.readouterr().out.strip().splitlines()

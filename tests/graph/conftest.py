@@ -29,18 +29,13 @@ def engine_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[EngineRuns
     from mbc_profiles.core.trial import run_trial
     from mbc_profiles.sweep.batch import run_batch_sweep
     from mbc_profiles.sweep.graph import run_graph_sweep
-    from tests.ros_harness import claim_domain_id
 
     request = small_request()
     out_dir = tmp_path_factory.mktemp("graph-sweep")
-    claim = claim_domain_id()
-    try:
-        start = time.monotonic()
-        graph = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out_dir,
-                                trial_timeout_s=20.0, domain_id=claim.domain_id)
-        wall_s = time.monotonic() - start
-    finally:
-        claim.release()
+    start = time.monotonic()
+    graph = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out_dir,
+                            trial_timeout_s=20.0)  # a private graph: no domain to claim
+    wall_s = time.monotonic() - start
     batch = run_batch_sweep(request, sweep_id=SWEEP_ID)
     settings = request.settings
     plants = {arm: settings.build_plant(arm) for arm in request.arms}

@@ -64,23 +64,17 @@ class JobsRuns:
 
 @pytest.fixture(scope="module")
 def jobs_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[JobsRuns]:
-    from tests.ros_harness import claim_domain_id
-
     request = small_request()
     base = tmp_path_factory.mktemp("jobs")
     out, moved = base / "sweep", base / "jobs2"
-    claim = claim_domain_id()
     progress: list[tuple[int, int]] = []
-    try:
-        jobs2 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out, jobs=2,
-                                trial_timeout_s=20.0, domain_id=claim.domain_id,
-                                progress=lambda done, total, _trial: progress.append(
-                                    (done, total)))
-        out.rename(moved)
-        jobs1 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out,
-                                trial_timeout_s=20.0, domain_id=claim.domain_id)
-    finally:
-        claim.release()
+    # both private graphs (no domain claimed: they discover nothing)
+    jobs2 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out, jobs=2,
+                            trial_timeout_s=20.0,
+                            progress=lambda done, total, _trial: progress.append(
+                                (done, total)))
+    out.rename(moved)
+    jobs1 = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out, trial_timeout_s=20.0)
     yield JobsRuns(request=request, jobs1=jobs1, jobs2=jobs2, jobs1_dir=out, jobs2_dir=moved,
                    jobs2_progress=progress)
 
@@ -185,8 +179,7 @@ def _longest_first(request: SweepRequest) -> list[str]:
                                                                     it[0]))]
 
 
-def test_a_killed_worker_fails_only_its_trial(jobs_runs: JobsRuns, graph_domain_id: int,
-                                              tmp_path: Path) -> None:
+def test_a_killed_worker_fails_only_its_trial(jobs_runs: JobsRuns, tmp_path: Path) -> None:
     """SIGKILL worker 1 while it records the first trial handed out: that trial fails naming
     the worker and its exit code, every other trial gives the jobs=1 record. A trial whose
     directory holds a user's file fails too (not run), and the sweep goes on."""
@@ -211,7 +204,7 @@ def test_a_killed_worker_fails_only_its_trial(jobs_runs: JobsRuns, graph_domain_
     thread.start()
     try:
         summary = run_graph_sweep(request, sweep_id=SWEEP_ID, output_dir=out, jobs=2,
-                                  trial_timeout_s=20.0, domain_id=graph_domain_id)
+                                  trial_timeout_s=20.0)
     finally:
         stop.set()
         thread.join(timeout=5.0)
@@ -219,7 +212,7 @@ def test_a_killed_worker_fails_only_its_trial(jobs_runs: JobsRuns, graph_domain_
     assert summary.complete
     dead = summary.trial(victim)
     assert dead.status == STATUS_FAILED
-    assert f"sweep worker 1 (pid {killed['pid']}, ROS domain " in (dead.reason or "")
+    assert f"sweep worker 1 (pid {killed['pid']})" in (dead.reason or ""), dead.reason
     assert "killed by SIGKILL (signal 9, exit code -9)" in (dead.reason or ""), dead.reason
     assert not check_bag(out / victim).complete
     mine = summary.trial(blocked)
@@ -273,11 +266,9 @@ def test_external_nodes_with_jobs_is_refused_naming_both(graph_domain_id: int,
 
 
 def test_single_threaded_executor_gives_the_same_record(jobs_runs: JobsRuns,
-                                                        graph_domain_id: int,
                                                         tmp_path: Path) -> None:
     summary = run_graph_sweep(reference_request(), sweep_id=SWEEP_ID, output_dir=tmp_path,
-                              executor="single", trial_timeout_s=20.0,
-                              domain_id=graph_domain_id)
+                              executor="single", trial_timeout_s=20.0)
     [record] = summary.trials
     assert summary.extra["executor"] == "single"
     expected = jobs_runs.jobs1.trial(REFERENCE_TRIAL)

@@ -23,6 +23,9 @@ domain reach into Linux's ephemeral port range (ROS 2 docs, "The ROS_DOMAIN_ID")
 DOMAIN_RANGE_ENV = "MBC_TEST_ROS_DOMAIN_RANGE"
 """Optional override of the claimable ids, e.g. `MBC_TEST_ROS_DOMAIN_RANGE=60-80`."""
 
+MAX_ROS_DOMAIN_ID = 232
+"""Largest ROS domain id Fast DDS accepts (its port formula overflows above it)."""
+
 LOCK_DIR_ENV = "MBC_TEST_ROS_DOMAIN_LOCK_DIR"
 DEFAULT_LOCK_DIR = Path(tempfile.gettempdir()) / "ros_domain_id_locks"
 
@@ -49,9 +52,9 @@ def domain_id_candidates(environ: Mapping[str, str] | None = None) -> list[int]:
             raise DomainIdError(
                 f"{DOMAIN_RANGE_ENV}={spec!r} is not of the form 'LOW-HIGH' (e.g. '60-80')"
             ) from None
-        if not 0 <= low <= high <= 232:
-            raise DomainIdError(
-                f"{DOMAIN_RANGE_ENV}={spec!r}: need 0 <= LOW <= HIGH <= 232 (Fast DDS limit)")
+        if not 0 <= low <= high <= MAX_ROS_DOMAIN_ID:
+            raise DomainIdError(f"{DOMAIN_RANGE_ENV}={spec!r}: need 0 <= LOW <= HIGH <= "
+                                f"{MAX_ROS_DOMAIN_ID} (Fast DDS limit)")
     excluded: set[int] = set()
     own = env.get("ROS_DOMAIN_ID", "").strip()
     if own.isdigit():

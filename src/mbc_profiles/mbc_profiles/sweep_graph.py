@@ -4,12 +4,16 @@ The ``sweep`` node declares the sweep's parameters (``--ros-args -p name:=value`
 ``--params-file share/mbc_profiles/config/sweep.yaml``), runs every trial through the composed
 graph (server, plant, glink, analyzer on one EventsExecutor, or ``executor:=single``; or, with
 ``external_nodes``, only the server here and the other three as separate processes; or, with
-``jobs:=N``, N worker processes each composing the graph on a ROS domain of its own, trials
+``jobs:=N``, N worker processes each composing the graph privately, trials
 merged in design order, results and bags the same as ``jobs:=1``), and writes one bag per
 trial plus ``summary.json`` (docs/RESULTS.md) under ``bags/<sweep-id>/`` with a
 ``bags/latest`` link, or under ``output_dir``. A progress bar shows trials done, the current
 trial and the time elapsed/remaining; at the end it prints the headline and where the results
 are.
+
+The composed graph is private (mbc_plant.private_graph): no DDS discovery, so nothing outside
+the sweep can reach its topics and it reaches nothing outside, whatever ROS domains other
+nodes use. ``observe_domain:=N`` (jobs:=1) and ``external_nodes`` opt in to a public graph.
 
 Exit status: 0 when every trial ran or was infeasible, 1 when some trial failed (the summary
 is written all the same and says why; with ``-p on_failure:=stop`` the sweep ends at the first
@@ -46,6 +50,8 @@ from mbc_daq.core.glink import (
 )
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import ARMS, Rig
+from mbc_plant.private_graph import PrivateGraphError, init_context
+from mbc_plant.ros_domain import MAX_ROS_DOMAIN_ID
 from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
 from mbc_profiles.core.doe import paper_grid
 from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, write_json_atomic
@@ -74,6 +80,9 @@ from mbc_profiles.sweep.resume import (
     load_resume_state,
 )
 
+PRIVATE_GRAPH = -1
+"""``observe_domain`` value of the default private graph."""
+
 GRID_PARAMETERS = ("m1_r_z", "m1_zeta", "m1_r_c", "m2_r_n", "m3_r_z", "m3_zeta")
 """DoeGrid fields settable as double arrays; unset = the paper's grid of each arm."""
 
@@ -93,6 +102,13 @@ class SweepOptions:
     on_failure: str
     jobs: int
     executor: str
+    observe_domain: int | None
+    """None: a private graph; N: a public one on ROS domain N (opt-in)."""
+
+    @property
+    def public(self) -> bool:
+        """The graph must be discoverable: observed from ROS tools, or external nodes."""
+        return self.external_nodes or self.observe_domain is not None
 
 
 class SweepNode(Node):
@@ -149,13 +165,20 @@ class SweepNode(Node):
                        choices=ON_FAILURE_CHOICES)
         report = p("report", True, "Write report.html, tables/ and figures/ after the sweep "
                    "(docs/REPORTS.md).")
-        jobs = p("jobs", 1, "Worker processes running trials at once, each a composed graph "
-                 "on a ROS domain of its own; results and bags are the same as with 1 (one "
+        jobs = p("jobs", 1, "Worker processes running trials at once, each a private composed "
+                 "graph; results and bags are the same as with 1 (one "
                  "per core is fastest). Not with external_nodes.", int_range=(1, MAX_JOBS))
         executor = p("executor", EXECUTOR_CHOICES[0],
                      "The graph's executor: 'events' (rclpy.experimental.EventsExecutor) or "
                      "'single' (SingleThreadedExecutor); same results, different speed.",
                      choices=EXECUTOR_CHOICES)
+        observe_domain = p("observe_domain", PRIVATE_GRAPH,
+                           "-1: a private graph that nothing outside the sweep can reach or "
+                           "be reached by (default). N: compose the graph on ROS domain N, "
+                           "discoverable with the caller's ROS_AUTOMATIC_DISCOVERY_RANGE, so "
+                           "ROS tools can watch it (risk: it then publishes mbc/speed_command "
+                           "on domain N, where a real rig's myRIO bridge would listen). Only "
+                           "with jobs:=1.", int_range=(PRIVATE_GRAPH, MAX_ROS_DOMAIN_ID))
         grids: dict[str, Any] = {}
         for name in GRID_PARAMETERS:
             value = self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, _descriptor(
@@ -186,6 +209,11 @@ class SweepNode(Node):
                 f"node {self.get_name()}: jobs = {jobs} and external_nodes = true cannot be "
                 "combined (external plant, glink and analyzer nodes serve one graph): set "
                 "jobs:=1 or external_nodes:=false")
+        if int(jobs) > 1 and int(observe_domain) != PRIVATE_GRAPH:
+            raise ParameterOverrideError(
+                f"node {self.get_name()}: jobs = {jobs} runs private graphs in worker "
+                f"processes, which no ROS tool can observe, but observe_domain = "
+                f"{observe_domain}: set jobs:=1 to observe the sweep, or observe_domain:=-1")
         if int(progress_every) * 2 > int(window):
             raise ParameterOverrideError(
                 f"node {self.get_name()}: progress_every = {progress_every} must be ≤ "
@@ -196,7 +224,9 @@ class SweepNode(Node):
                             trial_timeout_s=float(timeout), real_time=bool(real_time),
                             external_nodes=bool(external), report=bool(report),
                             on_failure=str(on_failure), jobs=int(jobs),
-                            executor=str(executor))
+                            executor=str(executor),
+                            observe_domain=None if int(observe_domain) == PRIVATE_GRAPH
+                            else int(observe_domain))
 
 
 def _descriptor(description: str) -> Any:
@@ -207,15 +237,29 @@ def _descriptor(description: str) -> Any:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the sweep; see the module docstring for the exit status."""
-    rclpy.init(args=list(args) if args is not None else None)
     node: SweepNode | None = None
     try:
         try:
+            # parameters are read on a private context; only an explicit opt-in makes the
+            # sweep (and so its graph) discoverable, on a context of its own
+            init_context(private=True, args=args)
             node = SweepNode()
-        except ParameterOverrideError as err:
+            if node.options.public:
+                domain_id = node.options.observe_domain  # None: the caller's ROS_DOMAIN_ID
+                node.destroy_node()
+                node = None
+                rclpy.shutdown()
+                init_context(private=False, args=args, domain_id=domain_id)
+                node = SweepNode()
+        except (ParameterOverrideError, PrivateGraphError) as err:
             print(f"sweep: {err}", file=sys.stderr)
             return 2
         options = node.options
+        if options.public:
+            print(f"sweep: PUBLIC graph on ROS domain {node.context.get_domain_id()} ("
+                  + ("external_nodes" if options.external_nodes else "observe_domain")
+                  + "): every ROS 2 node of that domain can see, and publish into, the "
+                  "sweep's topics", file=sys.stderr)
         sweep_id = new_sweep_id("graph")
         out_dir = options.output_dir if options.output_dir is not None \
             else DEFAULT_OUTPUT_ROOT / sweep_id

@@ -36,6 +36,7 @@ from rclpy.task import Future
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.plant import PlantModel
+from mbc_plant.private_graph import init_context
 from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.results import (
@@ -92,7 +93,13 @@ def make_executor(kind: str, context: Context) -> Executor:
 
 
 class GraphRunner:
-    """A Context, an executor, the server and (unless external) the three rig nodes."""
+    """A Context, an executor, the server and (unless external) the three rig nodes.
+
+    Without ``context`` (or ``server``) the runner initialises its own: **private** (no
+    discovery, mbc_plant.private_graph) for a composed graph, unless ``domain_id`` asks for a
+    public graph on that domain (observing a sweep from ROS tools); public on ``domain_id``
+    (None: ``ROS_DOMAIN_ID``) with ``external_nodes``, which must discover the other processes.
+    """
 
     def __init__(self, *, context: Context | None = None, domain_id: int | None = None,
                  external_nodes: bool = False, server: ProfileServer | None = None,
@@ -107,9 +114,10 @@ class GraphRunner:
         if server is not None:
             context = server.context
         if context is None:
-            context = Context()
-            rclpy.init(args=[], context=context, domain_id=domain_id,
-                       signal_handler_options=SignalHandlerOptions.NO)
+            # composed and no domain asked for: a private graph (mbc_plant.private_graph)
+            context = init_context(private=domain_id is None and not external_nodes,
+                                   context=Context(), args=[], domain_id=domain_id,
+                                   signal_handler_options=SignalHandlerOptions.NO)
         self.context = context
         self.executor_kind = executor
         self._settle_s = settle_s
@@ -361,7 +369,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     executor: str = EXECUTOR_EVENTS) -> SweepSummary:
     """Run every trial through the graph; bags under output_dir/<trial_id>/.
 
-    ``context`` reuses an initialised rclpy Context (then ``domain_id`` is ignored);
+    ``context`` reuses an initialised rclpy Context (then ``domain_id`` is ignored); without
+    one the composed graph is private, or public on ``domain_id`` if given (GraphRunner);
     ``extra_nodes`` are spun with the graph (e.g. the sweep node, for its parameter services);
     ``node_parameters`` gives parameter overrides of the in-process plant/glink/analyzer nodes.
     If the context shuts down (Ctrl-C) the sweep stops: the summary lists the trials not run
@@ -380,8 +389,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     run listed in ``missing_trials`` and ``summary.extra["stopped_on_failure"]`` naming it.
 
     ``executor`` is the graph's executor (EXECUTOR_CHOICES). ``jobs`` > 1 runs the trials in
-    that many worker processes (mbc_profiles.sweep.jobs), each a composed graph on a ROS
-    domain of its own (never ``domain_id`` or the context's), longest trials first; the
+    that many worker processes (mbc_profiles.sweep.jobs), each a composed private graph (so
+    ``domain_id`` cannot be combined with it), longest trials first; the
     records and bags are the same as with ``jobs=1`` and summary.json lists them in design
     order. Not with ``external_nodes`` (one set of external nodes serves one graph).
     """
@@ -393,6 +402,10 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                          + ", ".join(EXECUTOR_CHOICES))
     if not 1 <= jobs <= MAX_JOBS:
         raise ValueError(f"jobs = {jobs!r} is outside [1, {MAX_JOBS}]")
+    if jobs > 1 and domain_id is not None:
+        raise ValueError(f"jobs = {jobs} runs private graphs in worker processes, which no ROS "
+                         f"tool can observe, but domain_id = {domain_id} asks for a public one: "
+                         "set jobs to 1 to observe the sweep")
     if jobs > 1 and external_nodes:
         raise ValueError(f"jobs = {jobs} needs the composed graph, but external_nodes is true "
                          "(the external plant, glink and analyzer serve one graph): set "
@@ -426,7 +439,7 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
             book, prepare=prepare, output_dir=output_dir, progress=progress,
             checkpoint=checkpoint, on_failure=on_failure, jobs=jobs, executor=executor,
             server_parameters=server_parameters, node_parameters=node_parameters,
-            context=context, domain_id=domain_id, extra_nodes=extra_nodes)
+            context=context, extra_nodes=extra_nodes)
     summary = book.summary()
     trials = book.trials
     if progress is not None and trials and not summary.missing_trials:

@@ -1,13 +1,13 @@
 """``jobs`` > 1: a graph sweep's trials in worker processes, each a whole composed graph.
 
 Each worker (``python -m mbc_profiles.sweep.worker``, a fresh interpreter: nothing is forked
-after rclpy is initialised) claims a ROS domain id of its own with
-:func:`mbc_plant.ros_domain.claim_domain_id` (never the parent's), composes server, plant,
-glink and analyzer on one executor like :class:`mbc_profiles.sweep.graph.GraphRunner` does
-in-process, and runs the trials this process sends it, one at a time, writing each bag into
-the same ``output_dir/<trial_id>/``. Trials go out longest first from one queue, so the
-workers stay busy until the end; each result is recorded here under the trial's place in the
-design, so summary.json and every bag are the same as with ``jobs=1``.
+after rclpy is initialised) composes server, plant, glink and analyzer on one executor in a
+private Context (no DDS discovery: :mod:`mbc_plant.private_graph`), like
+:class:`mbc_profiles.sweep.graph.GraphRunner` does in-process, and runs the trials this
+process sends it, one at a time, writing each bag into the same ``output_dir/<trial_id>/``.
+Trials go out longest first from one queue, so the workers stay busy until the end; each
+result is recorded here under the trial's place in the design, so summary.json and every bag
+are the same as with ``jobs=1``.
 
 Faults: summary.json is checkpointed after every finished trial; when the sweep's context
 shuts down (Ctrl-C, SIGTERM) or KeyboardInterrupt reaches this process, the workers are sent
@@ -19,7 +19,7 @@ decides) and die with it (PR_SET_PDEATHSIG).
 
 Wire protocol (pipes, this process ↔ worker): length-prefixed pickles. To the worker:
 ``("config", WorkerConfig)`` once, then ``("job", index, TrialJob)`` or ``("quit",)``; from
-the worker: ``("ready", domain_id)`` once, then ``("done", index, TrialOutcome)`` per job.
+the worker: ``("ready",)`` once, then ``("done", index, TrialOutcome)`` per job.
 """
 
 from __future__ import annotations
@@ -74,8 +74,6 @@ class WorkerConfig:
     """What every worker's graph is built from (picklable: names and plain values)."""
 
     parent_pid: int
-    exclude_domain_ids: tuple[int, ...]
-    """Never claimed by a worker: the parent's domain (and its context's)."""
     executor: str
     server_parameters: tuple[tuple[str, Any], ...]
     node_parameters: Mapping[str, tuple[tuple[str, Any], ...]]
@@ -168,7 +166,7 @@ class _Worker:
     number: int
     proc: subprocess.Popen[bytes]
     buffer: FrameBuffer = field(default_factory=FrameBuffer)
-    domain_id: int | None = None
+    ready: bool = False
     current: PlannedTrial | None = None
 
     @property
@@ -177,8 +175,8 @@ class _Worker:
         return self.proc.stdout.fileno()
 
     def name(self) -> str:
-        domain = "not yet claimed" if self.domain_id is None else str(self.domain_id)
-        return f"sweep worker {self.number} (pid {self.proc.pid}, ROS domain {domain})"
+        state = "" if self.ready else ", starting"
+        return f"sweep worker {self.number} (pid {self.proc.pid}{state})"
 
     def send(self, message: object) -> bool:
         """False if the worker's pipe is closed (it died; its EOF tells the rest)."""
@@ -289,7 +287,7 @@ class WorkerPool:
                 on_outcome: Callable[[PlannedTrial, TrialOutcome], bool]) -> bool:
         kind = message[0] if isinstance(message, tuple) and message else None
         if kind == "ready":
-            worker.domain_id = int(message[1])
+            worker.ready = True
             return True
         if kind == "done":
             _, index, outcome = message
@@ -362,8 +360,7 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
                    checkpoint: Callable[[SweepSummary], None] | None, on_failure: str,
                    jobs: int, executor: str, server_parameters: Sequence[Parameter],
                    node_parameters: dict[str, Sequence[Parameter]] | None,
-                   context: Context | None, domain_id: int | None,
-                   extra_nodes: Sequence[Node]) -> str | None:
+                   context: Context | None, extra_nodes: Sequence[Node]) -> str | None:
     """Run the book's trials (all but the kept ones) in ``jobs`` workers; record each result
     in the book. Returns the failed trial the sweep stopped on (on_failure = stop) or None.
 
@@ -399,10 +396,8 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
 
     parent_context = context if context is not None else (
         extra_nodes[0].context if extra_nodes else None)
-    exclude = {d for d in (domain_id, parent_context.get_domain_id()
-                           if parent_context is not None else None) if d is not None}
     config = WorkerConfig(
-        parent_pid=os.getpid(), exclude_domain_ids=tuple(sorted(exclude)), executor=executor,
+        parent_pid=os.getpid(), executor=executor,
         server_parameters=_plain(server_parameters),
         node_parameters={name: _plain(params) for name, params in (node_parameters or {}).items()})
 

@@ -1,8 +1,9 @@
 """One worker of a ``jobs`` > 1 graph sweep: ``python -m mbc_profiles.sweep.worker <number>``.
 
 Started by :class:`mbc_profiles.sweep.jobs.WorkerPool` (never by hand): reads its
-:class:`~mbc_profiles.sweep.jobs.WorkerConfig` and then trial jobs from stdin, claims a ROS
-domain id of its own, composes the graph (server, plant, glink, analyzer on one executor) and
+:class:`~mbc_profiles.sweep.jobs.WorkerConfig` and then trial jobs from stdin, composes the
+graph (server, plant, glink, analyzer on one executor) in a private Context
+(mbc_plant.private_graph: no DDS discovery, unreachable from any other ROS 2 participant) and
 answers every job with its :class:`~mbc_profiles.server_node.TrialOutcome` on stdout. Whatever
 else writes to stdout (a print, a C library) goes to stderr instead, so the protocol stays
 clean. SIGTERM (rclpy's handler shuts the graph's context down, as in the sweep itself) or the
@@ -46,13 +47,12 @@ def _protocol_streams() -> tuple[IO[bytes], IO[bytes]]:
 
 def serve(inp: IO[bytes], out: IO[bytes]) -> int:
     """Build the graph from the config message, then run jobs until quit or end of input."""
-    import rclpy
     from rclpy.context import Context
     from rclpy.executors import ExternalShutdownException
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from mbc_plant.ros_domain import claim_domain_id, domain_id_candidates
+    from mbc_plant.private_graph import init_context
     from mbc_profiles.server_node import TrialJob, TrialOutcome
     from mbc_profiles.sweep.graph import GraphRunner, error_reason
     from mbc_profiles.sweep.jobs import WorkerConfig, WorkerProtocolError, encode_frame, read_frame
@@ -69,18 +69,16 @@ def serve(inp: IO[bytes], out: IO[bytes]) -> int:
         raise WorkerProtocolError(f"expected the config, got {message!r}")
     config: WorkerConfig = message[1]
     _die_with_parent(config.parent_pid)
-    claim = claim_domain_id(candidates=[d for d in domain_id_candidates()
-                                        if d not in config.exclude_domain_ids])
     context = Context()
     try:
-        rclpy.init(args=[], context=context, domain_id=claim.domain_id,
-                   signal_handler_options=SignalHandlerOptions.SIGTERM)
+        init_context(private=True, context=context, args=[],
+                     signal_handler_options=SignalHandlerOptions.SIGTERM)
         with GraphRunner(
                 context=context, executor=config.executor,
                 server_parameters=[Parameter(n, value=v) for n, v in config.server_parameters],
                 node_parameters={name: [Parameter(n, value=v) for n, v in params]
                                  for name, params in config.node_parameters.items()}) as runner:
-            send(("ready", claim.domain_id))
+            send(("ready",))
             while (message := read_frame(inp)) is not None:
                 if message == ("quit",):
                     break
@@ -98,7 +96,6 @@ def serve(inp: IO[bytes], out: IO[bytes]) -> int:
                 send(("done", index, outcome))
     finally:
         context.try_shutdown()
-        claim.release()
     return 0
 
 
