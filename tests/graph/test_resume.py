@@ -251,6 +251,19 @@ def test_read_only_output_dir_is_refused(tmp_path: Path) -> None:
         parent.chmod(0o700)
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_a_place_where_no_directory_can_be_made_is_not_writable_even_for_root(
+        tmp_path: Path) -> None:
+    """/proc passes every permission check for root, yet nothing can be created in it: the
+    refusal says so, not that the disk is full (it reports 0 bytes free)."""
+    from mbc_profiles.sweep.resume import OutputDirError, check_output_dir
+
+    with pytest.raises(OutputDirError, match=r"output_dir /proc/nope: /proc is not writable"):
+        check_output_dir(Path("/proc/nope"), need_bytes=0)
+    check_output_dir(tmp_path / "new" / "sweep", need_bytes=0)
+    assert list(tmp_path.iterdir()) == []  # the write check leaves nothing behind
+
+
 def test_disk_space_check_names_both_numbers(tmp_path: Path) -> None:
     import shutil
 

@@ -59,6 +59,9 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
 @pytest.mark.parametrize(("param", "value", "needle"), [
     ("window", 1, "window"),
     ("daq_rate_hz", 600.0, "daq_rate_hz = 600.0 is not a G-Link rate"),
+    # a G-Link rate, but its 25 Hz Nyquist frequency is below the 30 Hz filter: not offered
+    ("daq_rate_hz", 50.0, "daq_rate_hz (allowed: one of 100, 256, 512, 617; range [100, 617])"),
+    ("observe_domain", 233, "observe_domain (allowed: range [-1, 232])"),
     ("arms", "L363,L999", "unknown arm 'L999'"),
     ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
     ("t_r_s", 0.0, "t_r_s"),
@@ -78,6 +81,20 @@ def test_bad_parameter_values_are_refused_naming_the_parameter(
     with ros_test_graph(domain_id=graph_domain_id) as graph, \
             pytest.raises(ParameterOverrideError, match=needle.replace("(", r"\(")):
         SweepNode(context=graph.context, parameter_overrides=[Parameter(param, value=value)])
+
+
+def test_observing_a_jobs_sweep_is_refused_naming_both(graph_domain_id: int) -> None:
+    from rclpy.parameter import Parameter
+
+    from mbc_plant.ros_params import ParameterOverrideError
+    from mbc_profiles.sweep_graph import SweepNode
+    from tests.ros_harness import ros_test_graph
+
+    with ros_test_graph(domain_id=graph_domain_id) as graph, pytest.raises(
+            ParameterOverrideError, match="jobs = 2 runs private graphs in worker processes, "
+                                          "which no ROS tool can observe, but observe_domain = 5"):
+        SweepNode(context=graph.context, parameter_overrides=[
+            Parameter("jobs", value=2), Parameter("observe_domain", value=5)])
 
 
 def test_jobs_and_executor_parameters_have_descriptors(graph_domain_id: int) -> None:

@@ -329,7 +329,8 @@ class ProfileServer(Node):
         if commands < published:
             return f"{rt.ANALYZER} is not receiving {rt.SPEED_COMMAND} ({where})"
         if joints < commands or truths < commands:
-            return f"{rt.PLANT} went silent: {rt.JOINT_STATES}/{rt.SENSOR_TRUTH} stop ({where})"
+            return (f"{rt.PLANT} went silent: {rt.JOINT_STATES} and {rt.SENSOR_TRUTH} stop "
+                    f"({where})")
         glink_tick = count("glink_tick")
         if glink_tick < truths - 1 - self.progress_every:
             return f"{rt.GLINK} went silent: {rt.GLINK_PROGRESS} stops ({where})"

@@ -19,12 +19,11 @@ from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
 from mbc_daq.core.glink import (
     DEFAULT_NOISE_RMS_MG,
     DEFAULT_SAMPLE_RATE_HZ,
-    GLINK_SAMPLE_RATES_HZ,
     GLinkConfig,
 )
 from mbc_plant.core.rig import ARMS, Rig
 from mbc_profiles.core.results import write_json_atomic
-from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.core.trial import SWEEP_SAMPLE_RATES_HZ, SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.console import ProgressBar, headline
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
@@ -44,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--control-rate", type=float, default=Rig().control_rate_hz,
                    help="myRIO control rate in Hz, ≤ 1000 (default 1000)")
     p.add_argument("--daq-rate", type=float, default=DEFAULT_SAMPLE_RATE_HZ,
-                   help=f"G-Link rate in Hz, one of {GLINK_SAMPLE_RATES_HZ} (default 617)")
+                   help="G-Link rate in Hz, one of "
+                        f"{', '.join(f'{r:g}' for r in SWEEP_SAMPLE_RATES_HZ)} (default 617)")
     p.add_argument("--noise-mg", type=float, default=DEFAULT_NOISE_RMS_MG,
                    help=f"G-Link white noise, mg rms per axis (default {DEFAULT_NOISE_RMS_MG:g})")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the sweep (default 0)")

@@ -45,7 +45,6 @@ from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
 from mbc_daq.core.glink import (
     DEFAULT_NOISE_RMS_MG,
     DEFAULT_SAMPLE_RATE_HZ,
-    GLINK_SAMPLE_RATES_HZ,
     GLinkConfig,
 )
 from mbc_plant import rig_topics as rt
@@ -55,9 +54,9 @@ from mbc_plant.ros_domain import MAX_ROS_DOMAIN_ID
 from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
 from mbc_profiles.core.doe import paper_grid
 from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, write_json_atomic
-from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.core.trial import SWEEP_SAMPLE_RATES_HZ, SweepSettings
 from mbc_profiles.server_node import DEFAULT_TRIAL_TIMEOUT_S
-from mbc_profiles.sweep.console import ProgressBar, headline
+from mbc_profiles.sweep.console import ProgressBar, headline, resume_command
 from mbc_profiles.sweep.graph import (
     EXECUTOR_CHOICES,
     MAX_JOBS,
@@ -133,9 +132,9 @@ class SweepNode(Node):
                             "myRIO control rate f_c (Hz); the speed-loop rate must be a "
                             "multiple of it.", float_range=(1.0, 1000.0))
         daq_rate_hz = p("daq_rate_hz", DEFAULT_SAMPLE_RATE_HZ,
-                        "G-Link sample rate (Hz).", float_range=(50.0, 617.0),
-                        additional_constraints="one of "
-                        + ", ".join(f"{r:g}" for r in GLINK_SAMPLE_RATES_HZ))
+                        "G-Link sample rate (Hz).",
+                        float_range=(min(SWEEP_SAMPLE_RATES_HZ), max(SWEEP_SAMPLE_RATES_HZ)),
+                        additional_constraints="one of " + _rates_text())
         noise_rms_mg = p("noise_rms_mg", DEFAULT_NOISE_RMS_MG,
                          "G-Link white noise per axis (mg rms).", float_range=(0.0, 1000.0))
         noise_seed = p("noise_seed", 0, "Noise seed of the sweep; each trial derives its own.",
@@ -186,10 +185,11 @@ class SweepNode(Node):
                 "paper's grid.")).value
             if value is not None:
                 grids[name] = tuple(float(v) for v in value)
-        if float(daq_rate_hz) not in GLINK_SAMPLE_RATES_HZ:
+        if float(daq_rate_hz) not in SWEEP_SAMPLE_RATES_HZ:
             raise ParameterOverrideError(
                 f"node {self.get_name()}: parameter daq_rate_hz = {daq_rate_hz!r} is not a "
-                f"G-Link rate; allowed: {', '.join(f'{r:g}' for r in GLINK_SAMPLE_RATES_HZ)}")
+                f"G-Link rate whose Nyquist frequency is above the 30 Hz post-processing "
+                f"cut-off; allowed: {_rates_text()}")
         try:
             rig = Rig(control_rate_hz=float(control_rate_hz))
             glink = GLinkConfig(sample_rate_hz=float(daq_rate_hz),
@@ -229,6 +229,10 @@ class SweepNode(Node):
                             else int(observe_domain))
 
 
+def _rates_text() -> str:
+    return ", ".join(f"{r:g}" for r in SWEEP_SAMPLE_RATES_HZ)
+
+
 def _descriptor(description: str) -> Any:
     from rcl_interfaces.msg import ParameterDescriptor
 
@@ -238,6 +242,7 @@ def _descriptor(description: str) -> Any:
 def main(args: Sequence[str] | None = None) -> int:
     """Run the sweep; see the module docstring for the exit status."""
     node: SweepNode | None = None
+    ros_args = list(args) if args is not None else sys.argv[1:]
     try:
         try:
             # parameters are read on a private context; only an explicit opt-in makes the
@@ -306,9 +311,11 @@ def main(args: Sequence[str] | None = None) -> int:
                   f"{out_dir}")
         print(f"results: {summary_path} (bags in {out_dir}/<trial_id>/)")
         stopped_on = extra.get("stopped_on_failure")
+        resume_hint = ("resume it (finished trials are kept) with\n  "
+                       + resume_command(ros_args, out_dir))
         if options.report and summary.missing_trials:
-            print("sweep: no report for an incomplete sweep; re-run the same command to "
-                  "resume it (the report is written when it completes)", file=sys.stderr)
+            print("sweep: no report for an incomplete sweep (it is written when the sweep "
+                  f"completes); {resume_hint}", file=sys.stderr)
         elif options.report:
             # imported here: matplotlib is ~30 MB the sweep process need not hold while the
             # trials run (and with jobs > 1 every megabyte of the parent adds to the peak)
@@ -323,16 +330,17 @@ def main(args: Sequence[str] | None = None) -> int:
         if stopped_on:
             print(f"sweep: stopped after trial {stopped_on} failed (on_failure = stop); "
                   f"{len(summary.missing_trials)} trial(s) not run (listed in summary.json "
-                  "missing_trials)", file=sys.stderr)
+                  f"missing_trials); {resume_hint}", file=sys.stderr)
             return 1
         if summary.missing_trials:
             print(f"sweep: interrupted; {len(summary.missing_trials)} trial(s) not run "
-                  f"(listed in summary.json missing_trials)", file=sys.stderr)
+                  f"(listed in summary.json missing_trials); {resume_hint}", file=sys.stderr)
             return 130
         failed = [t.trial_id for t in summary.trials if t.status == STATUS_FAILED]
         if failed:
             print(f"sweep: {len(failed)} trial(s) failed: {', '.join(failed[:5])}"
-                  + (" …" if len(failed) > 5 else ""), file=sys.stderr)
+                  + (" …" if len(failed) > 5 else "")
+                  + f"; to run them again, {resume_hint}", file=sys.stderr)
             return 1
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -16,7 +16,7 @@ import numpy as np
 
 from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S, ResidualRms, residual_rms
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER
-from mbc_daq.core.glink import GLinkConfig, GLinkSamples, glink_batch
+from mbc_daq.core.glink import GLINK_SAMPLE_RATES_HZ, GLinkConfig, GLinkSamples, glink_batch
 from mbc_plant.core.modal import DEFAULT_N_ELEMENTS, DEFAULT_N_MODES
 from mbc_plant.core.plant import PlantModel, PlantOutputs, simulate
 from mbc_plant.core.rig import Rig, arm_case
@@ -26,6 +26,11 @@ from mbc_profiles.core.doe import Trial
 
 class SweepSettingsError(ValueError):
     """A sweep setting is outside its allowed range."""
+
+SWEEP_SAMPLE_RATES_HZ: tuple[float, ...] = tuple(
+    rate for rate in GLINK_SAMPLE_RATES_HZ if rate / 2.0 > POSTPROCESS_CUTOFF_HZ)
+"""The G-Link rates a sweep can use: those whose Nyquist frequency lies above the 30 Hz
+post-processing cut-off (50 Hz, the G-Link's slowest, cannot carry it)."""
 
 
 @dataclass(frozen=True)

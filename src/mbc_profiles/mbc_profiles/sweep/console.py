@@ -1,9 +1,13 @@
-"""What a sweep prints: a progress bar while it runs and the headline when it ends."""
+"""What a sweep prints: a progress bar while it runs, the headline when it ends, and the command
+that resumes it."""
 
 from __future__ import annotations
 
+import shlex
 import sys
 import time
+from collections.abc import Sequence
+from pathlib import Path
 from typing import TextIO
 
 from mbc_profiles.core.doe import Trial
@@ -73,3 +77,20 @@ def headline(summary: SweepSummary) -> str:
             lines.append(f"    best {family}: {best.trial_id}  RMS {best.rms_mps2:.4f} m/s², "
                          f"reduction {best.reduction_pct:.1f} %")
     return "\n".join(lines)
+
+
+def resume_command(ros_args: Sequence[str], output_dir: Path) -> str:
+    """The command line that resumes this sweep: its own arguments, with ``output_dir``
+    pinned to the directory it wrote (the default output is new on every run, so re-running
+    the same command without it would start a new sweep)."""
+    args = list(ros_args)
+    pin = f"output_dir:={output_dir.resolve()}"
+    for i, arg in enumerate(args[:-1]):
+        if arg in ("-p", "--param") and args[i + 1].startswith("output_dir:="):
+            args[i + 1] = pin
+            break
+    else:
+        if "--ros-args" not in args:
+            args.append("--ros-args")
+        args[args.index("--ros-args") + 1:args.index("--ros-args") + 1] = ["-p", pin]
+    return shlex.join(["ros2", "run", "mbc_profiles", "sweep", *args])

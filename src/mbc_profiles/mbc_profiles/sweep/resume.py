@@ -20,6 +20,7 @@ import json
 import math
 import os
 import shutil
+import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -225,7 +226,9 @@ def estimated_bag_bytes(request: SweepRequest, *, skip: Sequence[str] = ()) -> i
 def check_output_dir(output_dir: Path, *, need_bytes: int) -> None:
     """Refuse an output_dir that cannot be created/written or whose disk is too small.
 
-    Reads only: creates nothing.
+    Leaves nothing behind: whether a directory can be made where output_dir would go is
+    tried with a temporary one, removed at once (permission bits alone do not tell: root
+    may write anywhere by them, yet not in /proc or on a read-only mount).
     """
     existing = Path(os.path.abspath(output_dir))
     while not existing.exists():
@@ -235,9 +238,11 @@ def check_output_dir(output_dir: Path, *, need_bytes: int) -> None:
     if not existing.is_dir():
         raise OutputDirError(f"output_dir {output_dir}: {existing} is not a directory, so "
                              "it cannot be created; choose another output_dir")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputDirError(f"output_dir {output_dir}: {existing} is not writable; choose a "
-                             "writable output_dir")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".mbc-write-check-", dir=existing))
+    except OSError as error:
+        raise OutputDirError(f"output_dir {output_dir}: {existing} is not writable "
+                             f"({error.strerror}); choose a writable output_dir") from None
     free = shutil.disk_usage(existing).free
     if free < need_bytes + DISK_MARGIN_BYTES:
         raise OutputDirError(
