@@ -8,7 +8,7 @@ sweep:
     families: "M1,M2,M3"
     t_r_s: 3.0              # residual time, s (one value for every trial)
     control_rate_hz: 1000.0
-    daq_rate_hz: 617.0      # 50, 100, 256, 512 or 617
+    daq_rate_hz: 617.0      # 100, 256, 512 or 617 (50 is below the 30 Hz filter's Nyquist)
     noise_rms_mg: 1.5
     noise_seed: 0
     calibrate_plant: true
@@ -20,8 +20,9 @@ sweep:
     external_nodes: false   # true: plant, glink, analyzer run as separate processes
     on_failure: "continue"  # or "stop": end the sweep at the first failed trial
     report: true            # write report.html, tables/ and figures/ at the end
-    jobs: 1                 # 1..16 worker processes (own ROS domain each); 2 = both cores here
+    jobs: 1                 # 1..16 worker processes (a private graph each); 2 = both cores here
     executor: "events"      # or "single": SingleThreadedExecutor (same results, slower)
+    observe_domain: -1      # -1: private graph; N: public on ROS domain N (README "Safety")
     # Grid overrides for every arm (double arrays), e.g. m1_r_z: [1.0, 2.0]; unset = paper's.
 server:
   ros__parameters:
