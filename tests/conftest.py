@@ -108,12 +108,13 @@ def make_ros_graph(request: pytest.FixtureRequest) -> Iterator[Callable[..., Ros
     graphs: list[RosTestGraph] = []
     claims: list[DomainClaim] = []
 
-    def make(*, domain_id: int | None = None) -> RosTestGraph:
+    def make(*, domain_id: int | None = None, private: bool = True) -> RosTestGraph:
         if domain_id is None:
             claim = claim_domain_id()
             claims.append(claim)
             domain_id = claim.domain_id
-        graph = RosTestGraph(domain_id=domain_id, executor_kind=_executor_kind(request))
+        graph = RosTestGraph(domain_id=domain_id, executor_kind=_executor_kind(request),
+                             private=private)
         graphs.append(graph)
         return graph
 

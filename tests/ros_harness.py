@@ -24,13 +24,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from mbc_plant import private_graph
 from mbc_plant.ros_domain import (
+    MAX_ROS_DOMAIN_ID,
     DomainClaim,
     DomainIdError,
     claim_domain_id,
@@ -82,18 +83,20 @@ class DomainIdPool:
 # --------------------------------------------------------------------------- contexts
 
 
-def init_context(domain_id: int) -> Context:
-    """A fresh, initialised rclpy Context on `domain_id`.
+def init_context(domain_id: int, *, private: bool = False) -> Context:
+    """A fresh, initialised rclpy Context on `domain_id`: public (discoverable on that domain,
+    for tests with nodes in other processes) or private (mbc_plant.private_graph: it
+    discovers no one, whatever else runs on the machine).
 
     No command-line arguments are read (pytest's argv is not ROS's) and no signal handlers
     are installed, so Ctrl-C still reaches pytest.
     """
-    if not 0 <= domain_id <= 232:
-        raise HarnessError(f"domain_id = {domain_id} is outside the valid range [0, 232]")
-    context = Context()
-    rclpy.init(args=[], context=context, domain_id=domain_id,
-               signal_handler_options=SignalHandlerOptions.NO)
-    return context
+    if not 0 <= domain_id <= MAX_ROS_DOMAIN_ID:
+        raise HarnessError(f"domain_id = {domain_id} is outside the valid range "
+                           f"[0, {MAX_ROS_DOMAIN_ID}]")
+    return private_graph.init_context(private=private, context=Context(), args=[],
+                                      domain_id=domain_id,
+                                      signal_handler_options=SignalHandlerOptions.NO)
 
 
 def executor_kind_from_env(environ: Mapping[str, str] | None = None) -> str:
@@ -194,13 +197,18 @@ def spin_for(executor: Executor | Iterable[Executor], duration_s: float) -> int:
 class RosTestGraph:
     """One isolated ROS graph of a test: context (own domain), executor and nodes.
 
-    `close()` destroys the nodes (newest first), shuts the executor down and shuts the
-    context down; it runs every step even if one fails and then raises the first error.
+    Private by default (its nodes talk only to each other, in-process); ``private=False``
+    makes it discoverable on its domain, for tests that start nodes as other processes
+    (`subprocess_env`) or that test discovery itself. `close()` destroys the nodes (newest
+    first), shuts the executor down and shuts the context down; it runs every step even if
+    one fails and then raises the first error.
     """
 
-    def __init__(self, *, domain_id: int, executor_kind: str = "events") -> None:
+    def __init__(self, *, domain_id: int, executor_kind: str = "events",
+                 private: bool = True) -> None:
         self.domain_id = domain_id
-        self.context = init_context(domain_id)
+        self.private = private
+        self.context = init_context(domain_id, private=private)
         try:
             self.executor, self.executor_kind = make_executor(self.context, kind=executor_kind)
         except BaseException:
@@ -241,6 +249,9 @@ class RosTestGraph:
 
     def subprocess_env(self, base: Mapping[str, str] | None = None) -> dict[str, str]:
         """Environment for a child process (a node run with `ros2 run`) on this domain."""
+        if self.private:
+            raise HarnessError("a private test graph cannot be joined by another process; "
+                               "make it with private=False")
         env = dict(os.environ if base is None else base)
         env["ROS_DOMAIN_ID"] = str(self.domain_id)
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -278,9 +289,10 @@ class RosTestGraph:
 
 
 @contextlib.contextmanager
-def ros_test_graph(*, domain_id: int, executor_kind: str = "events") -> Iterator[RosTestGraph]:
+def ros_test_graph(*, domain_id: int, executor_kind: str = "events",
+                   private: bool = True) -> Iterator[RosTestGraph]:
     """`with ros_test_graph(domain_id=...) as graph:` — a RosTestGraph closed on exit."""
-    graph = RosTestGraph(domain_id=domain_id, executor_kind=executor_kind)
+    graph = RosTestGraph(domain_id=domain_id, executor_kind=executor_kind, private=private)
     try:
         yield graph
     finally:

@@ -85,9 +85,10 @@ def test_marker_selects_executor(ros_graph: RosTestGraph) -> None:
 
 
 def test_contexts_on_different_domains_do_not_see_each_other(
-        ros_graph: RosTestGraph, make_ros_graph: Callable[..., RosTestGraph]) -> None:
-    graph_a = ros_graph
-    graph_b = make_ros_graph()
+        make_ros_graph: Callable[..., RosTestGraph]) -> None:
+    """Public graphs (those of tests with nodes in other processes) rely on their domain."""
+    graph_a = make_ros_graph(private=False)
+    graph_b = make_ros_graph(private=False)
     assert graph_a.domain_id != graph_b.domain_id
     assert graph_b.context.get_domain_id() == graph_b.domain_id
 
@@ -189,10 +190,14 @@ def test_foreign_node_is_rejected(ros_graph: RosTestGraph,
         ros_graph.add_node(stranger)
 
 
-def test_subprocess_env_carries_the_domain(ros_graph: RosTestGraph) -> None:
-    env = ros_graph.subprocess_env({"PATH": "/bin"})
-    assert env["ROS_DOMAIN_ID"] == str(ros_graph.domain_id)
+def test_subprocess_env_carries_the_domain_of_a_public_graph(
+        ros_graph: RosTestGraph, make_ros_graph: Callable[..., RosTestGraph]) -> None:
+    public = make_ros_graph(private=False)
+    env = public.subprocess_env({"PATH": "/bin"})
+    assert env["ROS_DOMAIN_ID"] == str(public.domain_id)
     assert env["PATH"] == "/bin"
+    with pytest.raises(HarnessError, match="private test graph cannot be joined"):
+        ros_graph.subprocess_env()
 
 
 # --------------------------------------------------------------------------- domain ids
