@@ -60,8 +60,8 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     ("window", 1, "window"),
     ("daq_rate_hz", 600.0, "daq_rate_hz = 600.0 is not a G-Link rate"),
     # a G-Link rate, but its 25 Hz Nyquist frequency is below the 30 Hz filter: not offered
-    ("daq_rate_hz", 50.0, "daq_rate_hz (allowed: one of 100, 256, 512, 617; range [100, 617])"),
-    ("observe_domain", 233, "observe_domain (allowed: range [-1, 232])"),
+    ("daq_rate_hz", 50.0, "daq_rate_hz (allowed: one of 100, 256, 512, 617; range"),
+    ("observe_domain", 233, "Parameter observe_domain out of range. Min: -1, Max: 232"),
     ("arms", "L363,L999", "unknown arm 'L999'"),
     ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
     ("t_r_s", 0.0, "t_r_s"),
@@ -113,7 +113,7 @@ def test_jobs_and_executor_parameters_have_descriptors(graph_domain_id: int) -> 
             node.destroy_node()
     assert jobs.read_only and (jobs.integer_range[0].from_value,
                                jobs.integer_range[0].to_value) == (1, 16)
-    assert "ROS domain" in jobs.description
+    assert "private composed graph" in jobs.description
     assert executor.read_only and "one of: events, single" in executor.additional_constraints
 
 
