@@ -103,14 +103,19 @@ def make_node(ros_graph: RosTestGraph) -> Callable[..., Node]:
 
 @pytest.fixture
 def make_ros_graph(request: pytest.FixtureRequest) -> Iterator[Callable[..., RosTestGraph]]:
-    from tests.ros_harness import DomainClaim, RosTestGraph, claim_domain_id
+    from tests.ros_harness import (
+        DomainClaim,
+        RosTestGraph,
+        claim_domain_id,
+        claim_empty_domain_id,
+    )
 
     graphs: list[RosTestGraph] = []
     claims: list[DomainClaim] = []
 
     def make(*, domain_id: int | None = None, private: bool = True) -> RosTestGraph:
         if domain_id is None:
-            claim = claim_domain_id()
+            claim = claim_empty_domain_id() if not private else claim_domain_id()
             claims.append(claim)
             domain_id = claim.domain_id
         graph = RosTestGraph(domain_id=domain_id, executor_kind=_executor_kind(request),

@@ -80,6 +80,53 @@ class DomainIdPool:
             self._claims.pop().release()
 
 
+PROBE_S = 3.5
+"""How long a probe listens for other participants on a domain before a public test graph
+uses it: longer than Fast DDS's participant announcement period (3 s), since with the
+LOCALHOST range an existing participant may first answer at its next announcement
+(measured here: 0.2-2.8 s)."""
+PROBE_ATTEMPTS = 5
+
+
+def nodes_on_domain(domain_id: int, *, listen_s: float = PROBE_S) -> list[str]:
+    """The ROS nodes other processes run on ``domain_id`` (as this machine's discovery range
+    sees them), found by a public probe node listening for ``listen_s``."""
+    context = init_context(domain_id)
+    try:
+        probe = Node("mbc_domain_probe", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        spin_for(executor, listen_s)
+        found = sorted(f"{ns.rstrip('/')}/{name}" for name, ns in
+                       probe.get_node_names_and_namespaces() if name != probe.get_name())
+        executor.shutdown()
+        probe.destroy_node()
+        return found
+    finally:
+        context.try_shutdown()
+
+
+def claim_empty_domain_id() -> DomainClaim:
+    """A claimed domain id on which no other process runs a ROS node: for public test graphs,
+    which discovery would otherwise connect to a user's live nodes (lock files only keep our
+    own runs apart)."""
+    occupied: dict[int, list[str]] = {}
+    held: list[DomainClaim] = []
+    try:
+        for _ in range(PROBE_ATTEMPTS):
+            claim = claim_domain_id()
+            found = nodes_on_domain(claim.domain_id)
+            if not found:
+                return claim
+            occupied[claim.domain_id] = found
+            held.append(claim)  # held (so not claimed again) until a free one is found
+    finally:
+        for claim in held:
+            claim.release()
+    raise HarnessError(f"every domain id tried has other ROS nodes on it: {occupied}; stop "
+                       f"them or narrow the range with MBC_TEST_ROS_DOMAIN_RANGE")
+
+
 # --------------------------------------------------------------------------- contexts
 
 

@@ -5,7 +5,8 @@ node on a lab machine), it stands for a live system that uses the rig's topic na
 subscribes to every rig topic (best effort, so it matches any publisher) and publishes junk
 on every one of them (reliable, transient local, so it reaches any subscriber), each junk
 message marked with its number N. It prints ``peer <topic>`` the first time a message of
-another foreign node arrives, so a test knows discovery works on the domain, and on SIGTERM
+another foreign node arrives, so a test knows discovery works on the domain (``ready`` once
+its node, subscriptions and publishers exist), and on SIGTERM
 one JSON line: the messages it received that no foreign node marked (``from_sweep``), those
 of other foreign nodes (``from_peer``; its own are ignored), and every node name it ever saw
 besides foreign ones (``strangers``).
@@ -97,6 +98,7 @@ def main(name: str, number: int) -> int:
                 strangers.add(other)
 
     node.create_timer(PUBLISH_PERIOD_S, tick)
+    print("ready", flush=True)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:

@@ -23,6 +23,20 @@ def graph_domain_id() -> Iterator[int]:
         claim.release()
 
 
+@pytest.fixture
+def public_domain_id() -> Iterator[int]:
+    """As graph_domain_id, and no other process ran a ROS node on it when it was claimed: for
+    the tests whose graph is public (nodes in separate processes must discover each other,
+    so a user's live nodes on the domain would join in). The probe costs a few seconds."""
+    from tests.ros_harness import claim_empty_domain_id
+
+    claim = claim_empty_domain_id()
+    try:
+        yield claim.domain_id
+    finally:
+        claim.release()
+
+
 @pytest.fixture(scope="session")
 def engine_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[EngineRuns]:
     """The small sweep through the in-process graph and through the batch engine, once."""

@@ -153,7 +153,7 @@ def _warm_up_then_kill_the_plant(context: Context, nodes: NodeProcesses, domain_
 
 
 def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
-        graph_domain_id: int, tmp_path: Path) -> None:
+        public_domain_id: int, tmp_path: Path) -> None:
     first, second = (t.trial_id for t in _request().trials())
 
     def bound_s(n_failed: int) -> float:
@@ -161,9 +161,9 @@ def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
         run time (~1 s each here) and slack for a loaded machine."""
         return n_failed * (TIMEOUT_S + DEFAULT_SETTLE_S) + 8.0
 
-    nodes = NodeProcesses(graph_domain_id, log_dir=tmp_path)
+    nodes = NodeProcesses(public_domain_id, log_dir=tmp_path)
     restarted: list[NodeProcesses] = []
-    context = init_context(graph_domain_id)
+    context = init_context(public_domain_id)
     try:
         _wait_for_nodes(context, ALL_NODES)
 
@@ -171,7 +171,7 @@ def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
         # producer, the next one fails too (no plant)
         out = tmp_path / "continue"
         summary, elapsed = _warm_up_then_kill_the_plant(
-            context, nodes, graph_domain_id, warm_up=tmp_path / "warm-up", out=out,
+            context, nodes, public_domain_id, warm_up=tmp_path / "warm-up", out=out,
             on_failure="continue")
         print(f"continue sweep: {elapsed:.2f} s; reasons "
               f"{[t.reason for t in summary.trials]}")
@@ -184,13 +184,13 @@ def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
 
         # restart the plant: it rejoins at the next trial, and the sweep succeeds
         (tmp_path / "restart").mkdir()
-        restarted.append(NodeProcesses(graph_domain_id, log_dir=tmp_path / "restart",
+        restarted.append(NodeProcesses(public_domain_id, log_dir=tmp_path / "restart",
                                        names=(rt.PLANT,)))
         _wait_for_nodes(context, ALL_NODES)
         # on_failure = stop: the killed trial fails, the sweep stops, the rest is missing
         out = tmp_path / "stop"
         stopped, elapsed = _warm_up_then_kill_the_plant(
-            context, restarted[0], graph_domain_id, warm_up=tmp_path / "rejoin", out=out,
+            context, restarted[0], public_domain_id, warm_up=tmp_path / "rejoin", out=out,
             on_failure="stop")
         print(f"stop sweep: {elapsed:.2f} s; reason {stopped.trials[0].reason}")
         assert [t.trial_id for t in stopped.trials] == [first]

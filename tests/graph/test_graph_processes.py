@@ -32,12 +32,12 @@ TIMEOUT_S = 2.0
 
 
 def test_four_processes_equal_one_and_a_missing_plant_times_out(
-        engine_runs: EngineRuns, graph_domain_id: int, tmp_path: Path) -> None:
-    nodes = NodeProcesses(graph_domain_id, log_dir=tmp_path)
+        engine_runs: EngineRuns, public_domain_id: int, tmp_path: Path) -> None:
+    nodes = NodeProcesses(public_domain_id, log_dir=tmp_path)
     try:
         summary = run_graph_sweep(reference_request(), sweep_id=SWEEP_ID,
                                   output_dir=tmp_path / "four", external_nodes=True,
-                                  domain_id=graph_domain_id, trial_timeout_s=30.0)
+                                  domain_id=public_domain_id, trial_timeout_s=30.0)
         [record] = summary.trials
         logs = {name: nodes.log(name)[-2000:] for name in nodes}
         assert record.status == STATUS_OK, (record.reason, logs)
@@ -51,7 +51,7 @@ def test_four_processes_equal_one_and_a_missing_plant_times_out(
         assert nodes.stop(rt.PLANT) is not None
         # Discovery of other processes takes seconds here: let a context see glink and
         # analyzer first, so that the timeout's reason can be exact about the one missing.
-        context = init_context(graph_domain_id)
+        context = init_context(public_domain_id)
         try:
             probe = Node("probe", context=context)
             wait_until(lambda: {rt.GLINK, rt.ANALYZER} <= set(probe.get_node_names()),

@@ -61,6 +61,14 @@ class ForeignRigs:
         for line in proc.stdout:
             lines.append(line.strip())
 
+    def wait_ready(self, *, timeout_s: float = 30.0) -> None:
+        """Until every foreign node has its node, subscriptions and publishers."""
+        deadline = time.monotonic() + timeout_s
+        while not all("ready" in lines for lines in self.lines):
+            if time.monotonic() > deadline:
+                pytest.fail(f"the foreign nodes never came up: {self.lines}")
+            time.sleep(0.05)
+
     def wait_for_peers(self, *, timeout_s: float = 30.0) -> None:
         """Until every foreign node has had a message from another (discovery works)."""
         deadline = time.monotonic() + timeout_s
@@ -94,8 +102,8 @@ class ForeignRigs:
 
 
 @pytest.fixture
-def foreign_pair(graph_domain_id: int) -> Iterator[ForeignRigs]:
-    with ForeignRigs(graph_domain_id, 2) as rigs:
+def foreign_pair(public_domain_id: int) -> Iterator[ForeignRigs]:
+    with ForeignRigs(public_domain_id, 2) as rigs:
         rigs.wait_for_peers()
         yield rigs
 
@@ -128,8 +136,8 @@ def _assert_never_crossed(reports: Sequence[dict[str, Any]]) -> None:
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_foreign_nodes_on_the_sweeps_domain_never_exchange_a_message_with_it(
-        jobs: int, graph_domain_id: int, foreign_pair: ForeignRigs, tmp_path: Path) -> None:
-    done = _sweep(graph_domain_id, tmp_path / "sweep", f"jobs:={jobs}")
+        jobs: int, public_domain_id: int, foreign_pair: ForeignRigs, tmp_path: Path) -> None:
+    done = _sweep(public_domain_id, tmp_path / "sweep", f"jobs:={jobs}")
     reports = foreign_pair.stop()
     assert done.returncode == 0, done.stderr
     _assert_never_crossed(reports)
@@ -139,14 +147,43 @@ def test_foreign_nodes_on_the_sweeps_domain_never_exchange_a_message_with_it(
 
 
 def test_observe_domain_opts_in_to_a_public_graph_the_foreign_node_sees(
-        graph_domain_id: int, tmp_path: Path) -> None:
+        public_domain_id: int, tmp_path: Path) -> None:
     """The opt-in is real: the same foreign node now discovers the sweep's nodes and gets its
     messages — and its junk reaches the sweep (the trials fail: that is the risk)."""
-    with ForeignRigs(graph_domain_id, 1) as rigs:
-        time.sleep(1.0)  # let it come up, so it sees the sweep from its start
-        done = _sweep(graph_domain_id, tmp_path / "sweep", f"observe_domain:={graph_domain_id}",
+    with ForeignRigs(public_domain_id, 1) as rigs:
+        rigs.wait_ready()  # so it sees the sweep from its start
+        done = _sweep(public_domain_id, tmp_path / "sweep", f"observe_domain:={public_domain_id}",
                       "trial_timeout_s:=5.0")
         [report] = rigs.stop()
-    assert f"PUBLIC graph on ROS domain {graph_domain_id}" in done.stderr, done.stderr
+    assert f"PUBLIC graph on ROS domain {public_domain_id}" in done.stderr, done.stderr
     assert set(report["strangers"]) >= SWEEP_NODES, report
     assert report["from_sweep"].get(rt.READY, 0) > 0, report
+
+
+def test_a_public_test_graph_never_takes_a_domain_with_foreign_nodes(
+        public_domain_id: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The harness probes a domain before a public test graph uses it: the foreign node is
+    found, its domain released, and the next one claimed."""
+    from tests import ros_harness
+
+    with ForeignRigs(public_domain_id, 1) as rigs:
+        rigs.wait_ready()
+        assert ros_harness.nodes_on_domain(public_domain_id) == ["/foreign_1"]
+        real_claim = ros_harness.claim_domain_id
+        offered: list[int] = []
+
+        def claim_occupied_first() -> ros_harness.DomainClaim:
+            # public_domain_id's own lock is held by the fixture: pretend to hand it out
+            claim = (ros_harness.DomainClaim(domain_id=public_domain_id,
+                                             lock_path=Path("/nonexistent"), _fd=None)
+                     if not offered else real_claim())
+            offered.append(claim.domain_id)
+            return claim
+
+        monkeypatch.setattr(ros_harness, "claim_domain_id", claim_occupied_first)
+        claim = ros_harness.claim_empty_domain_id()
+        try:
+            assert offered[0] == public_domain_id and claim.domain_id == offered[-1]
+            assert claim.domain_id != public_domain_id and claim.held
+        finally:
+            claim.release()
