@@ -162,6 +162,8 @@ class _Recording:
 class AnalyzerNode(RigNode):
     """Records every rig topic of a trial and publishes its residual RMS."""
 
+    ROLE = "analyzer (rosbag2/MCAP recorder, residual RMS)"
+
     def __init__(self, *, node_name: str = rt.ANALYZER, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._compression = str(declare(
@@ -173,31 +175,38 @@ class AnalyzerNode(RigNode):
         self._overwrite = bool(declare(
             self, "overwrite", False, read_only=True,
             description="Replace an existing bag in a trial's bag_dir instead of failing."))
-        heartbeat_s = float(declare(
+        self._heartbeat_s = heartbeat_s = float(declare(
             self, "heartbeat_s", 0.5, float_range=(0.01, 60.0), read_only=True,
-            description="Wall-clock period of progress heartbeats during a trial (s); used "
-                        "only to diagnose a stalled trial, never for flow control."))
+            description="Wall-clock period of progress heartbeats during a trial (s, steady "
+                        "clock, also with use_sim_time); used only to diagnose a stalled "
+                        "trial, never for flow control."))
         self._definitions = MessageDefinitionSource()
         self._rec: _Recording | None = None
         self._reduction_sweep: str | None = None
         self._measurements: dict[str, TrialMeasurement] = {}
         self.last_result: DiagnosticStatus | None = None
 
-        self._progress_pub = self.create_publisher(DiagnosticStatus, rt.ANALYZER_PROGRESS,
-                                                   rt.event_qos())
-        self._result_pub = self.create_publisher(DiagnosticStatus, rt.TRIAL_RESULT,
-                                                 rt.event_qos())
+        self._progress_pub = self.create_publisher(
+            DiagnosticStatus, rt.relative(rt.ANALYZER_PROGRESS), rt.event_qos())
+        self._result_pub = self.create_publisher(
+            DiagnosticStatus, rt.relative(rt.TRIAL_RESULT), rt.event_qos())
         self._subs: dict[str, Any] = {}
         for spec in rt.RECORDED_TOPICS:
             if spec.name == rt.TRIAL:
                 continue  # recorded from the RigNode's own raw subscription
             self._subs[spec.name] = self.create_subscription(
-                spec.msg_type, spec.name, self._callback_for(spec.name), spec.qos(), raw=True)
+                spec.msg_type, spec.relative_name, self._callback_for(spec.name), spec.qos(),
+                raw=True)
         self._heartbeat = self.create_timer(
             heartbeat_s, self._on_heartbeat, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.finish_init()
 
     # -- RigNode -----------------------------------------------------------------------------
+
+    def startup_parameters(self) -> dict[str, object]:
+        return {**super().startup_parameters(), "compression": self._compression,
+                "fsync": self._fsync, "overwrite": self._overwrite,
+                "heartbeat_s": self._heartbeat_s}
 
     def prepare_trial(self, descriptor: TrialDescriptor, cdr_bytes: bytes) -> None:
         self._close_recording("superseded by a new trial")

@@ -64,6 +64,8 @@ from mbc_plant.trial_descriptor import LEVEL_OK, TrialDescriptor, key_values
 class GLinkNode(RigNode):
     """Samples the sensor truth on the G-Link's own clock and publishes Imu streams."""
 
+    ROLE = "G-Link accelerometer (DAQ) with the causal Butterworth stream"
+
     def __init__(self, *, node_name: str = rt.GLINK, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._glink: GLink | None = None
@@ -75,12 +77,13 @@ class GLinkNode(RigNode):
         self._tick_ns: list[int] = []
 
         qos = rt.stream_qos()
-        self._imu_pub = self.create_publisher(Imu, rt.GLINK_IMU, qos)
-        self._filtered_pub = self.create_publisher(Imu, rt.GLINK_IMU_FILTERED, qos)
-        self._timeref_pub = self.create_publisher(TimeReference, rt.GLINK_TIME_REFERENCE, qos)
-        self._progress_pub = self.create_publisher(DiagnosticStatus, rt.GLINK_PROGRESS,
-                                                   rt.event_qos())
-        self._truth_sub = self.create_subscription(AccelStamped, rt.SENSOR_TRUTH,
+        self._imu_pub = self.create_publisher(Imu, rt.relative(rt.GLINK_IMU), qos)
+        self._filtered_pub = self.create_publisher(Imu, rt.relative(rt.GLINK_IMU_FILTERED), qos)
+        self._timeref_pub = self.create_publisher(
+            TimeReference, rt.relative(rt.GLINK_TIME_REFERENCE), qos)
+        self._progress_pub = self.create_publisher(
+            DiagnosticStatus, rt.relative(rt.GLINK_PROGRESS), rt.event_qos())
+        self._truth_sub = self.create_subscription(AccelStamped, rt.relative(rt.SENSOR_TRUTH),
                                                    self._on_truth, qos, raw=True)
         # Per-sample messages go out as CDR bytes (mbc_plant.rig_cdr: same types, same bytes);
         # the Imu encoders carry the trial's covariances, so prepare_trial builds them.

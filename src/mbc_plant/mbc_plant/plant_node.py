@@ -65,6 +65,8 @@ def build_plant_model(descriptor: TrialDescriptor) -> PlantModel:
 class PlantNode(RigNode):
     """Consumes the speed command tick by tick and publishes joint state and sensor truth."""
 
+    ROLE = "plant (servo speed loop, motor, harmonic drive, reduced-modal arm)"
+
     def __init__(self, *, node_name: str = rt.PLANT, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._plants: dict[PlantKey, DrivePlant] = {}
@@ -78,12 +80,12 @@ class PlantNode(RigNode):
         self._saturated_ticks = 0
 
         qos = rt.stream_qos()
-        self._joint_pub = self.create_publisher(JointState, rt.JOINT_STATES, qos)
-        self._truth_pub = self.create_publisher(AccelStamped, rt.SENSOR_TRUTH, qos)
-        self._status_pub = self.create_publisher(DiagnosticStatus, rt.PLANT_STATUS,
-                                                 rt.event_qos())
+        self._joint_pub = self.create_publisher(JointState, rt.relative(rt.JOINT_STATES), qos)
+        self._truth_pub = self.create_publisher(AccelStamped, rt.relative(rt.SENSOR_TRUTH), qos)
+        self._status_pub = self.create_publisher(
+            DiagnosticStatus, rt.relative(rt.PLANT_STATUS), rt.event_qos())
         self._command_sub = self.create_subscription(
-            Vector3Stamped, rt.SPEED_COMMAND, self._on_command, qos, raw=True)
+            Vector3Stamped, rt.relative(rt.SPEED_COMMAND), self._on_command, qos, raw=True)
         # Per-tick messages go out as CDR bytes (mbc_plant.rig_cdr: same types, same bytes).
         self._encode_joint = rig_cdr.joint_state_encoder(joint_name=rt.JOINT_NAME).encode
         self._encode_truth = rig_cdr.sensor_truth_encoder(frame_id=rt.GLINK_FRAME).encode

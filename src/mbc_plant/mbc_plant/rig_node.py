@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from enum import Enum
 from typing import Any
 
@@ -89,26 +89,49 @@ def subscription_endpoint(subscription: Any, spec: rt.TopicSpec) -> Endpoint:
                     f"publisher: {spec.publisher}")
 
 
+def rig_node_kwargs(node_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Node keyword arguments of a rig node: ``cli_args`` gain the rig's clock remap
+    (rig_topics.CLOCK_REMAP), so that with ``use_sim_time`` the node's clock follows its own
+    rig's ``<namespace>/clock``. Appended after the caller's own ``cli_args``."""
+    cli_args = [*(node_kwargs.get("cli_args") or ()), "--ros-args", "-r", rt.CLOCK_REMAP]
+    return {**node_kwargs, "cli_args": cli_args}
+
+
+def startup_line(node: Node, role: str, parameters: Mapping[str, object]) -> str:
+    """The one INFO line a node logs when it is up: what it is, its namespace, its key
+    parameters (``use_sim_time`` always)."""
+    values = {**parameters, "use_sim_time": node.get_parameter("use_sim_time").value}
+    return (f"{role} {node.get_fully_qualified_name()} up, namespace {node.get_namespace()}: "
+            + ", ".join(f"{name}={value!r}" for name, value in values.items()))
+
+
 class RigNode(Node):
     """Base of the plant, G-Link and analyzer nodes (see the module docstring)."""
 
+    ROLE = "rig node"
+    """What the node is, for its start-up log line."""
+
     def __init__(self, node_name: str, **node_kwargs: Any) -> None:
-        super().__init__(node_name, **node_kwargs)
+        super().__init__(node_name, **rig_node_kwargs(node_kwargs))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.match_timeout_s = float(declare(
             self, "match_timeout_s", DEFAULT_MATCH_TIMEOUT_S, float_range=(0.01, 3600.0),
             description="Longest wait, per trial, for DDS to match this node's endpoints "
-                        "before it reports ready ERROR (wall seconds)."))
+                        "before it reports ready ERROR (wall seconds, steady clock: a "
+                        "liveness bound, also with use_sim_time)."))
         self.trial: TrialDescriptor | None = None
         self.state = TrialState.IDLE
         self._stray_reported = False
         self._match_deadline = 0.0
         self._match_timer: Any = None
         self._waiting_for: str | None = None
-        self._ready_pub = self.create_publisher(DiagnosticStatus, rt.READY, rt.event_qos())
-        self._diag_pub = self.create_publisher(DiagnosticArray, rt.DIAGNOSTICS, rt.event_qos())
+        self._ready_pub = self.create_publisher(DiagnosticStatus, rt.relative(rt.READY),
+                                                rt.event_qos())
+        self._diag_pub = self.create_publisher(DiagnosticArray, rt.relative(rt.DIAGNOSTICS),
+                                               rt.event_qos())
         self.trial_subscription = self.create_subscription(
-            DiagnosticStatus, rt.TRIAL, self._on_trial_bytes, rt.latched_qos(), raw=True)
+            DiagnosticStatus, rt.relative(rt.TRIAL), self._on_trial_bytes, rt.latched_qos(),
+            raw=True)
         self._reset_srv = self.create_service(Trigger, "~/reset", self._on_reset)
 
     # -- subclass interface ------------------------------------------------------------------
@@ -128,9 +151,15 @@ class RigNode(Node):
         """Endpoints that must be matched before this node reports ready."""
         return ()
 
+    def startup_parameters(self) -> dict[str, object]:
+        """The key parameters for the start-up log line (subclasses add theirs)."""
+        return {"match_timeout_s": self.match_timeout_s}
+
     def finish_init(self) -> None:
-        """Call at the end of the subclass __init__: refuse undeclared parameter overrides."""
+        """Call at the end of the subclass __init__: refuse undeclared parameter overrides,
+        then log the start-up line."""
         reject_undeclared_overrides(self)
+        self.get_logger().info(startup_line(self, self.ROLE, self.startup_parameters()))
 
     # -- helpers for subclasses ----------------------------------------------------------------
 

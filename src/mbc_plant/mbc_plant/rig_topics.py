@@ -11,6 +11,15 @@ descriptor is transient_local depth 1 (latched): a node that joins late still ge
 trial. Ready reports, progress, results and faults are volatile (event_qos): a late joiner must
 never see a report about an earlier trial; nodes report ready only once their ready publisher
 is matched, and the server publishes a descriptor only once its ready subscription is.
+
+Names. The constants below are the topics' *canonical* names: what they are called on the wire
+in the default namespace ``/``, in bags, in messages and in the docs. Nodes create their
+endpoints with :func:`relative` (the name without its leading slash), which ROS resolves
+against the node's namespace: ``mbc/trial`` is ``/mbc/trial`` in ``/`` and ``/rig2/mbc/trial``
+under ``-r __ns:=/rig2``, so every rig topic, the rig's clock and its ``diagnostics`` included,
+belongs to its rig and two rigs share a ROS domain without seeing each other
+(docs/ARCHITECTURE.md "Namespaces"). Bags record the canonical names whatever the namespace,
+so a bag of ``/rig2`` equals the bag of the same trial in ``/``.
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ GLINK = "glink"
 ANALYZER = "analyzer"
 SWEEP = "sweep"
 
-# Topics.
+# Topics: canonical names (see the module docstring; nodes use relative(name)).
 TRIAL = "/mbc/trial"
 READY = "/mbc/ready"
 DIAGNOSTICS = "/diagnostics"
@@ -99,6 +108,11 @@ class TopicSpec:
     """How often: 'tick', 'sample', 'trial', 'progress' (every M ticks and the last)."""
     content: str
 
+    @property
+    def relative_name(self) -> str:
+        """The name a node creates its endpoint with, resolved against its namespace."""
+        return self.name.lstrip("/")
+
     def qos(self) -> QoSProfile:
         return {"stream": stream_qos, "latched": latched_qos, "event": event_qos}[
             self.qos_kind]()
@@ -160,8 +174,21 @@ RECORDED_TOPICS: tuple[TopicSpec, ...] = tuple(t for t in RIG_TOPICS if t.record
 
 
 def topic_spec(name: str) -> TopicSpec:
+    """The rig topic of a canonical name."""
     for spec in RIG_TOPICS:
         if spec.name == name:
             return spec
     raise KeyError(f"{name!r} is not a rig topic; rig topics: "
                    f"{', '.join(t.name for t in RIG_TOPICS)}")
+
+
+def relative(name: str) -> str:
+    """The relative name of the rig topic ``name`` (canonical): what nodes create their
+    publishers and subscriptions with, so that the topic lives in the node's namespace."""
+    return topic_spec(name).relative_name
+
+
+CLOCK_REMAP = f"{CLOCK}:={relative(CLOCK)}"
+"""Remap rule every rig node is created with: rclpy's TimeSource (``use_sim_time``) subscribes
+the absolute ``/clock``; this makes it the rig's own clock, ``<namespace>/clock`` (the rule is
+the identity in the default namespace)."""

@@ -25,6 +25,7 @@ the paper's design against plant, glink and analyzer nodes running elsewhere.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -45,6 +46,7 @@ from std_srvs.srv import Trigger
 from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
+from mbc_plant.rig_node import rig_node_kwargs, startup_line
 from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
 from mbc_plant.sim_time import tick_stamps
 from mbc_plant.trial_descriptor import (
@@ -113,7 +115,7 @@ class ProfileServer(Node):
 
     def __init__(self, *, node_name: str = rt.SERVER, standalone: bool = False,
                  **node_kwargs: Any) -> None:
-        super().__init__(node_name, **node_kwargs)
+        super().__init__(node_name, **rig_node_kwargs(node_kwargs))
         self.window = int(declare(
             self, "window", rt.DEFAULT_WINDOW_TICKS, int_range=(2, rt.MAX_WINDOW_TICKS),
             description="Flow control: most ticks published ahead of the analyzer's last "
@@ -125,15 +127,18 @@ class ProfileServer(Node):
                         "last); must be ≤ window / 2."))
         self.trial_timeout_s = float(declare(
             self, "trial_timeout_s", DEFAULT_TRIAL_TIMEOUT_S, float_range=(0.1, 3600.0),
-            description="Longest silence (wall s) before a trial fails: no ready report, no "
-                        "analyzer progress, no result. The reason names who went silent."))
+            description="Longest silence (wall s, steady clock, also with use_sim_time: "
+                        "simulated time stops when the rig does) before a trial fails: no "
+                        "ready report, no analyzer progress, no result. The reason names who "
+                        "went silent."))
         self.real_time = bool(declare(
             self, "real_time", False, read_only=True,
             description="Pace ticks on the wall clock at the control period (live viewing); "
                         "false = as fast as flow control allows."))
         self.ready_nodes: tuple[str, ...] = tuple(declare(
             self, "ready_nodes", [rt.PLANT, rt.GLINK, rt.ANALYZER], read_only=True,
-            description="Node names whose /mbc/ready reports a trial waits for."))
+            description="Names of the nodes (in this server's namespace) whose "
+                        "/mbc/ready reports a trial waits for."))
         if self.progress_every * 2 > self.window:
             raise ParameterOverrideError(
                 f"node {self.get_name()}: progress_every = {self.progress_every} must be ≤ "
@@ -144,17 +149,19 @@ class ProfileServer(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         stream, event = rt.stream_qos(), rt.event_qos()
-        self._trial_pub = self.create_publisher(DiagnosticStatus, rt.TRIAL, rt.latched_qos())
-        self._clock_pub = self.create_publisher(ClockMsg, rt.CLOCK, stream)
-        self._command_pub = self.create_publisher(Vector3Stamped, rt.SPEED_COMMAND, stream)
-        self._reference_pub = self.create_publisher(JointState, rt.REFERENCE, stream)
-        self._ready_sub = self.create_subscription(DiagnosticStatus, rt.READY, self._on_ready,
-                                                   event)
+        rel = rt.relative  # every rig topic in this node's namespace (mbc_plant.rig_topics)
+        self._trial_pub = self.create_publisher(DiagnosticStatus, rel(rt.TRIAL),
+                                                rt.latched_qos())
+        self._clock_pub = self.create_publisher(ClockMsg, rel(rt.CLOCK), stream)
+        self._command_pub = self.create_publisher(Vector3Stamped, rel(rt.SPEED_COMMAND), stream)
+        self._reference_pub = self.create_publisher(JointState, rel(rt.REFERENCE), stream)
+        self._ready_sub = self.create_subscription(DiagnosticStatus, rel(rt.READY),
+                                                   self._on_ready, event)
         self._progress_sub = self.create_subscription(
-            DiagnosticStatus, rt.ANALYZER_PROGRESS, self._on_progress, event)
-        self._result_sub = self.create_subscription(DiagnosticStatus, rt.TRIAL_RESULT,
+            DiagnosticStatus, rel(rt.ANALYZER_PROGRESS), self._on_progress, event)
+        self._result_sub = self.create_subscription(DiagnosticStatus, rel(rt.TRIAL_RESULT),
                                                     self._on_result, event)
-        self._diag_sub = self.create_subscription(DiagnosticArray, rt.DIAGNOSTICS,
+        self._diag_sub = self.create_subscription(DiagnosticArray, rel(rt.DIAGNOSTICS),
                                                   self._on_diagnostics, event)
         self._reset_srv = self.create_service(Trigger, "~/reset", self._on_reset)
 
@@ -180,6 +187,13 @@ class ProfileServer(Node):
         self.tick_wall_s = 0.0
         """Wall seconds spent inside tick publishing of the last trial (for measurements)."""
         reject_undeclared_overrides(self)
+        self.get_logger().info(startup_line(
+            self, "profile server (myRIO clock, speed command)" if not self.standalone else
+            "profile server (standalone: one trial against external nodes)", {
+                "window": self.window, "progress_every": self.progress_every,
+                "trial_timeout_s": self.trial_timeout_s, "real_time": self.real_time,
+                "ready_nodes": list(self.ready_nodes),
+                **(dataclasses.asdict(self.standalone) if self.standalone else {})}))
 
     def _declare_standalone(self) -> StandaloneJob:
         from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
@@ -284,7 +298,10 @@ class ProfileServer(Node):
         return out
 
     def _absent_nodes(self) -> list[str]:
-        present = set(self.get_node_names())
+        """ready_nodes not in the ROS graph in this server's namespace (a node of the same
+        name in another rig's namespace does not count)."""
+        namespace = self.get_namespace()
+        present = {name for name, ns in self.get_node_names_and_namespaces() if ns == namespace}
         return [n for n in self.ready_nodes if n not in present]
 
     def _silence_reason(self) -> str:

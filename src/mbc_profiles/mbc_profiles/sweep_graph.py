@@ -46,6 +46,7 @@ from mbc_daq.core.glink import (
 )
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import ARMS, Rig
+from mbc_plant.rig_node import rig_node_kwargs, startup_line
 from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
 from mbc_profiles.core.doe import paper_grid
 from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, write_json_atomic
@@ -99,9 +100,21 @@ class SweepNode(Node):
     """Holds the sweep's parameters (with descriptors) while the graph runs."""
 
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__(rt.SWEEP, **node_kwargs)
+        super().__init__(rt.SWEEP, **rig_node_kwargs(node_kwargs))
         self.options = self._declare()
         reject_undeclared_overrides(self)
+        options = self.options
+        self.get_logger().info(startup_line(self, "sweep (design of experiments through the "
+                                                  "node graph)", {
+            "arms": list(options.request.arms), "families": list(options.request.families),
+            "trials": len(options.request.trials()), "jobs": options.jobs,
+            "executor": options.executor, "external_nodes": options.external_nodes,
+            "output_dir": str(options.output_dir or ""), "on_failure": options.on_failure}))
+
+    @property
+    def use_sim_time(self) -> bool:
+        """``-p use_sim_time:=true``: passed on to every node of the graph."""
+        return bool(self.get_parameter("use_sim_time").value)
 
     def _declare(self) -> SweepOptions:
         def p(name: str, default: Any, description: str, **kwargs: Any) -> Any:
@@ -246,7 +259,8 @@ def main(args: Sequence[str] | None = None) -> int:
             real_time=options.real_time, window=options.window,
             progress_every=options.progress_every, context=node.context, extra_nodes=[node],
             resume=resume, checkpoint=checkpoint, on_failure=options.on_failure,
-            jobs=options.jobs, executor=options.executor)
+            jobs=options.jobs, executor=options.executor, namespace=node.get_namespace(),
+            use_sim_time=node.use_sim_time)
         summary = dataclasses.replace(
             summary, extra={**summary.extra, "wall_time_s": time.monotonic() - start})
         write_json_atomic(summary_path, summary.to_json())

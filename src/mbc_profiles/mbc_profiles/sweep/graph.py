@@ -99,7 +99,9 @@ class GraphRunner:
                  server_parameters: Sequence[Parameter] = (),
                  node_parameters: dict[str, Sequence[Parameter]] | None = None,
                  extra_nodes: Sequence[Node] = (), settle_s: float = DEFAULT_SETTLE_S,
-                 executor: str = EXECUTOR_EVENTS) -> None:
+                 executor: str = EXECUTOR_EVENTS, namespace: str = "") -> None:
+        """``namespace`` is the ROS namespace of the server and rig nodes built here ("" or
+        "/" = the default; e.g. "/rig2": every rig topic under /rig2, bags the same)."""
         if executor not in EXECUTOR_CHOICES:
             raise ValueError(f"executor = {executor!r} is not allowed; allowed: "
                              + ", ".join(EXECUTOR_CHOICES))
@@ -119,6 +121,7 @@ class GraphRunner:
             self.executor = make_executor(executor, context)
             if server is None:
                 server = ProfileServer(context=context, use_global_arguments=False,
+                                       namespace=namespace,
                                        parameter_overrides=list(server_parameters))
                 self._owned.append(server)
             self.server = server
@@ -133,6 +136,7 @@ class GraphRunner:
                     (PlantNode, rt.PLANT), (GLinkNode, rt.GLINK), (AnalyzerNode, rt.ANALYZER))
                 for factory, name in factories:
                     node = factory(context=context, use_global_arguments=False,
+                                   namespace=namespace,
                                    parameter_overrides=list(params.get(name, ())))
                     self._owned.append(node)
                     self._nodes.append(node)
@@ -290,11 +294,28 @@ def record_from_result(base: TrialRecord, result: dict[str, str], *, bag: str) -
 
 
 def graph_parameters(*, window: int, progress_every: int, trial_timeout_s: float,
-                     real_time: bool) -> list[Parameter]:
+                     real_time: bool, use_sim_time: bool = False) -> list[Parameter]:
+    """The server's parameters of a sweep."""
     return [Parameter("window", value=int(window)),
             Parameter("progress_every", value=int(progress_every)),
             Parameter("trial_timeout_s", value=float(trial_timeout_s)),
-            Parameter("real_time", value=bool(real_time))]
+            Parameter("real_time", value=bool(real_time)),
+            *sim_time_parameters(use_sim_time)]
+
+
+def sim_time_parameters(use_sim_time: bool) -> list[Parameter]:
+    """``use_sim_time`` for a node of the graph: only when true (false is rclpy's default)."""
+    return [Parameter("use_sim_time", value=True)] if use_sim_time else []
+
+
+def rig_node_parameters(node_parameters: dict[str, Sequence[Parameter]] | None, *,
+                        use_sim_time: bool) -> dict[str, Sequence[Parameter]] | None:
+    """The plant/glink/analyzer parameter overrides with ``use_sim_time`` added when true."""
+    if not use_sim_time:
+        return node_parameters
+    given = node_parameters or {}
+    return {name: [*given.get(name, ()), *sim_time_parameters(True)]
+            for name in (*RIG_NODE_NAMES, *given)}
 
 
 class SweepBook:
@@ -347,6 +368,10 @@ def clear_bag_dir(bag_dir: Path, *, output_dir: Path) -> None:
             "and re-run the sweep to redo this trial")
 
 
+RIG_NODE_NAMES = (rt.PLANT, rt.GLINK, rt.ANALYZER)
+"""The rig nodes a composed graph builds besides the server (node_parameters keys)."""
+
+
 def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     progress: ProgressCallback | None = None, external_nodes: bool = False,
                     trial_timeout_s: float = DEFAULT_TRIAL_TIMEOUT_S,
@@ -358,7 +383,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                     resume: ResumeState | None = None,
                     checkpoint: Callable[[SweepSummary], None] | None = None,
                     on_failure: str = ON_FAILURE_CONTINUE, jobs: int = 1,
-                    executor: str = EXECUTOR_EVENTS) -> SweepSummary:
+                    executor: str = EXECUTOR_EVENTS, namespace: str = "",
+                    use_sim_time: bool = False) -> SweepSummary:
     """Run every trial through the graph; bags under output_dir/<trial_id>/.
 
     ``context`` reuses an initialised rclpy Context (then ``domain_id`` is ignored);
@@ -384,6 +410,11 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
     domain of its own (never ``domain_id`` or the context's), longest trials first; the
     records and bags are the same as with ``jobs=1`` and summary.json lists them in design
     order. Not with ``external_nodes`` (one set of external nodes serves one graph).
+
+    ``namespace`` puts the graph's server and rig nodes (and so every rig topic) in that ROS
+    namespace (GraphRunner); the bags are the same in any namespace. ``use_sim_time`` sets
+    that parameter on every node of the graph: their clocks follow the rig's
+    ``<namespace>/clock`` (the protocol's timeouts stay on the steady clock).
     """
     if on_failure not in ON_FAILURE_CHOICES:
         raise ValueError(f"on_failure = {on_failure!r} is not allowed; allowed: "
@@ -410,13 +441,16 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                           progress_every=progress_every)
 
     server_parameters = graph_parameters(window=window, progress_every=progress_every,
-                                         trial_timeout_s=trial_timeout_s, real_time=real_time)
+                                         trial_timeout_s=trial_timeout_s, real_time=real_time,
+                                         use_sim_time=use_sim_time)
+    node_parameters = rig_node_parameters(node_parameters, use_sim_time=use_sim_time)
     if jobs == 1:
         stopped_on = _run_in_process(
             book, prepare=prepare, output_dir=output_dir, progress=progress,
             checkpoint=checkpoint, on_failure=on_failure,
             runner_args={"context": context, "domain_id": domain_id,
                          "external_nodes": external_nodes, "executor": executor,
+                         "namespace": namespace,
                          "server_parameters": server_parameters,
                          "node_parameters": node_parameters, "extra_nodes": extra_nodes})
     else:
@@ -426,7 +460,8 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
             book, prepare=prepare, output_dir=output_dir, progress=progress,
             checkpoint=checkpoint, on_failure=on_failure, jobs=jobs, executor=executor,
             server_parameters=server_parameters, node_parameters=node_parameters,
-            context=context, domain_id=domain_id, extra_nodes=extra_nodes)
+            context=context, domain_id=domain_id, extra_nodes=extra_nodes,
+            namespace=namespace)
     summary = book.summary()
     trials = book.trials
     if progress is not None and trials and not summary.missing_trials:

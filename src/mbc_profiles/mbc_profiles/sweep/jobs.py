@@ -79,6 +79,8 @@ class WorkerConfig:
     executor: str
     server_parameters: tuple[tuple[str, Any], ...]
     node_parameters: Mapping[str, tuple[tuple[str, Any], ...]]
+    namespace: str = ""
+    """ROS namespace of the worker's graph (GraphRunner)."""
 
 
 def encode_frame(message: object) -> bytes:
@@ -363,7 +365,7 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
                    jobs: int, executor: str, server_parameters: Sequence[Parameter],
                    node_parameters: dict[str, Sequence[Parameter]] | None,
                    context: Context | None, domain_id: int | None,
-                   extra_nodes: Sequence[Node]) -> str | None:
+                   extra_nodes: Sequence[Node], namespace: str = "") -> str | None:
     """Run the book's trials (all but the kept ones) in ``jobs`` workers; record each result
     in the book. Returns the failed trial the sweep stopped on (on_failure = stop) or None.
 
@@ -404,7 +406,8 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
     config = WorkerConfig(
         parent_pid=os.getpid(), exclude_domain_ids=tuple(sorted(exclude)), executor=executor,
         server_parameters=_plain(server_parameters),
-        node_parameters={name: _plain(params) for name, params in (node_parameters or {}).items()})
+        node_parameters={name: _plain(params) for name, params in (node_parameters or {}).items()},
+        namespace=namespace)
 
     spinner = None
     if extra_nodes and parent_context is not None:

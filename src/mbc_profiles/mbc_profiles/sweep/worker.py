@@ -76,7 +76,7 @@ def serve(inp: IO[bytes], out: IO[bytes]) -> int:
         rclpy.init(args=[], context=context, domain_id=claim.domain_id,
                    signal_handler_options=SignalHandlerOptions.SIGTERM)
         with GraphRunner(
-                context=context, executor=config.executor,
+                context=context, executor=config.executor, namespace=config.namespace,
                 server_parameters=[Parameter(n, value=v) for n, v in config.server_parameters],
                 node_parameters={name: [Parameter(n, value=v) for n, v in params]
                                  for name, params in config.node_parameters.items()}) as runner:
