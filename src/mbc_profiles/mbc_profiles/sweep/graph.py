@@ -147,6 +147,11 @@ class GraphRunner:
             self.close()
             raise
 
+    @property
+    def owned_nodes(self) -> tuple[Node, ...]:
+        """The nodes this runner built (the server unless given, and the rig nodes)."""
+        return tuple(self._owned)
+
     def run_job(self, job: TrialJob) -> TrialOutcome:
         """Run one trial to its outcome (the server's watchdog bounds the wait)."""
         try:
