@@ -21,6 +21,10 @@ setup(
     # Runtime dependencies are declared in package.xml (rosdep) and pinned for the venv in
     # requirements/; none are listed here so that pip never resolves ROS packages by itself.
     install_requires=[],
+    # `colcon test` runs pytest (colcon picks it because of this test extra) in this
+    # directory: test/ links the repository's tests/mbc_plant/ and tests/conftest.py (the
+    # ROS test harness); pytest's configuration is the repository's pyproject.toml.
+    extras_require={"test": ["pytest"]},
     zip_safe=False,
     maintainer="mbc-rig maintainers",
     maintainer_email="mbc-rig@example.com",

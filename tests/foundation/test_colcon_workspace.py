@@ -1,8 +1,10 @@
-"""ros2_ws/ is a colcon workspace over src/: it builds, and its install/ resolves executables."""
+"""ros2_ws/ is a colcon workspace over src/: it builds, its install/ resolves executables, and
+`colcon test` runs each package's tests (tests/<package>/, linked from src/<package>/test/)."""
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -26,8 +28,11 @@ def colcon_install(tmp_path_factory: pytest.TempPathFactory, project_venv: Path)
     """`colcon build` of a copy of ros2_ws/ (and the src/ it points at); its install/."""
     colcon = shutil.which("colcon") or str(project_venv / "bin" / "colcon")
     root = tmp_path_factory.mktemp("colcon")
-    shutil.copytree(REPO_ROOT / "src", root / "src", symlinks=True,
-                    ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", ".mypy_cache"))
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", ".mypy_cache")
+    shutil.copytree(REPO_ROOT / "src", root / "src", symlinks=True, ignore=ignore)
+    # src/<package>/test/ links ../../../tests: `colcon test` runs the repository's tests
+    shutil.copytree(REPO_ROOT / "tests", root / "tests", symlinks=True, ignore=ignore)
+    shutil.copy2(REPO_ROOT / "pyproject.toml", root / "pyproject.toml")
     workspace = root / "ros2_ws"
     workspace.mkdir()
     os.symlink(os.readlink(REPO_ROOT / "ros2_ws" / "src"), workspace / "src")
@@ -84,3 +89,45 @@ def test_colcon_install_has_the_ament_layout(colcon_install: Path) -> None:
                 package).is_file()
         assert (prefix / "share" / package / "package.xml").is_file()
         assert (prefix / "share" / package / "config" / "README.md").is_file()
+
+
+def test_each_package_links_its_tests_for_colcon() -> None:
+    """src/<package>/test/ holds the package's tests (a link to tests/<package>/) and the
+    shared harness (a link to tests/conftest.py); setup.py's test extra makes colcon use
+    pytest."""
+    for package in PACKAGE_NAMES:
+        test_dir = REPO_ROOT / "src" / package / "test"
+        assert os.readlink(test_dir / package) == f"../../../tests/{package}"
+        assert os.readlink(test_dir / "conftest.py") == "../../../tests/conftest.py"
+        assert any((test_dir / package).glob("test_*.py"))
+        assert 'extras_require={"test": ["pytest"]}' in \
+            (REPO_ROOT / "src" / package / "setup.py").read_text(encoding="utf-8")
+
+
+COLCON_TEST_SELECTION = "laminate or butterworth or profiles_doe or ros_take"
+"""A few tests of each package (the whole of them is `make test`'s job): numeric cores and,
+in mbc_plant, ROS tests that need the harness's fixtures from tests/conftest.py."""
+
+
+def test_colcon_test_runs_each_packages_tests(colcon_install: Path, project_venv: Path) -> None:
+    colcon = shutil.which("colcon") or str(project_venv / "bin" / "colcon")
+    workspace = colcon_install.parent
+    env = {**os.environ, "COLCON_HOME": str(workspace.parent / "colcon_home")}
+    test = subprocess.run(
+        [colcon, "test", "--event-handlers", "console_cohesion+", "summary+",
+         "--pytest-args", "-k", COLCON_TEST_SELECTION],
+        cwd=workspace, capture_output=True, text=True, timeout=600, check=False, env=env)
+    assert test.returncode == 0, f"colcon test failed:\n{test.stdout}\n{test.stderr}"
+    result = subprocess.run([colcon, "test-result", "--all"], cwd=workspace,
+                            capture_output=True, text=True, timeout=60, check=False, env=env)
+    assert result.returncode == 0, f"{result.stdout}\n{result.stderr}"
+    counts: dict[str, str] = {}
+    for line in result.stdout.splitlines():
+        # build/<package>/pytest.xml: N tests, 0 errors, 0 failures, 0 skipped
+        path, _, figures = line.partition(": ")
+        if path.endswith("pytest.xml"):
+            counts[Path(path).parent.name] = figures
+    assert set(counts) == set(PACKAGE_NAMES), result.stdout
+    for package, figures in counts.items():
+        assert re.fullmatch(r"[1-9][0-9]* tests, 0 errors, 0 failures, 0 skipped", figures), \
+            (package, figures)

@@ -463,14 +463,21 @@ def graph_status(*, level: bytes = b"\x00", values: bool = True) -> Any:
     return status
 
 
-def write_status_bag(bag_dir: Path, sig: Signal, statuses: Sequence[Any]) -> Path:
+def write_status_bag(bag_dir: Path, sig: Signal, statuses: Sequence[Any], *,
+                     namespace: str = "") -> Path:
+    """The graph's descriptor and G-Link topics; with a namespace as ``ros2 bag record``
+    stores a namespaced rig's topics (their resolved names, imu_filtered too)."""
+    trial, imu, filtered = (namespace + name for name in
+                            (TRIAL_TOPIC, "/glink/imu", "/glink/imu_filtered"))
     with Rosbag2McapWriter(bag_dir, fsync=False) as bag:
-        bag.add_topic(TRIAL_TOPIC, TRIAL_TYPE, qos=QosDescription(depth=1))
-        bag.add_topic("/glink/imu", IMU, qos=QosDescription(depth=100))
+        bag.add_topic(trial, TRIAL_TYPE, qos=QosDescription(depth=1))
+        bag.add_topic(imu, IMU, qos=QosDescription(depth=100))
+        bag.add_topic(filtered, IMU, qos=QosDescription(depth=100))
         for i, status in enumerate(statuses):
-            bag.write(TRIAL_TOPIC, serialize_message(status), i)
+            bag.write(trial, serialize_message(status), i)
         for stamp, row in zip(sig.stamps_ns, sig.accel, strict=True):
-            bag.write("/glink/imu", imu_cdr(int(stamp), row), int(stamp))
+            bag.write(imu, imu_cdr(int(stamp), row), int(stamp))
+            bag.write(filtered, imu_cdr(int(stamp), 0.5 * row), int(stamp))
     return bag_dir
 
 
@@ -489,6 +496,25 @@ def test_reads_the_graphs_descriptor_codec(tmp_path: Path, signal: Signal) -> No
     assert "daq_anti_alias_hz" not in info.extra                  # "none" = absent
     want = residual_rms(signal.t_s, signal.accel[:, 0], t_m_s=1.0, sample_rate_hz=FS)
     assert result.rms_mps2 == want.rms_mps2
+
+
+def test_a_namespaced_recording_is_read_like_the_analyzers_bag(tmp_path: Path,
+                                                               signal: Signal) -> None:
+    """A `ros2 bag record` of a rig in /rig2 (resolved names): its /rig2/glink/imu and
+    /rig2/mbc/trial stand for the canonical topics the analyzer records."""
+    canonical = analyze_bag(write_status_bag(tmp_path / "canonical", signal, [graph_status()]))
+    rig2 = analyze_bag(write_status_bag(tmp_path / "rig2", signal, [graph_status()],
+                                        namespace="/rig2"))
+    assert (rig2.topic, rig2.descriptor_source) == ("/rig2/glink/imu", "/rig2/mbc/trial message")
+    assert (canonical.topic, canonical.descriptor_source) == ("/glink/imu", "/mbc/trial message")
+    assert rig2.descriptor == canonical.descriptor and rig2.rms_mps2 == canonical.rms_mps2
+    # two rigs in one recording: ambiguous, the caller chooses
+    with Rosbag2McapWriter(tmp_path / "both", fsync=False) as bag:
+        for name in ("/rig1/glink/imu", "/rig2/glink/imu"):
+            bag.add_topic(name, IMU, qos=QosDescription(depth=100))
+            bag.write(name, imu_cdr(0, signal.accel[0]), 0)
+    with pytest.raises(OfflineAnalysisError, match=r"several .* choose one with --topic"):
+        analyze_bag(tmp_path / "both", options=OfflineOptions(t_m_s=0.5))
 
 
 def test_an_aborted_trial_is_a_bag_problem(tmp_path: Path, signal: Signal) -> None:

@@ -321,9 +321,22 @@ def imu_topics(metadata: BagMetadata) -> list[str]:
     return [t.name for t in metadata.topics if t.type == IMU_TYPE]
 
 
+def rig_topic(metadata: BagMetadata, canonical: str, type_name: str) -> str | None:
+    """The bag's topic for a rig topic: its canonical name (what the analyzer records, in any
+    namespace), else the one topic of that type recorded under a namespace
+    (``/rig2/glink/imu``, as ``ros2 bag record`` of a namespaced rig stores it); None if
+    neither (or several namespaces)."""
+    names = [t.name for t in metadata.topics if t.type == type_name]
+    if canonical in names:
+        return canonical
+    namespaced = [n for n in names if n.endswith(canonical)]
+    return namespaced[0] if len(namespaced) == 1 else None
+
+
 def choose_imu_topic(metadata: BagMetadata, *, topic: str | None = None,
                      bag: str = "bag") -> str:
-    """The acceleration topic: `topic` if given, else /glink/imu, else the single Imu topic."""
+    """The acceleration topic: `topic` if given, else /glink/imu (or the one <namespace>/glink/imu),
+    else the single Imu topic."""
     names = imu_topics(metadata)
     if topic is not None:
         for info in metadata.topics:
@@ -334,8 +347,9 @@ def choose_imu_topic(metadata: BagMetadata, *, topic: str | None = None,
                 return topic
         raise OfflineAnalysisError(
             f"{bag}: no topic {topic}; its {IMU_TYPE} topics: {', '.join(names) or 'none'}")
-    if DEFAULT_IMU_TOPIC in names:
-        return DEFAULT_IMU_TOPIC
+    rig_imu = rig_topic(metadata, DEFAULT_IMU_TOPIC, IMU_TYPE)
+    if rig_imu is not None:
+        return rig_imu
     if len(names) == 1:
         return names[0]
     if not names:
@@ -392,11 +406,12 @@ def read_descriptor(bag_dir: str | os.PathLike[str], metadata: BagMetadata
     is custom_data: a JSON object under DESCRIPTOR_KEY, or the descriptor's keys themselves.
     """
     found: TrialInfo | None = None
-    if any(t.name == TRIAL_TOPIC and t.type == TRIAL_TYPE for t in metadata.topics):
+    trial_topic = rig_topic(metadata, TRIAL_TOPIC, TRIAL_TYPE)
+    if trial_topic is not None:
         from diagnostic_msgs.msg import DiagnosticStatus
         from rclpy.serialization import deserialize_message
 
-        for item in iter_bag_messages(bag_dir, topics=[TRIAL_TOPIC]):
+        for item in iter_bag_messages(bag_dir, topics=[trial_topic]):
             msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
             if _status_level(msg) == STATUS_STALE:
                 raise OfflineAnalysisError(
@@ -408,9 +423,9 @@ def read_descriptor(bag_dir: str | os.PathLike[str], metadata: BagMetadata
             if msg.hardware_id and "sweep_id" not in dict(pairs):
                 pairs.append(("sweep_id", str(msg.hardware_id)))
             found = TrialInfo.from_key_values(str(msg.name), pairs,
-                                              source=f"{bag_dir}: {TRIAL_TOPIC}")
+                                              source=f"{bag_dir}: {trial_topic}")
     if found is not None:
-        return found, f"{TRIAL_TOPIC} message"
+        return found, f"{trial_topic} message"
     text = metadata.custom_data.get(DESCRIPTOR_KEY)
     if text is not None:
         return (TrialInfo.from_json(text, source=f"{bag_dir}: custom_data[{DESCRIPTOR_KEY}]"),
@@ -790,6 +805,7 @@ __all__ = [
     "rail_count",
     "read_descriptor",
     "read_imu_series",
+    "rig_topic",
     "s_to_stamp",
     "stamp_to_s",
     "stamps_to_s",
