@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 from rcl_interfaces.msg import Log
+from rclpy.clock import ROSClock
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -169,7 +170,8 @@ def test_use_sim_time_clocks_follow_the_rigs_clock_and_timeouts_stay_steady(
                          node_parameters={n: sim for n in RIG_NODES[1:]},
                          extra_nodes=[listener, bystander]) as rig2:
             for node in rig2.owned_nodes:  # the server and the three rig nodes
-                assert node.get_clock().ros_time_is_active
+                clock = node.get_clock()
+                assert isinstance(clock, ROSClock) and clock.ros_time_is_active
             outcome = rig2.run_job(job)
             assert outcome.ok, outcome.reason
             last_ns = tick_ns(job.descriptor.n_ticks - 1, job.descriptor.control_rate_hz)
