@@ -32,7 +32,7 @@ setup(
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
-            "server = mbc_profiles.server_node:main",
+            "server = mbc_profiles.server_standalone:main",
             "sweep = mbc_profiles.sweep_graph:main",
             "sweep_batch = mbc_profiles.sweep_batch:main",
         ],

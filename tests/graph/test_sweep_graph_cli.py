@@ -59,7 +59,7 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
 @pytest.mark.parametrize(("param", "value", "needle"), [
     ("window", 1, "window"),
     ("daq_rate_hz", 600.0, "daq_rate_hz = 600.0 is not a G-Link rate"),
-    ("arms", "L363,L999", "unknown arm 'L999'"),
+    ("arms", "L363,L999", "parameter arms = L363,L999 names 'L999', not one of L363, L500"),
     ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
     ("t_r_s", 0.0, "t_r_s"),
     ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),

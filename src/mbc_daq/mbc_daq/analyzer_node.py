@@ -53,6 +53,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.serialization import deserialize_message
 
 from mbc_daq.bag import MessageDefinitionSource, Rosbag2McapWriter
+from mbc_daq.bag.writer import COMPRESSIONS
 from mbc_daq.core.analysis import (
     AnalysisError,
     TrialMeasurement,
@@ -63,14 +64,15 @@ from mbc_daq.offline import DESCRIPTOR_KEY, LIVE_RMS_KEY, LIVE_SATURATION_KEY, s
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_cdr import decode_imu_linear_acceleration
 from mbc_plant.rig_node import (
+    RIG_NODE_PARAMETERS,
     Endpoint,
     RigNode,
     TrialState,
     publisher_endpoint,
-    run_node_main,
     subscription_endpoint,
 )
-from mbc_plant.ros_params import declare
+from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
+from mbc_plant.ros_params import ParamSpec
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import NS_PER_S, cdr_stamp_ns, tick_ns_table
 from mbc_plant.trial_descriptor import (
@@ -95,10 +97,38 @@ COUNT_KEYS = {rt.CLOCK: "clock", rt.SPEED_COMMAND: "commands", rt.REFERENCE: "re
               rt.PLANT_STATUS: "plant_status"}
 WATERMARK_MARGIN_NS = 2
 """A sample completed by a later tick than G is stamped ≥ t_G − 1 ns (rounding)."""
-COMPRESSIONS = ("zstd", "lz4", "none")
 NEVER = sys.maxsize
 """A trigger no count reaches."""
 _RUNNING = TrialState.RUNNING
+
+COMPRESSION = ParamSpec(
+    name="compression", default="zstd", choices=COMPRESSIONS, read_only=True,
+    description="MCAP chunk compression of the bags (rosbag2's default is none).")
+FSYNC = ParamSpec(
+    name="fsync", default=True, read_only=True,
+    description="fsync each bag before writing its metadata.yaml (crash safety).")
+OVERWRITE = ParamSpec(
+    name="overwrite", default=False, read_only=True,
+    description="Replace an existing bag in a trial's bag_dir instead of failing.")
+HEARTBEAT_S = ParamSpec(
+    name="heartbeat_s", default=0.5, float_range=(0.01, 60.0), read_only=True,
+    description="Wall-clock period of progress heartbeats during a trial (s); used only to "
+                "diagnose a stalled trial, never for flow control.")
+
+EXECUTABLE = Executable(
+    package="mbc_daq", name="analyzer", node_name=rt.ANALYZER, params_file="daq.yaml",
+    parameters=(*RIG_NODE_PARAMETERS, COMPRESSION, FSYNC, OVERWRITE, HEARTBEAT_S),
+    example=("compression:=lz4", "overwrite:=true"),
+    about=f"""The analyzer node alone: records every rig topic of a trial into a rosbag2 bag
+    (MCAP storage) in the trial's bag_dir, knows the trial is complete by message counts,
+    computes the residual RMS and publishes it on {rt.TRIAL_RESULT}; flow-control progress
+    on {rt.ANALYZER_PROGRESS}. The bag directory and the analysis settings come from each
+    trial descriptor ({rt.TRIAL}), not from parameters.
+
+    It serves trials until Ctrl-C or SIGTERM (exit status 0). Run it with `ros2 run mbc_plant
+    plant` and `ros2 run mbc_daq glink` on the same ROS_DOMAIN_ID, driven by `ros2 run
+    mbc_profiles sweep --ros-args -p external_nodes:=true` or `ros2 run mbc_profiles
+    server`. Offline re-analysis of bags is `ros2 run mbc_daq analyze`.""")
 
 
 @dataclass
@@ -163,20 +193,11 @@ class AnalyzerNode(RigNode):
     """Records every rig topic of a trial and publishes its residual RMS."""
 
     def __init__(self, *, node_name: str = rt.ANALYZER, **node_kwargs: Any) -> None:
-        super().__init__(node_name, **node_kwargs)
-        self._compression = str(declare(
-            self, "compression", "zstd", choices=COMPRESSIONS, read_only=True,
-            description="MCAP chunk compression of the bags (rosbag2's default is none)."))
-        self._fsync = bool(declare(
-            self, "fsync", True, read_only=True,
-            description="fsync each bag before writing its metadata.yaml (crash safety)."))
-        self._overwrite = bool(declare(
-            self, "overwrite", False, read_only=True,
-            description="Replace an existing bag in a trial's bag_dir instead of failing."))
-        heartbeat_s = float(declare(
-            self, "heartbeat_s", 0.5, float_range=(0.01, 60.0), read_only=True,
-            description="Wall-clock period of progress heartbeats during a trial (s); used "
-                        "only to diagnose a stalled trial, never for flow control."))
+        super().__init__(node_name, parameters=EXECUTABLE.parameters, **node_kwargs)
+        self._compression: str = self.params[COMPRESSION.name]
+        self._fsync: bool = self.params[FSYNC.name]
+        self._overwrite: bool = self.params[OVERWRITE.name]
+        heartbeat_s: float = self.params[HEARTBEAT_S.name]
         self._definitions = MessageDefinitionSource()
         self._rec: _Recording | None = None
         self._reduction_sweep: str | None = None
@@ -236,9 +257,10 @@ class AnalyzerNode(RigNode):
         rec, self._rec = self._rec, None
         if rec is not None and rec.writer.is_open:
             rec.writer.abort()  # no metadata.yaml: the bag stays recognisably incomplete
-            self.get_logger().warning(
-                f"trial {rec.descriptor.trial_id}: bag {rec.writer.bag_dir} left incomplete "
-                f"({reason})")
+            if self.context.ok():  # after a shutdown the caller removes the bag anyway
+                self.get_logger().warning(
+                    f"trial {rec.descriptor.trial_id}: bag {rec.writer.bag_dir} left "
+                    f"incomplete ({reason})")
 
     # -- receiving ---------------------------------------------------------------------------
 
@@ -555,8 +577,8 @@ def live_custom_data(descriptor: TrialDescriptor, *, rms_mps2: float | None,
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the analyzer node until shut down."""
-    return run_node_main(lambda: AnalyzerNode(), args=args, program="analyzer")
+    """Run the analyzer node until shut down (``--help``: EXECUTABLE); args = the whole argv."""
+    return run_main(EXECUTABLE, args=args, build=AnalyzerNode, run=spin_until_shutdown)
 
 
 if __name__ == "__main__":

@@ -49,23 +49,38 @@ from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_cdr import decode_accel_stamped
 from mbc_plant.rig_node import (
+    RIG_NODE_PARAMETERS,
     Endpoint,
     RigNode,
     TrialState,
     publisher_endpoint,
-    run_node_main,
     subscription_endpoint,
 )
+from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import stamps_of_seconds, tick_ns_table
 from mbc_plant.trial_descriptor import LEVEL_OK, TrialDescriptor, key_values
+
+EXECUTABLE = Executable(
+    package="mbc_daq", name="glink", node_name=rt.GLINK, params_file="daq.yaml",
+    parameters=RIG_NODE_PARAMETERS, example=("match_timeout_s:=30.0",),
+    about=f"""The G-Link accelerometer node alone: samples {rt.SENSOR_TRUTH} on the sensor's
+    own clock (617 Hz or the trial's rate), saturates at ±10 g, quantises to 12 bit, adds
+    noise and publishes {rt.GLINK_IMU}, the causal 30 Hz Butterworth stream
+    {rt.GLINK_IMU_FILTERED}, {rt.GLINK_TIME_REFERENCE} and {rt.GLINK_PROGRESS}. Rate, noise,
+    seed and filter come from each trial descriptor ({rt.TRIAL}), not from parameters.
+
+    It serves trials until Ctrl-C or SIGTERM (exit status 0). Run it with `ros2 run mbc_plant
+    plant` and `ros2 run mbc_daq analyzer` on the same ROS_DOMAIN_ID, driven by `ros2 run
+    mbc_profiles sweep --ros-args -p external_nodes:=true` or `ros2 run mbc_profiles
+    server`.""")
 
 
 class GLinkNode(RigNode):
     """Samples the sensor truth on the G-Link's own clock and publishes Imu streams."""
 
     def __init__(self, *, node_name: str = rt.GLINK, **node_kwargs: Any) -> None:
-        super().__init__(node_name, **node_kwargs)
+        super().__init__(node_name, parameters=EXECUTABLE.parameters, **node_kwargs)
         self._glink: GLink | None = None
         self._filter: CausalButterworth | None = None
         self._designs: dict[tuple[float, float, int], ButterworthDesign] = {}
@@ -209,8 +224,8 @@ class GLinkNode(RigNode):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the G-Link node until shut down."""
-    return run_node_main(lambda: GLinkNode(), args=args, program="glink")
+    """Run the G-Link node until shut down (``--help``: EXECUTABLE); args = the whole argv."""
+    return run_main(EXECUTABLE, args=args, build=GLinkNode, run=spin_until_shutdown)
 
 
 if __name__ == "__main__":

@@ -34,18 +34,33 @@ from mbc_plant.core.plant import DrivePlant, PlantModel
 from mbc_plant.core.rig import Rig, arm_case
 from mbc_plant.rig_cdr import decode_vector3_stamped
 from mbc_plant.rig_node import (
+    RIG_NODE_PARAMETERS,
     Endpoint,
     RigNode,
     TrialState,
     publisher_endpoint,
-    run_node_main,
     subscription_endpoint,
 )
+from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import tick_ns_table, tick_stamps
 from mbc_plant.trial_descriptor import LEVEL_OK, TrialDescriptor, key_values
 
 PlantKey = tuple[str, Rig, float | None, int, int]
+
+EXECUTABLE = Executable(
+    package="mbc_plant", name="plant", node_name=rt.PLANT, params_file="plant.yaml",
+    parameters=RIG_NODE_PARAMETERS, example=("match_timeout_s:=30.0",),
+    about=f"""The plant node alone: servo speed loop, motor, harmonic drive and the flexible
+    arm. On each trial descriptor ({rt.TRIAL}) it resets to rest with the trial's arm, then
+    steps tick by tick on {rt.SPEED_COMMAND} and publishes {rt.JOINT_STATES},
+    {rt.SENSOR_TRUTH} and, after the last tick, {rt.PLANT_STATUS}. Everything about a trial
+    comes from the descriptor, not from parameters.
+
+    It serves trials until Ctrl-C or SIGTERM (exit status 0). Run it with `ros2 run mbc_daq
+    glink` and `ros2 run mbc_daq analyzer` on the same ROS_DOMAIN_ID, driven by `ros2 run
+    mbc_profiles sweep --ros-args -p external_nodes:=true` or `ros2 run mbc_profiles
+    server`.""")
 
 
 def plant_key(descriptor: TrialDescriptor) -> PlantKey:
@@ -66,7 +81,7 @@ class PlantNode(RigNode):
     """Consumes the speed command tick by tick and publishes joint state and sensor truth."""
 
     def __init__(self, *, node_name: str = rt.PLANT, **node_kwargs: Any) -> None:
-        super().__init__(node_name, **node_kwargs)
+        super().__init__(node_name, parameters=EXECUTABLE.parameters, **node_kwargs)
         self._plants: dict[PlantKey, DrivePlant] = {}
         self._plant: DrivePlant | None = None
         self._next_tick = 0
@@ -191,8 +206,8 @@ class PlantNode(RigNode):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the plant node until shut down."""
-    return run_node_main(lambda: PlantNode(), args=args, program="plant")
+    """Run the plant node until shut down (``--help``: EXECUTABLE); args = the whole argv."""
+    return run_main(EXECUTABLE, args=args, build=PlantNode, run=spin_until_shutdown)
 
 
 if __name__ == "__main__":

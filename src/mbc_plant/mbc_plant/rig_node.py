@@ -23,21 +23,22 @@ Per trial (docs/ARCHITECTURE.md):
 
 from __future__ import annotations
 
-import sys
+import functools
 import time
 from collections.abc import Callable, Sequence
 from enum import Enum
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
+from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
 from mbc_plant import rig_topics as rt
-from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
+from mbc_plant.ros_params import ParamSpec, declare_all, reject_undeclared_overrides
 from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
     LEVEL_OK,
@@ -50,7 +51,13 @@ from mbc_plant.trial_descriptor import (
 )
 
 MATCH_POLL_S = 0.01
-DEFAULT_MATCH_TIMEOUT_S = 10.0
+
+MATCH_TIMEOUT_S = ParamSpec(
+    name="match_timeout_s", default=10.0, float_range=(0.01, 3600.0),
+    description="Longest wait, per trial, for DDS to match this node's endpoints before it "
+                "reports ready ERROR (wall seconds).")
+RIG_NODE_PARAMETERS: tuple[ParamSpec, ...] = (MATCH_TIMEOUT_S,)
+"""What every rig node declares; a subclass's table starts with these."""
 
 
 class TrialState(Enum):
@@ -89,16 +96,63 @@ def subscription_endpoint(subscription: Any, spec: rt.TopicSpec) -> Endpoint:
                     f"publisher: {spec.publisher}")
 
 
-class RigNode(Node):
-    """Base of the plant, G-Link and analyzer nodes (see the module docstring)."""
+class ShutdownSafeNode(Node):
+    """A Node whose callbacks end quietly when the context shut down under them.
 
-    def __init__(self, node_name: str, **node_kwargs: Any) -> None:
+    Ctrl-C or SIGTERM makes rclpy's signal handler shut the context down from another thread,
+    possibly while a callback runs — e.g. the plant publishing a run of ~200 ticks, a
+    sweep worker being stopped. The callback's next publish then raises ("publisher's context
+    is invalid") and the executor would log it as [FATAL] with a traceback. Every
+    subscription, timer and service callback created here is wrapped: an exception raised
+    after the context is no longer ok ends the callback without a result (the trial in
+    progress is not one anyway); any other exception propagates as before.
+    """
+
+    def _quiet_after_shutdown(self, callback: Callable[..., Any]) -> Callable[..., Any]:
+        context = self.context
+
+        @functools.wraps(callback)
+        def guarded(*args: Any) -> Any:
+            try:
+                return callback(*args)
+            except Exception:
+                if context.ok():
+                    raise
+                return None
+
+        return guarded
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                            qos_profile: Any, **kwargs: Any) -> Any:
+        return super().create_subscription(msg_type, topic,
+                                           self._quiet_after_shutdown(callback), qos_profile,
+                                           **kwargs)
+
+    def create_timer(self, timer_period_sec: float, callback: Callable[..., Any],
+                     callback_group: CallbackGroup | None = None, clock: Clock | None = None,
+                     autostart: bool = True) -> Timer:
+        return super().create_timer(timer_period_sec, self._quiet_after_shutdown(callback),
+                                    callback_group, clock, autostart)
+
+    def create_service(self, srv_type: Any, srv_name: str, callback: Callable[[Any, Any], Any],
+                       **kwargs: Any) -> Any:
+        return super().create_service(srv_type, srv_name,
+                                      self._quiet_after_shutdown(callback), **kwargs)
+
+
+class RigNode(ShutdownSafeNode):
+    """Base of the plant, G-Link and analyzer nodes (see the module docstring).
+
+    ``parameters`` is the node's whole table (RIG_NODE_PARAMETERS first), declared here;
+    the values are in :attr:`params` by name.
+    """
+
+    def __init__(self, node_name: str, *, parameters: Sequence[ParamSpec] = RIG_NODE_PARAMETERS,
+                 **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.match_timeout_s = float(declare(
-            self, "match_timeout_s", DEFAULT_MATCH_TIMEOUT_S, float_range=(0.01, 3600.0),
-            description="Longest wait, per trial, for DDS to match this node's endpoints "
-                        "before it reports ready ERROR (wall seconds)."))
+        self.params = declare_all(self, parameters)
+        self.match_timeout_s: float = self.params[MATCH_TIMEOUT_S.name]
         self.trial: TrialDescriptor | None = None
         self.state = TrialState.IDLE
         self._stray_reported = False
@@ -143,6 +197,9 @@ class RigNode(Node):
         if self.state is TrialState.FAULTED:
             return
         self.state = TrialState.FAULTED
+        if not self.context.ok():  # the error is the shutdown's (Ctrl-C, SIGTERM), not the
+            self.stop_trial("shut down")  # trial's, and nothing could deliver a report
+            return
         self.stop_trial(reason)
         self.publish_diagnostic(LEVEL_ERROR, reason)
         self.get_logger().error(f"trial {self.trial_id}: {reason}")
@@ -276,52 +333,3 @@ class RigNode(Node):
         response.success = True
         response.message = f"{self.get_name()} at rest, no trial"
         return response
-
-
-
-SPIN_SLICE_S = 0.1
-
-
-def spin_forever(executor: Any, context: Any) -> None:
-    """Spin until the context shuts down, in slices with a timeout.
-
-    rclpy 7.1's EventsExecutor fires timers only while a spin call has a timeout; a plain
-    ``executor.spin()`` would never run this node's timers (match polling, heartbeats).
-    """
-    from rclpy.task import Future
-
-    never = Future()
-    while context.ok():
-        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
-
-
-def run_node_main(factory: Callable[[], Node], *, args: Sequence[str] | None,
-                  program: str) -> int:
-    """Body of a node's ``main``: init, build, spin on an EventsExecutor, always shut down.
-
-    A parameter error is printed (with the valid names) and gives exit code 2.
-    """
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.experimental import EventsExecutor
-
-    rclpy.init(args=list(args) if args is not None else None)
-    node: Node | None = None
-    executor = None
-    try:
-        try:
-            node = factory()
-        except ParameterOverrideError as err:
-            print(f"{program}: {err}", file=sys.stderr)
-            return 2
-        executor = EventsExecutor()
-        executor.add_node(node)
-        spin_forever(executor, node.context)
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()

@@ -19,16 +19,16 @@ fault report on ``/diagnostics``, or ``trial_timeout_s`` of silence (no ready re
 analyzer progress, no result), in which case the reason names the node or topic that went
 silent. Nothing else depends on wall time.
 
-Standalone (``ros2 run mbc_profiles server``) it runs the one trial named by ``trial_id`` of
-the paper's design against plant, glink and analyzer nodes running elsewhere.
+Standalone (``ros2 run mbc_profiles server``, mbc_profiles.server_standalone) it runs the one
+trial named by ``trial_id`` of the paper's design against plant, glink and analyzer nodes
+running elsewhere. The parameters are the tables below (SERVER_PARAMETERS, and
+STANDALONE_PARAMETERS when standalone), declared by the node and printed by ``--help``.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
@@ -36,16 +36,23 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
 from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
-from mbc_plant.ros_params import ParameterOverrideError, declare, reject_undeclared_overrides
+from mbc_plant.rig_node import ShutdownSafeNode
+from mbc_plant.ros_params import (
+    ParameterOverrideError,
+    ParamKind,
+    ParamSpec,
+    declare_all,
+    reject_undeclared_overrides,
+)
 from mbc_plant.sim_time import tick_stamps
 from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
@@ -57,10 +64,53 @@ from mbc_plant.trial_descriptor import (
     values_dict,
 )
 from mbc_profiles.core.command import CommandStream
-from mbc_profiles.core.doe import Trial
+from mbc_profiles.core.doe import Trial, reference_candidate_ids
+from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT
 
-DEFAULT_TRIAL_TIMEOUT_S = 30.0
 POLL_S = 0.01
+
+WINDOW = ParamSpec(
+    name="window", default=rt.DEFAULT_WINDOW_TICKS, int_range=(2, rt.MAX_WINDOW_TICKS),
+    description="Flow control: most ticks published ahead of the analyzer's last reported "
+                "tick.")
+PROGRESS_EVERY = ParamSpec(
+    name="progress_every", default=rt.DEFAULT_PROGRESS_EVERY_TICKS,
+    int_range=(1, rt.MAX_WINDOW_TICKS // 2), constraints="≤ window / 2",
+    description="M: G-Link and analyzer report progress every M ticks (and at the last).")
+TRIAL_TIMEOUT_S = ParamSpec(
+    name="trial_timeout_s", default=30.0, float_range=(0.1, 3600.0),
+    description="Longest silence (wall s) before a trial fails: no ready report, no analyzer "
+                "progress, no result. The reason names who went silent.")
+REAL_TIME = ParamSpec(
+    name="real_time", default=False,
+    description="Pace ticks on the wall clock at the control period (live viewing); false = "
+                "as fast as flow control allows. Results are the same.")
+READY_NODES = ParamSpec(
+    name="ready_nodes", default=(rt.PLANT, rt.GLINK, rt.ANALYZER), kind=ParamKind.NAMES,
+    description="Node names whose /mbc/ready reports a trial waits for.")
+SERVER_PARAMETERS: tuple[ParamSpec, ...] = (WINDOW, PROGRESS_EVERY, TRIAL_TIMEOUT_S, REAL_TIME,
+                                            READY_NODES)
+"""What every ProfileServer declares (the sweep passes window … real_time on)."""
+
+DEFAULT_TRIAL_TIMEOUT_S: float = TRIAL_TIMEOUT_S.default
+
+T_R_S = ParamSpec(
+    name="t_r_s", default=DEFAULT_RESIDUAL_TIME_S, float_range=(0.001, 60.0),
+    description="Residual time t_r (s) after the motion, the window of the residual RMS; one "
+                "value for every trial.")
+NOISE_SEED = ParamSpec(
+    name="noise_seed", default=0, int_range=(0, 2**31 - 1),
+    description="Noise seed of the sweep; each trial's G-Link noise seed derives from it and "
+                "the trial.")
+TRIAL_ID = ParamSpec(
+    name="trial_id", default=reference_candidate_ids("L363")[0],
+    description="The trial of the paper's design to run, e.g. L500-M2-rn1.5 (ids as in "
+                "summary.json).")
+OUTPUT_DIR = ParamSpec(
+    name="output_dir", default=str(DEFAULT_OUTPUT_ROOT),
+    description="Directory that receives the trial's bag, as <output_dir>/<trial_id>/.")
+STANDALONE_PARAMETERS: tuple[ParamSpec, ...] = (TRIAL_ID, OUTPUT_DIR, T_R_S, NOISE_SEED)
+"""What ``ros2 run mbc_profiles server`` declares besides SERVER_PARAMETERS."""
 
 
 class ServerState(Enum):
@@ -108,39 +158,28 @@ class ServerBusyError(RuntimeError):
     """start_trial was called while another trial is running."""
 
 
-class ProfileServer(Node):
+class ProfileServer(ShutdownSafeNode):
     """Publishes the speed command and the reference tick by tick, under flow control."""
 
     def __init__(self, *, node_name: str = rt.SERVER, standalone: bool = False,
                  **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
-        self.window = int(declare(
-            self, "window", rt.DEFAULT_WINDOW_TICKS, int_range=(2, rt.MAX_WINDOW_TICKS),
-            description="Flow control: most ticks published ahead of the analyzer's last "
-                        "reported tick."))
-        self.progress_every = int(declare(
-            self, "progress_every", rt.DEFAULT_PROGRESS_EVERY_TICKS,
-            int_range=(1, rt.MAX_WINDOW_TICKS // 2),
-            description="M: G-Link and analyzer report progress every M ticks (and at the "
-                        "last); must be ≤ window / 2."))
-        self.trial_timeout_s = float(declare(
-            self, "trial_timeout_s", DEFAULT_TRIAL_TIMEOUT_S, float_range=(0.1, 3600.0),
-            description="Longest silence (wall s) before a trial fails: no ready report, no "
-                        "analyzer progress, no result. The reason names who went silent."))
-        self.real_time = bool(declare(
-            self, "real_time", False, read_only=True,
-            description="Pace ticks on the wall clock at the control period (live viewing); "
-                        "false = as fast as flow control allows."))
-        self.ready_nodes: tuple[str, ...] = tuple(declare(
-            self, "ready_nodes", [rt.PLANT, rt.GLINK, rt.ANALYZER], read_only=True,
-            description="Node names whose /mbc/ready reports a trial waits for."))
+        values = declare_all(self, SERVER_PARAMETERS + (STANDALONE_PARAMETERS if standalone
+                                                        else ()))
+        self.window: int = values[WINDOW.name]
+        self.progress_every: int = values[PROGRESS_EVERY.name]
+        self.trial_timeout_s: float = values[TRIAL_TIMEOUT_S.name]
+        self.real_time: bool = values[REAL_TIME.name]
+        self.ready_nodes: tuple[str, ...] = values[READY_NODES.name]
         if self.progress_every * 2 > self.window:
             raise ParameterOverrideError(
                 f"node {self.get_name()}: progress_every = {self.progress_every} must be ≤ "
                 f"window / 2 = {self.window // 2} (flow control would stall)")
         self.standalone: StandaloneJob | None = None
         if standalone:
-            self.standalone = self._declare_standalone()
+            self.standalone = StandaloneJob(
+                trial_id=values[TRIAL_ID.name], output_dir=values[OUTPUT_DIR.name],
+                t_r_s=values[T_R_S.name], noise_seed=values[NOISE_SEED.name])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         stream, event = rt.stream_qos(), rt.event_qos()
@@ -180,26 +219,6 @@ class ProfileServer(Node):
         self.tick_wall_s = 0.0
         """Wall seconds spent inside tick publishing of the last trial (for measurements)."""
         reject_undeclared_overrides(self)
-
-    def _declare_standalone(self) -> StandaloneJob:
-        from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
-        from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT
-
-        return StandaloneJob(
-            trial_id=str(declare(self, "trial_id", "L363-M1-rz1-z0.1-rc0", read_only=True,
-                                 description="Standalone: the trial of the paper's design "
-                                             "to run (e.g. L500-M2-rn1.5).")),
-            output_dir=str(declare(self, "output_dir", str(DEFAULT_OUTPUT_ROOT),
-                                   read_only=True,
-                                   description="Standalone: directory that receives the "
-                                               "bag <trial_id>/.")),
-            t_r_s=float(declare(self, "t_r_s", DEFAULT_RESIDUAL_TIME_S,
-                                float_range=(0.001, 60.0), read_only=True,
-                                description="Standalone: residual time t_r (s).")),
-            noise_seed=int(declare(self, "noise_seed", 0, int_range=(0, 2**31 - 1),
-                                   read_only=True,
-                                   description="Standalone: the sweep noise seed the "
-                                               "trial's seed derives from.")))
 
     # -- API -----------------------------------------------------------------------------------
 
@@ -477,14 +496,3 @@ class ProfileServer(Node):
         self._future = None
         if future is not None and not future.done():
             future.set_result(outcome)
-
-
-def main(args: Sequence[str] | None = None) -> int:
-    """Run one trial of the paper's design (parameter trial_id) against external nodes."""
-    from mbc_profiles.sweep.graph import run_server_main
-
-    return run_server_main(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

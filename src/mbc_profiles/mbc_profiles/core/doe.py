@@ -55,35 +55,50 @@ def format_number(x: float) -> str:
     return "0" if text in ("0", "-0") else text
 
 
-def _grid(name: str, values: Iterable[float], *, low: float, high: float = math.inf,
-          low_inclusive: bool, high_inclusive: bool = True) -> tuple[float, ...]:
+@dataclass(frozen=True)
+class GridBounds:
+    """The values a grid may hold: low … high, each end open or closed."""
+
+    low: float
+    low_inclusive: bool
+    high: float = math.inf
+    high_inclusive: bool = True
+
+    def contains(self, v: float) -> bool:
+        ok_low = v >= self.low if self.low_inclusive else v > self.low
+        ok_high = v <= self.high if self.high_inclusive else v < self.high
+        return math.isfinite(v) and ok_low and ok_high
+
+    def text(self) -> str:
+        """E.g. '(0.0, 1.0)' or '[0.0, inf)'."""
+        closed = self.high_inclusive and math.isfinite(self.high)
+        return (f"{'[' if self.low_inclusive else '('}{self.low}, {self.high}"
+                f"{']' if closed else ')'}")
+
+
+_R_Z_BOUNDS = GridBounds(low=0.0, low_inclusive=False)
+_ZETA_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=1.0, high_inclusive=False)
+_NONNEG_BOUNDS = GridBounds(low=0.0, low_inclusive=True)
+GRID_BOUNDS: dict[str, GridBounds] = {
+    "m1_r_z": _R_Z_BOUNDS, "m1_zeta": _ZETA_BOUNDS, "m1_r_c": _NONNEG_BOUNDS,
+    "m2_r_n": _NONNEG_BOUNDS, "m3_r_z": _R_Z_BOUNDS, "m3_zeta": _ZETA_BOUNDS,
+}
+"""Every DoeGrid field and the values it allows."""
+
+
+def _grid(name: str, values: Iterable[float]) -> tuple[float, ...]:
     grid = tuple(float(v) for v in values)
     if not grid:
         raise DoeError(f"{name} grid is empty: give at least one value")
-    lo_b, hi_b = ("[" if low_inclusive else "("), ("]" if high_inclusive else ")")
+    bounds = GRID_BOUNDS[name]
     for v in grid:
-        ok_low = v >= low if low_inclusive else v > low
-        ok_high = v <= high if high_inclusive else v < high
-        if not (math.isfinite(v) and ok_low and ok_high):
-            raise DoeError(f"{name} value {v!r} is outside the allowed range "
-                           f"{lo_b}{low}, {high}{hi_b}")
+        if not bounds.contains(v):
+            raise DoeError(f"{name} value {v!r} is outside the allowed range {bounds.text()}")
     texts = [format_number(v) for v in grid]
     duplicates = sorted({t for t in texts if texts.count(t) > 1})
     if duplicates:
         raise DoeError(f"{name} grid repeats {', '.join(duplicates)}: trial ids would clash")
     return grid
-
-
-def _r_z(name: str, values: Iterable[float]) -> tuple[float, ...]:
-    return _grid(name, values, low=0.0, low_inclusive=False)
-
-
-def _zeta(name: str, values: Iterable[float]) -> tuple[float, ...]:
-    return _grid(name, values, low=0.0, high=1.0, low_inclusive=False, high_inclusive=False)
-
-
-def _nonneg(name: str, values: Iterable[float]) -> tuple[float, ...]:
-    return _grid(name, values, low=0.0, low_inclusive=True)
 
 
 PAPER_R_Z: tuple[float, ...] = (1.0, 2.0, 3.0)
@@ -108,12 +123,8 @@ class DoeGrid:
     m3_zeta: tuple[float, ...] = PAPER_ZETA
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "m1_r_z", _r_z("m1_r_z", self.m1_r_z))
-        object.__setattr__(self, "m1_zeta", _zeta("m1_zeta", self.m1_zeta))
-        object.__setattr__(self, "m1_r_c", _nonneg("m1_r_c", self.m1_r_c))
-        object.__setattr__(self, "m2_r_n", _nonneg("m2_r_n", self.m2_r_n))
-        object.__setattr__(self, "m3_r_z", _r_z("m3_r_z", self.m3_r_z))
-        object.__setattr__(self, "m3_zeta", _zeta("m3_zeta", self.m3_zeta))
+        for name in GRID_BOUNDS:
+            object.__setattr__(self, name, _grid(name, getattr(self, name)))
 
     @property
     def counts(self) -> tuple[int, int, int]:

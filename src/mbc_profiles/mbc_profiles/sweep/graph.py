@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -491,47 +490,6 @@ def _run_in_process(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedT
         # the trial in progress is not a result: never leave its (half) bag behind
         remove_stale_bag(interrupted_bag, output_dir=output_dir)
     return stopped_on
-
-
-def run_server_main(args: Sequence[str] | None) -> int:
-    """`ros2 run mbc_profiles server`: one paper trial (-p trial_id:=...) against external
-    plant, glink and analyzer nodes; prints the result, exit 0 ok / 1 failed / 2 bad input."""
-    from mbc_plant.ros_params import ParameterOverrideError
-    from mbc_profiles.core.doe import paper_doe
-
-    rclpy.init(args=list(args) if args is not None else None)
-    server: ProfileServer | None = None
-    try:
-        try:
-            server = ProfileServer(standalone=True)
-        except ParameterOverrideError as err:
-            print(f"server: {err}", file=sys.stderr)
-            return 2
-        assert server.standalone is not None
-        job = server.standalone
-        base = SweepSettings()
-        settings = SweepSettings(t_r_s=job.t_r_s,
-                                 glink=dataclasses.replace(base.glink, seed=job.noise_seed))
-        trial = next((t for t in paper_doe() if t.trial_id == job.trial_id), None)
-        if trial is None:
-            print(f"server: trial_id {job.trial_id!r} is not in the paper's design "
-                  "(e.g. L363-M1-rz1-z0.1-rc0, L500-M2-rn1.5)", file=sys.stderr)
-            return 2
-        with GraphRunner(server=server, external_nodes=True) as runner:
-            record = graph_record(trial, plant=settings.build_plant(trial.arm_key),
-                                  settings=settings, runner=runner, sweep_id="server",
-                                  trial_index=0, output_dir=Path(job.output_dir),
-                                  progress_every=server.progress_every)
-        detail = (f"RMS {record.rms_mps2!r} m/s², bag {record.bag}"
-                  if record.rms_mps2 is not None else record.reason)
-        print(f"{record.trial_id}: {record.status}: {detail}")
-        return 1 if record.status == STATUS_FAILED else 0
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        if server is not None:
-            server.destroy_node()
-        rclpy.try_shutdown()
 
 
 __all__ = ["EXECUTOR_CHOICES", "MAX_JOBS", "ON_FAILURE_CHOICES", "GraphRunner", "PlannedTrial",

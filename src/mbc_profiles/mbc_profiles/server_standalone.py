@@ -1,0 +1,80 @@
+"""`ros2 run mbc_profiles server`: the profile server alone, running one trial of the paper's
+design against plant, glink and analyzer nodes that run as separate processes.
+
+The node is mbc_profiles.server_node.ProfileServer (standalone: its SERVER_PARAMETERS and
+STANDALONE_PARAMETERS); the trial runs through mbc_profiles.sweep.graph like one trial of a
+sweep with ``external_nodes``. Exit status: 0 the trial ran, 1 it failed (the reason is
+printed), 2 a bad command line or parameter, 130 interrupted (Ctrl-C, SIGTERM).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from mbc_plant import rig_topics as rt
+from mbc_plant.ros_main import EXIT_INTERRUPTED, EXIT_USAGE, Executable, run_main
+from mbc_profiles.core.doe import paper_doe
+from mbc_profiles.core.results import STATUS_FAILED
+from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.server_node import (
+    SERVER_PARAMETERS,
+    STANDALONE_PARAMETERS,
+    TRIAL_ID,
+    ProfileServer,
+)
+from mbc_profiles.sweep.graph import GraphRunner, graph_record
+
+EXECUTABLE = Executable(
+    package="mbc_profiles", name="server", node_name=rt.SERVER, params_file="sweep.yaml",
+    parameters=SERVER_PARAMETERS + STANDALONE_PARAMETERS, interrupted_status=EXIT_INTERRUPTED,
+    example=(f"{TRIAL_ID.name}:=L500-M2-rn1.5", "output_dir:=bags/manual", "t_r_s:=1.0"),
+    about=f"""The profile server (the myRIO's clock) alone: runs the one trial trial_id of the
+    paper's design against `ros2 run mbc_plant plant`, `ros2 run mbc_daq glink` and `ros2 run
+    mbc_daq analyzer` running separately on the same ROS_DOMAIN_ID. It waits for their
+    endpoints, publishes the trial descriptor on {rt.TRIAL}, then the speed command tick by
+    tick under flow control, and prints the analyzer's residual RMS and the bag written to
+    <output_dir>/<trial_id>/.
+
+    Exit status 0 when the trial ran, 1 when it failed (the reason names the node or topic,
+    e.g. a node that never appeared within trial_timeout_s), 2 for a bad command line or
+    parameter, 130 when stopped by Ctrl-C or SIGTERM. A whole design is `ros2 run
+    mbc_profiles sweep`.""")
+
+
+def run_standalone(server: ProfileServer) -> int:
+    """Run the server's one trial (its standalone parameters) and print how it ended."""
+    assert server.standalone is not None
+    job = server.standalone
+    trial = next((t for t in paper_doe() if t.trial_id == job.trial_id), None)
+    if trial is None:
+        print(f"server: parameter {TRIAL_ID.name} = {job.trial_id!r} is not a trial of the "
+              "paper's design (e.g. L363-M1-rz1-z0.1-rc0, L500-M2-rn1.5)", file=sys.stderr)
+        return EXIT_USAGE
+    base = SweepSettings()
+    settings = SweepSettings(t_r_s=job.t_r_s,
+                             glink=dataclasses.replace(base.glink, seed=job.noise_seed))
+    print(f"server: trial {trial.trial_id}: waiting for {', '.join(server.ready_nodes)} "
+          f"(ROS domain {server.context.get_domain_id()}, up to {server.trial_timeout_s:g} s of "
+          "silence)", file=sys.stderr, flush=True)
+    with GraphRunner(server=server, external_nodes=True) as runner:
+        record = graph_record(trial, plant=settings.build_plant(trial.arm_key),
+                              settings=settings, runner=runner, sweep_id="server",
+                              trial_index=0, output_dir=Path(job.output_dir),
+                              progress_every=server.progress_every)
+    detail = (f"RMS {record.rms_mps2!r} m/s², bag {record.bag}"
+              if record.rms_mps2 is not None else record.reason)
+    print(f"{record.trial_id}: {record.status}: {detail}")
+    return 1 if record.status == STATUS_FAILED else 0
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run one trial against external nodes (``--help``: EXECUTABLE); args = the whole argv."""
+    return run_main(EXECUTABLE, args=args, build=lambda: ProfileServer(standalone=True),
+                    run=run_standalone)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
