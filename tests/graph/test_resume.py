@@ -193,7 +193,8 @@ BAD_PARAMETERS = [
     pytest.param(("t_r_s:=fast",), "parameter t_r_s", id="t_r_s-wrong-type"),
     pytest.param(("daq_rate_hz:=600.0",), "daq_rate_hz = 600.0 is not a G-Link rate",
                  id="daq-rate-600"),
-    pytest.param(("arms:=L999",), "unknown arm 'L999'", id="unknown-arm"),
+    pytest.param(("arms:=L999",), "parameter arms = L999 names 'L999', not one of L363, L500",
+                 id="unknown-arm"),
 ]
 
 

@@ -6,10 +6,12 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from mbc_daq.bag import check_bag
+from mbc_profiles.core.doe import paper_grid
 from mbc_profiles.core.results import load_summary
 from tests.graph._support import REPO, node_env
 
@@ -117,3 +119,82 @@ def test_grid_parameters_override_the_paper_grid(graph_domain_id: int) -> None:
     assert len(ids) == 3 * 9 * 1 + 2
     assert ids[-2:] == ["L500-M2-rn0", "L500-M2-rn2.5"]
     assert all(i.endswith("rc2") for i in ids[:-2])
+
+
+def _options_from_command_line(domain_id: int, *params: str) -> Any:
+    """SweepNode's options from a real command line (rcl parses the -p rules and types them:
+    ``[2]`` is an INTEGER_ARRAY, ``[L363]`` a STRING_ARRAY); no sweep runs."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    from mbc_profiles.sweep_graph import SweepNode
+
+    argv = ["sweep", "--ros-args", *(a for p in params for a in ("-p", p))]
+    context = Context()
+    rclpy.init(args=argv, context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = SweepNode(context=context)
+        try:
+            return node.options
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
+@pytest.mark.parametrize(("params", "arms", "families", "m1_r_z", "m2_r_n"), [
+    (("m1_r_z:=[2]",), ("L363", "L500"), ("M1", "M2", "M3"), (2.0,), None),
+    (("m1_r_z:=[1, 2]", "m2_r_n:=[0,3]"), ("L363", "L500"), ("M1", "M2", "M3"), (1.0, 2.0),
+     (0.0, 3.0)),
+    (("m1_r_z:=[1.5, 2.5]",), ("L363", "L500"), ("M1", "M2", "M3"), (1.5, 2.5), None),
+    (("arms:=[L363]", "families:=[M2]"), ("L363",), ("M2",), None, None),
+    (("arms:=[L500, L363]", "families:=[M3, M1]"), ("L500", "L363"), ("M3", "M1"), None, None),
+    (("arms:=L363,L500", "families:=M2,M3"), ("L363", "L500"), ("M2", "M3"), None, None),
+    (("arms:=L500",), ("L500",), ("M1", "M2", "M3"), None, None),
+], ids=["int-array-1", "int-arrays", "double-array", "string-arrays", "string-arrays-2",
+        "comma-strings", "one-string"])
+def test_array_spellings_a_ros_user_types_are_accepted(
+        graph_domain_id: int, params: tuple[str, ...], arms: tuple[str, ...],
+        families: tuple[str, ...], m1_r_z: tuple[float, ...] | None,
+        m2_r_n: tuple[float, ...] | None) -> None:
+    options = _options_from_command_line(graph_domain_id, *params, "t_r_s:=2")
+    request = options.request
+    assert (request.arms, request.families) == (arms, families)
+    assert request.settings.t_r_s == 2.0  # an integer for a double, too
+    for arm in arms:
+        grid = request.grid(arm)
+        assert grid.m1_r_z == (m1_r_z or paper_grid(arm).m1_r_z)
+        assert grid.m2_r_n == (m2_r_n or paper_grid(arm).m2_r_n)
+        assert all(type(v) is float for v in grid.m1_r_z + grid.m2_r_n)
+
+
+@pytest.mark.parametrize(("param", "needle"), [
+    ("arms:=[L999]", "parameter arms = [L999] names 'L999', not one of L363, L500"),
+    ("families:=[M2, M4]", "parameter families = [M2, M4] names 'M4', not one of M1, M2, M3"),
+    ("arms:=[L363, '']", "parameter arms = [L363, \"\"] has an empty name"),
+    ("arms:=7", "parameter arms = 7 is not a list of names; allowed: a string array"),
+    ("m1_r_z:=2", "parameter m1_r_z = 2 is not an array; allowed: an array of numbers"),
+    ("m1_r_z:=[true]", "parameter m1_r_z = [true] has True, not a number"),
+    ("m1_r_z:=[L363]", "parameter m1_r_z = [L363] has 'L363', not a number"),
+    ("m1_r_z:=[]", "parameter m1_r_z is given but empty"),
+    ("m1_zeta:=[1]", "m1_zeta value 1.0 is outside the allowed range (0.0, 1.0)"),
+    ("t_r_s:=[1]", "parameter t_r_s = [1] is not a number; allowed: a number, range"),
+])
+def test_bad_array_values_name_the_parameter_and_what_is_allowed(
+        graph_domain_id: int, param: str, needle: str) -> None:
+    from mbc_plant.ros_params import ParameterOverrideError
+
+    with pytest.raises(ParameterOverrideError) as caught:
+        _options_from_command_line(graph_domain_id, param)
+    assert needle in str(caught.value)
+
+
+def test_a_bad_array_exits_2_from_the_command_line_without_traceback(
+        graph_domain_id: int) -> None:
+    done = _sweep(graph_domain_id, "m1_r_z:=[true]", timeout_s=60.0)
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert done.stderr.startswith("sweep: node sweep: parameter m1_r_z = [true] has True, not "
+                                  "a number; allowed: an array of numbers")

@@ -12,8 +12,9 @@
    ``name:=value`` as a deprecated remap rule, or ignore it). The ``--ros-args`` part is
    checked by rcl's own parser (``rclpy.utilities.remove_ros_args``) so a malformed rule also
    exits 2 before anything starts.
-2. ``rclpy.init`` with the whole argv, the node built (a ParameterOverrideError is printed:
-   exit 2), then the executable's own ``run`` (spinning until shut down for the rig nodes).
+2. ``rclpy.init`` with the whole argv (if rcl refuses, e.g. a bad ROS_DOMAIN_ID: exit 2),
+   the node built (a ParameterOverrideError is printed: exit 2), then the executable's own
+   ``run`` (spinning until shut down for the rig nodes).
 3. **Quiet ends.** Ctrl-C (SIGINT) and SIGTERM shut the context down (rclpy's handlers);
    the resulting KeyboardInterrupt / ExternalShutdownException ends the program with the
    executable's interrupted status and no traceback; the node is destroyed and rclpy shut
@@ -92,11 +93,12 @@ def params_file_path(exe: Executable) -> str:
 def help_text(exe: Executable) -> str:
     """The whole ``--help`` text, from the executable's parameter table."""
     wrap = textwrap.TextWrapper(width=HELP_WIDTH, initial_indent="      ",
-                                subsequent_indent="      ")
+                                subsequent_indent="      ", break_on_hyphens=False)
     lines = [f"usage: {exe.command} [-h] [--ros-args [-p NAME:=VALUE ...] "
              "[--params-file FILE] [other ROS arguments] [--]]", ""]
     for paragraph in exe.about.strip().split("\n\n"):
-        lines += textwrap.wrap(" ".join(paragraph.split()), width=HELP_WIDTH)
+        lines += textwrap.wrap(" ".join(paragraph.split()), width=HELP_WIDTH,
+                               break_on_hyphens=False)
         lines.append("")
     lines += ["options:", "  -h, --help  show this help and exit (nothing else is started)",
               "",
@@ -233,7 +235,11 @@ def spin_until_shutdown(node: Node) -> int:
     executor = EventsExecutor(context=node.context)
     try:
         executor.add_node(node)
-        node.get_logger().info("running; Ctrl-C or SIGTERM stops it")
+        # stderr, not the node's logger: nothing of this goes to /rosout (a log call racing a
+        # shutdown prints "Failed to publish log message to rosout")
+        print(f"{node.get_name()}: running (node {node.get_fully_qualified_name()}, ROS domain "
+              f"{node.context.get_domain_id()}); Ctrl-C or SIGTERM stops it", file=sys.stderr,
+              flush=True)
         spin_forever(executor, node.context)
         return 0
     finally:
@@ -255,10 +261,14 @@ def run_main(exe: Executable, *, args: Sequence[str] | None, build: Callable[[],
         return status
     node: NodeT | None = None
     try:
-        if init is None:
-            rclpy.init(args=argv)
-        else:
-            init(argv)
+        try:
+            if init is None:
+                rclpy.init(args=argv)
+            else:
+                init(argv)
+        except rclpy_implementation.RCLError as error:  # e.g. a bad ROS_DOMAIN_ID
+            print(f"{exe.name}: ROS could not start: {error}", file=sys.stderr)
+            return EXIT_USAGE
         try:
             node = build()
         except ParameterOverrideError as error:

@@ -1,11 +1,12 @@
 # Parameters of the graph sweep and of the profile server:
 #   ros2 run mbc_profiles sweep  --ros-args --params-file <prefix>/share/mbc_profiles/config/sweep.yaml
 #   ros2 run mbc_profiles server --ros-args --params-file <prefix>/share/mbc_profiles/config/sweep.yaml
-# The values below are the defaults (the paper's design of experiments, SPEC §3).
+# The values below are the defaults (the paper's design of experiments, SPEC §3); every
+# parameter with its type, range and meaning: ros2 run mbc_profiles sweep --help (server --help).
 sweep:
   ros__parameters:
-    arms: "L363,L500"
-    families: "M1,M2,M3"
+    arms: [L363, L500]      # or "L363,L500"
+    families: [M1, M2, M3]  # or "M1,M2,M3"
     t_r_s: 3.0              # residual time, s (one value for every trial)
     control_rate_hz: 1000.0
     daq_rate_hz: 617.0      # 50, 100, 256, 512 or 617
@@ -22,7 +23,7 @@ sweep:
     report: true            # write report.html, tables/ and figures/ at the end
     jobs: 1                 # 1..16 worker processes (own ROS domain each); 2 = both cores here
     executor: "events"      # or "single": SingleThreadedExecutor (same results, slower)
-    # Grid overrides for every arm (double arrays), e.g. m1_r_z: [1.0, 2.0]; unset = paper's.
+    # Grid overrides for every arm (arrays of numbers), e.g. m1_r_z: [1, 2]; unset = paper's.
 server:
   ros__parameters:
     window: 200

@@ -1,0 +1,74 @@
+"""Callbacks that run while Ctrl-C / SIGTERM shuts the context down end quietly
+(mbc_plant.rig_node.ShutdownSafeNode), and a rig node reports no fault after the shutdown."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def context(ros_domain_id: int) -> Iterator[Any]:
+    """A context of this test's own, which the test shuts down itself."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    ctx = Context()
+    rclpy.init(args=[], context=ctx, domain_id=ros_domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()
+
+
+def test_callbacks_raise_while_ok_and_end_quietly_after_shutdown(context: Any) -> None:
+    from std_msgs.msg import Float64
+    from std_srvs.srv import Trigger
+
+    from mbc_plant.rig_node import ShutdownSafeNode
+
+    calls: list[str] = []
+
+    def failing(*args: Any) -> None:
+        calls.append("called")
+        raise RuntimeError("publisher's context is invalid")
+
+    node = ShutdownSafeNode("guarded", context=context)
+    try:
+        sub = node.create_subscription(Float64, "/x", failing, 10)
+        timer = node.create_timer(3600.0, failing)
+        service = node.create_service(Trigger, "~/t", failing)
+        wrapped = [(sub.callback, (Float64(),)), (timer.callback, ()),
+                   (service.callback, (Trigger.Request(), Trigger.Response()))]
+        for callback, args in wrapped:
+            with pytest.raises(RuntimeError, match="context is invalid"):
+                callback(*args)
+        context.shutdown()
+        for callback, args in wrapped:
+            assert callback(*args) is None
+        assert len(calls) == 2 * len(wrapped)
+    finally:
+        node.destroy_node()
+
+
+def test_a_fault_after_shutdown_is_not_reported(context: Any) -> None:
+    from mbc_plant.plant_node import PlantNode
+    from mbc_plant.rig_node import TrialState
+
+    node = PlantNode(context=context)
+    try:
+        node.state = TrialState.RUNNING
+        node.fault("a step failed")  # while ok: published on /diagnostics, logged
+        assert node.state is TrialState.FAULTED
+        node.state = TrialState.RUNNING
+        context.shutdown()
+        node.fault("Failed to publish: publisher's context is invalid")  # no publish: no raise
+        assert node.state is TrialState.FAULTED
+    finally:
+        node.destroy_node()
