@@ -341,6 +341,9 @@ def test_cli_interrupt_then_resume_with_jobs2(graph_domain_id: int, tmp_path: Pa
             proc.communicate()
     assert proc.returncode == 130, stderr
     assert exit_s < EXIT_WITHIN_S, f"took {exit_s:.2f} s to exit after SIGINT"
+    # the workers stopped mid-trial end quietly (no "[FATAL] … publisher's context is invalid")
+    assert "[FATAL]" not in stderr and "Traceback" not in stderr, stderr
+    assert "context is invalid" not in stderr, stderr
     for pid in workers.values():
         assert not Path(f"/proc/{pid}").exists(), f"worker {pid} outlived the sweep"
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))

@@ -148,12 +148,15 @@ def _refusal(exe: Executable, args: Sequence[str]) -> str:
     arg = args[0]
     following = args[1] if len(args) > 1 else None
     use = f"use {exe.command} --ros-args -p"
-    if arg == "-p" and following is not None and ":=" in following:
-        return (f"'-p {following}' is outside --ros-args (rcl would take it for a remap "
-                f"rule); {use} {following}")
-    if ":=" in arg and not arg.startswith("-"):
-        return (f"'{arg}' is outside --ros-args (rcl would take it for a remap rule); {use} "
-                f"{arg}")
+    rule = following if arg == "-p" and following is not None and ":=" in following else \
+        arg if ":=" in arg and not arg.startswith("-") else None
+    if rule is not None:
+        name = rule.split(":=", 1)[0]
+        unknown = "" if _parameter_named(exe, name) else \
+            f" ({name} is not one of its parameters: see {exe.command} --help)"
+        shown = f"-p {rule}" if arg == "-p" else rule
+        return (f"'{shown}' is outside --ros-args (rcl would take it for a remap rule); {use} "
+                f"{rule}{unknown}")
     spec = _parameter_named(exe, arg) if arg.startswith("-") else None
     if spec is not None:
         if "=" in arg:
