@@ -62,7 +62,7 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     ("window", 1, "window"),
     ("daq_rate_hz", 600.0, "daq_rate_hz = 600.0 is not a G-Link rate"),
     # a G-Link rate, but its 25 Hz Nyquist frequency is below the 30 Hz filter: not offered
-    ("daq_rate_hz", 50.0, "daq_rate_hz (allowed: one of 100, 256, 512, 617; range"),
+    ("daq_rate_hz", 50.0, "out of range Min: 100.0, Max: 617.0, value: 50.0"),
     ("observe_domain", 233, "Parameter observe_domain out of range. Min: -1, Max: 232"),
     ("arms", "L363,L999", "parameter arms = L363,L999 names 'L999', not one of L363, L500"),
     ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
