@@ -29,10 +29,12 @@ if TYPE_CHECKING:
 
     from tests.ros_harness import DomainIdPool, RosTestGraph
 
-# Hypothesis: no per-example deadline (2 shared cores make timings noisy); on CI the examples
-# are derandomized so a run is reproducible.
-settings.register_profile("dev", deadline=None)
-settings.register_profile("ci", deadline=None, derandomize=True, print_blob=True)
+# Hypothesis: no per-example deadline (2 shared cores make timings noisy); no example
+# database, so a failure found once cannot silently replay (or hide) in later runs, and
+# print_blob so the failure's output carries the @reproduce_failure line that replays it; on
+# CI the examples are also derandomized so a run is reproducible (docs/TESTING.md).
+settings.register_profile("dev", deadline=None, database=None, print_blob=True)
+settings.register_profile("ci", deadline=None, database=None, print_blob=True, derandomize=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE",
                                      "ci" if os.environ.get("CI") else "dev"))
 

@@ -65,7 +65,7 @@ from mbc_daq.bag import (
     ros_type_name,
 )
 from mbc_daq.bag.mcap_file import Compression, McapFileWriter
-from mbc_daq.bag.metadata import dump_yaml
+from mbc_daq.bag.metadata import BagMetadata, FileInfo, TopicInfo, dump_yaml
 from mbc_daq.bag.qos import qos_description
 from mbc_daq.bag.schema import (
     MessageDefinitionSource,
@@ -73,6 +73,7 @@ from mbc_daq.bag.schema import (
     calculate_type_hash,
     resolve_ament_prefixes,
 )
+from tests.strategies import ros_text, utf8_text
 
 RULE = b"=" * 80
 INT64_MAX = (1 << 63) - 1
@@ -411,6 +412,58 @@ def test_metadata_yaml_layout_is_yaml_cpp_block_style(recorded: Recorded) -> Non
     assert text.endswith("\n  ros_distro: jazzy\n")
 
 
+
+def test_metadata_yaml_of_a_rig_bag_is_the_text_rosbag2_writes() -> None:
+    """The whole file for one topic and a descriptor in custom_data: the bytes the rig's bags
+    have had since the first release (the emitter must never change them)."""
+    meta = BagMetadata(
+        duration_ns=4_000_000_000, starting_time_ns=0, message_count=3,
+        topics=(TopicInfo(name="/mbc/trial", type="diagnostic_msgs/msg/DiagnosticStatus",
+                          type_description_hash="RIHS01_b0e3", message_count=3,
+                          offered_qos_profiles=(QosDescription(
+                              depth=1, durability="transient_local"),)),),
+        relative_file_paths=("t_0.mcap",),
+        files=(FileInfo(path="t_0.mcap", starting_time_ns=0, duration_ns=4_000_000_000,
+                        message_count=3),),
+        custom_data={"mbc_trial": '{"trial_id": "t", "params": "{\\"r_n\\": 0.0}"}',
+                     "mbc_saturation_count": "0"})
+    qos = textwrap.indent(dump_yaml([QosDescription(depth=1, durability="transient_local")
+                                     .to_v9_dict()]), " " * 10)
+    assert meta.to_yaml() == textwrap.dedent("""\
+        rosbag2_bagfile_information:
+          version: 9
+          storage_identifier: mcap
+          duration:
+            nanoseconds: 4000000000
+          starting_time:
+            nanoseconds_since_epoch: 0
+          message_count: 3
+          topics_with_message_count:
+            - topic_metadata:
+                name: /mbc/trial
+                type: diagnostic_msgs/msg/DiagnosticStatus
+                serialization_format: cdr
+                offered_qos_profiles:
+        {qos}
+                type_description_hash: RIHS01_b0e3
+              message_count: 3
+          compression_format: ""
+          compression_mode: ""
+          relative_file_paths:
+            - t_0.mcap
+          files:
+            - path: t_0.mcap
+              starting_time:
+                nanoseconds_since_epoch: 0
+              duration:
+                nanoseconds: 4000000000
+              message_count: 3
+          custom_data:
+            mbc_trial: "{{\\"trial_id\\": \\"t\\", \\"params\\": \\"{{\\\\\\"r_n\\\\\\": 0.0}}\\"}}"
+            mbc_saturation_count: "0"
+          ros_distro: jazzy
+        """).format(qos=qos)
+
 # -- the library's own reader ---------------------------------------------------------------
 
 def test_reader_returns_the_exact_bytes_and_log_times(recorded: Recorded) -> None:
@@ -485,11 +538,11 @@ def test_recorded_mcap_is_byte_identical_to_the_mcap_library_writer(recorded: Re
 
 
 _op = st.one_of(
-    st.tuples(st.just("schema"), st.text(max_size=12), st.binary(max_size=300)),
-    st.tuples(st.just("channel"), st.text(max_size=12),
-              st.dictionaries(st.text(max_size=8), st.text(max_size=20), max_size=3)),
-    st.tuples(st.just("metadata"), st.text(max_size=8),
-              st.dictionaries(st.text(max_size=8), st.text(max_size=40), max_size=3)),
+    st.tuples(st.just("schema"), ros_text(max_size=12), st.binary(max_size=300)),
+    st.tuples(st.just("channel"), ros_text(max_size=12),
+              st.dictionaries(ros_text(max_size=8), ros_text(max_size=20), max_size=3)),
+    st.tuples(st.just("metadata"), ros_text(max_size=8),
+              st.dictionaries(ros_text(max_size=8), ros_text(max_size=40), max_size=3)),
     *[st.tuples(st.just("message"), st.integers(0, 7),
                 st.integers(0, INT64_MAX), st.integers(0, INT64_MAX),
                 st.integers(0, (1 << 32) - 1), st.binary(max_size=700))] * 6,
@@ -934,17 +987,28 @@ def test_qos_round_trips_through_the_v9_yaml(qos: QosDescription) -> None:
         assert 0 <= loaded[0][key]["nsec"] < 1_000_000_000
 
 
-_bmp_text = st.text(st.characters(max_codepoint=0xFFFF, exclude_categories=["Cs"]),
-                    max_size=12)
-_scalars = st.one_of(st.none(), st.booleans(), st.integers(-(2**63), 2**64), _bmp_text)
+_scalars = st.one_of(st.none(), st.booleans(), st.integers(-(2**63), 2**64),
+                    st.floats(allow_nan=False), utf8_text(max_size=12))
 _trees = st.recursive(
     _scalars,
     lambda children: st.one_of(st.lists(children, max_size=4),
-                               st.dictionaries(_bmp_text, children, max_size=4)),
+                               st.dictionaries(_scalars, children, max_size=4)),
     max_leaves=20)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_trees)
 def test_yaml_emitter_round_trips_through_an_independent_parser(tree: Any) -> None:
+    """Any tree of dicts (any scalar keys), lists and scalars, strings with any character
+    UTF-8 can hold (NUL, line breaks, quotes, astral planes, YAML keywords...)."""
+    text = dump_yaml(tree)
+    assert text.isascii()
+    assert yaml.safe_load(text) == tree
+
+
+@pytest.mark.parametrize("tree", [
+    {"A\n": None}, {"key": "A\n"}, ["x\r"], "y", {"~": "null"}, {"a: b": "- c"},
+    {"": ""}, "\U0001f600\x00\u2028", 1e16, float("-inf"), {"k": []}, [[], {}],
+])
+def test_yaml_emitter_quotes_what_needs_quoting(tree: Any) -> None:
     assert yaml.safe_load(dump_yaml(tree)) == tree

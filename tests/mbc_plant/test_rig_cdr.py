@@ -16,11 +16,12 @@ from sensor_msgs.msg import Imu, JointState, TimeReference
 from mbc_daq.imu_msgs import UNKNOWN_COVARIANCE, prepare_imu
 from mbc_plant import rig_cdr as cdr
 from mbc_plant import rig_topics as rt
+from tests.strategies import ros_text
 
 secs = st.integers(min_value=0, max_value=2**31 - 1)
 nanos = st.integers(min_value=0, max_value=999_999_999)
 floats = st.floats(allow_nan=False, width=64)
-frames = st.text(alphabet=st.characters(min_codepoint=32, max_codepoint=126), max_size=23)
+frames = ros_text(max_size=23)
 
 
 def _assert_same_message(encoder: cdr.CdrEncoder, values: tuple[object, ...],
@@ -170,8 +171,8 @@ def test_padding_is_zero_whatever_rclpy_left_there() -> None:
     assert len(data) == frame_end + 2 + 24
 
 
-# any unicode but NUL (a ROS string cannot hold it): lengths are in UTF-8 bytes
-texts = st.text(alphabet=st.characters(blacklist_characters="\x00"), max_size=12)
+# what a ROS string holds (no surrogates, no NUL): lengths are in UTF-8 bytes
+texts = ros_text(max_size=12)
 
 
 @given(st.integers(min_value=0, max_value=3), texts, texts, texts,

@@ -3,16 +3,15 @@
 Field names, order and encodings follow ``rosbag2_storage/yaml.hpp`` and ``qos.cpp``:
 durations as ``{nanoseconds}``, times as ``{nanoseconds_since_epoch}``, per-topic
 ``offered_qos_profiles`` as a list of QoS mappings (v9), ``custom_data: ~`` when empty.
-The emitter reproduces yaml-cpp's block layout (2-space indent, sequences indented under
-their key, ``[]`` for an empty sequence) so the file reads like one rosbag2 wrote; any YAML
-parser reads it back to the same values.
+The emitter is PyYAML's safe dumper in yaml-cpp's block layout (2-space indent, sequences
+indented under their key, ``[]`` for an empty sequence on its own line, ``~`` for None), so
+the file reads like one rosbag2 wrote and any YAML parser reads it back to the same values.
 """
 
 from __future__ import annotations
 
-import json
+import math
 import os
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -198,62 +197,52 @@ def fsync_directory(directory: str | os.PathLike[str]) -> None:
         os.close(fd)
 
 
-# -- YAML emitter (yaml-cpp block style) ----------------------------------------------------
+# -- YAML emitter (PyYAML, in yaml-cpp's block layout) ---------------------------------------
 
-_PLAIN_SAFE_RE = re.compile(r"^[A-Za-z_/][A-Za-z0-9_./\-]*$")
-_YAML_KEYWORDS = frozenset({
-    "y", "n", "yes", "no", "true", "false", "on", "off", "null", "~",
-})
+class _YamlCppLayoutDumper(yaml.SafeDumper):  # type: ignore[misc,unused-ignore]
+    """PyYAML's safe dumper with the three layout choices of yaml-cpp (rosbag2's emitter).
+
+    PyYAML decides what needs quoting and how to escape it (so any tree of dicts, lists,
+    str, int, float, bool and None reads back equal); only the layout is yaml-cpp's:
+    sequences indented under their key, an empty ``[]``/``{}`` value on a line of its own,
+    double quotes where PyYAML would pick single ones, and ``~`` for None.
+    """
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        super().increase_indent(flow, False)
+
+    def choose_scalar_style(self) -> str:
+        style: str = super().choose_scalar_style()
+        return '"' if style == "'" else style
+
+    def _empty_value_on_its_own_line(self) -> None:
+        if not self.flow_level and self.mapping_context and not self.simple_key_context:
+            key_indent = self.indent
+            self.indent = (key_indent or 0) + 2
+            self.write_indent()
+            self.indent = key_indent
+
+    def expect_flow_sequence(self) -> None:
+        self._empty_value_on_its_own_line()
+        super().expect_flow_sequence()
+
+    def expect_flow_mapping(self) -> None:
+        self._empty_value_on_its_own_line()
+        super().expect_flow_mapping()
+
+
+_YamlCppLayoutDumper.add_representer(
+    type(None), lambda dumper, _value: dumper.represent_scalar("tag:yaml.org,2002:null", "~"))
 
 
 def dump_yaml(node: Any) -> str:
-    """Block-style YAML text of a tree of dicts, lists and scalars (no trailing newline)."""
-    if isinstance(node, (dict, list)):
-        if not node:
-            return "{}" if isinstance(node, dict) else "[]"
-        return "\n".join(_block_lines(node, 0))
-    return _scalar(node)
+    """Block-style YAML text of a tree of dicts, lists and scalars (no trailing newline).
 
-
-def _block_lines(node: dict[str, Any] | list[Any], col: int) -> list[str]:
-    pad = " " * col
-    lines: list[str] = []
-    if isinstance(node, dict):
-        for key, value in node.items():
-            if isinstance(value, (dict, list)):
-                if value:
-                    lines.append(f"{pad}{_scalar(key)}:")
-                    lines.extend(_block_lines(value, col + 2))
-                else:  # yaml-cpp puts an empty flow collection on its own line
-                    lines.append(f"{pad}{_scalar(key)}:")
-                    lines.append(f"{pad}  {'{}' if isinstance(value, dict) else '[]'}")
-            else:
-                lines.append(f"{pad}{_scalar(key)}: {_scalar(value)}")
-        return lines
-    for item in node:
-        if isinstance(item, (dict, list)) and item:
-            inner = _block_lines(item, col + 2)
-            lines.append(f"{pad}- {inner[0][col + 2:]}")
-            lines.extend(inner[1:])
-        elif isinstance(item, (dict, list)):
-            lines.append(f"{pad}- {'{}' if isinstance(item, dict) else '[]'}")
-        else:
-            lines.append(f"{pad}- {_scalar(item)}")
-    return lines
-
-
-def _scalar(value: Any) -> str:
-    if value is None:
-        return "~"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, str):
-        if _PLAIN_SAFE_RE.match(value) and value.lower() not in _YAML_KEYWORDS:
-            return value
-        return json.dumps(value, ensure_ascii=True)  # JSON escapes are valid YAML "..." escapes
-    raise TypeError(f"cannot emit {type(value).__name__} as a YAML scalar")
+    Keys keep their order; the text is ASCII (anything else is escaped) and never wrapped.
+    """
+    text: str = yaml.dump(node, Dumper=_YamlCppLayoutDumper, default_flow_style=False,
+                          sort_keys=False, allow_unicode=False, width=math.inf, indent=2)
+    return text.removesuffix("\n").removesuffix("\n...")  # '...': the end of a bare scalar
 
 
 # -- parsing helpers ------------------------------------------------------------------------
