@@ -15,6 +15,7 @@ import pytest
 
 from mbc_profiles import sweep_batch
 from mbc_profiles.core.doe import DoeGrid
+from mbc_profiles.core.results import load_summary
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.report import BatchHistories, write_sweep_report
@@ -56,6 +57,31 @@ def test_sweep_report_uses_batch_reruns_identical_to_the_sweep(tmp_path: Path) -
     with pytest.raises(KeyError, match="not in this sweep"):
         histories("L500-M2-rn0")
 
+
+
+def test_sweep_report_takes_the_summary_as_load_summary_reads_it(tmp_path: Path) -> None:
+    """What a user has after a sweep is summary.json: load_summary's dict and a str path give
+    the same report as the SweepSummary the sweep held."""
+    request = small_request()
+    summary = run_batch_sweep(request, sweep_id="hook-test")
+    live = write_sweep_report(summary, tmp_path / "live", histories=BatchHistories(request),
+                              stream=io.StringIO())
+    path = tmp_path / "summary.json"
+    path.write_text(summary.to_json(), encoding="utf-8")
+    loaded = load_summary(path)
+    out = io.StringIO()
+    again = write_sweep_report(loaded, str(tmp_path / "loaded"),
+                               histories=BatchHistories(request), stream=out)
+    assert out.getvalue().startswith(f"report: {tmp_path / 'loaded' / 'report.html'} ")
+    assert {p.name: p.read_bytes() for p in again.tables} == \
+        {p.name: p.read_bytes() for p in live.tables}
+    assert [p.name for p in again.figures] == [p.name for p in live.figures]
+    with pytest.raises(TypeError, match=r"summary must be a SweepSummary or the summary\.json "
+                                        r"mapping \(load_summary\(path\)\), not PosixPath"):
+        write_sweep_report(path, tmp_path / "bad")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"sweep_dir must be a path .*, not NoneType"):
+        write_sweep_report(loaded, None)  # type: ignore[arg-type]
+    assert not (tmp_path / "bad").exists()
 
 def test_sweep_batch_prints_where_the_report_is(tmp_path: Path) -> None:
     out = io.StringIO()

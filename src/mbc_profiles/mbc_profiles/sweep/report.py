@@ -10,10 +10,10 @@ objects and the same per-trial noise seed, so the re-run is bit-identical to the
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Mapping
-from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from mbc_daq.report import HistorySource, ReportFiles, TrialHistory, render_report, summary_paths
 from mbc_plant.core.plant import PlantModel
@@ -62,16 +62,29 @@ def batch_histories(request: SweepRequest, *,
     return BatchHistories(request, plants=plants)
 
 
-def write_sweep_report(summary: SweepSummary, sweep_dir: Path, *,
+def write_sweep_report(summary: SweepSummary | Mapping[str, Any],
+                       sweep_dir: str | os.PathLike[str], *,
                        histories: HistorySource | None = None,
                        stream: TextIO | None = None) -> ReportFiles:
     """Write report.html, tables and figures into sweep_dir and print where they are.
 
-    The graph sweep calls it with ``histories=None``: its trials' bags (summary ``bag``
-    paths, relative to sweep_dir) give the time histories. The batch sweep passes
-    :func:`batch_histories`.
+    ``summary``: the sweep's :class:`SweepSummary`, or the summary.json mapping as
+    :func:`mbc_profiles.core.results.load_summary` returns it (schema version 1). The graph
+    sweep calls it with ``histories=None``: its trials' bags (summary ``bag`` paths, relative
+    to sweep_dir) give the time histories. The batch sweep passes :func:`batch_histories`.
     """
-    files = render_report(sweep_dir, json.loads(summary.to_json()), histories=histories)
+    if isinstance(summary, SweepSummary):
+        data: Mapping[str, Any] = json.loads(summary.to_json())
+    elif isinstance(summary, Mapping):
+        data = summary
+    else:
+        raise TypeError(f"write_sweep_report: summary must be a SweepSummary or the "
+                        f"summary.json mapping (load_summary(path)), not "
+                        f"{type(summary).__name__}")
+    if not isinstance(sweep_dir, (str, os.PathLike)):
+        raise TypeError(f"write_sweep_report: sweep_dir must be a path (str or os.PathLike), "
+                        f"not {type(sweep_dir).__name__}")
+    files = render_report(sweep_dir, data, histories=histories)
     out = stream if stream is not None else sys.stdout
     for line in summary_paths(files):
         print(line, file=out)
