@@ -17,11 +17,14 @@ STRATEGIES_MODULE = REPO_ROOT / "tests" / "strategies.py"
 def test_the_loaded_profile_keeps_no_example_database_and_prints_the_blob() -> None:
     for name in ("dev", "ci"):
         profile = settings.get_profile(name)
+        assert profile is not None, name
         assert profile.database is None, name
         assert profile.print_blob, name
         assert profile.deadline is None, name
-    assert settings.default.database is None
-    assert settings.get_profile("ci").derandomize
+    loaded = settings.default  # what conftest.py loaded for this run
+    assert loaded is not None and loaded.database is None and loaded.print_blob
+    ci = settings.get_profile("ci")
+    assert ci is not None and ci.derandomize
 
 
 @settings(max_examples=300)
