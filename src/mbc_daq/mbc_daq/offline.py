@@ -35,8 +35,11 @@ from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import Imu
 
-from mbc_daq.bag import BagMetadata, check_bag, iter_bag_messages, read_bag_metadata
+from mbc_daq.bag import BagMessage, BagMetadata, check_bag, iter_bag_messages, read_bag_metadata
 from mbc_daq.bag.errors import BagError
 from mbc_daq.bag.metadata import METADATA_FILENAME
 from mbc_daq.core.analysis import (
@@ -50,6 +53,7 @@ from mbc_daq.core.analysis import (
 )
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER, FilterConfigError
 from mbc_daq.core.glink import GLINK_SAMPLE_RATES_HZ, GLinkConfig
+from mbc_plant.rig_cdr import CdrCodecError, decode_header_frame_id, decode_imu_linear_acceleration
 
 NS_PER_S = 1_000_000_000
 
@@ -274,8 +278,6 @@ def _as_int(source: str, key: str, value: Any) -> int:
 
 def trial_status_message(descriptor: TrialInfo, *, message: str = "") -> Any:
     """The /mbc/trial DiagnosticStatus of a descriptor (level OK, hardware_id 'mbc-rig')."""
-    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
     status = DiagnosticStatus()
     status.level = DiagnosticStatus.OK
     status.name = descriptor.trial_id
@@ -347,21 +349,35 @@ def choose_imu_topic(metadata: BagMetadata, *, topic: str | None = None,
         f"{DEFAULT_IMU_TOPIC}; choose one with --topic")
 
 
-def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str) -> ImuSeries:
-    """Deserialise every message of an Imu topic; sorted by stamp (duplicates refused)."""
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import Imu
+def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str,
+                    metadata: BagMetadata | None = None) -> ImuSeries:
+    """Every message of an Imu topic, sorted by stamp (duplicates refused).
 
+    ``metadata``: the bag's parsed metadata.yaml when the caller has it."""
+    return imu_series(iter_bag_messages(bag_dir, topics=[topic], metadata=metadata),
+                      topic=topic, bag=str(bag_dir))
+
+
+def imu_series(messages: Iterable[BagMessage], *, topic: str, bag: str) -> ImuSeries:
+    """The ImuSeries of a topic's recorded messages (any order; sorted by stamp, stable).
+
+    Stamps and accelerations are read straight from the CDR bytes
+    (mbc_plant.rig_cdr.decode_imu_linear_acceleration, what the live analyzer reads): the
+    same integers and float64 values rclpy's deserialiser gives, ~20× faster. A message the
+    decoder refuses (e.g. big-endian CDR) is deserialised by rclpy instead.
+    """
     stamps: list[int] = []
     rows: list[tuple[float, float, float]] = []
     frame_id = ""
-    for item in iter_bag_messages(bag_dir, topics=[topic]):
-        msg = deserialize_message(item.cdr_bytes, Imu)
-        stamp = msg.header.stamp
-        stamps.append(int(stamp.sec) * NS_PER_S + int(stamp.nanosec))
-        acc = msg.linear_acceleration
-        rows.append((float(acc.x), float(acc.y), float(acc.z)))
-        frame_id = frame_id or str(msg.header.frame_id)
+    for item in messages:
+        try:
+            stamp_ns, x, y, z = decode_imu_linear_acceleration(item.cdr_bytes)
+            frame = frame_id or decode_header_frame_id(item.cdr_bytes)
+        except CdrCodecError:
+            stamp_ns, x, y, z, frame = _imu_by_rclpy(item.cdr_bytes)
+        stamps.append(stamp_ns)
+        rows.append((x, y, z))
+        frame_id = frame_id or frame
     stamps_ns = np.asarray(stamps, dtype=np.int64)
     accel = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
     order = np.argsort(stamps_ns, kind="stable")
@@ -371,9 +387,17 @@ def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str) -> ImuSeries
         if dup.size:
             t_dup = stamp_to_s(*divmod(int(stamps_ns[dup[0]]), NS_PER_S))
             raise OfflineAnalysisError(
-                f"{bag_dir}: {dup.size} samples on {topic} repeat an earlier stamp (first at "
+                f"{bag}: {dup.size} samples on {topic} repeat an earlier stamp (first at "
                 f"{t_dup!r} s): sample times must be distinct")
     return ImuSeries(topic=topic, stamps_ns=stamps_ns, accel_mps2=accel, frame_id=frame_id)
+
+
+def _imu_by_rclpy(data: bytes) -> tuple[int, float, float, float, str]:
+    msg = deserialize_message(data, Imu)
+    stamp = msg.header.stamp
+    acc = msg.linear_acceleration
+    return (int(stamp.sec) * NS_PER_S + int(stamp.nanosec), float(acc.x), float(acc.y),
+            float(acc.z), str(msg.header.frame_id))
 
 
 def _status_level(msg: Any) -> int:
@@ -391,33 +415,43 @@ def read_descriptor(bag_dir: str | os.PathLike[str], metadata: BagMetadata
     message on that topic is the graph's abort and makes the bag unanalysable. The fallback
     is custom_data: a JSON object under DESCRIPTOR_KEY, or the descriptor's keys themselves.
     """
-    found: TrialInfo | None = None
-    if any(t.name == TRIAL_TOPIC and t.type == TRIAL_TYPE for t in metadata.topics):
-        from diagnostic_msgs.msg import DiagnosticStatus
-        from rclpy.serialization import deserialize_message
+    messages: Iterable[BagMessage] = ()
+    if has_trial_topic(metadata):
+        messages = iter_bag_messages(bag_dir, topics=[TRIAL_TOPIC], metadata=metadata)
+    return descriptor_from(messages, metadata, bag=str(bag_dir))
 
-        for item in iter_bag_messages(bag_dir, topics=[TRIAL_TOPIC]):
-            msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
-            if _status_level(msg) == STATUS_STALE:
-                raise OfflineAnalysisError(
-                    f"{bag_dir}: trial {msg.name} was aborted ({msg.message}): its record "
-                    "is not a finished trial")
-            if found is not None or not msg.values:
-                continue
-            pairs = [(str(kv.key), str(kv.value)) for kv in msg.values]
-            if msg.hardware_id and "sweep_id" not in dict(pairs):
-                pairs.append(("sweep_id", str(msg.hardware_id)))
-            found = TrialInfo.from_key_values(str(msg.name), pairs,
-                                              source=f"{bag_dir}: {TRIAL_TOPIC}")
+
+def has_trial_topic(metadata: BagMetadata) -> bool:
+    """The bag recorded the trial descriptor topic (with its type)."""
+    return any(t.name == TRIAL_TOPIC and t.type == TRIAL_TYPE for t in metadata.topics)
+
+
+def descriptor_from(trial_messages: Iterable[BagMessage], metadata: BagMetadata, *,
+                    bag: str) -> tuple[TrialInfo | None, str]:
+    """:func:`read_descriptor` of a bag's recorded /mbc/trial messages (log time order)."""
+    found: TrialInfo | None = None
+    for item in trial_messages:
+        msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
+        if _status_level(msg) == STATUS_STALE:
+            raise OfflineAnalysisError(
+                f"{bag}: trial {msg.name} was aborted ({msg.message}): its record "
+                "is not a finished trial")
+        if found is not None or not msg.values:
+            continue
+        pairs = [(str(kv.key), str(kv.value)) for kv in msg.values]
+        if msg.hardware_id and "sweep_id" not in dict(pairs):
+            pairs.append(("sweep_id", str(msg.hardware_id)))
+        found = TrialInfo.from_key_values(str(msg.name), pairs,
+                                          source=f"{bag}: {TRIAL_TOPIC}")
     if found is not None:
         return found, f"{TRIAL_TOPIC} message"
     text = metadata.custom_data.get(DESCRIPTOR_KEY)
     if text is not None:
-        return (TrialInfo.from_json(text, source=f"{bag_dir}: custom_data[{DESCRIPTOR_KEY}]"),
+        return (TrialInfo.from_json(text, source=f"{bag}: custom_data[{DESCRIPTOR_KEY}]"),
                 "custom_data")
     if all(k in metadata.custom_data for k in ("trial_id", *_REQUIRED)):
         return (TrialInfo.from_mapping(metadata.custom_data,
-                                       source=f"{bag_dir}: custom_data"), "custom_data")
+                                       source=f"{bag}: custom_data"), "custom_data")
     return None, "none"
 
 
@@ -601,13 +635,16 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
     """Recompute one bag's residual RMS (raises OfflineAnalysisError/BagError, actionable)."""
     opts = options if options is not None else OfflineOptions()
     bag = str(bag_dir)
-    status = check_bag(bag_dir)
-    if not status:
-        raise OfflineAnalysisError(f"{bag}: incomplete bag: {status.reason}")
-    metadata = read_bag_metadata(bag_dir)
+    metadata = _complete_bag_metadata(bag_dir)
     topic = choose_imu_topic(metadata, topic=opts.topic, bag=bag)
-    descriptor, descriptor_source = read_descriptor(bag_dir, metadata)
-    series = read_imu_series(bag_dir, topic=topic)
+    # One pass over the bag for both topics: the descriptor's and the samples'.
+    trial_topic = [TRIAL_TOPIC] if has_trial_topic(metadata) else []
+    by_topic: dict[str, list[BagMessage]] = {name: [] for name in (*trial_topic, topic)}
+    for item in iter_bag_messages(bag_dir, topics=by_topic, metadata=metadata):
+        by_topic[item.topic].append(item)
+    descriptor, descriptor_source = descriptor_from(by_topic.get(TRIAL_TOPIC, ()), metadata,
+                                                    bag=bag)
+    series = imu_series(by_topic[topic], topic=topic, bag=bag)
     if len(series) == 0:
         raise OfflineAnalysisError(f"{bag}: topic {topic} holds no messages")
 
@@ -663,6 +700,22 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
         live_rms_mps2=_optional_float(metadata.custom_data.get(LIVE_RMS_KEY), bag=bag,
                                       key=LIVE_RMS_KEY),
         live_saturation_count=live_sat)
+
+
+def _complete_bag_metadata(bag_dir: str | os.PathLike[str]) -> BagMetadata:
+    """The metadata.yaml of a complete bag (parsed once); OfflineAnalysisError otherwise."""
+    meta_path = Path(bag_dir) / METADATA_FILENAME
+    metadata: BagMetadata | None = None
+    if meta_path.is_file():
+        try:
+            metadata = read_bag_metadata(bag_dir)
+        except (BagError, OSError, UnicodeDecodeError):
+            metadata = None  # check_bag says why, in its words
+    status = check_bag(bag_dir, metadata=metadata)
+    if not status:
+        raise OfflineAnalysisError(f"{bag_dir}: incomplete bag: {status.reason}")
+    assert metadata is not None
+    return metadata
 
 
 # -- sweeps ----------------------------------------------------------------------------------

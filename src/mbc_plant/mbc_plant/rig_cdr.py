@@ -340,12 +340,57 @@ def decode_imu_linear_acceleration(data: bytes) -> tuple[int, float, float, floa
     return stamp_ns, values[-3], values[-2], values[-1]
 
 
+def decode_header_frame_id(data: bytes) -> str:
+    """The std_msgs/Header frame_id of a message that starts with a Header."""
+    order = _order(data)
+    _, end = _after_header(data, order)
+    if len(data) < end + ENCAPSULATION_BYTES or end < 13:
+        raise CdrCodecError(f"serialized message of {len(data)} bytes is too short for its "
+                            "header's frame_id")
+    return bytes(data[16:end + ENCAPSULATION_BYTES - 1]).decode()
+
+
+def decode_joint_state(data: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...],
+                                             tuple[float, ...]]:
+    """sensor_msgs/JointState: (stamp ns, position, velocity, effort); names are skipped."""
+    order = _order(data)
+    stamp_ns, at = _after_header(data, order)
+    u32 = struct.Struct(order + "I")
+
+    def count(at: int) -> tuple[int, int]:
+        at = -(-at // 4) * 4
+        if len(data) < at + 4 + ENCAPSULATION_BYTES:
+            raise CdrCodecError(f"serialized JointState of {len(data)} bytes is cut short")
+        return u32.unpack_from(data, at + ENCAPSULATION_BYTES)[0], at + 4
+
+    n_names, at = count(at)
+    for _ in range(n_names):
+        length, at = count(at)
+        at += length
+    sequences = []
+    for _ in range(3):
+        n, at = count(at)
+        if n:
+            at = -(-at // 8) * 8
+            if len(data) < at + 8 * n + ENCAPSULATION_BYTES:
+                raise CdrCodecError(f"serialized JointState of {len(data)} bytes is too "
+                                    f"short for {n} float64")
+            sequences.append(struct.unpack_from(f"{order}{n}d", data,
+                                                at + ENCAPSULATION_BYTES))
+            at += 8 * n
+        else:
+            sequences.append(())
+    return stamp_ns, sequences[0], sequences[1], sequences[2]
+
+
 __all__ = [
     "CdrCodecError",
     "CdrEncoder",
     "clock_encoder",
     "decode_accel_stamped",
+    "decode_header_frame_id",
     "decode_imu_linear_acceleration",
+    "decode_joint_state",
     "decode_vector3_stamped",
     "diagnostic_status_cdr",
     "imu_encoder",

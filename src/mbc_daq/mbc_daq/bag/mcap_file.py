@@ -1,4 +1,4 @@
-"""McapFileWriter: the MCAP records of a rosbag2 bag, packed at the analyzer's message rate.
+"""McapFileWriter and McapFileReader: a rosbag2 bag's MCAP file, at the analyzer's message rate.
 
 The analyzer records ~7 messages per control tick. ``mcap.writer.Writer`` builds each message
 as a dataclass and serialises it field by field through a BytesIO (~7 µs a message on the
@@ -17,15 +17,31 @@ offsets, with its CRC in the footer. tests/mbc_daq/test_bag_writer.py compares t
 writers' files for random messages.
 
 Not thread-safe: Rosbag2McapWriter serialises the calls.
+
+Reading. ``mcap.reader`` parses every record of every chunk it opens as a dataclass through a
+Python byte stream (~0.5 µs a field): re-analysing a sweep spent most of its time there, on
+the ~27 000 messages of a bag of which it needed the ~2 500 of one topic.
+:class:`McapFileReader` reads a finished file by its summary instead: the chunk indexes say
+which chunks hold a channel and where that chunk's message index lies, the message index
+gives each message's offset in the decompressed chunk, and a message is then one slice of
+those bytes. Chunks without message indexes (other writers may omit them) are scanned record
+by record. The order is ``mcap.reader``'s: by log time, ties in file order (chunk offset,
+then position in the chunk), or file order. Like ``mcap.reader``'s default it does not check
+CRCs. tests/mbc_daq/test_bag_writer.py compares its messages with ``mcap.reader``'s.
 """
 
 from __future__ import annotations
 
+import mmap
+import os
 import struct
 import zlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
-from typing import IO, Literal
+from types import TracebackType
+from typing import IO, Literal, NamedTuple, Self
+
+from mbc_daq.bag.errors import BagFormatError
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -60,6 +76,10 @@ _ID_U64 = struct.Struct("<HQ")
 _STATISTICS = struct.Struct("<BQQHIIIIQQI")
 _SUMMARY_OFFSET = struct.Struct("<BQBQQ")
 _FOOTER_HEAD = struct.Struct("<BQQQ")
+_FOOTER = struct.Struct("<BQQQI")  # record header, summary start, summary offset start, CRC
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")  # times, chunk offset, length, offsets' length
+_CHUNK_FIELDS = struct.Struct("<QQQI")  # a chunk's times, uncompressed size and CRC
+_MESSAGE_HEAD = struct.Struct("<BQHIQ")  # record header, channel, sequence, log time
 
 
 def _string(text: str) -> bytes:
@@ -74,6 +94,28 @@ def _map(entries: Mapping[str, str]) -> bytes:
 
 def _record(opcode: int, body: bytes) -> bytes:
     return _RECORD.pack(opcode, len(body)) + body
+
+
+def _decompressor(compression: str) -> Callable[[bytes | memoryview, int], bytes] | None:
+    """The decompressing function (data, uncompressed size) of a chunk compression string."""
+    if compression == "zstd":
+        import zstandard
+
+        zstd = zstandard.ZstdDecompressor()
+
+        def unzstd(data: bytes | memoryview, size: int) -> bytes:
+            return zstd.decompress(data, max_output_size=size)
+        return unzstd
+    if compression == "lz4":
+        import lz4.frame  # type: ignore[import-untyped,unused-ignore]
+
+        def unlz4(data: bytes | memoryview, size: int) -> bytes:
+            out: bytes = lz4.frame.decompress(data)
+            return out
+        return unlz4
+    if compression == "":
+        return None
+    raise BagFormatError(f"chunk compression {compression!r} is not one of zstd, lz4 or none")
 
 
 def _compressor(compression: Compression) -> tuple[bytes, Callable[[bytes], bytes] | None]:
@@ -274,6 +316,270 @@ class McapFileWriter:
             len(self._metadata_indexes), len(self._chunk_indexes),
             0 if self._start_ns is None else self._start_ns, self._end_ns, 10 * len(counts))
         return body + b"".join(_ID_U64.pack(cid, n) for cid, n in counts.items())
+
+
+# -- reading ---------------------------------------------------------------------------------
+
+class McapSchema(NamedTuple):
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+class McapChannel(NamedTuple):
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+    metadata: Mapping[str, str]
+
+
+class McapMessage(NamedTuple):
+    """One message: its channel, log time (ns) and bytes."""
+
+    channel_id: int
+    log_time_ns: int
+    data: bytes
+
+
+class _Fields:
+    """Little-endian fields read one after another from a buffer (bounds checked)."""
+
+    def __init__(self, buf: bytes | memoryview | mmap.mmap, start: int, end: int) -> None:
+        self.buf, self.at, self.end = buf, start, end
+
+    def take(self, fmt: struct.Struct) -> tuple[int, ...]:
+        if self.at + fmt.size > self.end:
+            raise BagFormatError("MCAP record is shorter than its fields")
+        values = fmt.unpack_from(self.buf, self.at)
+        self.at += fmt.size
+        return values
+
+    def u16(self) -> int:
+        return self.take(_U16)[0]
+
+    def u32(self) -> int:
+        return self.take(_U32)[0]
+
+    def u64(self) -> int:
+        return self.take(_U64)[0]
+
+    def raw(self, length: int) -> bytes:
+        if self.at + length > self.end:
+            raise BagFormatError("MCAP record is shorter than its fields")
+        out = bytes(self.buf[self.at:self.at + length])
+        self.at += length
+        return out
+
+    def string(self) -> str:
+        return self.raw(self.u32()).decode()
+
+    def string_map(self) -> dict[str, str]:
+        stop = self.at + self.u32()
+        out: dict[str, str] = {}
+        while self.at < stop:
+            key = self.string()
+            out[key] = self.string()
+        return out
+
+
+def _records(buf: bytes | memoryview | mmap.mmap, start: int, end: int
+             ) -> list[tuple[int, int, int]]:
+    """(opcode, body start, body end) of the records in buf[start:end]."""
+    out = []
+    at = start
+    while at < end:
+        if at + _RECORD.size > end:
+            raise BagFormatError(f"MCAP record header at byte {at} is cut short")
+        opcode, length = _RECORD.unpack_from(buf, at)
+        body = at + _RECORD.size
+        if body + length > end:
+            raise BagFormatError(f"MCAP record at byte {at} ({length} bytes) runs past its "
+                                 "section")
+        out.append((opcode, body, body + length))
+        at = body + length
+    return out
+
+
+class McapFileReader:
+    """A finished MCAP file read by its summary (see the module doc); raises BagFormatError
+    (or OSError) when the file is not a finished MCAP file: no magic at either end, no
+    footer or summary, or no statistics record in the summary.
+
+    ``indexed`` is False when the summary has no chunk indexes (an unchunked file, or a
+    writer that indexes nothing): then :meth:`messages` cannot be used.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        with open(path, "rb") as stream:
+            if stream.read(len(MAGIC)) != MAGIC:
+                raise BagFormatError("not an MCAP file (bad leading magic)")
+            size = os.fstat(stream.fileno()).st_size
+            if size < 2 * len(MAGIC) + _FOOTER.size:
+                raise BagFormatError("MCAP file is truncated")
+            self._buf = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
+            self._read_summary(size)
+        except BaseException:
+            self.close()
+            raise
+
+    def _read_summary(self, size: int) -> None:
+        buf = self._buf
+        if buf[size - len(MAGIC):] != MAGIC:
+            raise BagFormatError("MCAP file has no footer magic: writing was interrupted")
+        footer_at = size - len(MAGIC) - _FOOTER.size
+        opcode, length, summary_start, summary_offset_start, _ = _FOOTER.unpack_from(
+            buf, footer_at)
+        if opcode != OP_FOOTER or length != _FOOTER.size - _RECORD.size:
+            raise BagFormatError("MCAP file has no footer record before its closing magic")
+        if summary_start == 0:
+            raise BagFormatError("MCAP file has no summary section")
+        summary_end = summary_offset_start or footer_at
+        if not len(MAGIC) <= summary_start <= summary_end <= footer_at:
+            raise BagFormatError("MCAP footer points outside the file")
+        self.schemas: dict[int, McapSchema] = {}
+        self.channels: dict[int, McapChannel] = {}
+        self._chunks: list[tuple[int, int, dict[int, int], str, int]] = []
+        """(chunk offset, chunk length, channel → message index offset, compression,
+        uncompressed size) per chunk index, in file order."""
+        statistics: int | None = None
+        for opcode, start, end in _records(buf, summary_start, summary_end):
+            f = _Fields(buf, start, end)
+            if opcode == OP_SCHEMA:
+                sid = f.u16()
+                self.schemas[sid] = McapSchema(sid, f.string(), f.string(), f.raw(f.u32()))
+            elif opcode == OP_CHANNEL:
+                cid, sid = f.u16(), f.u16()
+                self.channels[cid] = McapChannel(cid, sid, f.string(), f.string(),
+                                                 f.string_map())
+            elif opcode == OP_STATISTICS:
+                statistics = f.u64()
+            elif opcode == OP_CHUNK_INDEX:
+                _, _, offset, chunk_length, map_length = f.take(_CHUNK_INDEX_HEAD)
+                stop = f.at + map_length
+                index_offsets: dict[int, int] = {}
+                while f.at < stop:
+                    cid = f.u16()
+                    index_offsets[cid] = f.u64()
+                f.u64()  # message index length
+                compression = f.string()
+                f.u64()  # compressed size
+                uncompressed = f.u64()
+                if offset + chunk_length > summary_start:
+                    raise BagFormatError(f"MCAP chunk index points past the data section "
+                                         f"(chunk at byte {offset})")
+                self._chunks.append((offset, chunk_length, index_offsets, compression,
+                                     uncompressed))
+        if statistics is None:
+            raise BagFormatError("MCAP file has no summary statistics")
+        self.message_count: int = statistics
+        self._chunks.sort(key=lambda c: c[0])
+        self.indexed: bool = bool(self._chunks) or statistics == 0
+
+    def close(self) -> None:
+        self._buf.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def channel_ids(self, topics: Collection[str] | None) -> set[int]:
+        """The ids of the channels of these topics (every channel for None)."""
+        return {c.id for c in self.channels.values() if topics is None or c.topic in topics}
+
+    def messages(self, channel_ids: Collection[int], *, log_time_order: bool = True
+                 ) -> list[McapMessage]:
+        """Every message of these channels, by log time (ties in file order) or in file
+        order; only the chunks that hold them are decompressed."""
+        if not self.indexed:
+            raise BagFormatError("MCAP file has no chunk indexes to read messages by")
+        wanted = frozenset(channel_ids)
+        found: list[tuple[int, int, int, McapMessage]] = []
+        for offset, length, index_offsets, compression, size in self._chunks:
+            if index_offsets and wanted.isdisjoint(index_offsets):
+                continue
+            records = self._chunk_records(offset, length, compression, size)
+            if index_offsets:
+                for cid in wanted.intersection(index_offsets):
+                    for log_time, at in self._message_index(index_offsets[cid], cid):
+                        found.append((log_time, offset, at,
+                                      _message_at(records, at, cid, log_time)))
+            else:
+                for at, message in _scan_chunk(records, wanted):
+                    found.append((message.log_time_ns, offset, at, message))
+        if log_time_order:
+            found.sort(key=lambda item: (item[0], item[1], item[2]))
+        else:
+            found.sort(key=lambda item: (item[1], item[2]))
+        return [item[3] for item in found]
+
+    def _chunk_records(self, offset: int, length: int, compression: str, size: int) -> bytes:
+        buf = self._buf
+        opcode, record_length = _RECORD.unpack_from(buf, offset)
+        if opcode != OP_CHUNK or _RECORD.size + record_length != length:
+            raise BagFormatError(f"MCAP chunk index points at byte {offset}, which is not a "
+                                 "chunk of the indexed length")
+        f = _Fields(buf, offset + _RECORD.size, offset + length)
+        f.take(_CHUNK_FIELDS)
+        name = f.string()
+        compressed = f.u64()
+        if f.at + compressed > offset + length or name != compression:
+            raise BagFormatError(f"MCAP chunk at byte {offset} disagrees with its index")
+        data = memoryview(buf)[f.at:f.at + compressed]
+        try:
+            decompress = _decompressor(name)
+            records = bytes(data) if decompress is None else decompress(data, size)
+        finally:
+            data.release()
+        if len(records) != size:
+            raise BagFormatError(f"MCAP chunk at byte {offset} holds {len(records)} bytes, "
+                                 f"its index says {size}")
+        return records
+
+    def _message_index(self, at: int, channel_id: int) -> list[tuple[int, int]]:
+        """(log time, offset in the chunk) of a channel's messages in one chunk."""
+        opcode, length = _RECORD.unpack_from(self._buf, at)
+        f = _Fields(self._buf, at + _RECORD.size, at + _RECORD.size + length)
+        if opcode != OP_MESSAGE_INDEX or f.u16() != channel_id:
+            raise BagFormatError(f"MCAP message index of channel {channel_id} expected at "
+                                 f"byte {at}")
+        n = f.u32()
+        if n % 16 or f.at + n > f.end:
+            raise BagFormatError(f"MCAP message index at byte {at} is malformed")
+        flat = struct.unpack_from(f"<{n // 8}Q", self._buf, f.at)
+        return list(zip(flat[::2], flat[1::2], strict=True))
+
+
+def _message_at(records: bytes, at: int, channel_id: int, log_time: int) -> McapMessage:
+    if at + _MESSAGE_HEAD.size > len(records):
+        raise BagFormatError(f"MCAP message index points past its chunk (offset {at})")
+    opcode, length, cid, _, log = _MESSAGE_HEAD.unpack_from(records, at)
+    end = at + _RECORD.size + length
+    if opcode != OP_MESSAGE or cid != channel_id or log != log_time or end > len(records):
+        raise BagFormatError(f"MCAP message index entry (offset {at}) is not a message of "
+                             f"channel {channel_id} at {log_time} ns")
+    return McapMessage(cid, log, records[at + _MESSAGE.size:end])
+
+
+def _scan_chunk(records: bytes, wanted: frozenset[int]) -> list[tuple[int, McapMessage]]:
+    """(offset, message) of the wanted channels' messages, read record by record."""
+    out = []
+    for opcode, start, end in _records(records, 0, len(records)):
+        if opcode != OP_MESSAGE:
+            continue
+        if end - start < MESSAGE_HEADER_BYTES:
+            raise BagFormatError("MCAP message record is shorter than its header")
+        cid = _U16.unpack_from(records, start)[0]
+        if cid in wanted:
+            log = _U64.unpack_from(records, start + 6)[0]
+            out.append((start - _RECORD.size,
+                        McapMessage(cid, log, records[start + MESSAGE_HEADER_BYTES:end])))
+    return out
 
 
 def _chunk_index_record(c: _ChunkIndex, compression: bytes) -> bytes:

@@ -30,6 +30,9 @@ STORAGE_IDENTIFIER = "mcap"
 SERIALIZATION_FORMAT = "cdr"
 TIME_MAX_NS = (1 << 63) - 1
 """rosbag2's starting_time of a bag without messages (time_point::max())."""
+_SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's safe loader where PyYAML has it (~50× faster than the pure-Python one on a
+bag's metadata.yaml; the same values), else the pure-Python one."""
 
 
 @dataclass(frozen=True)
@@ -133,7 +136,7 @@ class BagMetadata:
     def from_yaml(cls, text: str) -> BagMetadata:
         """Parse metadata.yaml text (version 9, or older with QoS as a YAML string)."""
         try:
-            doc = yaml.safe_load(text)
+            doc = yaml.load(text, Loader=_SAFE_LOADER)
         except yaml.YAMLError as err:
             raise BagFormatError(f"metadata.yaml is not valid YAML: {err}") from None
         try:

@@ -4,6 +4,11 @@ A bag is *complete* when its metadata.yaml exists and parses, every storage file
 exists, each MCAP file ends with a valid footer and summary, and the summary's message
 counts agree with metadata.yaml. :class:`~mbc_daq.bag.writer.Rosbag2McapWriter` writes
 metadata.yaml last, so a writer that was killed leaves a bag that fails this check.
+
+Complete bags are read by their MCAP summary and message indexes
+(:class:`~mbc_daq.bag.mcap_file.McapFileReader`: only the chunks holding the wanted topics
+are decompressed and only their messages are cut out); a file without chunk indexes is read
+with ``mcap.reader``, and an incomplete one is salvaged with ``mcap``'s stream reader.
 """
 
 from __future__ import annotations
@@ -21,9 +26,8 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 
 from mbc_daq.bag.errors import BagFormatError, IncompleteBagError
+from mbc_daq.bag.mcap_file import McapFileReader
 from mbc_daq.bag.metadata import METADATA_FILENAME, BagMetadata, read_metadata_file
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 class BagMessage(NamedTuple):
@@ -46,18 +50,22 @@ class Completeness:
         return self.complete
 
 
-def check_bag(bag_dir: str | os.PathLike[str]) -> Completeness:
-    """Check a bag directory for completeness (see module doc); never raises for bad bags."""
+def check_bag(bag_dir: str | os.PathLike[str], *,
+              metadata: BagMetadata | None = None) -> Completeness:
+    """Check a bag directory for completeness (see module doc); never raises for bad bags.
+
+    ``metadata``: the bag's metadata.yaml when the caller has already parsed it."""
     directory = Path(bag_dir)
     meta_path = directory / METADATA_FILENAME
     if not directory.is_dir():
         return Completeness(False, f"{directory} is not a directory")
     if not meta_path.is_file():
         return Completeness(False, f"{meta_path} is missing: the writer did not close the bag")
-    try:
-        metadata = read_metadata_file(meta_path)
-    except (BagFormatError, OSError, UnicodeDecodeError) as err:
-        return Completeness(False, f"{meta_path} is unreadable: {err}")
+    if metadata is None:
+        try:
+            metadata = read_metadata_file(meta_path)
+        except (BagFormatError, OSError, UnicodeDecodeError) as err:
+            return Completeness(False, f"{meta_path} is unreadable: {err}")
     if metadata.storage_identifier != "mcap":
         return Completeness(False, f"storage_identifier is {metadata.storage_identifier!r}, "
                                    "not 'mcap'")
@@ -102,32 +110,52 @@ def iter_bag_messages(
     topics: Iterable[str] | None = None,
     log_time_order: bool = True,
     require_complete: bool = True,
+    metadata: BagMetadata | None = None,
 ) -> Iterator[BagMessage]:
     """Iterate a bag's messages as (topic, type_name, cdr_bytes, log_time_ns).
 
     ``log_time_order`` sorts by log time (ties keep recording order); otherwise messages come
     in recording order. With ``require_complete=False`` an interrupted bag is read as far as
-    its data go (recording order, chunks that reached the disk).
+    its data go (recording order, chunks that reached the disk). ``metadata``: the bag's
+    parsed metadata.yaml when the caller has it (spares parsing it again).
     """
     directory = Path(bag_dir)
     wanted = None if topics is None else frozenset(topics)
     if require_complete:
-        status = check_bag(directory)
+        if metadata is None:
+            metadata = read_bag_metadata(directory) if (
+                directory / METADATA_FILENAME).is_file() else None
+        status = check_bag(directory, metadata=metadata)
         if not status:
             raise IncompleteBagError(f"bag {directory} is incomplete: {status.reason}")
-        paths = [directory / p for p in read_bag_metadata(directory).relative_file_paths]
-    else:
-        paths = sorted(directory.glob("*.mcap"), key=_split_index)
-    for path in paths:
+        assert metadata is not None
+        for rel in metadata.relative_file_paths:
+            yield from _indexed(directory / rel, wanted, log_time_order=log_time_order)
+        return
+    for path in sorted(directory.glob("*.mcap"), key=_split_index):
         with open(path, "rb") as stream:
-            if require_complete:
-                reader = make_reader(stream)
-                for schema, channel, message in reader.iter_messages(
-                        topics=None if wanted is None else sorted(wanted),
-                        log_time_order=log_time_order):
-                    yield _bag_message(schema, channel, message)
-            else:
-                yield from _salvage(stream, wanted)
+            yield from _salvage(stream, wanted)
+
+
+def _indexed(path: Path, wanted: frozenset[str] | None, *, log_time_order: bool
+             ) -> Iterator[BagMessage]:
+    """A finished MCAP file's messages, by its indexes (mcap.reader if it has none)."""
+    with McapFileReader(path) as mcap:
+        if mcap.indexed:
+            types = {c.id: ("" if (s := mcap.schemas.get(c.schema_id)) is None else s.name)
+                     for c in mcap.channels.values()}
+            topics = {c.id: c.topic for c in mcap.channels.values()}
+            messages = mcap.messages(mcap.channel_ids(wanted), log_time_order=log_time_order)
+            for m in messages:
+                yield BagMessage(topic=topics[m.channel_id], type_name=types[m.channel_id],
+                                 cdr_bytes=m.data, log_time_ns=m.log_time_ns)
+            return
+    with open(path, "rb") as stream:
+        reader = make_reader(stream)
+        for schema, channel, message in reader.iter_messages(
+                topics=None if wanted is None else sorted(wanted),
+                log_time_order=log_time_order):
+            yield _bag_message(schema, channel, message)
 
 
 def _bag_message(schema: Schema | None, channel: Channel, message: Message) -> BagMessage:
@@ -159,21 +187,8 @@ def _salvage(stream: object, wanted: frozenset[str] | None) -> Iterator[BagMessa
 
 def _finished_mcap_message_count(path: Path) -> int:
     """Message count from the summary of a finished MCAP file; raises if it is not finished."""
-    with open(path, "rb") as stream:
-        head = stream.read(len(MCAP_MAGIC))
-        if head != MCAP_MAGIC:
-            raise BagFormatError("not an MCAP file (bad leading magic)")
-        stream.seek(0, os.SEEK_END)
-        if stream.tell() < 2 * len(MCAP_MAGIC):
-            raise BagFormatError("MCAP file is truncated")
-        stream.seek(-len(MCAP_MAGIC), os.SEEK_END)
-        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise BagFormatError("MCAP file has no footer magic: writing was interrupted")
-        stream.seek(0)
-        summary = make_reader(stream).get_summary()
-    if summary is None or summary.statistics is None:
-        raise BagFormatError("MCAP file has no summary statistics")
-    return int(summary.statistics.message_count)
+    with McapFileReader(path) as mcap:
+        return mcap.message_count
 
 
 def _split_index(path: Path) -> tuple[int, str]:
