@@ -39,7 +39,14 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
-from mbc_daq.bag import BagMessage, BagMetadata, check_bag, iter_bag_messages, read_bag_metadata
+from mbc_daq.bag import (
+    BagMessage,
+    BagMetadata,
+    check_bag,
+    iter_bag_messages,
+    read_bag_metadata,
+    read_fixed_size_messages,
+)
 from mbc_daq.bag.errors import BagError
 from mbc_daq.bag.metadata import METADATA_FILENAME
 from mbc_daq.core.analysis import (
@@ -53,7 +60,12 @@ from mbc_daq.core.analysis import (
 )
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER, FilterConfigError
 from mbc_daq.core.glink import GLINK_SAMPLE_RATES_HZ, GLinkConfig
-from mbc_plant.rig_cdr import CdrCodecError, decode_header_frame_id, decode_imu_linear_acceleration
+from mbc_plant.rig_cdr import (
+    CdrCodecError,
+    decode_header_frame_id,
+    decode_imu_linear_acceleration,
+    decode_imu_linear_accelerations,
+)
 
 NS_PER_S = 1_000_000_000
 
@@ -353,19 +365,32 @@ def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str,
                     metadata: BagMetadata | None = None) -> ImuSeries:
     """Every message of an Imu topic, sorted by stamp (duplicates refused).
 
-    ``metadata``: the bag's parsed metadata.yaml when the caller has it."""
+    Stamps and accelerations are read straight from the CDR bytes, as the live analyzer
+    reads them (mbc_plant.rig_cdr): the same integers and float64 values as rclpy's
+    deserialiser. Messages of one length are decoded as one array
+    (mbc_daq.bag.read_fixed_size_messages, rig_cdr.decode_imu_linear_accelerations), others
+    one by one (:func:`imu_series`). ``metadata``: the bag's parsed metadata.yaml when the
+    caller has it.
+    """
+    bag = str(bag_dir)
+    fixed = read_fixed_size_messages(bag_dir, topic=topic, metadata=metadata)
+    if fixed is not None:
+        try:
+            stamps_ns, accel = decode_imu_linear_accelerations(fixed.payloads)
+        except CdrCodecError:
+            pass
+        else:
+            frame_id = decode_header_frame_id(bytes(fixed.payloads[0])) if len(
+                stamps_ns) else ""
+            return _series(topic, stamps_ns, accel, frame_id, bag=bag)
     return imu_series(iter_bag_messages(bag_dir, topics=[topic], metadata=metadata),
-                      topic=topic, bag=str(bag_dir))
+                      topic=topic, bag=bag)
 
 
 def imu_series(messages: Iterable[BagMessage], *, topic: str, bag: str) -> ImuSeries:
-    """The ImuSeries of a topic's recorded messages (any order; sorted by stamp, stable).
-
-    Stamps and accelerations are read straight from the CDR bytes
-    (mbc_plant.rig_cdr.decode_imu_linear_acceleration, what the live analyzer reads): the
-    same integers and float64 values rclpy's deserialiser gives, ~20× faster. A message the
-    decoder refuses (e.g. big-endian CDR) is deserialised by rclpy instead.
-    """
+    """The ImuSeries of a topic's recorded messages (in recording or log-time order),
+    decoded one by one with rig_cdr.decode_imu_linear_acceleration; a message it refuses
+    (e.g. big-endian CDR) is deserialised by rclpy instead."""
     stamps: list[int] = []
     rows: list[tuple[float, float, float]] = []
     frame_id = ""
@@ -378,8 +403,13 @@ def imu_series(messages: Iterable[BagMessage], *, topic: str, bag: str) -> ImuSe
         stamps.append(stamp_ns)
         rows.append((x, y, z))
         frame_id = frame_id or frame
-    stamps_ns = np.asarray(stamps, dtype=np.int64)
-    accel = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    return _series(topic, np.asarray(stamps, dtype=np.int64),
+                   np.asarray(rows, dtype=np.float64).reshape(-1, 3), frame_id, bag=bag)
+
+
+def _series(topic: str, stamps_ns: IntArray, accel: FloatArray, frame_id: str, *,
+            bag: str) -> ImuSeries:
+    """Sorted by stamp (stable: ties keep the recorded order), repeated stamps refused."""
     order = np.argsort(stamps_ns, kind="stable")
     stamps_ns, accel = stamps_ns[order], accel[order]
     if stamps_ns.size > 1:
@@ -637,14 +667,8 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
     bag = str(bag_dir)
     metadata = _complete_bag_metadata(bag_dir)
     topic = choose_imu_topic(metadata, topic=opts.topic, bag=bag)
-    # One pass over the bag for both topics: the descriptor's and the samples'.
-    trial_topic = [TRIAL_TOPIC] if has_trial_topic(metadata) else []
-    by_topic: dict[str, list[BagMessage]] = {name: [] for name in (*trial_topic, topic)}
-    for item in iter_bag_messages(bag_dir, topics=by_topic, metadata=metadata):
-        by_topic[item.topic].append(item)
-    descriptor, descriptor_source = descriptor_from(by_topic.get(TRIAL_TOPIC, ()), metadata,
-                                                    bag=bag)
-    series = imu_series(by_topic[topic], topic=topic, bag=bag)
+    descriptor, descriptor_source = read_descriptor(bag_dir, metadata)
+    series = read_imu_series(bag_dir, topic=topic, metadata=metadata)
     if len(series) == 0:
         raise OfflineAnalysisError(f"{bag}: topic {topic} holds no messages")
 

@@ -25,6 +25,8 @@ import struct
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.serialization import serialize_message
@@ -340,6 +342,29 @@ def decode_imu_linear_acceleration(data: bytes) -> tuple[int, float, float, floa
     return stamp_ns, values[-3], values[-2], values[-1]
 
 
+def decode_imu_linear_accelerations(rows: npt.NDArray[np.uint8]
+                                    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """:func:`decode_imu_linear_acceleration` of n messages at once, ``rows`` (n × L) holding
+    their bytes, all with the same frame_id length: (stamps ns, n × 3 accelerations), the
+    same integers and float64 bits. CdrCodecError if the rows do not share that layout."""
+    n, width = rows.shape
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=np.float64)
+    first = bytes(rows[0])
+    order = _order(first)
+    _, end = _after_header(first, order)
+    at = -(-end // 8) * 8 + ENCAPSULATION_BYTES + 8 * (4 + 9 + 3 + 9)
+    if width < at + 24:
+        raise CdrCodecError(f"serialized messages of {width} bytes are too short for an Imu")
+    if (np.any(rows[:, :2] != np.frombuffer(_CDR_LE, dtype=np.uint8))
+            or np.any(rows[:, 12:16] != rows[0, 12:16])):
+        raise CdrCodecError("the messages differ in encapsulation or frame_id length")
+    sec = rows[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
+    nanosec = rows[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
+    accel: npt.NDArray[np.float64] = rows[:, at:at + 24].copy().view("<f8")
+    return sec * NS_PER_S + nanosec, accel
+
+
 def decode_header_frame_id(data: bytes) -> str:
     """The std_msgs/Header frame_id of a message that starts with a Header."""
     order = _order(data)
@@ -390,6 +415,7 @@ __all__ = [
     "decode_accel_stamped",
     "decode_header_frame_id",
     "decode_imu_linear_acceleration",
+    "decode_imu_linear_accelerations",
     "decode_joint_state",
     "decode_vector3_stamped",
     "diagnostic_status_cdr",

@@ -26,10 +26,12 @@ from mbc_daq.bag.qos import QosDescription, QosLike
 from mbc_daq.bag.reader import (
     BagMessage,
     Completeness,
+    FixedSizeMessages,
     bag_is_complete,
     check_bag,
     iter_bag_messages,
     read_bag_metadata,
+    read_fixed_size_messages,
 )
 from mbc_daq.bag.schema import MessageDefinition, MessageDefinitionSource, ros_type_name
 from mbc_daq.bag.writer import Rosbag2McapWriter
@@ -44,6 +46,7 @@ __all__ = [
     "Completeness",
     "DuplicateTopicError",
     "FileInfo",
+    "FixedSizeMessages",
     "IncompleteBagError",
     "InvalidQosError",
     "InvalidTimestampError",
@@ -62,5 +65,6 @@ __all__ = [
     "check_bag",
     "iter_bag_messages",
     "read_bag_metadata",
+    "read_fixed_size_messages",
     "ros_type_name",
 ]

@@ -41,6 +41,9 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import IO, Literal, NamedTuple, Self
 
+import numpy as np
+import numpy.typing as npt
+
 from mbc_daq.bag.errors import BagFormatError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -321,18 +324,20 @@ class McapFileWriter:
 # -- reading ---------------------------------------------------------------------------------
 
 class McapSchema(NamedTuple):
+    """A schema's id and names (its definition text is not read)."""
+
     id: int
     name: str
     encoding: str
-    data: bytes
 
 
 class McapChannel(NamedTuple):
+    """A channel's ids, topic and encoding (its metadata map is not read)."""
+
     id: int
     schema_id: int
     topic: str
     message_encoding: str
-    metadata: Mapping[str, str]
 
 
 class McapMessage(NamedTuple):
@@ -374,14 +379,6 @@ class _Fields:
 
     def string(self) -> str:
         return self.raw(self.u32()).decode()
-
-    def string_map(self) -> dict[str, str]:
-        stop = self.at + self.u32()
-        out: dict[str, str] = {}
-        while self.at < stop:
-            key = self.string()
-            out[key] = self.string()
-        return out
 
 
 def _records(buf: bytes | memoryview | mmap.mmap, start: int, end: int
@@ -449,11 +446,10 @@ class McapFileReader:
             f = _Fields(buf, start, end)
             if opcode == OP_SCHEMA:
                 sid = f.u16()
-                self.schemas[sid] = McapSchema(sid, f.string(), f.string(), f.raw(f.u32()))
+                self.schemas[sid] = McapSchema(sid, f.string(), f.string())
             elif opcode == OP_CHANNEL:
                 cid, sid = f.u16(), f.u16()
-                self.channels[cid] = McapChannel(cid, sid, f.string(), f.string(),
-                                                 f.string_map())
+                self.channels[cid] = McapChannel(cid, sid, f.string(), f.string())
             elif opcode == OP_STATISTICS:
                 statistics = f.u64()
             elif opcode == OP_CHUNK_INDEX:
@@ -517,6 +513,69 @@ class McapFileReader:
         else:
             found.sort(key=lambda item: (item[1], item[2]))
         return [item[3] for item in found]
+
+    def fixed_size_payloads(self, channel_id: int
+                            ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]] | None:
+        """(log times, n × L bytes) of a channel's messages, in :meth:`messages`' log time
+        order, when all n have the same length L and every chunk has message indexes (None
+        otherwise: use :meth:`messages`). The messages are cut out of the chunks by array
+        indexing, with no Python work per message."""
+        if not self.indexed:
+            return None
+        times, chunk_at, record_at, rows = [], [], [], []
+        width: int | None = None
+        for offset, length, index_offsets, compression, size in self._chunks:
+            if not index_offsets:
+                return None
+            if channel_id not in index_offsets:
+                continue
+            log, at = self._message_index_array(index_offsets[channel_id], channel_id)
+            if at.size == 0:
+                continue
+            records = np.frombuffer(self._chunk_records(offset, length, compression, size),
+                                    dtype=np.uint8)
+            if int(at.max()) + _MESSAGE.size > records.size:
+                raise BagFormatError(f"MCAP message index points past its chunk (chunk at "
+                                     f"byte {offset})")
+            head = records[at[:, None] + np.arange(_MESSAGE.size)]
+            record_length = head[:, 1:9].copy().view("<u8")[:, 0]
+            if (np.any(head[:, 0] != OP_MESSAGE)
+                    or np.any(record_length < MESSAGE_HEADER_BYTES)
+                    or np.any(record_length > records.size)
+                    or np.any(head[:, 9:11].copy().view("<u2")[:, 0] != channel_id)
+                    or np.any(head[:, 15:23].copy().view("<u8")[:, 0] != log)
+                    or np.any(at + _RECORD.size + record_length.astype(np.int64)
+                              > records.size)):
+                raise BagFormatError(f"MCAP message index of channel {channel_id} (chunk at "
+                                     f"byte {offset}) does not point at its messages")
+            lengths = record_length.astype(np.int64) - MESSAGE_HEADER_BYTES
+            if width is None:
+                width = int(lengths[0])
+            if np.any(lengths != width):
+                return None
+            rows.append(records[(at + _MESSAGE.size)[:, None] + np.arange(width)])
+            times.append(log)
+            chunk_at.append(np.full(at.size, offset, dtype=np.int64))
+            record_at.append(at)
+        if width is None:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=np.uint8)
+        log_times = np.concatenate(times)
+        order = np.lexsort((np.concatenate(record_at), np.concatenate(chunk_at), log_times))
+        return log_times[order].astype(np.int64), np.concatenate(rows)[order]
+
+    def _message_index_array(self, at: int, channel_id: int
+                             ) -> tuple[npt.NDArray[np.uint64], npt.NDArray[np.int64]]:
+        """:meth:`_message_index` as arrays (log times, offsets in the chunk)."""
+        opcode, length = _RECORD.unpack_from(self._buf, at)
+        f = _Fields(self._buf, at + _RECORD.size, at + _RECORD.size + length)
+        if opcode != OP_MESSAGE_INDEX or f.u16() != channel_id:
+            raise BagFormatError(f"MCAP message index of channel {channel_id} expected at "
+                                 f"byte {at}")
+        n = f.u32()
+        if n % 16 or f.at + n > f.end:
+            raise BagFormatError(f"MCAP message index at byte {at} is malformed")
+        pairs = np.frombuffer(f.raw(n), dtype="<u8").reshape(-1, 2)
+        return pairs[:, 0].astype(np.uint64), pairs[:, 1].astype(np.int64)
 
     def _chunk_records(self, offset: int, length: int, compression: str, size: int) -> bytes:
         buf = self._buf

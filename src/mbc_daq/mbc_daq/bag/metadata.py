@@ -31,8 +31,8 @@ SERIALIZATION_FORMAT = "cdr"
 TIME_MAX_NS = (1 << 63) - 1
 """rosbag2's starting_time of a bag without messages (time_point::max())."""
 _SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-"""libyaml's safe loader where PyYAML has it (~50× faster than the pure-Python one on a
-bag's metadata.yaml; the same values), else the pure-Python one."""
+"""libyaml's safe loader where PyYAML has it (the same values; 4.6 ms instead of 43 ms for a
+sweep bag's 10 kB metadata.yaml on the 2-core development machine), else the pure-Python one."""
 
 
 @dataclass(frozen=True)

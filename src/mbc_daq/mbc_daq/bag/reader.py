@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
+import numpy.typing as npt
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
@@ -135,6 +137,46 @@ def iter_bag_messages(
     for path in sorted(directory.glob("*.mcap"), key=_split_index):
         with open(path, "rb") as stream:
             yield from _salvage(stream, wanted)
+
+
+class FixedSizeMessages(NamedTuple):
+    """A topic's messages as one array: row i holds the bytes of the i-th message."""
+
+    log_times_ns: npt.NDArray[np.int64]
+    payloads: npt.NDArray[np.uint8]
+
+
+def read_fixed_size_messages(bag_dir: str | os.PathLike[str], *, topic: str,
+                             metadata: BagMetadata | None = None) -> FixedSizeMessages | None:
+    """A complete bag's messages of one topic as an n × L byte array, in the order of
+    :func:`iter_bag_messages`, when they all have the same length L and the MCAP files are
+    indexed (:meth:`McapFileReader.fixed_size_payloads`); None otherwise, for the caller to
+    iterate them instead. Raises IncompleteBagError like iter_bag_messages."""
+    directory = Path(bag_dir)
+    if metadata is None:
+        metadata = read_bag_metadata(directory)
+    status = check_bag(directory, metadata=metadata)
+    if not status:
+        raise IncompleteBagError(f"bag {directory} is incomplete: {status.reason}")
+    times, rows = [], []
+    for rel in metadata.relative_file_paths:
+        with McapFileReader(directory / rel) as mcap:
+            ids = mcap.channel_ids([topic])
+            if len(ids) > 1:
+                return None
+            if not ids:
+                continue
+            got = mcap.fixed_size_payloads(ids.pop())
+            if got is None:
+                return None
+            times.append(got[0])
+            rows.append(got[1])
+    rows = [r for r in rows if r.size]
+    if len({r.shape[1] for r in rows}) > 1:
+        return None
+    if not rows:
+        return FixedSizeMessages(np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=np.uint8))
+    return FixedSizeMessages(np.concatenate(times), np.concatenate(rows))
 
 
 def _indexed(path: Path, wanted: frozenset[str] | None, *, log_time_order: bool

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -150,47 +150,44 @@ class HistorySource(Protocol):
 def history_from_bag(bag_dir: str | os.PathLike[str], *,
                      options: OfflineOptions | None = None,
                      analysis: BagAnalysis | None = None) -> TrialHistory:
-    """A trial's history read back from its bag (ROS side: deserialises with rclpy).
+    """A trial's history read back from its bag (ROS side: imports rclpy and mbc_daq.bag).
 
     The acceleration, t_m, t_r, rate and filter are those of
     :func:`mbc_daq.offline.analyze_bag` with the same ``options``
     (:class:`mbc_daq.offline.OfflineOptions`), or of ``analysis`` when the caller has
     already analysed this bag with them; the command (/mbc/speed_command vector.x),
     reference (/mbc/reference velocity) and joint speed (/mbc/joint_states velocity) are
-    read when the bag has them, on the same time base, in the same single pass over the bag.
-    The acceleration samples are ordered by stamp as mbc_daq.offline.read_imu_series
-    orders them, so the window's RMS is the analysis's own.
+    read when the bag has them, on the same time base, in the same single pass over the bag,
+    straight from the CDR bytes (mbc_plant.rig_cdr). The acceleration samples are
+    mbc_daq.offline.imu_series's, so the window's RMS is the analysis's own.
     """
-    from geometry_msgs.msg import Vector3Stamped
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import Imu, JointState
-
+    # Imported here: importing mbc_daq.report must not import rclpy (summary-only reports).
     from mbc_daq.bag import iter_bag_messages, read_bag_metadata
-    from mbc_daq.offline import AXES, NS_PER_S, analyze_bag, stamps_to_s
+    from mbc_daq.offline import AXES, NS_PER_S, analyze_bag, imu_series, stamps_to_s
+    from mbc_plant.rig_cdr import decode_joint_state, decode_vector3_stamped
     from mbc_plant.rig_topics import JOINT_STATES, REFERENCE, SPEED_COMMAND
 
     a = analysis if analysis is not None else analyze_bag(bag_dir, options=options)
-    types = {t.name: t.type for t in read_bag_metadata(bag_dir).topics}
+    metadata = read_bag_metadata(bag_dir)
+    types = {t.name: t.type for t in metadata.topics}
     wanted = {SPEED_COMMAND: VECTOR3_STAMPED, REFERENCE: JOINT_STATE,
               JOINT_STATES: JOINT_STATE}
     streams = [topic for topic, type_name in wanted.items() if types.get(topic) == type_name]
-    msg_types: dict[str, Any] = {SPEED_COMMAND: Vector3Stamped, REFERENCE: JointState,
-                                 JOINT_STATES: JointState, a.topic: Imu}
-    stamps: dict[str, list[int]] = {topic: [] for topic in (*streams, a.topic)}
-    values: dict[str, list[Any]] = {topic: [] for topic in (*streams, a.topic)}
-    for item in iter_bag_messages(bag_dir, topics=[*streams, a.topic]):
-        msg = deserialize_message(item.cdr_bytes, msg_types[item.topic])
+    stamps: dict[str, list[int]] = {topic: [] for topic in streams}
+    values: dict[str, list[float]] = {topic: [] for topic in streams}
+    imu = []
+    for item in iter_bag_messages(bag_dir, topics=[*streams, a.topic], metadata=metadata):
         if item.topic == a.topic:
-            acc = msg.linear_acceleration
-            value: Any = (float(acc.x), float(acc.y), float(acc.z))
-        elif item.topic == SPEED_COMMAND:
-            value = float(msg.vector.x)
-        elif len(msg.velocity):
-            value = float(msg.velocity[0])
-        else:
+            imu.append(item)
             continue
-        stamps[item.topic].append(int(msg.header.stamp.sec) * NS_PER_S
-                                  + int(msg.header.stamp.nanosec))
+        if item.topic == SPEED_COMMAND:
+            stamp_ns, value, _, _ = decode_vector3_stamped(item.cdr_bytes)
+        else:
+            stamp_ns, _, velocity, _ = decode_joint_state(item.cdr_bytes)
+            if not velocity:
+                continue
+            value = velocity[0]
+        stamps[item.topic].append(stamp_ns)
         values[item.topic].append(value)
 
     def series(topic: str) -> tuple[FloatArray, FloatArray]:
@@ -201,13 +198,14 @@ def history_from_bag(bag_dir: str | os.PathLike[str], *,
         sec, nanosec = np.divmod(ns[order] - np.int64(a.t_start_ns), NS_PER_S)
         return stamps_to_s(sec, nanosec), np.asarray(values[topic], dtype=np.float64)[order]
 
-    accel_t, accel = series(a.topic)
+    samples = imu_series(imu, topic=a.topic, bag=str(bag_dir))
     cmd_t, cmd_v = series(SPEED_COMMAND)
     ref_t, ref_w = series(REFERENCE)
     joint_t, joint_w = series(JOINT_STATES)
     return TrialHistory(
-        trial_id=a.trial_id, t_m_s=a.t_m_s, t_r_s=a.t_r_s, accel_t_s=accel_t,
-        accel_mps2=accel.reshape(-1, 3)[:, AXES[a.axis]], sample_rate_hz=a.sample_rate_hz,
+        trial_id=a.trial_id, t_m_s=a.t_m_s, t_r_s=a.t_r_s,
+        accel_t_s=samples.times_s(t_start_ns=a.t_start_ns),
+        accel_mps2=samples.accel_mps2[:, AXES[a.axis]], sample_rate_hz=a.sample_rate_hz,
         command_t_s=cmd_t, command_v=cmd_v, reference_t_s=ref_t, reference_speed_radps=ref_w,
         joint_t_s=joint_t, joint_speed_radps=joint_w, cutoff_hz=a.cutoff_hz,
         filter_order=a.filter_order, source=f"bag {bag_dir}")
