@@ -12,6 +12,7 @@ import io
 import math
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import textwrap
@@ -48,6 +49,7 @@ from std_msgs.msg import Float64MultiArray
 from mbc_daq.bag import (
     BagClosedError,
     BagExistsError,
+    BagFormatError,
     DuplicateTopicError,
     IncompleteBagError,
     InvalidQosError,
@@ -64,7 +66,7 @@ from mbc_daq.bag import (
     read_bag_metadata,
     ros_type_name,
 )
-from mbc_daq.bag.mcap_file import Compression, McapFileWriter
+from mbc_daq.bag.mcap_file import Compression, McapFileReader, McapFileWriter
 from mbc_daq.bag.metadata import dump_yaml
 from mbc_daq.bag.qos import qos_description
 from mbc_daq.bag.schema import (
@@ -548,6 +550,73 @@ def test_a_chunk_exactly_at_the_size_limit_stays_open_as_in_the_library(
         ops.append(("channel", "/b", {}))
     _assert_same_as_library([*ops, *messages[3:]], compression,
                             chunk_size=30 + 3 * 100 + (30 if last == "channel" else 0))
+
+
+_message_op = st.tuples(st.integers(0, 3), st.integers(0, 50), st.binary(max_size=40))
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow])
+@given(ops=st.lists(_message_op, max_size=150), n_channels=st.integers(1, 4),
+       compression=st.sampled_from(["zstd", "lz4", "none"]), chunk_size=st.integers(1, 3000),
+       message_indexes=st.booleans(), wanted=st.sets(st.integers(1, 4)),
+       fixed_size=st.booleans())
+def test_mcap_file_reader_reads_what_the_mcap_library_reads(
+        tmp_path_factory: pytest.TempPathFactory, ops: list[tuple[int, int, bytes]],
+        n_channels: int, compression: Compression, chunk_size: int, message_indexes: bool,
+        wanted: set[int], fixed_size: bool) -> None:
+    """Messages of any channels, log times with ties and out of order, several chunks, with
+    and without message indexes: McapFileReader gives mcap.reader's messages in its order,
+    and fixed_size_payloads the same bytes as one array (or None when lengths differ)."""
+    path = tmp_path_factory.mktemp("mcap") / "random.mcap"
+    with open(path, "wb") as stream:
+        writer = LibraryMcapWriter(
+            stream, chunk_size=chunk_size, compression=_LIBRARY_COMPRESSION[compression],
+            index_types=IndexType.ALL if message_indexes else IndexType.CHUNK)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("pkg/msg/T", "ros2msg", b"float64 x")
+        for k in range(n_channels):
+            writer.register_channel(f"/t{k}", "cdr", schema, {"k": str(k)})
+        for sequence, (channel, log_ns, data) in enumerate(ops):
+            payload = data.ljust(40, b"\x01") if fixed_size else data
+            writer.add_message(1 + channel % n_channels, log_ns, payload, log_ns, sequence)
+        writer.finish()  # type: ignore[no-untyped-call,unused-ignore]
+    topics = [f"/t{k - 1}" for k in sorted(wanted) if k <= n_channels]
+    with open(path, "rb") as stream:
+        library = make_reader(stream)
+        expected = {order: [(c.id, m.log_time, m.data) for _, c, m in library.iter_messages(
+            topics=topics, log_time_order=order)] for order in (True, False)}
+    with McapFileReader(path) as reader:
+        assert reader.message_count == sum(1 for _ in ops)
+        assert reader.indexed
+        ids = reader.channel_ids(topics)
+        assert ids == {1 + k for k in range(n_channels) if f"/t{k}" in topics}
+        for order in (True, False):
+            got = reader.messages(ids, log_time_order=order)
+            assert [(m.channel_id, m.log_time_ns, m.data) for m in got] == expected[order]
+        for cid in ids:
+            fixed = reader.fixed_size_payloads(cid)
+            mine = [m for m in expected[True] if m[0] == cid]
+            if fixed is None:  # chunks without message indexes, or lengths that differ
+                assert not message_indexes or len({len(m[2]) for m in mine}) > 1
+            else:
+                times, rows = fixed
+                assert times.tolist() == [m[1] for m in mine]
+                assert [bytes(r) for r in rows] == [m[2] for m in mine]
+
+
+def test_mcap_file_reader_refuses_what_is_not_a_finished_mcap_file(tmp_path: Path,
+                                                                   recorded: Recorded) -> None:
+    [mcap] = recorded.bag_dir.glob("*.mcap")
+    data = mcap.read_bytes()
+    cases = {"not an MCAP file": b"hello" + data[5:], "no footer magic": data[:-3],
+             "truncated": data[:20], "no footer record": data[:-37] + bytes(29) + data[-8:],
+             "points outside": data[:-37] + struct.pack("<BQQQI", 2, 20, 2 * len(data), 0, 0)
+             + data[-8:]}
+    for i, (words, content) in enumerate(cases.items()):
+        bad = tmp_path / f"bad{i}.mcap"
+        bad.write_bytes(content)
+        with pytest.raises(BagFormatError, match=words):
+            McapFileReader(bad)
 
 
 def test_mcap_file_writer_time_range_and_count_cover_open_and_closed_chunks() -> None:

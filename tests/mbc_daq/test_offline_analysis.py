@@ -28,8 +28,8 @@ from rclpy.serialization import serialize_message
 from scipy.signal import butter, sosfiltfilt
 from sensor_msgs.msg import Imu
 
-from mbc_daq.analyze import EXIT_BAG_PROBLEM, EXIT_LIVE_MISMATCH, EXIT_OK, main
-from mbc_daq.bag import QosDescription, Rosbag2McapWriter, check_bag
+from mbc_daq.analyze import EXIT_BAG_PROBLEM, EXIT_LIVE_MISMATCH, EXIT_OK, EXIT_USAGE, main
+from mbc_daq.bag import QosDescription, Rosbag2McapWriter, check_bag, iter_bag_messages
 from mbc_daq.core.analysis import (
     ReductionReport,
     TrialMeasurement,
@@ -48,9 +48,11 @@ from mbc_daq.offline import (
     TrialInfoError,
     analyze_bag,
     estimate_sample_rate,
+    imu_series,
     live_custom_data,
     parse_time_ns,
     rail_count,
+    read_imu_series,
     s_to_stamp,
     stamp_to_s,
     stamps_to_s,
@@ -140,8 +142,15 @@ def write_bag(bag_dir: Path, signal: Signal, *, topic: str = "/glink/imu",
     return bag_dir
 
 
-def run_cli(*args: str | os.PathLike[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
+class Terminal(io.StringIO):
+    """A stderr that says it is a terminal."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def run_cli(*args: str | os.PathLike[str], tty: bool = False) -> tuple[int, str, str]:
+    out, err = io.StringIO(), Terminal() if tty else io.StringIO()
     code = main([str(a) for a in args], stdout=out, stderr=err)
     return code, out.getvalue(), err.getvalue()
 
@@ -638,9 +647,79 @@ def test_sweep_with_an_incomplete_bag_reports_the_rest(tmp_path: Path, sweep: Sw
         [r.reduction_pct for r in expected_report(signals).rows]
 
 
-def test_two_sweeps_under_one_root_are_refused(tmp_path: Path, sweep: Sweep) -> None:
+def test_two_sweeps_under_one_root_are_refused_before_any_bag_is_read(tmp_path: Path,
+                                                                      sweep: Sweep) -> None:
     root = tmp_path / "bags"
     shutil.copytree(sweep.root / "20261213-000000-graph" / "L500", root / "a")
     shutil.copytree(sweep.root / "20261213-000000-graph" / "L500", root / "b")
-    code, _, err = run_cli(root)
-    assert code == EXIT_BAG_PROBLEM and "one sweep directory at a time" in err
+    for mcap in root.rglob("*.mcap"):  # the ids come from metadata.yaml alone
+        mcap.unlink()
+    code, out, err = run_cli(root)
+    assert code == EXIT_USAGE and "one sweep directory at a time" in err and not out
+    assert "incomplete" not in err                                    # no bag was read
+    # Index 5 and 7 have the descriptor in custom_data too; index 6 only in /mbc/trial.
+    for trial_id in ("L500-M1-rz1-z0.1-rc0", "L500-M2-rn0"):
+        line = next(line for line in err.splitlines() if line.strip().startswith(trial_id))
+        assert str((root / "a" / trial_id).resolve()) in line
+        assert str((root / "b" / trial_id).resolve()) in line
+    assert "2 trial id(s)" in err and "L500-M1-rz1-z0.1-rc2" not in err
+
+
+def test_duplicates_only_the_trial_messages_name_are_refused_after_reading(
+        tmp_path: Path, sweep: Sweep) -> None:
+    root = tmp_path / "bags"
+    bag = sweep.root / "20261213-000000-graph" / "L500" / "L500-M1-rz1-z0.1-rc2"
+    shutil.copytree(bag, root / "a" / bag.name)
+    shutil.copytree(bag, root / "b" / bag.name)
+    code, _, err = run_cli(root, "--jobs", "1")
+    assert code == EXIT_USAGE and "L500-M1-rz1-z0.1-rc2: " in err
+    assert str((root / "a" / bag.name).resolve()) in err
+
+
+def test_jobs_give_the_same_document(tmp_path: Path, sweep: Sweep,
+                                     sweep_doc: dict[str, Any]) -> None:
+    for jobs in ("1", "3"):
+        code, doc, err = run_json(tmp_path, sweep.root, "--jobs", jobs)
+        assert code == EXIT_OK, err
+        assert doc == sweep_doc
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "two"])
+def test_bad_jobs_exit_2_naming_it(capsys: pytest.CaptureFixture[str], sweep: Sweep,
+                                   bad: str) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([str(sweep.root), "--jobs", bad])
+    assert exc.value.code == EXIT_USAGE and "jobs" in capsys.readouterr().err
+
+
+def test_progress_bar_only_on_a_terminal_and_not_with_quiet(sweep: Sweep) -> None:
+    code, _, err = run_cli(sweep.root, "--jobs", "2", tty=True)
+    assert code == EXIT_OK
+    frames = err.split("\r")
+    assert err.startswith("\r[") and err.endswith("\n") and len(frames) == len(SWEEP) + 1
+    assert f"{len(SWEEP)}/{len(SWEEP)} done" in frames[-1]
+    assert run_cli(sweep.root, tty=False)[2] == ""                 # pipes and logs: silent
+    assert run_cli(sweep.root, "--quiet", tty=True)[2] == ""
+
+
+def test_array_decoding_equals_message_by_message(tmp_path: Path, trial_bag: Path,
+                                                  signal: Signal) -> None:
+    one_by_one = imu_series(iter_bag_messages(trial_bag, topics=["/glink/imu"]),
+                            topic="/glink/imu", bag="b")
+    fast = read_imu_series(trial_bag, topic="/glink/imu")
+    assert fast.stamps_ns.tolist() == one_by_one.stamps_ns.tolist() == \
+        signal.stamps_ns.tolist()
+    assert fast.accel_mps2.tobytes() == one_by_one.accel_mps2.tobytes() == \
+        signal.accel.tobytes()
+    assert fast.frame_id == one_by_one.frame_id == "glink"
+    # Frames of two lengths: the messages differ in length and are decoded one by one.
+    mixed = tmp_path / "mixed"
+    with Rosbag2McapWriter(mixed, fsync=False) as bag:
+        bag.add_topic("/glink/imu", IMU, qos=QosDescription(depth=100))
+        for k, (stamp, row) in enumerate(zip(signal.stamps_ns[::-1], signal.accel[::-1],
+                                             strict=True)):
+            bag.write("/glink/imu", imu_cdr(int(stamp), row, frame_id="g" * (1 + k % 2)),
+                      int(stamp))
+    got = read_imu_series(mixed, topic="/glink/imu")
+    assert got.stamps_ns.tolist() == signal.stamps_ns.tolist()
+    assert got.accel_mps2.tobytes() == signal.accel.tobytes()

@@ -5,9 +5,15 @@ residual RMS and says what it was computed from; for a sweep directory it analys
 bag below it and prints, per arm, the reference and every trial's reduction ratio. The
 numbers are those of the live analyzer (same functions, same arrays: mbc_daq.offline).
 
+A sweep's bags are analysed in ``--jobs`` worker processes (default: one per CPU) with a
+progress bar on stderr when stderr is a terminal (none with ``--quiet``, none in pipes and
+logs). Two bags recording the same trial id (two sweeps under one directory) are refused
+before any bag is read, from their metadata.yaml.
+
 Exit status: 0 done; 1 a bag is missing, incomplete or cannot be analysed (the reason is
-printed; the other bags of a sweep are still reported); 2 bad arguments; 3 with
---check-live, a recomputed RMS differs from the live one recorded in the bag.
+printed; the other bags of a sweep are still reported); 2 bad arguments, or bags that
+repeat a trial id; 3 with --check-live, a recomputed RMS differs from the live one recorded
+in the bag.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from mbc_daq.bag.errors import BagError
+from mbc_daq.console import ProgressBar
 from mbc_daq.core.analysis import ReductionReport
 from mbc_daq.core.glink import GLinkConfig
 from mbc_daq.offline import (
@@ -32,10 +39,12 @@ from mbc_daq.offline import (
     RATE_SNAP_TOLERANCE,
     TRIAL_TOPIC,
     BagAnalysis,
+    DuplicateTrialError,
     OfflineAnalysisError,
     OfflineOptions,
     SweepAnalysis,
     analyze_sweep,
+    default_jobs,
     find_bags,
     is_bag_dir,
     parse_time_ns,
@@ -72,6 +81,16 @@ def _order(text: str) -> int:
         raise argparse.ArgumentTypeError(f"order = {text!r} is not an integer") from None
     if not 1 <= value <= 8:
         raise argparse.ArgumentTypeError(f"order = {value} must be in [1, 8]")
+    return value
+
+
+def _jobs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"jobs = {text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"jobs = {value} must be ≥ 1 (1: in this process)")
     return value
 
 
@@ -116,6 +135,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "docs/REPORTS.md) from the bags alone")
     p.add_argument("--report-dir", type=Path, default=None,
                    help="with --report: write it here instead of into the sweep directory")
+    p.add_argument("--jobs", type=_jobs, default=None,
+                   help="worker processes that analyse a sweep's bags (default: one per CPU, "
+                        f"here {default_jobs()}; 1: in this process)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar (it is drawn only when stderr is a terminal)")
     p.add_argument("--check-live", action="store_true",
                    help=f"exit {EXIT_LIVE_MISMATCH} unless every bag's recomputed RMS equals "
                         f"the live one in its custom_data[{LIVE_RMS_KEY}] exactly")
@@ -304,7 +328,13 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
             print(f"analyze: no bags under {target} (a bag is a directory with "
                   "metadata.yaml and an .mcap file)", file=err)
             return EXIT_BAG_PROBLEM
-        sweep = analyze_sweep(target, options=options, bags=bags)
+        bar = None if args.quiet or single else ProgressBar(stream=err, every=None)
+        sweep = analyze_sweep(target, options=options, bags=bags,
+                              jobs=default_jobs() if args.jobs is None else args.jobs,
+                              progress=None if bar is None or not bar.shown else bar)
+    except DuplicateTrialError as error:
+        print(f"analyze: {error}", file=err)
+        return EXIT_USAGE
     except (OfflineAnalysisError, BagError) as error:
         print(f"analyze: {error}", file=err)
         return EXIT_BAG_PROBLEM

@@ -27,8 +27,11 @@ from __future__ import annotations
 import decimal
 import json
 import math
+import multiprocessing
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -445,43 +448,30 @@ def read_descriptor(bag_dir: str | os.PathLike[str], metadata: BagMetadata
     message on that topic is the graph's abort and makes the bag unanalysable. The fallback
     is custom_data: a JSON object under DESCRIPTOR_KEY, or the descriptor's keys themselves.
     """
-    messages: Iterable[BagMessage] = ()
-    if has_trial_topic(metadata):
-        messages = iter_bag_messages(bag_dir, topics=[TRIAL_TOPIC], metadata=metadata)
-    return descriptor_from(messages, metadata, bag=str(bag_dir))
-
-
-def has_trial_topic(metadata: BagMetadata) -> bool:
-    """The bag recorded the trial descriptor topic (with its type)."""
-    return any(t.name == TRIAL_TOPIC and t.type == TRIAL_TYPE for t in metadata.topics)
-
-
-def descriptor_from(trial_messages: Iterable[BagMessage], metadata: BagMetadata, *,
-                    bag: str) -> tuple[TrialInfo | None, str]:
-    """:func:`read_descriptor` of a bag's recorded /mbc/trial messages (log time order)."""
     found: TrialInfo | None = None
-    for item in trial_messages:
-        msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
-        if _status_level(msg) == STATUS_STALE:
-            raise OfflineAnalysisError(
-                f"{bag}: trial {msg.name} was aborted ({msg.message}): its record "
-                "is not a finished trial")
-        if found is not None or not msg.values:
-            continue
-        pairs = [(str(kv.key), str(kv.value)) for kv in msg.values]
-        if msg.hardware_id and "sweep_id" not in dict(pairs):
-            pairs.append(("sweep_id", str(msg.hardware_id)))
-        found = TrialInfo.from_key_values(str(msg.name), pairs,
-                                          source=f"{bag}: {TRIAL_TOPIC}")
+    if any(t.name == TRIAL_TOPIC and t.type == TRIAL_TYPE for t in metadata.topics):
+        for item in iter_bag_messages(bag_dir, topics=[TRIAL_TOPIC], metadata=metadata):
+            msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
+            if _status_level(msg) == STATUS_STALE:
+                raise OfflineAnalysisError(
+                    f"{bag_dir}: trial {msg.name} was aborted ({msg.message}): its record "
+                    "is not a finished trial")
+            if found is not None or not msg.values:
+                continue
+            pairs = [(str(kv.key), str(kv.value)) for kv in msg.values]
+            if msg.hardware_id and "sweep_id" not in dict(pairs):
+                pairs.append(("sweep_id", str(msg.hardware_id)))
+            found = TrialInfo.from_key_values(str(msg.name), pairs,
+                                              source=f"{bag_dir}: {TRIAL_TOPIC}")
     if found is not None:
         return found, f"{TRIAL_TOPIC} message"
     text = metadata.custom_data.get(DESCRIPTOR_KEY)
     if text is not None:
-        return (TrialInfo.from_json(text, source=f"{bag}: custom_data[{DESCRIPTOR_KEY}]"),
+        return (TrialInfo.from_json(text, source=f"{bag_dir}: custom_data[{DESCRIPTOR_KEY}]"),
                 "custom_data")
     if all(k in metadata.custom_data for k in ("trial_id", *_REQUIRED)):
         return (TrialInfo.from_mapping(metadata.custom_data,
-                                       source=f"{bag}: custom_data"), "custom_data")
+                                       source=f"{bag_dir}: custom_data"), "custom_data")
     return None, "none"
 
 
@@ -661,11 +651,14 @@ def _optional_float(text: str | None, *, bag: str, key: str) -> float | None:
 
 
 def analyze_bag(bag_dir: str | os.PathLike[str], *,
-                options: OfflineOptions | None = None) -> BagAnalysis:
-    """Recompute one bag's residual RMS (raises OfflineAnalysisError/BagError, actionable)."""
+                options: OfflineOptions | None = None,
+                metadata: BagMetadata | None = None) -> BagAnalysis:
+    """Recompute one bag's residual RMS (raises OfflineAnalysisError/BagError, actionable).
+
+    ``metadata``: the bag's parsed metadata.yaml when the caller has read it."""
     opts = options if options is not None else OfflineOptions()
     bag = str(bag_dir)
-    metadata = _complete_bag_metadata(bag_dir)
+    metadata = _complete_bag_metadata(bag_dir, metadata)
     topic = choose_imu_topic(metadata, topic=opts.topic, bag=bag)
     descriptor, descriptor_source = read_descriptor(bag_dir, metadata)
     series = read_imu_series(bag_dir, topic=topic, metadata=metadata)
@@ -726,11 +719,11 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
         live_saturation_count=live_sat)
 
 
-def _complete_bag_metadata(bag_dir: str | os.PathLike[str]) -> BagMetadata:
+def _complete_bag_metadata(bag_dir: str | os.PathLike[str],
+                           metadata: BagMetadata | None) -> BagMetadata:
     """The metadata.yaml of a complete bag (parsed once); OfflineAnalysisError otherwise."""
     meta_path = Path(bag_dir) / METADATA_FILENAME
-    metadata: BagMetadata | None = None
-    if meta_path.is_file():
+    if metadata is None and meta_path.is_file():
         try:
             metadata = read_bag_metadata(bag_dir)
         except (BagError, OSError, UnicodeDecodeError):
@@ -803,34 +796,146 @@ def _trial_order(a: BagAnalysis) -> tuple[int, int, str]:
     return (0, index, a.bag) if index is not None else (1, 0, a.bag)
 
 
+class DuplicateTrialError(OfflineAnalysisError):
+    """Bags below one root record the same trial id (two sweeps under one directory)."""
+
+
+ProgressCallback = Callable[[int, int, str], None]
+"""``progress(done, total, current)`` after each analysed bag (current: its directory name)."""
+
+
+def default_jobs() -> int:
+    """Worker processes of a sweep analysis by default: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def metadata_trial_id(metadata: BagMetadata) -> str | None:
+    """The trial id a bag's metadata.yaml records (custom_data: the descriptor JSON under
+    DESCRIPTOR_KEY, or a flat ``trial_id``), None if it records none or not readably. The
+    live analyzer writes it into every graph bag; the analysis itself still takes the id
+    from the /mbc/trial message first (:func:`read_descriptor`)."""
+    text = metadata.custom_data.get(DESCRIPTOR_KEY)
+    if text is not None:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError:
+            return None
+        trial_id = data.get("trial_id") if isinstance(data, Mapping) else None
+        return str(trial_id) if trial_id else None
+    return metadata.custom_data.get("trial_id") or None
+
+
+def _refuse_duplicates(bags_by_id: Mapping[str, Sequence[str]]) -> None:
+    duplicates = {tid: bags for tid, bags in bags_by_id.items() if len(bags) > 1}
+    if not duplicates:
+        return
+    shown = sorted(duplicates.items())
+    lines = [f"  {tid}: {', '.join(bags)}" for tid, bags in shown[:10]]
+    if len(shown) > 10:
+        lines.append(f"  … and {len(shown) - 10} more")
+    raise DuplicateTrialError(
+        f"{len(duplicates)} trial id(s) recorded by more than one bag (two sweeps under one "
+        "directory?); analyse one sweep directory at a time:\n" + "\n".join(lines))
+
+
+def read_sweep_metadata(paths: Sequence[Path]) -> dict[Path, BagMetadata]:
+    """Each bag's parsed metadata.yaml, for the bags whose metadata.yaml is readable (the
+    others are left to analyze_bag, which says what is wrong with them)."""
+    out: dict[Path, BagMetadata] = {}
+    for path in paths:
+        if (path / METADATA_FILENAME).is_file():
+            try:
+                out[path] = read_bag_metadata(path)
+            except (BagError, OSError, UnicodeDecodeError):
+                continue
+    return out
+
+
+def check_unique_trial_ids(metadata: Mapping[Path, BagMetadata]) -> None:
+    """DuplicateTrialError naming every trial id that more than one bag's metadata.yaml
+    records, with those bags' paths; reads no MCAP file."""
+    bags_by_id: dict[str, list[str]] = {}
+    for path, meta in metadata.items():
+        trial_id = metadata_trial_id(meta)
+        if trial_id is not None:
+            bags_by_id.setdefault(trial_id, []).append(str(path))
+    _refuse_duplicates(bags_by_id)
+
+
+def _analyze_or_problem(path: Path, options: OfflineOptions | None,
+                        metadata: BagMetadata | None) -> BagAnalysis | BagProblem:
+    try:
+        return analyze_bag(path, options=options, metadata=metadata)
+    except (OfflineAnalysisError, BagError) as err:
+        return BagProblem(bag=str(path), reason=str(err))
+    except Exception as err:  # one unreadable bag must not hide the others' results
+        return BagProblem(bag=str(path), reason=f"{path}: {type(err).__name__}: {err}")
+
+
+def _analyze_all(paths: Sequence[Path], metadata: Mapping[Path, BagMetadata],
+                 options: OfflineOptions | None, *, jobs: int,
+                 progress: ProgressCallback | None) -> list[BagAnalysis | BagProblem]:
+    """analyze_bag of every path, in this process or in `jobs` worker processes (forked:
+    they start with this process's modules loaded); results in the order of `paths`."""
+    total = len(paths)
+    results: dict[int, BagAnalysis | BagProblem] = {}
+    if jobs <= 1 or total <= 1:
+        for i, path in enumerate(paths):
+            results[i] = _analyze_or_problem(path, options, metadata.get(path))
+            if progress is not None:
+                progress(i + 1, total, path.name)
+        return [results[i] for i in range(total)]
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    try:
+        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=context) as pool:
+            futures = {pool.submit(_analyze_or_problem, path, options, metadata.get(path)): i
+                       for i, path in enumerate(paths)}
+            for done, future in enumerate(as_completed(futures), start=1):
+                i = futures[future]
+                results[i] = future.result()
+                if progress is not None:
+                    progress(done, total, paths[i].name)
+    except BrokenProcessPool as err:
+        raise OfflineAnalysisError(
+            f"an analysis worker process died ({err}); analyse in this process with "
+            "--jobs 1") from None
+    return [results[i] for i in range(total)]
+
+
 def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | None = None,
-                  bags: Sequence[Path] | None = None) -> SweepAnalysis:
+                  bags: Sequence[Path] | None = None, jobs: int = 1,
+                  progress: ProgressCallback | None = None) -> SweepAnalysis:
     """Analyse every bag below root; per-arm references and reductions from their results.
 
     A bag that cannot be analysed becomes a BagProblem and the others go on. Two bags of
-    the same trial id (e.g. two sweeps under one root) are an error: analyse one sweep.
+    the same trial id (e.g. two sweeps under one root) are a DuplicateTrialError: refused
+    from the bags' metadata.yaml before any MCAP file is read, and again after the analysis
+    for ids that only the /mbc/trial messages record. ``jobs`` > 1 analyses the bags in that
+    many worker processes (the same results, in the same order); ``progress`` is called
+    after each bag.
     """
+    if jobs < 1:
+        raise OfflineAnalysisError(f"jobs = {jobs} must be ≥ 1")
     paths = find_bags(root) if bags is None else list(bags)
+    metadata = read_sweep_metadata(paths)
+    check_unique_trial_ids(metadata)
     analyses: list[BagAnalysis] = []
     problems: list[BagProblem] = []
-    for path in paths:
-        try:
-            analyses.append(analyze_bag(path, options=options))
-        except (OfflineAnalysisError, BagError) as err:
-            problems.append(BagProblem(bag=str(path), reason=str(err)))
-        except Exception as err:  # one unreadable bag must not hide the others' results
-            problems.append(BagProblem(bag=str(path), reason=f"{path}: {type(err).__name__}: "
-                                                             f"{err}"))
+    for result in _analyze_all(paths, metadata, options, jobs=jobs, progress=progress):
+        if isinstance(result, BagProblem):
+            problems.append(result)
+        else:
+            analyses.append(result)
     analyses.sort(key=_trial_order)
-    seen: dict[str, str] = {}
+    bags_by_id: dict[str, list[str]] = {}
     for a in analyses:
-        if a.descriptor is None:
-            continue
-        if a.trial_id in seen:
-            raise OfflineAnalysisError(
-                f"trial {a.trial_id} is in two bags ({seen[a.trial_id]} and {a.bag}): analyse "
-                "one sweep directory at a time")
-        seen[a.trial_id] = a.bag
+        if a.descriptor is not None:
+            bags_by_id.setdefault(a.trial_id, []).append(a.bag)
+    _refuse_duplicates(bags_by_id)
     measurements = [m for m in (a.measurement() for a in analyses) if m is not None]
     return SweepAnalysis(root=str(root), analyses=tuple(analyses), problems=tuple(problems),
                          report=reduction_table(measurements))
@@ -848,25 +953,32 @@ __all__ = [
     "TRIAL_TYPE",
     "BagAnalysis",
     "BagProblem",
+    "DuplicateTrialError",
     "ImuSeries",
     "OfflineAnalysisError",
     "OfflineOptions",
+    "ProgressCallback",
     "RateEstimate",
     "SweepAnalysis",
     "TrialInfo",
     "TrialInfoError",
     "analyze_bag",
     "analyze_sweep",
+    "check_unique_trial_ids",
     "choose_imu_topic",
+    "default_jobs",
     "estimate_sample_rate",
     "find_bags",
+    "imu_series",
     "imu_topics",
     "is_bag_dir",
     "live_custom_data",
+    "metadata_trial_id",
     "parse_time_ns",
     "rail_count",
     "read_descriptor",
     "read_imu_series",
+    "read_sweep_metadata",
     "s_to_stamp",
     "stamp_to_s",
     "stamps_to_s",

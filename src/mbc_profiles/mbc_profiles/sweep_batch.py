@@ -26,7 +26,7 @@ from mbc_plant.core.rig import ARMS, Rig
 from mbc_profiles.core.results import write_json_atomic
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
-from mbc_profiles.sweep.console import ProgressBar, headline
+from mbc_profiles.sweep.console import headline, trial_progress
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
 from mbc_profiles.sweep.report import batch_histories, write_sweep_report
 from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     out_dir: Path = (args.output_dir if args.output_dir is not None
                      else DEFAULT_OUTPUT_ROOT / sweep_id)
     start = time.monotonic()
-    summary = run_batch_sweep(request, sweep_id=sweep_id, progress=ProgressBar())
+    summary = run_batch_sweep(request, sweep_id=sweep_id, progress=trial_progress())
     summary = dataclasses.replace(summary, extra={"wall_time_s": time.monotonic() - start})
     summary_path = out_dir / "summary.json"
     write_json_atomic(summary_path, summary.to_json())

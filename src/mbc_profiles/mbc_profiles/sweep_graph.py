@@ -51,7 +51,7 @@ from mbc_profiles.core.doe import paper_grid
 from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, write_json_atomic
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.server_node import DEFAULT_TRIAL_TIMEOUT_S
-from mbc_profiles.sweep.console import ProgressBar, headline
+from mbc_profiles.sweep.console import headline, trial_progress
 from mbc_profiles.sweep.graph import (
     EXECUTOR_CHOICES,
     MAX_JOBS,
@@ -241,7 +241,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
         start = time.monotonic()
         summary = run_graph_sweep(
-            options.request, sweep_id=sweep_id, output_dir=out_dir, progress=ProgressBar(),
+            options.request, sweep_id=sweep_id, output_dir=out_dir, progress=trial_progress(),
             external_nodes=options.external_nodes, trial_timeout_s=options.trial_timeout_s,
             real_time=options.real_time, window=options.window,
             progress_every=options.progress_every, context=node.context, extra_nodes=[node],

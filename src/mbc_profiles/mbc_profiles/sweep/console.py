@@ -2,51 +2,21 @@
 
 from __future__ import annotations
 
-import sys
-import time
-from typing import TextIO
+from collections.abc import Callable
 
+from mbc_daq.console import ProgressBar
 from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.results import STATUS_FAILED, STATUS_INFEASIBLE, SweepSummary
 
 
-def _duration(seconds: float) -> str:
-    seconds = max(0.0, seconds)
-    if seconds < 60.0:
-        return f"{seconds:4.1f} s"
-    minutes, sec = divmod(round(seconds), 60)
-    return f"{minutes:d} min {sec:02d} s"
+def trial_progress(bar: ProgressBar | None = None) -> Callable[[int, int, Trial], None]:
+    """The sweep's progress callback: the shared progress bar (mbc_daq.console; a line every
+    10 trials when stderr is not a terminal), labelled with each trial's id."""
+    shown = bar if bar is not None else ProgressBar()
 
-
-class ProgressBar:
-    """Trials done, current trial, elapsed and estimated remaining time.
-
-    On a terminal it redraws one line; otherwise (CI logs) it prints a line
-    every `every` trials so logs stay short.
-    """
-
-    def __init__(self, *, stream: TextIO | None = None, width: int = 24, every: int = 10) -> None:
-        self._stream = stream if stream is not None else sys.stderr
-        self._tty = self._stream.isatty()
-        self._width = width
-        self._every = every
-        self._start = time.monotonic()
-
-    def __call__(self, done: int, total: int, trial: Trial) -> None:
-        elapsed = time.monotonic() - self._start
-        remaining = elapsed / done * (total - done) if done else float("nan")
-        filled = round(self._width * done / total) if total else self._width
-        bar = "#" * filled + "-" * (self._width - filled)
-        current = "done" if done == total else trial.trial_id
-        eta = "?" if done == 0 else _duration(remaining)
-        line = (f"[{bar}] {done:4d}/{total} {current:<24s} elapsed {_duration(elapsed)}, "
-                f"remaining {eta}")
-        if self._tty:
-            self._stream.write("\r" + line + ("\n" if done == total else ""))
-            self._stream.flush()
-        elif done == total or done % self._every == 0:
-            self._stream.write(line + "\n")
-            self._stream.flush()
+    def report(done: int, total: int, trial: Trial) -> None:
+        shown(done, total, trial.trial_id)
+    return report
 
 
 def headline(summary: SweepSummary) -> str:
