@@ -107,13 +107,16 @@ class TreeRssSampler:
 
 
 def run(*, trials: int = 0, domain_id: int | None = None, jobs: int = 1,
-        executor: str = "events") -> dict[str, Any]:
+        executor: str = "events", keep_bags: Path | None = None) -> dict[str, Any]:
+    """``keep_bags``: write the sweep (bags, summary.json) there and keep it (the analyze
+    figure re-analyses it) instead of into a temporary directory."""
     request = subset_request(trials)
     with given_or_claimed(domain_id) as domain, \
-            tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as out, \
+            tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as scratch, \
             TreeRssSampler() as sampler:
+        out = Path(scratch) if keep_bags is None else keep_bags
         start, cpu_start = time.perf_counter(), _cpu_s()
-        summary = run_graph_sweep(request, sweep_id="bench-graph", output_dir=Path(out),
+        summary = run_graph_sweep(request, sweep_id="bench-graph", output_dir=out,
                                   domain_id=domain, jobs=jobs, executor=executor)
         wall_s = time.perf_counter() - start
     cpu_s = _cpu_s() - cpu_start  # workers count once they have exited (jobs > 1)
@@ -147,9 +150,11 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=1, choices=range(1, MAX_JOBS + 1),
                         metavar=f"1..{MAX_JOBS}", help="worker processes (1: in this process)")
     parser.add_argument("--executor", choices=EXECUTOR_KINDS, default="events")
+    parser.add_argument("--keep-bags", type=Path, default=None,
+                        help="write the sweep here and keep it (default: a temporary folder)")
     args = parser.parse_args()
     print(json.dumps(run(trials=args.trials, domain_id=args.domain_id, jobs=args.jobs,
-                         executor=args.executor)))
+                         executor=args.executor, keep_bags=args.keep_bags)))
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Figures: batch (benchmarks.batch); graph (benchmarks.graph: jobs=1, EventsExecutor, the
 per-tick cost compared with the floor) with its peak memory; graph_jobs (the same trials with
 jobs=2 worker processes: wall time, µs per tick, real-time factor, peak RSS summed over the
-parent and its workers; the 60 s target is judged on it); graph_executors (the first
+parent and its workers; the 60 s target is judged on it); analyze (benchmarks.analyze:
+`analyze` and `analyze --report` of the bags graph_jobs wrote); graph_executors (the first
 EXECUTOR_TRIALS trials through the same graph on the EventsExecutor and on the
 SingleThreadedExecutor); the transport floor on both executors (benchmarks.floor) and the
 real-time timer error on both (benchmarks.realtime). Printed as figures and ratios; written
@@ -19,6 +20,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +34,7 @@ EXECUTOR_TRIALS = 8
 figures run a smaller subset."""
 JOBS = 2
 """graph_jobs: one worker per core of the 2-core development machine."""
-TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_jobs",
+TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_jobs", "analyze",
             "graph_executors", "floor", "realtime", "ratios", "targets")
 
 
@@ -70,9 +72,12 @@ def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
     out["batch"] = _module("batch", "--trials", str(args.batch_trials), timeout_s=600)
     print("graph ...", file=sys.stderr, flush=True)
     out["graph"] = _module("graph", "--trials", str(graph_trials), *d, timeout_s=3600)
-    print(f"graph (jobs={JOBS}) ...", file=sys.stderr, flush=True)
-    out["graph_jobs"] = _module("graph", "--trials", str(graph_trials), "--jobs", str(JOBS),
-                                *d, timeout_s=3600)
+    with tempfile.TemporaryDirectory(prefix="mbc-bench-sweep-") as sweep_dir:
+        print(f"graph (jobs={JOBS}) ...", file=sys.stderr, flush=True)
+        out["graph_jobs"] = _module("graph", "--trials", str(graph_trials), "--jobs",
+                                    str(JOBS), "--keep-bags", sweep_dir, *d, timeout_s=3600)
+        print("analyze (the graph_jobs sweep's bags) ...", file=sys.stderr, flush=True)
+        out["analyze"] = _module("analyze", "--sweep-dir", sweep_dir, timeout_s=3600)
     out["graph_executors"] = {}
     for kind in EXECUTOR_KINDS:
         print(f"graph executors ({kind}) ...", file=sys.stderr, flush=True)
@@ -119,6 +124,10 @@ def collect(args: argparse.Namespace, domain_id: int) -> dict[str, Any]:
         # jobs > 1: the memory the process tree takes (Σ PSS: shared library pages once)
         "graph_jobs_peak_pss_le_400mb": jobs["peak_pss_tree_sampled_mb"] <= 400.0,
         "realtime_p99_le_0_5ms": rt_events["error_p99_ms"] <= 0.5,
+        # issue 14: the full design's bags (180) analysed in ≤ 20 s, with --report in ≤ 40 s
+        "analyze_full_le_20s": (out["analyze"]["wall_s"] <= 20.0) if full_graph else None,
+        "analyze_report_full_le_40s": (out["analyze"]["report_wall_s"] <= 40.0)
+        if full_graph else None,
     }
     return out
 
@@ -152,6 +161,12 @@ def render(res: dict[str, Any]) -> str:
                  f"{j['peak_pss_tree_sampled_mb']:.0f} MB; parent "
                  f"{j['peak_rss_parent_mb']:.0f} MB, largest worker "
                  f"{j['peak_rss_largest_worker_mb'] or nan:.0f} MB)")
+    a = res["analyze"]
+    lines.append(f"analyze {a['bags']} bags of the graph_jobs sweep{subset}: "
+                 f"{a['wall_s']:.1f} s wall (CPU {a['cpu_s']:.1f} s) with --jobs {a['jobs']}, "
+                 f"{a['jobs1_wall_s']:.1f} s (CPU {a['jobs1_cpu_s']:.1f} s, "
+                 f"{a['ms_per_bag_jobs1']:.0f} ms per bag) with --jobs 1; --report "
+                 f"{a['report_wall_s']:.1f} s (CPU {a['report_cpu_s']:.1f} s)")
     for kind in EXECUTOR_KINDS:
         e = res["graph_executors"][kind]
         lines.append(f"graph   executor {kind:6s} first {e['trials']} trials "

@@ -23,7 +23,7 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     done = subprocess.run(
         [sys.executable, "-m", "benchmarks.run", "--graph-trials", "1", "--batch-trials", "2",
          "--floor-ticks", "300", "--rt-seconds", "0.3", "--output-dir", str(tmp_path)],
-        cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+        cwd=ROOT, capture_output=True, text=True, timeout=240, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     latest = json.loads((tmp_path / "latest.json").read_text())
     stamped = [p for p in tmp_path.glob("*.json") if p.name != "latest.json"]
@@ -59,9 +59,17 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
                                      "graph_single_over_events"}
     assert latest["ratios"]["graph_over_floor"] == pytest.approx(
         latest["graph"]["us_per_tick"] / latest["floor"]["events"]["us_per_tick"])
+    analyze = latest["analyze"]  # the one bag graph_jobs recorded, analysed three ways
+    assert analyze["bags"] == 1 and analyze["jobs"] >= 1
+    for key in ("wall_s", "cpu_s", "jobs1_wall_s", "jobs1_cpu_s", "report_wall_s",
+                "report_cpu_s"):
+        assert analyze[key] > 0.0, key
     # Subset runs never claim the full-design targets.
     assert latest["targets"]["batch_full_le_2s"] is None
     assert latest["targets"]["graph_full_le_60s"] is None
-    for line in ("batch ", "graph ", "jobs 2", "executor single", "floor   events",
+    assert latest["targets"]["analyze_full_le_20s"] is None
+    assert latest["targets"]["analyze_report_full_le_40s"] is None
+    for line in ("batch ", "graph ", "jobs 2", "analyze 1 bags", "executor single",
+                 "floor   events",
                  "floor   single", "typed messages", "rt 1kHz events", "ratios ", "SUBSET"):
         assert line in done.stdout, done.stdout
