@@ -124,19 +124,26 @@ def iter_bag_messages(
     directory = Path(bag_dir)
     wanted = None if topics is None else frozenset(topics)
     if require_complete:
-        if metadata is None:
-            metadata = read_bag_metadata(directory) if (
-                directory / METADATA_FILENAME).is_file() else None
-        status = check_bag(directory, metadata=metadata)
-        if not status:
-            raise IncompleteBagError(f"bag {directory} is incomplete: {status.reason}")
-        assert metadata is not None
+        metadata = _complete_metadata(directory, metadata)
         for rel in metadata.relative_file_paths:
             yield from _indexed(directory / rel, wanted, log_time_order=log_time_order)
         return
     for path in sorted(directory.glob("*.mcap"), key=_split_index):
         with open(path, "rb") as stream:
             yield from _salvage(stream, wanted)
+
+
+def _complete_metadata(directory: Path, metadata: BagMetadata | None) -> BagMetadata:
+    """The metadata.yaml of a complete bag (parsed once); IncompleteBagError otherwise."""
+    if metadata is None and (directory / METADATA_FILENAME).is_file():
+        try:
+            metadata = read_metadata_file(directory / METADATA_FILENAME)
+        except (BagFormatError, OSError, UnicodeDecodeError):
+            metadata = None  # check_bag says why
+    status = check_bag(directory, metadata=metadata)
+    if not status or metadata is None:
+        raise IncompleteBagError(f"bag {directory} is incomplete: {status.reason}")
+    return metadata
 
 
 class FixedSizeMessages(NamedTuple):
@@ -153,11 +160,7 @@ def read_fixed_size_messages(bag_dir: str | os.PathLike[str], *, topic: str,
     indexed (:meth:`McapFileReader.fixed_size_payloads`); None otherwise, for the caller to
     iterate them instead. Raises IncompleteBagError like iter_bag_messages."""
     directory = Path(bag_dir)
-    if metadata is None:
-        metadata = read_bag_metadata(directory)
-    status = check_bag(directory, metadata=metadata)
-    if not status:
-        raise IncompleteBagError(f"bag {directory} is incomplete: {status.reason}")
+    metadata = _complete_metadata(directory, metadata)
     times, rows = [], []
     for rel in metadata.relative_file_paths:
         with McapFileReader(directory / rel) as mcap:
