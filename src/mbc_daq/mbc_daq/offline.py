@@ -27,16 +27,29 @@ from __future__ import annotations
 import decimal
 import json
 import math
+import multiprocessing
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import Imu
 
-from mbc_daq.bag import BagMetadata, check_bag, iter_bag_messages, read_bag_metadata
+from mbc_daq.bag import (
+    BagMessage,
+    BagMetadata,
+    check_bag,
+    iter_bag_messages,
+    read_bag_metadata,
+    read_fixed_size_messages,
+)
 from mbc_daq.bag.errors import BagError
 from mbc_daq.bag.metadata import METADATA_FILENAME
 from mbc_daq.core.analysis import (
@@ -50,6 +63,12 @@ from mbc_daq.core.analysis import (
 )
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER, FilterConfigError
 from mbc_daq.core.glink import GLINK_SAMPLE_RATES_HZ, GLinkConfig
+from mbc_plant.rig_cdr import (
+    CdrCodecError,
+    decode_header_frame_id,
+    decode_imu_linear_acceleration,
+    decode_imu_linear_accelerations,
+)
 
 NS_PER_S = 1_000_000_000
 
@@ -274,8 +293,6 @@ def _as_int(source: str, key: str, value: Any) -> int:
 
 def trial_status_message(descriptor: TrialInfo, *, message: str = "") -> Any:
     """The /mbc/trial DiagnosticStatus of a descriptor (level OK, hardware_id 'mbc-rig')."""
-    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
     status = DiagnosticStatus()
     status.level = DiagnosticStatus.OK
     status.name = descriptor.trial_id
@@ -361,23 +378,55 @@ def choose_imu_topic(metadata: BagMetadata, *, topic: str | None = None,
         f"{DEFAULT_IMU_TOPIC}; choose one with --topic")
 
 
-def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str) -> ImuSeries:
-    """Deserialise every message of an Imu topic; sorted by stamp (duplicates refused)."""
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import Imu
+def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str,
+                    metadata: BagMetadata | None = None) -> ImuSeries:
+    """Every message of an Imu topic, sorted by stamp (duplicates refused).
 
+    Stamps and accelerations are read straight from the CDR bytes, as the live analyzer
+    reads them (mbc_plant.rig_cdr): the same integers and float64 values as rclpy's
+    deserialiser. Messages of one length are decoded as one array
+    (mbc_daq.bag.read_fixed_size_messages, rig_cdr.decode_imu_linear_accelerations), others
+    one by one (:func:`imu_series`). ``metadata``: the bag's parsed metadata.yaml when the
+    caller has it.
+    """
+    bag = str(bag_dir)
+    fixed = read_fixed_size_messages(bag_dir, topic=topic, metadata=metadata)
+    if fixed is not None:
+        try:
+            stamps_ns, accel = decode_imu_linear_accelerations(fixed.payloads)
+        except CdrCodecError:
+            pass
+        else:
+            frame_id = decode_header_frame_id(bytes(fixed.payloads[0])) if len(
+                stamps_ns) else ""
+            return _series(topic, stamps_ns, accel, frame_id, bag=bag)
+    return imu_series(iter_bag_messages(bag_dir, topics=[topic], metadata=metadata),
+                      topic=topic, bag=bag)
+
+
+def imu_series(messages: Iterable[BagMessage], *, topic: str, bag: str) -> ImuSeries:
+    """The ImuSeries of a topic's recorded messages (in recording or log-time order),
+    decoded one by one with rig_cdr.decode_imu_linear_acceleration; a message it refuses
+    (e.g. big-endian CDR) is deserialised by rclpy instead."""
     stamps: list[int] = []
     rows: list[tuple[float, float, float]] = []
     frame_id = ""
-    for item in iter_bag_messages(bag_dir, topics=[topic]):
-        msg = deserialize_message(item.cdr_bytes, Imu)
-        stamp = msg.header.stamp
-        stamps.append(int(stamp.sec) * NS_PER_S + int(stamp.nanosec))
-        acc = msg.linear_acceleration
-        rows.append((float(acc.x), float(acc.y), float(acc.z)))
-        frame_id = frame_id or str(msg.header.frame_id)
-    stamps_ns = np.asarray(stamps, dtype=np.int64)
-    accel = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    for item in messages:
+        try:
+            stamp_ns, x, y, z = decode_imu_linear_acceleration(item.cdr_bytes)
+            frame = frame_id or decode_header_frame_id(item.cdr_bytes)
+        except CdrCodecError:
+            stamp_ns, x, y, z, frame = _imu_by_rclpy(item.cdr_bytes)
+        stamps.append(stamp_ns)
+        rows.append((x, y, z))
+        frame_id = frame_id or frame
+    return _series(topic, np.asarray(stamps, dtype=np.int64),
+                   np.asarray(rows, dtype=np.float64).reshape(-1, 3), frame_id, bag=bag)
+
+
+def _series(topic: str, stamps_ns: IntArray, accel: FloatArray, frame_id: str, *,
+            bag: str) -> ImuSeries:
+    """Sorted by stamp (stable: ties keep the recorded order), repeated stamps refused."""
     order = np.argsort(stamps_ns, kind="stable")
     stamps_ns, accel = stamps_ns[order], accel[order]
     if stamps_ns.size > 1:
@@ -385,9 +434,17 @@ def read_imu_series(bag_dir: str | os.PathLike[str], *, topic: str) -> ImuSeries
         if dup.size:
             t_dup = stamp_to_s(*divmod(int(stamps_ns[dup[0]]), NS_PER_S))
             raise OfflineAnalysisError(
-                f"{bag_dir}: {dup.size} samples on {topic} repeat an earlier stamp (first at "
+                f"{bag}: {dup.size} samples on {topic} repeat an earlier stamp (first at "
                 f"{t_dup!r} s): sample times must be distinct")
     return ImuSeries(topic=topic, stamps_ns=stamps_ns, accel_mps2=accel, frame_id=frame_id)
+
+
+def _imu_by_rclpy(data: bytes) -> tuple[int, float, float, float, str]:
+    msg = deserialize_message(data, Imu)
+    stamp = msg.header.stamp
+    acc = msg.linear_acceleration
+    return (int(stamp.sec) * NS_PER_S + int(stamp.nanosec), float(acc.x), float(acc.y),
+            float(acc.z), str(msg.header.frame_id))
 
 
 def _status_level(msg: Any) -> int:
@@ -408,10 +465,7 @@ def read_descriptor(bag_dir: str | os.PathLike[str], metadata: BagMetadata
     found: TrialInfo | None = None
     trial_topic = rig_topic(metadata, TRIAL_TOPIC, TRIAL_TYPE)
     if trial_topic is not None:
-        from diagnostic_msgs.msg import DiagnosticStatus
-        from rclpy.serialization import deserialize_message
-
-        for item in iter_bag_messages(bag_dir, topics=[trial_topic]):
+        for item in iter_bag_messages(bag_dir, topics=[trial_topic], metadata=metadata):
             msg = deserialize_message(item.cdr_bytes, DiagnosticStatus)
             if _status_level(msg) == STATUS_STALE:
                 raise OfflineAnalysisError(
@@ -612,17 +666,17 @@ def _optional_float(text: str | None, *, bag: str, key: str) -> float | None:
 
 
 def analyze_bag(bag_dir: str | os.PathLike[str], *,
-                options: OfflineOptions | None = None) -> BagAnalysis:
-    """Recompute one bag's residual RMS (raises OfflineAnalysisError/BagError, actionable)."""
+                options: OfflineOptions | None = None,
+                metadata: BagMetadata | None = None) -> BagAnalysis:
+    """Recompute one bag's residual RMS (raises OfflineAnalysisError/BagError, actionable).
+
+    ``metadata``: the bag's parsed metadata.yaml when the caller has read it."""
     opts = options if options is not None else OfflineOptions()
     bag = str(bag_dir)
-    status = check_bag(bag_dir)
-    if not status:
-        raise OfflineAnalysisError(f"{bag}: incomplete bag: {status.reason}")
-    metadata = read_bag_metadata(bag_dir)
+    metadata = _complete_bag_metadata(bag_dir, metadata)
     topic = choose_imu_topic(metadata, topic=opts.topic, bag=bag)
     descriptor, descriptor_source = read_descriptor(bag_dir, metadata)
-    series = read_imu_series(bag_dir, topic=topic)
+    series = read_imu_series(bag_dir, topic=topic, metadata=metadata)
     if len(series) == 0:
         raise OfflineAnalysisError(f"{bag}: topic {topic} holds no messages")
 
@@ -678,6 +732,22 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
         live_rms_mps2=_optional_float(metadata.custom_data.get(LIVE_RMS_KEY), bag=bag,
                                       key=LIVE_RMS_KEY),
         live_saturation_count=live_sat)
+
+
+def _complete_bag_metadata(bag_dir: str | os.PathLike[str],
+                           metadata: BagMetadata | None) -> BagMetadata:
+    """The metadata.yaml of a complete bag (parsed once); OfflineAnalysisError otherwise."""
+    meta_path = Path(bag_dir) / METADATA_FILENAME
+    if metadata is None and meta_path.is_file():
+        try:
+            metadata = read_bag_metadata(bag_dir)
+        except (BagError, OSError, UnicodeDecodeError):
+            metadata = None  # check_bag says why, in its words
+    status = check_bag(bag_dir, metadata=metadata)
+    if not status:
+        raise OfflineAnalysisError(f"{bag_dir}: incomplete bag: {status.reason}")
+    assert metadata is not None
+    return metadata
 
 
 # -- sweeps ----------------------------------------------------------------------------------
@@ -741,34 +811,146 @@ def _trial_order(a: BagAnalysis) -> tuple[int, int, str]:
     return (0, index, a.bag) if index is not None else (1, 0, a.bag)
 
 
+class DuplicateTrialError(OfflineAnalysisError):
+    """Bags below one root record the same trial id (two sweeps under one directory)."""
+
+
+ProgressCallback = Callable[[int, int, str], None]
+"""``progress(done, total, current)`` after each analysed bag (current: its directory name)."""
+
+
+def default_jobs() -> int:
+    """Worker processes of a sweep analysis by default: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def metadata_trial_id(metadata: BagMetadata) -> str | None:
+    """The trial id a bag's metadata.yaml records (custom_data: the descriptor JSON under
+    DESCRIPTOR_KEY, or a flat ``trial_id``), None if it records none or not readably. The
+    live analyzer writes it into every graph bag; the analysis itself still takes the id
+    from the /mbc/trial message first (:func:`read_descriptor`)."""
+    text = metadata.custom_data.get(DESCRIPTOR_KEY)
+    if text is not None:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError:
+            return None
+        trial_id = data.get("trial_id") if isinstance(data, Mapping) else None
+        return str(trial_id) if trial_id else None
+    return metadata.custom_data.get("trial_id") or None
+
+
+def _refuse_duplicates(bags_by_id: Mapping[str, Sequence[str]]) -> None:
+    duplicates = {tid: bags for tid, bags in bags_by_id.items() if len(bags) > 1}
+    if not duplicates:
+        return
+    shown = sorted(duplicates.items())
+    lines = [f"  {tid}: {', '.join(bags)}" for tid, bags in shown[:10]]
+    if len(shown) > 10:
+        lines.append(f"  … and {len(shown) - 10} more")
+    raise DuplicateTrialError(
+        f"{len(duplicates)} trial id(s) recorded by more than one bag (two sweeps under one "
+        "directory?); analyse one sweep directory at a time:\n" + "\n".join(lines))
+
+
+def read_sweep_metadata(paths: Sequence[Path]) -> dict[Path, BagMetadata]:
+    """Each bag's parsed metadata.yaml, for the bags whose metadata.yaml is readable (the
+    others are left to analyze_bag, which says what is wrong with them)."""
+    out: dict[Path, BagMetadata] = {}
+    for path in paths:
+        if (path / METADATA_FILENAME).is_file():
+            try:
+                out[path] = read_bag_metadata(path)
+            except (BagError, OSError, UnicodeDecodeError):
+                continue
+    return out
+
+
+def check_unique_trial_ids(metadata: Mapping[Path, BagMetadata]) -> None:
+    """DuplicateTrialError naming every trial id that more than one bag's metadata.yaml
+    records, with those bags' paths; reads no MCAP file."""
+    bags_by_id: dict[str, list[str]] = {}
+    for path, meta in metadata.items():
+        trial_id = metadata_trial_id(meta)
+        if trial_id is not None:
+            bags_by_id.setdefault(trial_id, []).append(str(path))
+    _refuse_duplicates(bags_by_id)
+
+
+def _analyze_or_problem(path: Path, options: OfflineOptions | None,
+                        metadata: BagMetadata | None) -> BagAnalysis | BagProblem:
+    try:
+        return analyze_bag(path, options=options, metadata=metadata)
+    except (OfflineAnalysisError, BagError) as err:
+        return BagProblem(bag=str(path), reason=str(err))
+    except Exception as err:  # one unreadable bag must not hide the others' results
+        return BagProblem(bag=str(path), reason=f"{path}: {type(err).__name__}: {err}")
+
+
+def _analyze_all(paths: Sequence[Path], metadata: Mapping[Path, BagMetadata],
+                 options: OfflineOptions | None, *, jobs: int,
+                 progress: ProgressCallback | None) -> list[BagAnalysis | BagProblem]:
+    """analyze_bag of every path, in this process or in `jobs` worker processes (forked:
+    they start with this process's modules loaded); results in the order of `paths`."""
+    total = len(paths)
+    results: dict[int, BagAnalysis | BagProblem] = {}
+    if jobs <= 1 or total <= 1:
+        for i, path in enumerate(paths):
+            results[i] = _analyze_or_problem(path, options, metadata.get(path))
+            if progress is not None:
+                progress(i + 1, total, path.name)
+        return [results[i] for i in range(total)]
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    try:
+        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=context) as pool:
+            futures = {pool.submit(_analyze_or_problem, path, options, metadata.get(path)): i
+                       for i, path in enumerate(paths)}
+            for done, future in enumerate(as_completed(futures), start=1):
+                i = futures[future]
+                results[i] = future.result()
+                if progress is not None:
+                    progress(done, total, paths[i].name)
+    except BrokenProcessPool as err:
+        raise OfflineAnalysisError(
+            f"an analysis worker process died ({err}); analyse in this process with "
+            "--jobs 1") from None
+    return [results[i] for i in range(total)]
+
+
 def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | None = None,
-                  bags: Sequence[Path] | None = None) -> SweepAnalysis:
+                  bags: Sequence[Path] | None = None, jobs: int = 1,
+                  progress: ProgressCallback | None = None) -> SweepAnalysis:
     """Analyse every bag below root; per-arm references and reductions from their results.
 
     A bag that cannot be analysed becomes a BagProblem and the others go on. Two bags of
-    the same trial id (e.g. two sweeps under one root) are an error: analyse one sweep.
+    the same trial id (e.g. two sweeps under one root) are a DuplicateTrialError: refused
+    from the bags' metadata.yaml before any MCAP file is read, and again after the analysis
+    for ids that only the /mbc/trial messages record. ``jobs`` > 1 analyses the bags in that
+    many worker processes (the same results, in the same order); ``progress`` is called
+    after each bag.
     """
+    if jobs < 1:
+        raise OfflineAnalysisError(f"jobs = {jobs} must be ≥ 1")
     paths = find_bags(root) if bags is None else list(bags)
+    metadata = read_sweep_metadata(paths)
+    check_unique_trial_ids(metadata)
     analyses: list[BagAnalysis] = []
     problems: list[BagProblem] = []
-    for path in paths:
-        try:
-            analyses.append(analyze_bag(path, options=options))
-        except (OfflineAnalysisError, BagError) as err:
-            problems.append(BagProblem(bag=str(path), reason=str(err)))
-        except Exception as err:  # one unreadable bag must not hide the others' results
-            problems.append(BagProblem(bag=str(path), reason=f"{path}: {type(err).__name__}: "
-                                                             f"{err}"))
+    for result in _analyze_all(paths, metadata, options, jobs=jobs, progress=progress):
+        if isinstance(result, BagProblem):
+            problems.append(result)
+        else:
+            analyses.append(result)
     analyses.sort(key=_trial_order)
-    seen: dict[str, str] = {}
+    bags_by_id: dict[str, list[str]] = {}
     for a in analyses:
-        if a.descriptor is None:
-            continue
-        if a.trial_id in seen:
-            raise OfflineAnalysisError(
-                f"trial {a.trial_id} is in two bags ({seen[a.trial_id]} and {a.bag}): analyse "
-                "one sweep directory at a time")
-        seen[a.trial_id] = a.bag
+        if a.descriptor is not None:
+            bags_by_id.setdefault(a.trial_id, []).append(a.bag)
+    _refuse_duplicates(bags_by_id)
     measurements = [m for m in (a.measurement() for a in analyses) if m is not None]
     return SweepAnalysis(root=str(root), analyses=tuple(analyses), problems=tuple(problems),
                          report=reduction_table(measurements))
@@ -786,25 +968,32 @@ __all__ = [
     "TRIAL_TYPE",
     "BagAnalysis",
     "BagProblem",
+    "DuplicateTrialError",
     "ImuSeries",
     "OfflineAnalysisError",
     "OfflineOptions",
+    "ProgressCallback",
     "RateEstimate",
     "SweepAnalysis",
     "TrialInfo",
     "TrialInfoError",
     "analyze_bag",
     "analyze_sweep",
+    "check_unique_trial_ids",
     "choose_imu_topic",
+    "default_jobs",
     "estimate_sample_rate",
     "find_bags",
+    "imu_series",
     "imu_topics",
     "is_bag_dir",
     "live_custom_data",
+    "metadata_trial_id",
     "parse_time_ns",
     "rail_count",
     "read_descriptor",
     "read_imu_series",
+    "read_sweep_metadata",
     "rig_topic",
     "s_to_stamp",
     "stamp_to_s",

@@ -25,6 +25,8 @@ import struct
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.serialization import serialize_message
@@ -340,12 +342,81 @@ def decode_imu_linear_acceleration(data: bytes) -> tuple[int, float, float, floa
     return stamp_ns, values[-3], values[-2], values[-1]
 
 
+def decode_imu_linear_accelerations(rows: npt.NDArray[np.uint8]
+                                    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """:func:`decode_imu_linear_acceleration` of n messages at once, ``rows`` (n × L) holding
+    their bytes, all with the same frame_id length: (stamps ns, n × 3 accelerations), the
+    same integers and float64 bits. CdrCodecError if the rows do not share that layout."""
+    n, width = rows.shape
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=np.float64)
+    first = bytes(rows[0])
+    order = _order(first)
+    _, end = _after_header(first, order)
+    at = -(-end // 8) * 8 + ENCAPSULATION_BYTES + 8 * (4 + 9 + 3 + 9)
+    if width < at + 24:
+        raise CdrCodecError(f"serialized messages of {width} bytes are too short for an Imu")
+    if (np.any(rows[:, :2] != np.frombuffer(_CDR_LE, dtype=np.uint8))
+            or np.any(rows[:, 12:16] != rows[0, 12:16])):
+        raise CdrCodecError("the messages differ in encapsulation or frame_id length")
+    sec = rows[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
+    nanosec = rows[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
+    accel: npt.NDArray[np.float64] = rows[:, at:at + 24].copy().view("<f8")
+    return sec * NS_PER_S + nanosec, accel
+
+
+def decode_header_frame_id(data: bytes) -> str:
+    """The std_msgs/Header frame_id of a message that starts with a Header."""
+    order = _order(data)
+    _, end = _after_header(data, order)
+    if len(data) < end + ENCAPSULATION_BYTES or end < 13:
+        raise CdrCodecError(f"serialized message of {len(data)} bytes is too short for its "
+                            "header's frame_id")
+    return bytes(data[16:end + ENCAPSULATION_BYTES - 1]).decode()
+
+
+def decode_joint_state(data: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...],
+                                             tuple[float, ...]]:
+    """sensor_msgs/JointState: (stamp ns, position, velocity, effort); names are skipped."""
+    order = _order(data)
+    stamp_ns, at = _after_header(data, order)
+    u32 = struct.Struct(order + "I")
+
+    def count(at: int) -> tuple[int, int]:
+        at = -(-at // 4) * 4
+        if len(data) < at + 4 + ENCAPSULATION_BYTES:
+            raise CdrCodecError(f"serialized JointState of {len(data)} bytes is cut short")
+        return u32.unpack_from(data, at + ENCAPSULATION_BYTES)[0], at + 4
+
+    n_names, at = count(at)
+    for _ in range(n_names):
+        length, at = count(at)
+        at += length
+    sequences = []
+    for _ in range(3):
+        n, at = count(at)
+        if n:
+            at = -(-at // 8) * 8
+            if len(data) < at + 8 * n + ENCAPSULATION_BYTES:
+                raise CdrCodecError(f"serialized JointState of {len(data)} bytes is too "
+                                    f"short for {n} float64")
+            sequences.append(struct.unpack_from(f"{order}{n}d", data,
+                                                at + ENCAPSULATION_BYTES))
+            at += 8 * n
+        else:
+            sequences.append(())
+    return stamp_ns, sequences[0], sequences[1], sequences[2]
+
+
 __all__ = [
     "CdrCodecError",
     "CdrEncoder",
     "clock_encoder",
     "decode_accel_stamped",
+    "decode_header_frame_id",
     "decode_imu_linear_acceleration",
+    "decode_imu_linear_accelerations",
+    "decode_joint_state",
     "decode_vector3_stamped",
     "diagnostic_status_cdr",
     "imu_encoder",

@@ -69,7 +69,7 @@ from mbc_profiles.server_node import (
     TRIAL_TIMEOUT_S,
     WINDOW,
 )
-from mbc_profiles.sweep.console import ProgressBar, headline, resume_command
+from mbc_profiles.sweep.console import headline, resume_command, trial_progress
 from mbc_profiles.sweep.graph import (
     EXECUTOR_CHOICES,
     MAX_JOBS,
@@ -333,7 +333,7 @@ def run_sweep(node: SweepNode, *, ros_args: Sequence[str]) -> int:
 
     start = time.monotonic()
     summary = run_graph_sweep(
-        options.request, sweep_id=sweep_id, output_dir=out_dir, progress=ProgressBar(),
+        options.request, sweep_id=sweep_id, output_dir=out_dir, progress=trial_progress(),
         external_nodes=options.external_nodes, trial_timeout_s=options.trial_timeout_s,
         real_time=options.real_time, window=options.window,
         progress_every=options.progress_every, context=node.context, extra_nodes=[node],
