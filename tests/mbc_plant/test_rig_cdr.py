@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
@@ -199,3 +200,35 @@ def test_diagnostic_status_padding_is_zero() -> None:
 def test_diagnostic_status_with_nul_is_refused() -> None:
     with pytest.raises(cdr.CdrCodecError, match="NUL"):
         cdr.diagnostic_status_cdr(DiagnosticStatus(name="a\x00b"))
+
+
+@given(secs, nanos, frames, st.lists(frames, max_size=3),
+       *(st.lists(floats, max_size=3) for _ in range(3)))
+def test_joint_state_and_frame_decode_back(sec: int, nanosec: int, frame: str,
+                                           names: list[str], p: list[float], v: list[float],
+                                           e: list[float]) -> None:
+    msg = JointState(name=names, position=p, velocity=v, effort=e)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id = frame
+    data = bytes(serialize_message(msg))
+    assert cdr.decode_joint_state(data) == (sec * 1_000_000_000 + nanosec, tuple(p),
+                                            tuple(v), tuple(e))
+    assert cdr.decode_header_frame_id(data) == frame
+    with pytest.raises(cdr.CdrCodecError):  # cut inside the header or the name sequence
+        cdr.decode_joint_state(data[:20])
+
+
+@given(st.lists(st.tuples(secs, nanos, floats, floats, floats), max_size=20), frames)
+def test_imu_rows_decode_as_the_messages_do(rows: list[tuple[int, int, float, float, float]],
+                                            frame: str) -> None:
+    template = _imu_template((0.0,) * 9)
+    template.header.frame_id = frame
+    encoder = cdr.imu_encoder(template)
+    data = [encoder.encode(*row) for row in rows]
+    array = np.frombuffer(b"".join(data), dtype=np.uint8).reshape(len(rows), -1) if rows \
+        else np.zeros((0, 0), dtype=np.uint8)
+    stamps, accel = cdr.decode_imu_linear_accelerations(array)
+    one_by_one = [cdr.decode_imu_linear_acceleration(d) for d in data]
+    assert stamps.tolist() == [s for s, *_ in one_by_one]
+    assert accel.tobytes() == np.asarray([a for _, *a in one_by_one],
+                                         dtype=np.float64).reshape(-1, 3).tobytes()
