@@ -602,16 +602,8 @@ class McapFileReader:
 
     def _message_index(self, at: int, channel_id: int) -> list[tuple[int, int]]:
         """(log time, offset in the chunk) of a channel's messages in one chunk."""
-        opcode, length = _RECORD.unpack_from(self._buf, at)
-        f = _Fields(self._buf, at + _RECORD.size, at + _RECORD.size + length)
-        if opcode != OP_MESSAGE_INDEX or f.u16() != channel_id:
-            raise BagFormatError(f"MCAP message index of channel {channel_id} expected at "
-                                 f"byte {at}")
-        n = f.u32()
-        if n % 16 or f.at + n > f.end:
-            raise BagFormatError(f"MCAP message index at byte {at} is malformed")
-        flat = struct.unpack_from(f"<{n // 8}Q", self._buf, f.at)
-        return list(zip(flat[::2], flat[1::2], strict=True))
+        times, offsets = self._message_index_array(at, channel_id)
+        return list(zip(times.tolist(), offsets.tolist(), strict=True))
 
 
 def _message_at(records: bytes, at: int, channel_id: int, log_time: int) -> McapMessage:
