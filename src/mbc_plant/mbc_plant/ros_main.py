@@ -25,6 +25,7 @@
 from __future__ import annotations
 
 import ast
+import signal
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
@@ -37,6 +38,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
+from rclpy.signals import uninstall_signal_handlers
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 
@@ -233,8 +235,22 @@ def spin_forever(executor: Any, context: Any) -> None:
         executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def spin_until_shutdown(node: Node) -> int:
-    """``run`` of a node that serves until stopped: spin it on an EventsExecutor."""
+    """``run`` of a node that serves until stopped: spin it on an EventsExecutor.
+
+    Ctrl-C and SIGTERM raise KeyboardInterrupt in this thread instead of shutting the
+    context down under the executor (rclpy's own handlers, replaced here): a shutdown racing
+    the executor's wait made it raise "the given context is not valid", and destroying an
+    EventsExecutor after that aborted the process. The spin slices are short, so the signal
+    is acted on within SPIN_SLICE_S; the executor, the node and then the context are closed
+    in that order."""
+    uninstall_signal_handlers()
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     executor = EventsExecutor(context=node.context)
     try:
         executor.add_node(node)
