@@ -28,7 +28,10 @@ from tests.ros_harness import init_context
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-TIMEOUT_S = 2.0
+TIMEOUT_S = 5.0
+"""The missing-plant sweep's trial timeout: long enough for the other processes to match the
+new server's endpoints (in a full suite run here the first of its trials saw none of them
+after 2 s and the second did, 2-4 s after the server appeared), short enough to be quick."""
 
 
 def test_four_processes_equal_one_and_a_missing_plant_times_out(
@@ -67,7 +70,7 @@ def test_four_processes_equal_one_and_a_missing_plant_times_out(
             context.try_shutdown()
         assert [t.status for t in failed.trials] == [STATUS_FAILED, STATUS_FAILED]
         for trial in failed.trials:
-            assert "timed out after 2 s" in trial.reason, trial.reason
+            assert f"timed out after {TIMEOUT_S:g} s" in trial.reason, trial.reason
             assert "node(s) plant not found in the ROS graph" in trial.reason, trial.reason
             assert "/mbc/ready has 2 of 3 matched publishers" in trial.reason, trial.reason
         assert elapsed < len(failed.trials) * (TIMEOUT_S + DEFAULT_SETTLE_S + 1.5)
