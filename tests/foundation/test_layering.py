@@ -11,9 +11,10 @@ imports are classified as *module-level* (run when the module is imported; class
     process; it must not be what hides a cycle);
 (b) **no upward import** between packages: mbc_profiles → mbc_daq → mbc_plant only, in
     every kind of import;
-(c) **no ROS under core/**: a ``core`` module imports no ROS module (``rclpy``, ``*_msgs``,
-    ``*_srvs``, ``rosidl*``, ``rcl_interfaces``, ``ament_index_python``), neither itself nor
-    through the module-level imports of our modules it imports;
+(c) **no ROS under core/**: a ``core`` module (and each of :data:`ROS_FREE_MODULES`) imports
+    no ROS module (``rclpy``, ``*_msgs``, ``*_srvs``, ``rosidl*``, ``rcl_interfaces``,
+    ``ament_index_python``), neither itself nor through the module-level imports of our
+    modules it imports;
 (d) **no function-level import of our own modules** except the pairs in
     :data:`LAZY_IMPORTS_ALLOWED`, each with its reason (and no stale entry there).
 
@@ -37,6 +38,13 @@ SRC = REPO_ROOT / "src"
 
 LAZY_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {
     # (importing module, imported module): why the import runs only when the function does.
+    ("mbc_profiles.sweep_graph", "mbc_profiles.sweep.report"):
+        "the report's matplotlib, only once the sweep is done: importing it adds 28 MB of "
+        "peak RSS and 0.6 s to the sweep process (132 -> 160 MB, measured), held while the "
+        "trials run otherwise",
+    ("mbc_daq.analyze", "mbc_daq.report"):
+        "the report's matplotlib, only with --report: importing it adds 30 MB of RSS and "
+        "0.9 s to `ros2 run mbc_daq analyze` (127 -> 157 MB, 2.8 -> 3.7 s, measured)",
     ("mbc_daq.report.histories", "mbc_daq.bag"):
         "mbc_daq.bag imports rclpy (message classes, serialisation); a summary-only report "
         "(mbc_daq.report imported by the sweep's process or by analyze) must not load it",
@@ -50,13 +58,20 @@ LAZY_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {
         "render_report_from_bags only: mbc_daq.offline loads rclpy, which rendering a report "
         "from summary.json must not",
     ("mbc_daq.report.page", "mbc_daq.report.modal"):
-        "the modal section only: report.modal builds the plant's modal model (mbc_plant.core: "
-        "scipy's eigen-solvers) for the Table 2 comparison, which most pages never show",
+        "no measured reason: mbc_daq.report's __init__ loads report.modal anyway; left as it "
+        "is only because mbc_daq/report/* is being reworked on another branch (move it up there)",
 }
 """Function-level imports of our own modules that are allowed, with the reason beside each.
 
 mbc_daq/report/* is being reworked on its own branch (issue 15 item 2: one results schema);
 its lazy imports are listed here as they are, with the reasons its own comments give."""
+
+ROS_FREE_MODULES: dict[str, str] = {
+    "mbc_profiles.sweep.plan":
+        "the trial types pickled to and from the jobs workers, and what the server node "
+        "imports of the sweep: plain data",
+}
+"""Modules outside core/ that rule (c) holds to as well, with the reason."""
 
 ROS_PREFIXES = ("rclpy", "rcl_interfaces", "ament_index_python", "rosidl", "rosgraph_msgs",
                 "rosbag2_py", "rmw")
@@ -276,7 +291,7 @@ def upward_problems(src: Path) -> list[str]:
 
 
 def _is_core(module: str) -> bool:
-    return "core" in module.split(".")[1:]
+    return "core" in module.split(".")[1:] or module in ROS_FREE_MODULES
 
 
 def ros_in_core_problems(src: Path) -> list[str]:
@@ -289,8 +304,9 @@ def ros_in_core_problems(src: Path) -> list[str]:
             ros_by_module.setdefault(i.importer, []).append(i)
     problems = []
     for core in sorted(m for m in modules if _is_core(m)):
+        what = "a ROS-free module" if core in ROS_FREE_MODULES else "a core module"
         for i in ros_by_module.get(core, []):
-            problems.append(f"ROS import in a core module: {core} imports {i.target} at "
+            problems.append(f"ROS import in {what}: {core} imports {i.target} at "
                             f"{i.where(src, modules)}")
         # through our modules: breadth first over module-level imports, shortest chain
         previous: dict[str, str] = {core: ""}
@@ -312,7 +328,7 @@ def ros_in_core_problems(src: Path) -> list[str]:
                 while chain[-1] != core:
                     chain.append(previous[chain[-1]])
                 problems.append(
-                    f"ROS import in a core module: {core} loads {runtime_ros[0].target} "
+                    f"ROS import in {what}: {core} loads {runtime_ros[0].target} "
                     f"through {' -> '.join(reversed(chain))} "
                     f"({runtime_ros[0].where(src, modules)})")
     return problems
@@ -365,6 +381,10 @@ def test_no_ros_import_in_core() -> None:
 def test_no_function_level_import_of_our_modules() -> None:
     problems = lazy_import_problems(SRC, LAZY_IMPORTS_ALLOWED)
     assert problems == [], "\n".join(problems)
+
+
+def test_the_ros_free_modules_exist() -> None:
+    assert set(ROS_FREE_MODULES) <= set(find_modules(SRC))
 
 
 def test_every_allowed_lazy_import_says_why() -> None:
@@ -461,7 +481,8 @@ def test_an_allowed_lazy_import_must_not_hide_a_cycle(tmp_path: Path) -> None:
 def test_type_checking_imports_make_no_cycle(tmp_path: Path) -> None:
     src = _tree(tmp_path, {
         "mbc_daq/mbc_daq/a.py": "from mbc_daq import b\n",
-        "mbc_daq/mbc_daq/b.py": "import typing\nif typing.TYPE_CHECKING:\n    from mbc_daq import a\n",
+        "mbc_daq/mbc_daq/b.py": "import typing\n"
+                                "if typing.TYPE_CHECKING:\n    from mbc_daq import a\n",
     })
     assert cycle_problems(src, {}) == []
 

@@ -347,6 +347,8 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
     if args.json_path is not None:
         _write_json(args.json_path, results_document(sweep, mode=mode, options=options), out)
     if args.report:
+        # imported here: the report's matplotlib adds ~30 MB and ~0.9 s to every analyze
+        # (measured, 127 -> 157 MB); only --report needs it (tests/foundation/test_layering.py)
         from mbc_daq.report import render_report_from_analysis, summary_paths
 
         try:

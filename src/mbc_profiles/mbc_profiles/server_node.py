@@ -30,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
@@ -45,7 +45,6 @@ from std_srvs.srv import Trigger
 from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
 from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
-from mbc_plant.core.rig import Rig
 from mbc_plant.rig_node import ShutdownSafeNode, rig_node_kwargs, startup_line
 from mbc_plant.ros_params import (
     ParameterOverrideError,
@@ -58,15 +57,15 @@ from mbc_plant.sim_time import tick_stamps
 from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
     LEVEL_OK,
-    TrialDescriptor,
     abort_status,
     descriptor_to_status,
     status_level,
     values_dict,
 )
 from mbc_profiles.core.command import CommandStream
-from mbc_profiles.core.doe import Trial, reference_candidate_ids
+from mbc_profiles.core.doe import reference_candidate_ids
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT
+from mbc_profiles.sweep.plan import TrialJob, TrialOutcome
 
 POLL_S = 0.01
 
@@ -123,28 +122,6 @@ class ServerState(Enum):
     WAIT_MATCH = "waiting for the tick topics to match"
     RUNNING = "running"
     WAIT_RESULT = "waiting for the trial result"
-
-
-@dataclass(frozen=True)
-class TrialJob:
-    """One trial for the server: the DoE trial (its design), the rig, t_r and the descriptor."""
-
-    trial: Trial
-    rig: Rig
-    t_r_s: float
-    descriptor: TrialDescriptor
-
-
-@dataclass(frozen=True)
-class TrialOutcome:
-    """How a trial ended: ok with the analyzer's result values, or failed with the reason."""
-
-    trial_id: str
-    ok: bool
-    reason: str
-    result: dict[str, str] = field(default_factory=dict)
-    ticks_published: int = 0
-    wall_s: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -70,18 +70,15 @@ from mbc_profiles.server_node import (
     WINDOW,
 )
 from mbc_profiles.sweep.console import headline, resume_command, trial_progress
-from mbc_profiles.sweep.graph import (
-    EXECUTOR_CHOICES,
-    MAX_JOBS,
-    ON_FAILURE_CHOICES,
-    run_graph_sweep,
-)
+from mbc_profiles.sweep.executors import EXECUTOR_CHOICES
+from mbc_profiles.sweep.graph import MAX_JOBS, run_graph_sweep
 from mbc_profiles.sweep.output import (
     DEFAULT_OUTPUT_ROOT,
     new_sweep_id,
     software_versions,
     update_latest_link,
 )
+from mbc_profiles.sweep.plan import ON_FAILURE_CHOICES
 from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest
 from mbc_profiles.sweep.resume import (
     SUMMARY_NAME,
@@ -362,7 +359,8 @@ def run_sweep(node: SweepNode, *, ros_args: Sequence[str]) -> int:
               f"completes); {resume_hint}", file=sys.stderr)
     elif options.report:
         # imported here: matplotlib is ~30 MB the sweep process need not hold while the
-        # trials run (and with jobs > 1 every megabyte of the parent adds to the peak)
+        # trials run (and with jobs > 1 every megabyte of the parent adds to the peak);
+        # measured 132 -> 160 MB peak RSS, +0.6 s (tests/foundation/test_layering.py)
         from mbc_profiles.sweep.report import write_sweep_report
         try:
             write_sweep_report(summary, out_dir)

@@ -18,58 +18,48 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import math
 import time
-import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from rclpy.context import Context
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from mbc_daq.analyzer_node import AnalyzerNode
+from mbc_daq.glink_node import GLinkNode
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.plant import PlantModel
+from mbc_plant.plant_node import PlantNode
 from mbc_plant.private_graph import init_context
-from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.doe import Trial
-from mbc_profiles.core.results import (
-    STATUS_FAILED,
-    SweepSummary,
-    TrialRecord,
-    profile_params,
-    summarise,
-)
-from mbc_profiles.core.trial import SweepSettings, TrialRun, check_trial
-from mbc_profiles.server_node import (
-    DEFAULT_TRIAL_TIMEOUT_S,
-    ProfileServer,
+from mbc_profiles.core.results import STATUS_FAILED, SweepSummary, TrialRecord
+from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.server_node import DEFAULT_TRIAL_TIMEOUT_S, ProfileServer
+from mbc_profiles.sweep.book import SweepBook, clear_bag_dir
+from mbc_profiles.sweep.executors import EXECUTOR_CHOICES, EXECUTOR_EVENTS, make_executor
+from mbc_profiles.sweep.jobs import run_in_workers
+from mbc_profiles.sweep.plan import (
+    ON_FAILURE_CHOICES,
+    ON_FAILURE_CONTINUE,
+    ON_FAILURE_STOP,
+    PlannedTrial,
+    ProgressCallback,
     TrialJob,
     TrialOutcome,
+    error_reason,
+    failed_record,
+    plan_trial,
+    record_of_outcome,
 )
-from mbc_profiles.sweep.output import software_versions
 from mbc_profiles.sweep.request import SweepRequest
-from mbc_profiles.sweep.resume import ResumeState, remove_stale_bag, request_identity
-from mbc_profiles.trial_msg import build_descriptor
-
-ProgressCallback = Callable[[int, int, Trial], None]
+from mbc_profiles.sweep.resume import ResumeState, remove_stale_bag
 
 SPIN_SLICE_S = 0.1
-
-ON_FAILURE_CONTINUE = "continue"
-ON_FAILURE_STOP = "stop"
-ON_FAILURE_CHOICES = (ON_FAILURE_CONTINUE, ON_FAILURE_STOP)
-"""What the sweep does after a failed trial: run the next one, or stop (rest missing)."""
-
-EXECUTOR_EVENTS = "events"
-EXECUTOR_SINGLE = "single"
-EXECUTOR_CHOICES = (EXECUTOR_EVENTS, EXECUTOR_SINGLE)
-"""The graph's executor: rclpy.experimental.EventsExecutor (default) or SingleThreadedExecutor.
-Results and bags are the same on both; only the speed differs (benchmarks/graph.py)."""
 
 MAX_JOBS = 16
 """Most worker processes of one sweep (``jobs``)."""
@@ -77,17 +67,6 @@ MAX_JOBS = 16
 DEFAULT_SETTLE_S = 0.2
 """After a failed trial, wall time to let its messages still in flight drain (and be dropped
 by the idle nodes) before the next descriptor."""
-
-
-def make_executor(kind: str, context: Context) -> Executor:
-    """An executor of the given kind (EXECUTOR_CHOICES) on the context."""
-    if kind == EXECUTOR_EVENTS:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    if kind == EXECUTOR_SINGLE:
-        return SingleThreadedExecutor(context=context)
-    raise ValueError(f"executor = {kind!r} is not allowed; allowed: "
-                     + ", ".join(EXECUTOR_CHOICES))
 
 
 class GraphRunner:
@@ -133,10 +112,6 @@ class GraphRunner:
             self.server = server
             self._nodes.append(server)
             if not external_nodes:
-                from mbc_daq.analyzer_node import AnalyzerNode
-                from mbc_daq.glink_node import GLinkNode
-                from mbc_plant.plant_node import PlantNode
-
                 params = node_parameters or {}
                 factories: tuple[tuple[Callable[..., Node], str], ...] = (
                     (PlantNode, rt.PLANT), (GLinkNode, rt.GLINK), (AnalyzerNode, rt.ANALYZER))
@@ -220,57 +195,6 @@ def spin_until_done(executor: Any, future: Future, *, context: Context) -> None:
         executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE_S)
 
 
-def error_reason(error: BaseException) -> str:
-    """A failed trial's reason from an exception: type, message and where it was raised."""
-    last = traceback.extract_tb(error.__traceback__)[-1]
-    return f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})"
-
-
-@dataclasses.dataclass(frozen=True)
-class PlannedTrial:
-    """One trial of a sweep before it runs: its record so far and, if feasible, its job."""
-
-    index: int
-    """Position in the design (the descriptor's trial_index)."""
-    trial: Trial
-    base: TrialRecord
-    """The record without measured fields; the whole record of an infeasible trial."""
-    job: TrialJob | None
-    """What the server runs; None when the trial is infeasible (nothing to run)."""
-    bag_dir: Path
-    """Where its bag goes, as the caller gave output_dir (the descriptor has it absolute)."""
-
-
-def plan_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings, sweep_id: str,
-               trial_index: int, output_dir: Path, progress_every: int) -> PlannedTrial:
-    """Check a trial's feasibility and, if feasible, build its descriptor and server job."""
-    rig_check = check_trial(trial, plant=plant, settings=settings)
-    base = TrialRecord.from_run(TrialRun(trial=trial, rig_check=rig_check, command=None,
-                                         plant=None, samples=None, residual=None))
-    bag_dir = output_dir / trial.trial_id
-    if not rig_check.feasible:
-        return PlannedTrial(index=trial_index, trial=trial, base=base, job=None, bag_dir=bag_dir)
-    # Absolute for the analyzer (it may run in another process and directory); the record
-    # keeps the path as the caller gave it (relative to the sweep's working directory).
-    descriptor = build_descriptor(trial, settings=settings, sweep_id=sweep_id,
-                                  trial_index=trial_index, bag_dir=bag_dir.absolute(),
-                                  progress_every_ticks=progress_every)
-    job = TrialJob(trial=trial, rig=settings.rig, t_r_s=settings.t_r_s, descriptor=descriptor)
-    return PlannedTrial(index=trial_index, trial=trial, base=base, job=job, bag_dir=bag_dir)
-
-
-def record_of_outcome(planned: PlannedTrial, outcome: TrialOutcome) -> TrialRecord:
-    """The results row of a trial that ran: the analyzer's figures, or failed with the reason."""
-    if not outcome.ok:
-        return failed_record(planned.trial, outcome.reason)
-    return record_from_result(planned.base, outcome.result, bag=str(planned.bag_dir))
-
-
-def failed_record(trial: Trial, reason: str) -> TrialRecord:
-    return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, family=trial.family.value,
-                              params=profile_params(trial.design.params), reason=reason)
-
-
 def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,
                  runner: GraphRunner, sweep_id: str, trial_index: int, output_dir: Path,
                  progress_every: int) -> TrialRecord:
@@ -281,27 +205,6 @@ def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,
     if planned.job is None:
         return planned.base
     return record_of_outcome(planned, runner.run_job(planned.job))
-
-
-def record_from_result(base: TrialRecord, result: dict[str, str], *, bag: str) -> TrialRecord:
-    """Fill a record's measured fields from the analyzer's /mbc/trial_result values.
-
-    Only per-trial values are used: the result's live ``reduction_pct`` and
-    ``reference_trial_id`` depend on which trials the analyzer saw before (summarise computes
-    the final ones over the whole sweep), so a record never depends on the order trials ran.
-    """
-    def number(key: str) -> float:
-        value = float(result[key])
-        if not math.isfinite(value):
-            raise ValueError(f"trial_result {key} = {result[key]!r} is not finite")
-        return value
-
-    return dataclasses.replace(
-        base, rms_mps2=number("rms_mps2"), saturation_count=int(result["saturation_count"]),
-        torque_saturated_ticks=int(result["torque_saturated_ticks"]),
-        peak_motor_torque_nm=number("peak_motor_torque_nm"),
-        peak_gearbox_torque_nm=number("peak_gearbox_torque_nm"),
-        n_samples=int(result["n_samples"]), bag=bag)
 
 
 def graph_parameters(*, window: int, progress_every: int, trial_timeout_s: float,
@@ -327,56 +230,6 @@ def rig_node_parameters(node_parameters: dict[str, Sequence[Parameter]] | None, 
     given = node_parameters or {}
     return {name: [*given.get(name, ()), *sim_time_parameters(True)]
             for name in (*RIG_NODE_NAMES, *given)}
-
-
-class SweepBook:
-    """The records of a sweep by design position, kept ones included; the summary so far."""
-
-    def __init__(self, request: SweepRequest, *, sweep_id: str, plants: dict[str, PlantModel],
-                 kept: dict[str, TrialRecord]) -> None:
-        self.request = request
-        self.trials = request.trials()
-        self.sweep_id = sweep_id
-        self.plants = plants
-        self.kept = kept
-        self.records: dict[int, TrialRecord] = {}
-        self.ticks = 0
-        self.simulated_s = 0.0
-
-    def add(self, index: int, record: TrialRecord) -> None:
-        trial = self.trials[index]
-        self.records[index] = record
-        if record.status != STATUS_FAILED and record.bag is not None:
-            settings = self.request.settings
-            self.ticks += trial_tick_count(t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
-                                           control_rate_hz=settings.rig.control_rate_hz)
-            self.simulated_s += trial.design.t_m_s + settings.t_r_s
-
-    def record(self, index: int) -> TrialRecord | None:
-        return self.records.get(index, self.kept.get(self.trials[index].trial_id))
-
-    @property
-    def done(self) -> int:
-        return sum(self.record(i) is not None for i in range(len(self.trials)))
-
-    def summary(self) -> SweepSummary:
-        """Every known record in design order; the trials without one in missing_trials."""
-        rows = [r for i in range(len(self.trials)) if (r := self.record(i)) is not None]
-        missing = [t.trial_id for i, t in enumerate(self.trials) if self.record(i) is None]
-        request = self.request
-        summary = summarise(rows, settings=request.settings, plants=self.plants,
-                            design_f1_hz={a: request.design_f1(a) for a in request.arms},
-                            sweep_id=self.sweep_id, engine="graph", software=software_versions(),
-                            missing_trials=missing)
-        return dataclasses.replace(summary, extra={"request": request_identity(request)})
-
-
-def clear_bag_dir(bag_dir: Path, *, output_dir: Path) -> None:
-    """Remove a stale bag of a trial about to run; refuse a directory holding other files."""
-    if not remove_stale_bag(bag_dir, output_dir=output_dir):
-        raise FileExistsError(
-            f"{bag_dir} exists and holds files other than a bag; move them away "
-            "and re-run the sweep to redo this trial")
 
 
 RIG_NODE_NAMES = (rt.PLANT, rt.GLINK, rt.ANALYZER)
@@ -470,8 +323,6 @@ def run_graph_sweep(request: SweepRequest, *, sweep_id: str, output_dir: Path,
                          "server_parameters": server_parameters,
                          "node_parameters": node_parameters, "extra_nodes": extra_nodes})
     else:
-        from mbc_profiles.sweep.jobs import run_in_workers
-
         stopped_on = run_in_workers(
             book, prepare=prepare, output_dir=output_dir, progress=progress,
             checkpoint=checkpoint, on_failure=on_failure, jobs=jobs, executor=executor,
@@ -543,6 +394,5 @@ def _run_in_process(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedT
     return stopped_on
 
 
-__all__ = ["EXECUTOR_CHOICES", "MAX_JOBS", "ON_FAILURE_CHOICES", "GraphRunner", "PlannedTrial",
-           "graph_record", "make_executor", "plan_trial", "record_from_result",
-           "record_of_outcome", "run_graph_sweep"]
+__all__ = ["DEFAULT_SETTLE_S", "MAX_JOBS", "RIG_NODE_NAMES", "GraphRunner", "graph_record",
+           "run_graph_sweep", "spin_until_done"]

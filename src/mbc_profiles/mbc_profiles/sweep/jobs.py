@@ -41,8 +41,21 @@ from typing import IO, TYPE_CHECKING, Any
 
 from rclpy.executors import ExternalShutdownException
 
+import mbc_daq
+import mbc_plant
+import mbc_profiles
 from mbc_profiles.core.results import STATUS_FAILED, SweepSummary
-from mbc_profiles.server_node import TrialOutcome
+from mbc_profiles.sweep.book import SweepBook
+from mbc_profiles.sweep.executors import make_executor
+from mbc_profiles.sweep.plan import (
+    ON_FAILURE_STOP,
+    PlannedTrial,
+    ProgressCallback,
+    TrialOutcome,
+    error_reason,
+    failed_record,
+    record_of_outcome,
+)
 from mbc_profiles.sweep.resume import remove_stale_bag
 
 if TYPE_CHECKING:
@@ -51,7 +64,6 @@ if TYPE_CHECKING:
     from rclpy.parameter import Parameter
 
     from mbc_profiles.core.doe import Trial
-    from mbc_profiles.sweep.graph import PlannedTrial, ProgressCallback, SweepBook
 
 WORKER_MODULE = "mbc_profiles.sweep.worker"
 POLL_S = 0.05
@@ -138,10 +150,6 @@ def _plain(parameters: Sequence[Parameter]) -> tuple[tuple[str, Any], ...]:
 def worker_env() -> dict[str, str]:
     """The worker's environment: ours, with our three packages' import roots first on
     PYTHONPATH so that the worker imports exactly the code this process runs."""
-    import mbc_daq
-    import mbc_plant
-    import mbc_profiles
-
     roots = [str(Path(m.__file__ or "").resolve().parents[1])
              for m in (mbc_plant, mbc_daq, mbc_profiles)]
     env = dict(os.environ)
@@ -369,14 +377,6 @@ def run_in_workers(book: SweepBook, *, prepare: Callable[[int, Trial], PlannedTr
 
     ``extra_nodes`` (and ``context``) stay in this process and are spun between messages.
     """
-    from mbc_profiles.sweep.graph import (
-        ON_FAILURE_STOP,
-        error_reason,
-        failed_record,
-        make_executor,
-        record_of_outcome,
-    )
-
     trials = book.trials
     stopped_on: str | None = None
     queue: list[PlannedTrial] = []

@@ -4,7 +4,7 @@ Started by :class:`mbc_profiles.sweep.jobs.WorkerPool` (never by hand): reads it
 :class:`~mbc_profiles.sweep.jobs.WorkerConfig` and then trial jobs from stdin, composes the
 graph (server, plant, glink, analyzer on one executor) in a private Context
 (mbc_plant.private_graph: no DDS discovery, unreachable from any other ROS 2 participant) and
-answers every job with its :class:`~mbc_profiles.server_node.TrialOutcome` on stdout. Whatever
+answers every job with its :class:`~mbc_profiles.sweep.plan.TrialOutcome` on stdout. Whatever
 else writes to stdout (a print, a C library) goes to stderr instead, so the protocol stays
 clean. SIGTERM (rclpy's handler shuts the graph's context down, as in the sweep itself) or the
 end of its input ends it; SIGINT is ignored (the parent decides about Ctrl-C); it gets SIGTERM
@@ -19,6 +19,16 @@ import signal
 import sys
 from collections.abc import Sequence
 from typing import IO
+
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from mbc_plant.private_graph import init_context
+from mbc_profiles.sweep.graph import GraphRunner
+from mbc_profiles.sweep.jobs import WorkerConfig, WorkerProtocolError, encode_frame, read_frame
+from mbc_profiles.sweep.plan import TrialJob, TrialOutcome, error_reason
 
 PR_SET_PDEATHSIG = 1
 EXIT_TERMINATED = 128 + signal.SIGTERM
@@ -47,16 +57,6 @@ def _protocol_streams() -> tuple[IO[bytes], IO[bytes]]:
 
 def serve(inp: IO[bytes], out: IO[bytes]) -> int:
     """Build the graph from the config message, then run jobs until quit or end of input."""
-    from rclpy.context import Context
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.parameter import Parameter
-    from rclpy.signals import SignalHandlerOptions
-
-    from mbc_plant.private_graph import init_context
-    from mbc_profiles.server_node import TrialJob, TrialOutcome
-    from mbc_profiles.sweep.graph import GraphRunner, error_reason
-    from mbc_profiles.sweep.jobs import WorkerConfig, WorkerProtocolError, encode_frame, read_frame
-
     def send(message: object) -> None:
         out.write(encode_frame(message))
         out.flush()
