@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 import configparser
 import subprocess
 import sys
@@ -99,19 +98,8 @@ def _core_modules() -> list[str]:
     return modules
 
 
-def test_core_sources_do_not_import_ros() -> None:
-    offenders = []
-    for package in PACKAGE_NAMES:
-        for path in sorted((SRC / package / package / "core").rglob("*.py")):
-            for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-                names = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                         else [node.module or ""] if isinstance(node, ast.ImportFrom)
-                         and node.level == 0 else [])
-                offenders += [f"{path.relative_to(SRC)}: {n}" for n in names
-                              if n.split(".")[0] in ROS_MODULES]
-    assert offenders == []
-
-
+# The AST rule (no ROS import under core/, directly or through our modules) is in
+# tests/foundation/test_layering.py; this runtime check also catches dynamic imports.
 _IMPORT_WITHOUT_ROS = textwrap.dedent("""
     import importlib, sys
     BLOCKED = set(sys.argv[1].split(","))
