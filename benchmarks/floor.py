@@ -61,11 +61,10 @@ from benchmarks._common import EXECUTOR_KINDS, BenchmarkError, make_executor, ro
 from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import split_ns, tick_ns_table
+from mbc_plant.sim_time import NS_PER_S, split_ns, tick_ns_table
 
 SAMPLE_RATE_HZ = 617
 CONTROL_RATE_HZ = 1000
-NS_PER_S = 1_000_000_000
 GRAVITY_MPS2 = 9.80665
 
 VARIANTS = ("raw", "typed")

@@ -27,11 +27,10 @@ from sensor_msgs.msg import Imu
 from mbc_daq.analyzer_node import TICK_TOPICS, AnalyzerNode
 from mbc_daq.bag import bag_is_complete, iter_bag_messages
 from mbc_daq.core.analysis import residual_rms
-from mbc_daq.offline import stamps_to_s
 from mbc_plant import rig_cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_node import TrialState
-from mbc_plant.sim_time import NS_PER_S, tick_ns_table
+from mbc_plant.sim_time import NS_PER_S, stamps_to_s, tick_ns_table
 from mbc_plant.trial_descriptor import (
     LEVEL_OK,
     TrialDescriptor,

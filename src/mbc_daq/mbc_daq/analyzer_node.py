@@ -60,7 +60,7 @@ from mbc_daq.core.analysis import (
     reduction_table,
     residual_rms,
 )
-from mbc_daq.offline import DESCRIPTOR_KEY, LIVE_RMS_KEY, LIVE_SATURATION_KEY, stamps_to_s
+from mbc_daq.offline import DESCRIPTOR_KEY, LIVE_RMS_KEY, LIVE_SATURATION_KEY
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_cdr import decode_imu_linear_acceleration
 from mbc_plant.rig_node import (
@@ -74,7 +74,7 @@ from mbc_plant.rig_node import (
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_params import ParamSpec
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import NS_PER_S, cdr_stamp_ns, tick_ns_table
+from mbc_plant.sim_time import NS_PER_S, cdr_stamp_ns, stamps_to_s, tick_ns_table
 from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
     LEVEL_OK,

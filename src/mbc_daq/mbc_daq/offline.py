@@ -69,8 +69,7 @@ from mbc_plant.rig_cdr import (
     decode_imu_linear_acceleration,
     decode_imu_linear_accelerations,
 )
-
-NS_PER_S = 1_000_000_000
+from mbc_plant.sim_time import NS_PER_S, stamp_to_s, stamps_to_s
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 DEFAULT_IMU_TOPIC = "/glink/imu"
@@ -106,25 +105,7 @@ class TrialInfoError(OfflineAnalysisError):
     """A bag's trial descriptor lacks a field offline analysis needs, or it does not parse."""
 
 
-# -- time ------------------------------------------------------------------------------------
-
-def stamp_to_s(sec: int, nanosec: int) -> float:
-    """Seconds of a ROS stamp: ``sec + nanosec·1e-9`` (the one conversion, live and offline).
-
-    Not ``rclpy.time.Time.nanoseconds / 1e9``: that rounds differently. Window membership in
-    the analysis is decided on whole nanoseconds, so either selects the same samples, but the
-    live analyzer and this module must produce the *same* float arrays.
-    """
-    return sec + nanosec * 1e-9
-
-
-def stamps_to_s(sec: npt.ArrayLike, nanosec: npt.ArrayLike) -> FloatArray:
-    """:func:`stamp_to_s` element-wise (bit-identical to the scalar function)."""
-    s = np.asarray(sec, dtype=np.int64).astype(np.float64)
-    ns = np.asarray(nanosec, dtype=np.int64).astype(np.float64)
-    out: FloatArray = s + ns * 1e-9
-    return out
-
+# -- time (stamp_to_s, stamps_to_s and NS_PER_S are mbc_plant.sim_time's, re-exported) ---------
 
 def s_to_stamp(t_s: float) -> tuple[int, int]:
     """(sec, nanosec) of the ROS stamp nearest to t_s (what a publisher should stamp)."""
@@ -963,6 +944,7 @@ __all__ = [
     "IMU_TYPE",
     "LIVE_RMS_KEY",
     "LIVE_SATURATION_KEY",
+    "NS_PER_S",
     "RATE_SNAP_TOLERANCE",
     "TRIAL_TOPIC",
     "TRIAL_TYPE",

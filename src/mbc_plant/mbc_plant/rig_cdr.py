@@ -34,10 +34,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, TimeReference
 
 from mbc_plant import rig_topics as rt
+from mbc_plant.sim_time import NS_PER_S
 
 ENCAPSULATION_BYTES = 4
 _CDR_LE = b"\x00\x01"
-NS_PER_S = 1_000_000_000
 
 
 class CdrCodecError(ValueError):

@@ -116,6 +116,24 @@ def join_ns(sec: int, nanosec: int) -> int:
     return sec * NS_PER_S + nanosec
 
 
+def stamp_to_s(sec: int, nanosec: int) -> float:
+    """Seconds of a ROS stamp: ``sec + nanosec·1e-9`` (the one conversion, live and offline).
+
+    Not ``rclpy.time.Time.nanoseconds / 1e9``: that rounds differently. Window membership in
+    the analysis is decided on whole nanoseconds, so either selects the same samples, but the
+    live analyzer and this module must produce the *same* float arrays.
+    """
+    return sec + nanosec * 1e-9
+
+
+def stamps_to_s(sec: npt.ArrayLike, nanosec: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """:func:`stamp_to_s` element-wise (bit-identical to the scalar function)."""
+    s = np.asarray(sec, dtype=np.int64).astype(np.float64)
+    ns = np.asarray(nanosec, dtype=np.int64).astype(np.float64)
+    out: npt.NDArray[np.float64] = s + ns * 1e-9
+    return out
+
+
 def cdr_stamp_ns(cdr_bytes: bytes) -> int:
     """The first builtin_interfaces/Time of a serialized message, in nanoseconds.
 

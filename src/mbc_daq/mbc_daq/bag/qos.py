@@ -16,8 +16,8 @@ from typing import Any
 from rclpy.qos import QoSProfile
 
 from mbc_daq.bag.errors import InvalidQosError
+from mbc_plant.sim_time import NS_PER_S
 
-NS_PER_S = 1_000_000_000
 INFINITE_DURATION_NS = (1 << 63) - 1
 """RMW_DURATION_INFINITE ({9223372036, 854775807}) as nanoseconds; rclpy.duration.Infinite."""
 
