@@ -18,7 +18,7 @@ plant status, and the G-Link's final progress with every sample it counts receiv
 sample topic. Then the bag is closed (metadata.yaml only after a complete MCAP; the trial
 descriptor and the live RMS in custom_data under the keys of mbc_daq.offline) and
 ``/mbc/trial_result`` published. The live RMS is mbc_daq.core.analysis.residual_rms of the
-/glink/imu bending axis with times converted by mbc_daq.offline.stamps_to_s: what
+/glink/imu bending axis with times converted by mbc_plant.sim_time.stamps_to_s: what
 ``ros2 run mbc_daq analyze`` computes from the bag, bit for bit.
 
 Per message the recorder only reads the stamp (and, for /glink/imu, the bending-axis value:

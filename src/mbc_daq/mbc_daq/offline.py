@@ -51,7 +51,7 @@ from mbc_daq.bag import (
     read_fixed_size_messages,
 )
 from mbc_daq.bag.errors import BagError
-from mbc_daq.bag.metadata import METADATA_FILENAME
+from mbc_daq.bag.metadata import METADATA_FILENAME, is_bag_dir
 from mbc_daq.core.analysis import (
     DEFAULT_RESIDUAL_TIME_S,
     AnalysisError,
@@ -732,12 +732,6 @@ def _complete_bag_metadata(bag_dir: str | os.PathLike[str],
 
 
 # -- sweeps ----------------------------------------------------------------------------------
-
-def is_bag_dir(path: Path) -> bool:
-    """A directory that holds a bag (metadata.yaml or an MCAP file), complete or not."""
-    return path.is_dir() and ((path / METADATA_FILENAME).is_file()
-                              or any(p.is_file() for p in path.glob("*.mcap")))
-
 
 def find_bags(root: str | os.PathLike[str]) -> list[Path]:
     """`root` itself if it is a bag, else every bag below it (symlinks such as `latest`

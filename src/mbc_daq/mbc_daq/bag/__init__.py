@@ -21,7 +21,7 @@ from mbc_daq.bag.errors import (
     TypeHashError,
     UnknownTopicError,
 )
-from mbc_daq.bag.metadata import BagMetadata, FileInfo, TopicInfo
+from mbc_daq.bag.metadata import BagMetadata, FileInfo, TopicInfo, is_bag_dir, is_bag_file
 from mbc_daq.bag.qos import QosDescription, QosLike
 from mbc_daq.bag.reader import (
     BagMessage,
@@ -63,6 +63,8 @@ __all__ = [
     "UnknownTopicError",
     "bag_is_complete",
     "check_bag",
+    "is_bag_dir",
+    "is_bag_file",
     "iter_bag_messages",
     "read_bag_metadata",
     "read_fixed_size_messages",

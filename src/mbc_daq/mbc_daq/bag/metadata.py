@@ -23,6 +23,8 @@ from mbc_daq.bag.errors import BagFormatError
 from mbc_daq.bag.qos import QosDescription, qos_description
 
 METADATA_FILENAME = "metadata.yaml"
+MCAP_SUFFIX = ".mcap"
+"""A bag's storage files (rosbag2's mcap plugin: ``<bag name>_<n>.mcap``)."""
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 STORAGE_IDENTIFIER = "mcap"
@@ -163,6 +165,26 @@ class BagMetadata:
 def read_metadata_file(path: str | os.PathLike[str]) -> BagMetadata:
     """Parse a metadata.yaml file."""
     return BagMetadata.from_yaml(Path(path).read_text(encoding="utf-8"))
+
+
+def is_bag_file(entry: Path) -> bool:
+    """Whether ``entry`` is one of the files a bag consists of: metadata.yaml, an MCAP storage
+    file, or the temporary file :func:`write_metadata_atomically` renames to metadata.yaml.
+
+    The one "is this a bag file?" predicate (overwriting a bag, removing a stale one before a
+    trial is redone). A symlink never is, whatever it points to, so clearing a bag's files
+    never touches a link a user put there.
+    """
+    name = entry.name
+    return entry.is_file() and not entry.is_symlink() and (
+        name == METADATA_FILENAME or name.endswith(MCAP_SUFFIX)
+        or (name.startswith(f".{METADATA_FILENAME}.") and name.endswith(".tmp")))
+
+
+def is_bag_dir(path: Path) -> bool:
+    """A directory that holds a bag (metadata.yaml or an MCAP file), complete or not."""
+    return path.is_dir() and ((path / METADATA_FILENAME).is_file()
+                              or any(p.is_file() for p in path.glob(f"*{MCAP_SUFFIX}")))
 
 
 def write_metadata_atomically(bag_dir: str | os.PathLike[str], metadata: BagMetadata,

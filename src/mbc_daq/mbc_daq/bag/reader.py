@@ -29,7 +29,7 @@ from mcap.stream_reader import StreamReader
 
 from mbc_daq.bag.errors import BagFormatError, IncompleteBagError
 from mbc_daq.bag.mcap_file import McapFileReader
-from mbc_daq.bag.metadata import METADATA_FILENAME, BagMetadata, read_metadata_file
+from mbc_daq.bag.metadata import MCAP_SUFFIX, METADATA_FILENAME, BagMetadata, read_metadata_file
 
 
 class BagMessage(NamedTuple):
@@ -128,7 +128,7 @@ def iter_bag_messages(
         for rel in metadata.relative_file_paths:
             yield from _indexed(directory / rel, wanted, log_time_order=log_time_order)
         return
-    for path in sorted(directory.glob("*.mcap"), key=_split_index):
+    for path in sorted(directory.glob(f"*{MCAP_SUFFIX}"), key=_split_index):
         with open(path, "rb") as stream:
             yield from _salvage(stream, wanted)
 

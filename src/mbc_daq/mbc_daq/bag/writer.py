@@ -47,6 +47,7 @@ from mbc_daq.bag.errors import (
 )
 from mbc_daq.bag.mcap_file import Compression, McapFileWriter
 from mbc_daq.bag.metadata import (
+    MCAP_SUFFIX,
     METADATA_FILENAME,
     SERIALIZATION_FORMAT,
     TIME_MAX_NS,
@@ -55,6 +56,7 @@ from mbc_daq.bag.metadata import (
     TopicInfo,
     dump_yaml,
     fsync_directory,
+    is_bag_file,
     write_metadata_atomically,
 )
 from mbc_daq.bag.qos import QosDescription, QosLike, offered_profiles
@@ -118,7 +120,7 @@ class Rosbag2McapWriter:
             MessageDefinitionSource(ament_prefixes=ament_prefixes)
         self._bag_dir = Path(bag_dir)
         self._bag_name = self._bag_dir.resolve().name
-        self._file_name = f"{self._bag_name}_0.mcap"
+        self._file_name = f"{self._bag_name}_0{MCAP_SUFFIX}"
         self._compression: Compression = compression
         self._fsync = fsync
         _prepare_directory(self._bag_dir, overwrite=overwrite)
@@ -386,7 +388,7 @@ def _prepare_directory(bag_dir: Path, *, overwrite: bool) -> None:
             raise BagExistsError(
                 f"bag directory {bag_dir} is not empty; choose a new directory or pass "
                 "overwrite=True to replace the bag in it")
-        foreign = [e.name for e in entries if not _is_bag_file(e)]
+        foreign = [e.name for e in entries if not is_bag_file(e)]
         if foreign:
             raise BagExistsError(
                 f"bag directory {bag_dir} holds non-bag entries ({', '.join(foreign)}); "
@@ -394,10 +396,3 @@ def _prepare_directory(bag_dir: Path, *, overwrite: bool) -> None:
         for entry in entries:
             entry.unlink()
     bag_dir.mkdir(parents=True, exist_ok=True)
-
-
-def _is_bag_file(entry: Path) -> bool:
-    name = entry.name
-    return entry.is_file() and (
-        name == METADATA_FILENAME or name.endswith(".mcap")
-        or (name.startswith(f".{METADATA_FILENAME}.") and name.endswith(".tmp")))

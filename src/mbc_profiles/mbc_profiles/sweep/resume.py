@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mbc_daq.bag import check_bag, read_bag_metadata
+from mbc_daq.bag import check_bag, is_bag_file, read_bag_metadata
 from mbc_daq.offline import DESCRIPTOR_KEY, LIVE_RMS_KEY, TrialInfo, TrialInfoError
 from mbc_profiles.core.results import (
     SCHEMA_VERSION,
@@ -48,9 +48,6 @@ rounded up). Used only to estimate the disk space a sweep needs."""
 
 DISK_MARGIN_BYTES = 16 * 1024 * 1024
 """Free space kept on top of the estimate (summary.json, report, file-system slack)."""
-
-_BAG_FILE_SUFFIXES = (".mcap",)
-_METADATA_NAME = "metadata.yaml"
 
 
 class ResumeMismatchError(ValueError):
@@ -200,19 +197,12 @@ def remove_stale_bag(bag_dir: Path, *, output_dir: Path) -> bool:
     if not bag_dir.is_dir() or bag_dir.is_symlink():
         return False
     entries = list(bag_dir.iterdir())
-    if not all(_is_bag_file(e) for e in entries):
+    if not all(is_bag_file(e) for e in entries):
         return False
     for entry in entries:
         entry.unlink()
     bag_dir.rmdir()
     return True
-
-
-def _is_bag_file(entry: Path) -> bool:
-    name = entry.name
-    return entry.is_file() and not entry.is_symlink() and (
-        name == _METADATA_NAME or name.endswith(_BAG_FILE_SUFFIXES)
-        or (name.startswith(f".{_METADATA_NAME}.") and name.endswith(".tmp")))
 
 
 def estimated_bag_bytes(request: SweepRequest, *, skip: Sequence[str] = ()) -> int:
