@@ -54,6 +54,18 @@ HAND_TRIALS: list[tuple[str, str, dict[str, float], str, float | None, int]] = [
 ]
 
 
+OLD_ROW = "L363-M2-rn0"
+"""An ok row written before summary.json had residual metrics (no such key)."""
+
+
+def hand_metrics(rms: float) -> dict[str, float | int | None]:
+    """Residual metrics of a hand-made ok row: peak 3 × RMS, settles at RMS s, 6.85 Hz."""
+    return {"peak_mps2": 3.0 * rms, "settling_time_s": None if rms >= 5.0 else rms,
+            "settling_threshold_mps2": 0.2, "peak_frequency_hz": 6.85,
+            "damping_ratio": 0.012 if rms >= 0.5 else None,
+            "n_decrement_peaks": 12 if rms >= 0.5 else 1}
+
+
 def hand_summary(*, bags: Mapping[str, str] | None = None) -> dict[str, Any]:
     """A summary.json (schema 1) of HAND_TRIALS, references and reductions as summarise does."""
     measurements = [TrialMeasurement(trial_id=i, arm=i.split("-")[0], family=f, params=p,
@@ -77,6 +89,10 @@ def hand_summary(*, bags: Mapping[str, str] | None = None) -> dict[str, Any]:
             "bag": None if bags is None else bags.get(trial_id),
             "reduction_pct": red.reduction_pct, "comparable": red.comparable,
             "is_reference": red.is_reference, "note": red.note})
+        if rms is not None and trial_id != OLD_ROW:
+            trials[-1]["residual_metrics"] = hand_metrics(rms)
+        elif rms is None:
+            trials[-1]["residual_metrics"] = None
     arms = []
     for arm, length, theta, t_m, f1 in (("L363", 363, 60.0, 1.0, 6.839),
                                         ("L500", 500, 75.0, 1.5, 4.173)):
@@ -128,7 +144,8 @@ def test_markdown_table_marks_reference_and_shows_infeasible_reason(data: Any) -
     assert "| — | — |" in infeasible
     assert infeasible.count(" | ") == lines["L363-M1-rz2-z0.1-rc0"].count(" | ")
     best = lines["L363-M1-rz2-z0.1-rc0"]
-    assert "| 2 | 0.1 | 0 | 1.0000 | 80.0 | best |" in best
+    assert "| 2 | 0.1 | 0 | 1.0000 | 80.0 | 3 | 1.000 | 6.85 | 0.0120 | best |" in best
+    assert "| 5.0000 | 0.0 | 15 | > t_r | 6.85 | 0.0120 |" in ref_line  # never settled
     assert ("Best: L363-M1-rz2-z0.1-rc0 (RMS 1.0000 m/s², reduction 80.0 %). Worst: "
             "L363-M1-rz1-z0.1-rc2 (RMS 5.0000 m/s², reduction 0.0 %). Max/min RMS = 5.00: "
             "reduced by 5.00 times.") in text
@@ -191,12 +208,42 @@ def test_csv_parses_back_to_the_same_numbers(data: Any) -> None:
                 assert row["status"] == want["status"]
                 assert row["reason"] == want["reason"]
                 assert row["is_reference"] == str(want["is_reference"]).lower()
+                metrics = want.get("residual_metrics") or {}
+                for column, key in (("residual_peak_mps2", "peak_mps2"),
+                                    ("settling_time_s", "settling_time_s"),
+                                    ("residual_peak_hz", "peak_frequency_hz"),
+                                    ("damping_ratio", "damping_ratio")):
+                    got = None if row[column] == "" else float(row[column])
+                    assert got == metrics.get(key)
                 seen += 1
     assert seen == len(HAND_TRIALS)
     overview = _parse_csv(overview_csv(arm_overview(data, "L363")))
     assert [r["family"] for r in overview] == ["M1", "M2", "M3", "all"]
     assert float(overview[-1]["max_over_min_rms"]) == 6.0 / 0.5
     assert float(overview[0]["reference_rms_mps2"]) == 5.0
+
+
+def test_a_row_without_residual_metrics_still_reads_and_shows_dashes(data: Any) -> None:
+    # summary.json rows written before residual_metrics existed (OLD_ROW has no such key)
+    old = data.trial(OLD_ROW)
+    assert old.rms_mps2 == 2.0 and old.metrics is None
+    line = next(x for x in table_markdown(family_tables(data, "L363")[1]).splitlines()
+                if x.startswith(f"| {OLD_ROW} |"))
+    assert "| 2.0000 | 60.0 | — | — | — | — |" in line
+    with_metrics = data.trial("L363-M2-rn0.5").metrics
+    assert with_metrics is not None and with_metrics.peak_frequency_hz == 6.85
+    assert with_metrics.damping_ratio == 0.012 and with_metrics.n_decrement_peaks == 12
+
+
+def test_malformed_residual_metrics_are_refused_naming_the_field() -> None:
+    bad = hand_summary()
+    bad["trials"][0]["residual_metrics"]["peak_mps2"] = "high"
+    with pytest.raises(ReportDataError, match=r"rc0: residual_metrics.peak_mps2 = 'high'"):
+        report_data_from_summary(bad)
+    extra = hand_summary()
+    extra["trials"][0]["residual_metrics"]["q_factor"] = 3.0
+    with pytest.raises(ReportDataError, match=r"unknown fields.*q_factor"):
+        report_data_from_summary(extra)
 
 
 def test_summary_of_another_schema_version_is_refused() -> None:

@@ -17,9 +17,10 @@ Completion is decided by counts, never by time: n_ticks messages on each tick to
 plant status, and the G-Link's final progress with every sample it counts received on each
 sample topic. Then the bag is closed (metadata.yaml only after a complete MCAP; the trial
 descriptor and the live RMS in custom_data under the keys of mbc_daq.offline) and
-``/mbc/trial_result`` published. The live RMS is mbc_daq.core.analysis.residual_rms of the
-/glink/imu bending axis with times converted by mbc_daq.offline.stamps_to_s: what
-``ros2 run mbc_daq analyze`` computes from the bag, bit for bit.
+``/mbc/trial_result`` published (the residual metrics as JSON under ``residual_metrics``).
+The live RMS is mbc_daq.core.analysis.residual_rms of the /glink/imu bending axis with
+times converted by mbc_daq.offline.stamps_to_s: what ``ros2 run mbc_daq analyze`` computes
+from the bag, bit for bit.
 
 Per message the recorder only reads the stamp (and, for /glink/imu, the bending-axis value:
 mbc_plant.rig_cdr, no message objects), appends to its topic's pending list and compares the
@@ -39,6 +40,7 @@ recorded tick and the received counts); a heartbeat with the same content every
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import json
 import sys
 from collections import deque
@@ -513,6 +515,7 @@ class AnalyzerNode(RigNode):
         self._rec = None
         d = rec.descriptor
         status, reason, rms, n_window = STATUS_OK, "", None, 0
+        metrics_json = "none"
         try:
             # (sec, nanosec) of each stamp, as mbc_daq.offline splits them
             sec, nanosec = np.divmod(np.asarray(imu_ns, dtype=np.int64), NS_PER_S)
@@ -521,6 +524,8 @@ class AnalyzerNode(RigNode):
                                     t_m_s=d.t_m_s, sample_rate_hz=d.daq_rate_hz,
                                     t_r_s=d.t_r_s, cutoff_hz=d.cutoff_hz, order=d.filter_order)
             rms, n_window = residual.rms_mps2, residual.n_window
+            if residual.metrics is not None:
+                metrics_json = json.dumps(dataclasses.asdict(residual.metrics))
         except AnalysisError as err:
             status, reason = STATUS_FAILED, f"residual RMS: {err}"
         saturation = final.saturation[0]
@@ -536,6 +541,7 @@ class AnalyzerNode(RigNode):
         values = {
             "status": status, "reason": reason,
             "rms_mps2": "none" if rms is None else repr(rms),
+            "residual_metrics": metrics_json,
             "reduction_pct": "none" if reduction is None else repr(reduction),
             "reference_trial_id": reference or "none",
             "n_samples": str(n), "n_window": str(n_window),

@@ -49,6 +49,7 @@ from mbc_daq.core.filters import (
     PadType,
     zero_phase_lowpass,
 )
+from mbc_daq.core.residual_metrics import ResidualMetrics, residual_metrics
 
 DEFAULT_RESIDUAL_TIME_S = 3.0
 """t_r: one value for every trial of a sweep (SPEC §3)."""
@@ -71,6 +72,9 @@ class ResidualRms:
     """Samples in the window t_m ≤ t < t_m + t_r."""
     window_first_s: float
     window_last_s: float
+    metrics: ResidualMetrics | None = None
+    """Peak, settling time, spectrum peak and damping of the same window
+    (mbc_daq.core.residual_metrics)."""
 
 
 def _ns(t_s: npt.NDArray[np.float64] | float) -> npt.NDArray[np.int64]:
@@ -116,7 +120,8 @@ def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s
     return ResidualRms(
         rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=t_m_s, t_r_s=t_r_s,
         n_record=int(y.shape[0]), n_window=n_window,
-        window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]))
+        window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]),
+        metrics=residual_metrics(t_win, yw, t_m_s=t_m_s, sample_rate_hz=float(sample_rate_hz)))
 
 
 @functools.lru_cache(maxsize=32)

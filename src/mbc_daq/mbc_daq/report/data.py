@@ -18,11 +18,12 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mbc_daq.core.analysis import ArmReference, TrialMeasurement, reduction_table
+from mbc_daq.core.residual_metrics import ResidualMetrics
 from mbc_plant.core.rig import ARMS
 
 if TYPE_CHECKING:  # the bag side imports rclpy; summary-only reports never need it
@@ -65,6 +66,9 @@ class ReportTrial:
     peak_command_v: float | None = None
     bag: str | None = None
     """Path of the trial's bag as recorded (relative to the sweep directory, or absolute)."""
+    metrics: ResidualMetrics | None = None
+    """Peak, settling time, spectrum peak and damping of the residual (None: not computed,
+    e.g. a row of a summary written before summary.json had them)."""
 
     @property
     def has_rms(self) -> bool:
@@ -171,6 +175,30 @@ def _params(value: Any, *, where: str) -> dict[str, float]:
     return out
 
 
+_METRIC_INTS = {"n_decrement_peaks"}
+_METRIC_REQUIRED = {"peak_mps2", "settling_threshold_mps2", "n_decrement_peaks"}
+
+
+def metrics_from_mapping(value: Any, *, where: str) -> ResidualMetrics | None:
+    """summary.json ``residual_metrics`` of a trial (null → None)."""
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise ReportDataError(f"{where}: residual_metrics must be an object, got {value!r}")
+    names = {f.name for f in fields(ResidualMetrics)}
+    unknown = sorted(set(value) - names)
+    if unknown:
+        raise ReportDataError(f"{where}: residual_metrics has unknown fields {unknown}")
+    out: dict[str, Any] = {}
+    for name in names:
+        key = f"residual_metrics.{name}"
+        parse = _opt_int if name in _METRIC_INTS else _opt_float
+        out[name] = parse(value.get(name), key=key, where=where)
+        if out[name] is None and name in _METRIC_REQUIRED:
+            raise ReportDataError(f"{where}: {key} is missing or null")
+    return ResidualMetrics(**out)
+
+
 def trial_from_mapping(data: Mapping[str, Any], *, where: str = "trial") -> ReportTrial:
     """One entry of summary.json ``trials``."""
     trial_id = str(_get(data, "trial_id", where=where))
@@ -192,7 +220,8 @@ def trial_from_mapping(data: Mapping[str, Any], *, where: str = "trial") -> Repo
                                   where=where) or 0,
         peak_command_v=_opt_float(data.get("peak_command_v"), key="peak_command_v",
                                   where=where),
-        bag=None if data.get("bag") in (None, "") else str(data["bag"]))
+        bag=None if data.get("bag") in (None, "") else str(data["bag"]),
+        metrics=metrics_from_mapping(data.get("residual_metrics"), where=where))
 
 
 def arm_from_mapping(data: Mapping[str, Any], *, where: str = "arm") -> ReportArm:
@@ -334,7 +363,7 @@ def report_data_from_bags(analysis: SweepAnalysis, *, sweep_dir: str | os.PathLi
             comparable=red.comparable, is_reference=red.is_reference, note=red.note,
             saturation_count=a.rail_count,
             peak_command_v=None if old_row is None else old_row.peak_command_v,
-            bag=relative_bag_path(a.bag, sweep_dir=sweep_dir)))
+            bag=relative_bag_path(a.bag, sweep_dir=sweep_dir), metrics=a.residual.metrics))
 
     arms = _arms_from_bags(described, table.references, prior)
     notes = [f"Recomputed from {len(described)} bags under {Path(sweep_dir)}: residual RMS, "
@@ -445,6 +474,7 @@ __all__ = [
     "ReportDataError",
     "ReportTrial",
     "arm_from_mapping",
+    "metrics_from_mapping",
     "relative_bag_path",
     "report_data_from_bags",
     "report_data_from_summary",

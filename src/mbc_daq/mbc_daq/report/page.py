@@ -18,14 +18,13 @@ from urllib.parse import quote
 
 from mbc_daq.report.data import ReportArm, ReportData
 from mbc_daq.report.figures import FigureImage
+from mbc_daq.report.metric_columns import METRIC_HEADERS, metric_cells
 from mbc_daq.report.tables import (
     OVERVIEW_HEADER,
-    PARAM_LABELS,
-    REDUCTION_HEADER,
-    RMS_HEADER,
     ArmOverview,
     FamilyTable,
     extremes_text,
+    family_header,
     format_param,
     format_pct,
     format_rms,
@@ -184,20 +183,20 @@ def arm_rows(arms: Sequence[ReportArm]) -> list[list[str]]:
 # -- tables -----------------------------------------------------------------------------------
 
 def family_table_html(table: FamilyTable) -> str:
-    header = ["trial", *(PARAM_LABELS.get(p, p) for p in table.param_names), RMS_HEADER,
-              REDUCTION_HEADER, "mark", "note"]
+    header = family_header(table)
     n_params = len(table.param_names)
     rows, classes = [], []
     for t in table.rows:
         marks = row_marks(t, table)
         rows.append([t.trial_id, *(format_param(t.params.get(p)) for p in table.param_names),
-                     format_rms(t.rms_mps2), format_pct(t.reduction_pct), ", ".join(marks),
+                     format_rms(t.rms_mps2), format_pct(t.reduction_pct), *metric_cells(t),
+                     ", ".join(marks),
                      row_note(t)])
         cls: list[str] = [m for m in ("reference", "best", "worst") if m in marks]
         if t.status != "ok":
             cls.append(t.status)
         classes.append(" ".join(cls))
-    numeric = list(range(1, n_params + 3))
+    numeric = list(range(1, n_params + 3 + len(METRIC_HEADERS)))
     return _table(header, rows, numeric=numeric, row_classes=classes,
                   css_class=f"family family-{table.family}")
 

@@ -25,6 +25,12 @@ from mbc_daq.report.data import (
     ReportData,
     ReportTrial,
 )
+from mbc_daq.report.metric_columns import (
+    METRIC_CSV_COLUMNS,
+    METRIC_HEADERS,
+    metric_cells,
+    metric_csv_cells,
+)
 
 PARAM_ORDER: dict[str, tuple[str, ...]] = {
     "M1": ("r_z", "zeta", "r_c"),
@@ -243,18 +249,23 @@ def extremes_text(ex: Extremes) -> str:
     return f"Best: {_trial_text(ex.best)}. Worst: {_trial_text(ex.worst)}.{tail}"
 
 
+def family_header(table: FamilyTable) -> list[str]:
+    """Column headers of a family table (Markdown and HTML)."""
+    return ["trial", *(PARAM_LABELS.get(p, p) for p in table.param_names), RMS_HEADER,
+            REDUCTION_HEADER, *METRIC_HEADERS, "mark", "note"]
+
+
 def table_markdown(table: FamilyTable) -> str:
     """The family's table in the paper's form, reference row in bold, then best/worst."""
-    header = ["trial", *(PARAM_LABELS.get(p, p) for p in table.param_names), RMS_HEADER,
-              REDUCTION_HEADER, "mark", "note"]
+    header = family_header(table)
     lines = [f"#### {table.title}", "", _md_row(header),
              "|" + "|".join(["---"] * (1 + len(table.param_names))
-                            + ["---:", "---:", "---", "---"]) + "|"]
+                            + ["---:"] * (2 + len(METRIC_HEADERS)) + ["---", "---"]) + "|"]
     for t in table.rows:
         marks = row_marks(t, table)
         trial = f"**{t.trial_id}**" if t.is_reference else t.trial_id
         cells = [trial, *(format_param(t.params.get(p)) for p in table.param_names),
-                 format_rms(t.rms_mps2), format_pct(t.reduction_pct),
+                 format_rms(t.rms_mps2), format_pct(t.reduction_pct), *metric_cells(t),
                  ", ".join(f"**{m}**" if m == "reference" else m for m in marks), row_note(t)]
         lines.append(_md_row(cells))
     counts = (f"{len(table.rows)} trials, {table.extremes.n_comparable} comparable, "
@@ -342,7 +353,7 @@ def _csv_number(value: float | None) -> str:
 
 
 def table_csv_columns(table: FamilyTable) -> tuple[str, ...]:
-    return (*CSV_COLUMNS_HEAD, *table.param_names, *CSV_COLUMNS_TAIL)
+    return (*CSV_COLUMNS_HEAD, *table.param_names, *CSV_COLUMNS_TAIL, *METRIC_CSV_COLUMNS)
 
 
 def table_csv(table: FamilyTable) -> str:
@@ -357,7 +368,7 @@ def table_csv(table: FamilyTable) -> str:
             t.status, _csv_number(t.rms_mps2), _csv_number(t.reduction_pct),
             str(t.is_reference).lower(), str(t.comparable).lower(),
             str("best" in marks).lower(), str("worst" in marks).lower(), str(t.saturation_count),
-            t.reason, t.note])
+            t.reason, t.note, *metric_csv_cells(t)])
     return buf.getvalue()
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mbc_daq.core.analysis import reduction_table
+from mbc_daq.core.residual_metrics import ResidualMetrics
 from mbc_plant.core.modal import in_plane_modes
 from mbc_plant.core.plant import PlantModel
 from mbc_plant.core.rig import arm_case
@@ -33,6 +34,11 @@ STATUS_FAILED = "failed"
 
 def _finite_or_none(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
+
+
+def metrics_mapping(metrics: ResidualMetrics | None) -> dict[str, float | int | None] | None:
+    """A trial's residual metrics as summary.json holds them (None when there are none)."""
+    return None if metrics is None else dataclasses.asdict(metrics)
 
 
 def profile_params(params: M1Params | M2Params | M3Params | TrapezoidParams) -> dict[str, float]:
@@ -68,6 +74,10 @@ class TrialRecord:
     comparable: bool = False
     is_reference: bool = False
     note: str = ""
+    residual_metrics: Mapping[str, float | int | None] | None = None
+    """The fields of mbc_daq.core.residual_metrics.ResidualMetrics (peak, settling time,
+    spectrum peak, log-decrement damping of the residual window); None unless ok. Rows
+    written before this field existed load without it (None)."""
 
     @classmethod
     def from_run(cls, run: TrialRun, *, bag: str | None = None) -> TrialRecord:
@@ -97,6 +107,8 @@ class TrialRecord:
                                     else float(abs(plant.gearbox_torque_nm).max())),
             n_samples=0 if run.samples is None else len(run.samples),
             bag=bag,
+            residual_metrics=metrics_mapping(None if run.residual is None
+                                             else run.residual.metrics),
         )
 
     @classmethod

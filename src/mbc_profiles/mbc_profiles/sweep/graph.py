@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import math
 import time
 import traceback
@@ -301,7 +302,18 @@ def record_from_result(base: TrialRecord, result: dict[str, str], *, bag: str) -
         torque_saturated_ticks=int(result["torque_saturated_ticks"]),
         peak_motor_torque_nm=number("peak_motor_torque_nm"),
         peak_gearbox_torque_nm=number("peak_gearbox_torque_nm"),
-        n_samples=int(result["n_samples"]), bag=bag)
+        n_samples=int(result["n_samples"]), bag=bag,
+        residual_metrics=_metrics(result.get("residual_metrics", "none")))
+
+
+def _metrics(text: str) -> dict[str, float | int | None] | None:
+    """The analyzer's residual metrics (JSON of ResidualMetrics' fields), None if absent."""
+    if text == "none":
+        return None
+    value = json.loads(text)
+    if not isinstance(value, dict):
+        raise ValueError(f"trial_result residual_metrics = {text!r} is not a JSON object")
+    return value
 
 
 def graph_parameters(*, window: int, progress_every: int, trial_timeout_s: float,
