@@ -83,8 +83,15 @@ def test_peak_and_psd_of_a_sine() -> None:
     assert spectrum_peak_hz(f, p) == pytest.approx(7.3, abs=0.02)
     # Parseval: the PSD integrates to the signal's variance (2² / 2)
     assert float(np.sum(p) * (f[1] - f[0])) == pytest.approx(2.0, rel=0.05)
-    env = envelope(y)
-    assert float(np.median(env)) == pytest.approx(2.0, rel=0.01)
+    env = envelope(y, window_samples=round(FS / 7.3) + 1)  # one period: every crest seen
+    assert float(env.min()) == pytest.approx(2.0, rel=0.01)
+    t_d, y_d = damped(6.0, 0.02)
+    env_d = envelope(y_d, window_samples=round(FS / 6.0) + 1)
+    exact = 5.0 * np.exp(-0.02 * 2 * math.pi * 6.0 * (t_d - 1.0))
+    late = t_d > 1.2
+    # a peak-hold envelope lies on the closed-form one within half a period's decay
+    assert np.all(env_d[late] <= exact[late] * np.exp(0.02 * 2 * math.pi * 6.0 / 12.0) * 1.001)
+    assert np.all(env_d[late] >= exact[late] * np.exp(-0.02 * 2 * math.pi * 6.0 / 1.5))
 
 
 def test_damping_formula_and_no_estimate_without_decay() -> None:

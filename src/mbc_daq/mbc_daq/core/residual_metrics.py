@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import find_peaks, hilbert, welch
+from scipy.ndimage import maximum_filter1d
+from scipy.signal import find_peaks, welch
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -153,9 +154,13 @@ def log_decrement_damping(t_s: npt.ArrayLike, y: npt.ArrayLike, *, f_hz: float,
     return damping_from_decay_rate(-slope, f_hz), int(tp.size)
 
 
-def envelope(y: npt.ArrayLike) -> FloatArray:
-    """|analytic signal| of y: the amplitude envelope the log-|a| figure draws."""
-    return np.asarray(np.abs(hilbert(np.asarray(y, dtype=np.float64))), dtype=np.float64)
+def envelope(y: npt.ArrayLike, *, window_samples: int) -> FloatArray:
+    """Peak-hold amplitude envelope: max |y| over a centred window of window_samples (at least
+    one period of the slowest mode of interest; no edge effects, unlike |analytic signal|)."""
+    if window_samples < 1:
+        raise ValueError(f"window_samples = {window_samples} must be ≥ 1")
+    return np.asarray(maximum_filter1d(np.abs(np.asarray(y, dtype=np.float64)),
+                                       size=window_samples, mode="nearest"), dtype=np.float64)
 
 
 def residual_metrics(t_s: npt.ArrayLike, y: npt.ArrayLike, *, t_m_s: float,

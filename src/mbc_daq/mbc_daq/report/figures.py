@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.legend import Legend
 from matplotlib.ticker import FuncFormatter
 
 from mbc_daq.report.data import STATUS_OK, ReportTrial
@@ -27,7 +30,7 @@ from mbc_plant.core.rig import AnalogOutput
 DPI = 100
 """Pixels per inch of every figure: sizes in pixels are 100 × the sizes in inches."""
 
-HISTORY_SIZE_IN = (10.0, 6.5)
+HISTORY_SIZE_IN = (10.0, 8.0)
 VOLTAGE_SIZE_IN = (10.0, 4.0)
 PARAM_SIZE_IN = (8.0, 4.8)
 BAR_HEIGHT_IN = 4.8
@@ -37,10 +40,22 @@ ZOOM_HALF_WIDTH_S = 0.015
 LINE_STYLES = ("-", "--", ":", "-.")
 
 WINDOW_COLOUR = "#f2c14e"
-RAW_COLOUR = "#9bb7d4"
+RAW_COLOUR = "#8fb3d9"
 FILTERED_COLOUR = "#1f4e79"
 REFERENCE_COLOUR = "#c0392b"
 INFEASIBLE_COLOUR = "#7f7f7f"
+
+
+@dataclass(frozen=True)
+class Hotspot:
+    """A rectangle of a figure with a text shown on hover in report.html (fractions of the
+    image's width and height, from its top-left corner)."""
+
+    left: float
+    top: float
+    width: float
+    height: float
+    text: str
 
 
 @dataclass(frozen=True)
@@ -54,15 +69,118 @@ class FigureImage:
     png: bytes
     width_px: int
     height_px: int
+    hotspots: tuple[Hotspot, ...] = ()
+    legend_clashes: tuple[str, ...] = ()
+    """Plotted points a legend box covers (:func:`legend_clashes`); empty when none."""
 
 
-def _render(fig: Figure, *, name: str, title: str, caption: str) -> FigureImage:
+def legend_clashes(fig: Figure) -> tuple[str, ...]:
+    """Where a legend box covers data: for every legend of a drawn figure, the lines (and
+    markers) of any axes with a visible point inside the legend's window extent."""
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    legends: list[Legend] = list(fig.legends)
+    legends += [lg for ax in fig.axes if (lg := ax.get_legend()) is not None]
+    boxes = [lg.get_window_extent(renderer) for lg in legends]
+    out = []
+    for ax in fig.axes:
+        area = ax.get_window_extent(renderer)
+        for line in ax.get_lines():
+            xy = np.asarray(line.get_xydata(), dtype=np.float64)
+            if not (line.get_visible() and xy.size):
+                continue
+            pts = line.get_transform().transform(xy)
+            pts = pts[np.all(np.isfinite(pts), axis=1)]
+            shown = ((pts[:, 0] >= area.x0) & (pts[:, 0] <= area.x1)
+                     & (pts[:, 1] >= area.y0) & (pts[:, 1] <= area.y1))
+            pts = pts[shown]
+            for box in boxes:
+                covered = int(np.count_nonzero(
+                    (pts[:, 0] >= box.x0) & (pts[:, 0] <= box.x1)
+                    & (pts[:, 1] >= box.y0) & (pts[:, 1] <= box.y1)))
+                if covered:
+                    out.append(f"{ax.get_ylabel() or 'axes'}: a legend covers {covered} "
+                               f"points of {line.get_label()!r}")
+    return tuple(out)
+
+
+def render_figure(fig: Figure, *, name: str, title: str, caption: str,
+            hotspots: Callable[[Figure], Sequence[Hotspot]] | None = None) -> FigureImage:
     canvas = FigureCanvasAgg(fig)
     buf = io.BytesIO()
     canvas.print_png(buf, metadata={"Software": None})
     width, height = canvas.get_width_height()
     return FigureImage(name=name, title=title, caption=caption, png=buf.getvalue(),
-                       width_px=int(width), height_px=int(height))
+                       width_px=int(width), height_px=int(height),
+                       hotspots=tuple(hotspots(fig)) if hotspots is not None else (),
+                       legend_clashes=legend_clashes(fig))
+
+
+def data_hotspot(fig: Figure, ax: Axes, *, x0: float, y0: float, x1: float, y1: float,
+                 text: str) -> Hotspot:
+    """The hotspot of a data-coordinate rectangle of ax (after the figure was drawn)."""
+    (px0, py0), (px1, py1) = ax.transData.transform([(x0, y0), (x1, y1)])
+    width, height = fig.canvas.get_width_height()
+    left, right = sorted((float(px0), float(px1)))
+    bottom, top = sorted((float(py0), float(py1)))
+    return Hotspot(left=left / width, top=1.0 - top / height, width=(right - left) / width,
+                   height=(top - bottom) / height, text=text)
+
+
+def outside_legend(ax: Axes, **kwargs: object) -> Legend:
+    """A legend to the right of the axes, outside the plotting area (never covers data)."""
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                     fontsize=8, **kwargs)  # type: ignore[arg-type]
+
+
+def figure_legend(fig: Figure, axes: Sequence[Axes], *, loc: str = "outside right upper",
+                  ncol: int = 1, anchor: tuple[float, float] | None = None) -> Legend | None:
+    """One legend for several axes, outside them (default: at the figure's right; None: no
+    labels). ``anchor``: the point (figure fraction) ``loc`` is placed at, for figures laid
+    out by :func:`fixed_figure` (which leave a margin for it)."""
+    handles: list[Artist] = []
+    labels: list[str] = []
+    for ax in axes:
+        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
+            if text not in labels:  # the same trial drawn on several axes: once
+                handles.append(handle)
+                labels.append(text)
+    if not handles:
+        return None
+    if anchor is not None:
+        return fig.legend(handles, labels, loc=loc, bbox_to_anchor=anchor, fontsize=8,
+                          ncol=ncol, borderaxespad=0.0)
+    return fig.legend(handles, labels, loc=loc, fontsize=8, ncol=ncol)
+
+
+@dataclass(frozen=True)
+class Margins:
+    """A fixed layout: margins in inches (legend_in: a right margin kept for a legend)."""
+
+    left_in: float = 0.8
+    right_in: float = 0.25
+    top_in: float = 0.7
+    bottom_in: float = 0.55
+    hspace: float = 0.3
+    wspace: float = 0.3
+    legend_in: float = 0.0
+
+
+def fixed_figure(size_in: tuple[float, float], *, margins: Margins) -> Figure:
+    """A figure with a fixed layout (no layout engine: a constrained layout costs about half
+    of a many-axes figure's drawing time); the axes added afterwards fill the rest."""
+    width, height = size_in
+    fig = Figure(figsize=size_in, dpi=DPI)
+    fig.subplots_adjust(left=margins.left_in / width,
+                        right=1.0 - (margins.right_in + margins.legend_in) / width,
+                        bottom=margins.bottom_in / height, top=1.0 - margins.top_in / height,
+                        hspace=margins.hspace, wspace=margins.wspace)
+    return fig
+
+
+def legend_anchor(fig: Figure, *, margins: Margins) -> tuple[float, float]:
+    """Where a figure legend starts in the right margin of a fixed_figure ('upper left')."""
+    width, height = fig.get_size_inches()
+    return (1.0 - (margins.legend_in - 0.1) / width, 1.0 - margins.top_in / height)
 
 
 def _figure(size_in: tuple[float, float]) -> Figure:
@@ -74,50 +192,86 @@ def _not_recorded(ax: Axes, what: str) -> None:
             va="center", color=INFEASIBLE_COLOUR)
 
 
-def _shade_window(ax: Axes, h: TrialHistory, *, label: str | None = None) -> None:
-    ax.axvspan(h.t_m_s, h.t_end_s, color=WINDOW_COLOUR, alpha=0.25, lw=0, label=label)
-    ax.axvline(h.t_m_s, color="k", lw=0.8, ls=":")
+def mark_window(ax: Axes, h: TrialHistory, *, label: str | None = None) -> None:
+    """A light marker of the residual window: a strip along the top, dotted edges."""
+    ax.axvspan(h.t_m_s, h.t_end_s, ymin=0.97, ymax=1.0, color=WINDOW_COLOUR, alpha=0.9, lw=0,
+               label=label)
+    for edge in (h.t_m_s, h.t_end_s):
+        ax.axvline(edge, color=INFEASIBLE_COLOUR, lw=0.7, ls=":")
+
+
+def integrate(t_s: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
+              ) -> npt.NDArray[np.float64]:
+    """∫ v dt from t_s[0] (trapezoids): the commanded angle from the commanded speed."""
+    if t_s.size == 0:
+        return np.zeros(0)
+    return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t_s))])
 
 
 # -- time histories ---------------------------------------------------------------------------
 
 def history_figure(h: TrialHistory, *, label: str, name: str) -> FigureImage:
-    """Commanded and joint speed, and tip acceleration with the residual window shaded."""
-    fig = _figure(HISTORY_SIZE_IN)
-    ax_w, ax_a = fig.subplots(2, 1, sharex=True)
+    """Speed and joint angle, the tip acceleration (samples and filtered) with the residual
+    window marked, and the speed command volts, on one time axis."""
+    margins = Margins(left_in=0.9, legend_in=2.6, hspace=0.25, wspace=0.3)
+    fig = fixed_figure(HISTORY_SIZE_IN, margins=margins)
+    axes = fig.subplot_mosaic([["speed", "angle"], ["accel", "accel"], ["volts", "volts"]],
+                              sharex=True, height_ratios=(1.0, 1.7, 0.7))
+    ax_w, ax_p, ax_a, ax_v = axes["speed"], axes["angle"], axes["accel"], axes["volts"]
     if h.reference_t_s.size:
         ax_w.plot(h.reference_t_s, h.reference_speed_radps, color=REFERENCE_COLOUR, lw=1.4,
-                  label="commanded ω_ref (profile)")
+                  label="commanded ω_ref / its angle (profile)")
+        ax_p.plot(h.reference_t_s, np.degrees(integrate(h.reference_t_s,
+                                                        h.reference_speed_radps)),
+                  color=REFERENCE_COLOUR, lw=1.4)
     if h.joint_t_s.size:
         ax_w.plot(h.joint_t_s, h.joint_speed_radps, color=FILTERED_COLOUR, lw=1.0, ls="--",
-                  label="joint speed dφ/dt")
+                  label="joint speed dφ/dt / angle φ")
+    if h.joint_angle_t_s.size:
+        ax_p.plot(h.joint_angle_t_s, np.degrees(h.joint_angle_rad), color=FILTERED_COLOUR,
+                  lw=1.0, ls="--")
     if not (h.reference_t_s.size or h.joint_t_s.size):
         _not_recorded(ax_w, "commanded and joint speed")
-    _shade_window(ax_w, h)
+    if not (h.reference_t_s.size or h.joint_angle_t_s.size):
+        _not_recorded(ax_p, "joint angle")
     ax_w.set_ylabel("joint speed (rad/s)")
-    if h.reference_t_s.size or h.joint_t_s.size:
-        ax_w.legend(loc="upper right", fontsize=8)
-    ax_w.grid(True, alpha=0.3)
+    ax_p.set_ylabel("joint angle (°)")
 
     t_f, y_f = h.filtered_record()
     window = h.window_mask(t_f)
     rms = float(np.sqrt(np.mean(y_f[window] ** 2))) if window.any() else math.nan
-    ax_a.plot(h.accel_t_s, h.accel_mps2, color=RAW_COLOUR, lw=0.6, label="as recorded")
-    ax_a.plot(t_f, y_f, color=FILTERED_COLOUR, lw=1.0,
+    ax_a.plot(h.accel_t_s, h.accel_mps2, ls="none", marker=".", ms=2.0, color=RAW_COLOUR,
+              zorder=1, label="as recorded (each sample)")
+    ax_a.plot(t_f, y_f, color=FILTERED_COLOUR, lw=0.9, zorder=2,
               label=f"{h.cutoff_hz:g} Hz Butterworth (zero-phase)")
-    _shade_window(ax_a, h, label=f"residual window, RMS {rms:.4f} m/s²")
-    ax_a.set_xlabel("time from motion start (s)")
-    ax_a.set_ylabel("tip acceleration, bending (m/s²)")
-    ax_a.legend(loc="upper right", fontsize=8)
-    ax_a.grid(True, alpha=0.3)
+    mark_window(ax_a, h, label=f"residual window, RMS {rms:.4f} m/s²")
+    ax_a.set_ylabel("tip acceleration,\nbending (m/s²)")
+
+    if h.command_t_s.size:
+        ax_v.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=0.9, color="#555555",
+                  label="speed command VC (DAC)")
+    else:
+        _not_recorded(ax_v, "speed command")
+    ax_v.set_ylabel("VC (V)")
+    for ax in (ax_w, ax_p, ax_v):
+        mark_window(ax, h)
+    for ax in (ax_w, ax_p):
+        ax.tick_params(labelbottom=True)
+    for ax in (ax_w, ax_p, ax_a, ax_v):
+        ax.grid(True, alpha=0.3)
+    ax_v.set_xlabel("time from motion start (s)")
     ax_a.set_xlim(0.0, max(h.t_end_s, float(h.accel_t_s[-1]) if h.accel_t_s.size else 0.0))
+    figure_legend(fig, (ax_w, ax_a, ax_v), loc="upper left",
+                  anchor=legend_anchor(fig, margins=margins))
     title = f"{label}: {h.trial_id}"
     fig.suptitle(title)
-    caption = (f"{h.trial_id}: commanded (ideal profile) and joint speed, and the bending "
-               f"acceleration at the sensor as recorded and after the {h.cutoff_hz:g} Hz "
-               f"zero-phase Butterworth; shaded: the residual window {h.t_m_s:g} ≤ t < "
-               f"{h.t_end_s:g} s, whose RMS is {rms:.4f} m/s². Source: {h.source or 'n/a'}.")
-    return _render(fig, name=name, title=title, caption=caption)
+    caption = (f"{h.trial_id}: commanded (ideal profile) and joint speed, and beside it the "
+               "commanded and joint angle; the bending acceleration at the sensor, each "
+               f"recorded sample as a dot under the {h.cutoff_hz:g} Hz zero-phase Butterworth; "
+               f"the speed command volts below. The strip along the top and the dotted lines "
+               f"mark the residual window {h.t_m_s:g} ≤ t < {h.t_end_s:g} s, whose RMS is "
+               f"{rms:.4f} m/s². Source: {h.source or 'n/a'}.")
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name: str,
@@ -146,7 +300,7 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
         zoom.set_xlim(t_peak - half, t_peak + half)
         zoom.set_ylim(float(v_near.min()) - pad, float(v_near.max()) + pad)
         zoom.set_title(f"zoom: {drawn[0][0]} peak, ±{half * 1e3:g} ms", fontsize=9)
-        ax.legend(loc="lower right", fontsize=8)
+        figure_legend(fig, (ax,), loc="outside lower center", ncol=min(len(drawn), 4))
     for v in (out.v_min_v, out.v_max_v):
         ax.axhline(v, color=INFEASIBLE_COLOUR, lw=0.8, ls="--")
     ax.set_xlabel("time from motion start (s)")
@@ -163,12 +317,12 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
                f"{', '.join(f'{lbl} ({h.trial_id})' for lbl, h in items)}; dashed: the "
                f"output's range; right: a zoom on the peak of the first, where the "
                f"{out.lsb_v * 1e3:.3f} mV steps show.")
-    return _render(fig, name=name, title=title, caption=caption)
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 # -- RMS against the design parameters --------------------------------------------------------
 
-def _minor_log_label(value: float, _pos: object) -> str:
+def minor_log_label(value: float, _pos: object) -> str:
     """Label the 2× and 5× minor ticks of a log axis (plain numbers, no powers of ten)."""
     if not (math.isfinite(value) and value > 0.0):
         return ""
@@ -222,7 +376,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
         ax.set_yscale("log")
         plain = FuncFormatter(lambda v, _pos: f"{v:g}")
         ax.yaxis.set_major_formatter(plain)
-        ax.yaxis.set_minor_formatter(FuncFormatter(_minor_log_label))
+        ax.yaxis.set_minor_formatter(FuncFormatter(minor_log_label))
     if reference_rms_mps2 is not None and reference_rms_mps2 > 0.0:
         ax.axhline(reference_rms_mps2, color=REFERENCE_COLOUR, lw=1.0, ls="--",
                    label=f"reference {reference_rms_mps2:.4f} m/s²")
@@ -237,7 +391,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
                   else x_label)
     ax.set_ylabel("residual RMS (m/s²)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, ncol=2 if len(groups) > 4 else 1)
+    outside_legend(ax)
     family = FAMILY_TITLES.get(table.family, table.family)
     title = f"{table.arm} {family}: residual RMS vs {x_label}"
     fig.suptitle(title)
@@ -246,7 +400,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
     caption = (f"{table.arm} {family}: residual RMS (log scale) against {x_label}, {lines}; "
                "dashed: the arm's reference; × on the axis: infeasible or failed trials (no "
                "RMS).")
-    return _render(fig, name=name, title=title, caption=caption)
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 def bar_figure_size_in(n_trials: int) -> tuple[float, float]:
@@ -290,7 +444,7 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
                 color=INFEASIBLE_COLOUR,
                 label=f"no RMS: infeasible or failed ({len(missing)})")
     if refs or missing:
-        ax.legend(loc="best", fontsize=8, framealpha=0.9)
+        outside_legend(ax)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xticks(xs, [_short_label(t, table.param_names) for t in table.rows], rotation=90,
                   fontsize=7)
@@ -309,7 +463,7 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
     caption = (f"{table.arm} {family}: (RMS_ref − RMS) / RMS_ref × 100 % of every trial in "
                "sweep order; red: the reference (0 %), green: the family's best, orange: "
                "worse than the reference, grey: not comparable (saturated); × : no RMS.")
-    return _render(fig, name=name, title=title, caption=caption)
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 __all__ = [

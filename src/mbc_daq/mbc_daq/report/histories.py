@@ -87,6 +87,9 @@ class TrialHistory:
     joint_t_s: FloatArray = field(default_factory=_empty)
     joint_speed_radps: FloatArray = field(default_factory=_empty)
     """Gearbox output (joint) speed φ̇, rad/s."""
+    joint_angle_t_s: FloatArray = field(default_factory=_empty)
+    joint_angle_rad: FloatArray = field(default_factory=_empty)
+    """Gearbox output (joint) angle φ, rad (empty: not recorded)."""
     cutoff_hz: float = POSTPROCESS_CUTOFF_HZ
     filter_order: int = POSTPROCESS_ORDER
     source: str = ""
@@ -104,7 +107,8 @@ class TrialHistory:
                                "must be finite and > 0 Hz")
         pairs = (("accel", "accel_t_s", "accel_mps2"), ("command", "command_t_s", "command_v"),
                  ("reference", "reference_t_s", "reference_speed_radps"),
-                 ("joint", "joint_t_s", "joint_speed_radps"))
+                 ("joint", "joint_t_s", "joint_speed_radps"),
+                 ("joint angle", "joint_angle_t_s", "joint_angle_rad"))
         for name, t_name, v_name in pairs:
             t, v = _as_series(f"{self.trial_id}: {name}", getattr(self, t_name),
                               getattr(self, v_name))
@@ -134,6 +138,12 @@ class TrialHistory:
         t_ns = _ns(t_s)
         return (t_ns >= int(_ns(self.t_m_s))) & (t_ns < int(_ns(self.t_end_s)))
 
+    def residual_window(self) -> tuple[FloatArray, FloatArray]:
+        """(t, y): the filtered residual t_m ≤ t < t_m + t_r the RMS is computed over."""
+        t, y = self.filtered_record()
+        window = self.window_mask(t)
+        return t[window], y[window]
+
     def residual(self) -> ResidualRms:
         """The residual RMS of these samples (mbc_daq.core.analysis.residual_rms)."""
         return residual_rms(self.accel_t_s, self.accel_mps2, t_m_s=self.t_m_s,
@@ -157,9 +167,10 @@ def history_from_bag(bag_dir: str | os.PathLike[str], *,
     (:class:`mbc_daq.offline.OfflineOptions`), or of ``analysis`` when the caller has
     already analysed this bag with them; the command (/mbc/speed_command vector.x),
     reference (/mbc/reference velocity) and joint speed (/mbc/joint_states velocity) are
-    read when the bag has them, on the same time base, in the same single pass over the bag,
-    straight from the CDR bytes (mbc_plant.rig_cdr). The acceleration samples are
-    mbc_daq.offline.imu_series's, so the window's RMS is the analysis's own.
+    read when the bag has them (and the joint angle, /mbc/joint_states position), on the
+    same time base, in the same single pass over the bag, straight from the CDR bytes
+    (mbc_plant.rig_cdr). The acceleration samples are mbc_daq.offline.imu_series's, so the
+    window's RMS is the analysis's own.
     """
     # Imported here: importing mbc_daq.report must not import rclpy (summary-only reports).
     from mbc_daq.bag import iter_bag_messages, read_bag_metadata
@@ -175,6 +186,8 @@ def history_from_bag(bag_dir: str | os.PathLike[str], *,
     streams = [topic for topic, type_name in wanted.items() if types.get(topic) == type_name]
     stamps: dict[str, list[int]] = {topic: [] for topic in streams}
     values: dict[str, list[float]] = {topic: [] for topic in streams}
+    angle_stamps: list[int] = []
+    angles: list[float] = []
     imu = []
     for item in iter_bag_messages(bag_dir, topics=[*streams, a.topic], metadata=metadata):
         if item.topic == a.topic:
@@ -183,31 +196,39 @@ def history_from_bag(bag_dir: str | os.PathLike[str], *,
         if item.topic == SPEED_COMMAND:
             stamp_ns, value, _, _ = decode_vector3_stamped(item.cdr_bytes)
         else:
-            stamp_ns, _, velocity, _ = decode_joint_state(item.cdr_bytes)
+            stamp_ns, position, velocity, _ = decode_joint_state(item.cdr_bytes)
+            if item.topic == JOINT_STATES and position:
+                angle_stamps.append(stamp_ns)
+                angles.append(position[0])
             if not velocity:
                 continue
             value = velocity[0]
         stamps[item.topic].append(stamp_ns)
         values[item.topic].append(value)
 
+    def as_series(ns_list: list[int], vals: list[float]) -> tuple[FloatArray, FloatArray]:
+        ns = np.asarray(ns_list, dtype=np.int64)
+        order = np.argsort(ns, kind="stable")
+        sec, nanosec = np.divmod(ns[order] - np.int64(a.t_start_ns), NS_PER_S)
+        return stamps_to_s(sec, nanosec), np.asarray(vals, dtype=np.float64)[order]
+
     def series(topic: str) -> tuple[FloatArray, FloatArray]:
         if topic not in stamps:
             return _empty(), _empty()
-        ns = np.asarray(stamps[topic], dtype=np.int64)
-        order = np.argsort(ns, kind="stable")
-        sec, nanosec = np.divmod(ns[order] - np.int64(a.t_start_ns), NS_PER_S)
-        return stamps_to_s(sec, nanosec), np.asarray(values[topic], dtype=np.float64)[order]
+        return as_series(stamps[topic], values[topic])
 
     samples = imu_series(imu, topic=a.topic, bag=str(bag_dir))
     cmd_t, cmd_v = series(SPEED_COMMAND)
     ref_t, ref_w = series(REFERENCE)
     joint_t, joint_w = series(JOINT_STATES)
+    angle_t, angle = as_series(angle_stamps, angles)
     return TrialHistory(
         trial_id=a.trial_id, t_m_s=a.t_m_s, t_r_s=a.t_r_s,
         accel_t_s=samples.times_s(t_start_ns=a.t_start_ns),
         accel_mps2=samples.accel_mps2[:, AXES[a.axis]], sample_rate_hz=a.sample_rate_hz,
         command_t_s=cmd_t, command_v=cmd_v, reference_t_s=ref_t, reference_speed_radps=ref_w,
-        joint_t_s=joint_t, joint_speed_radps=joint_w, cutoff_hz=a.cutoff_hz,
+        joint_t_s=joint_t, joint_speed_radps=joint_w, joint_angle_t_s=angle_t,
+        joint_angle_rad=angle, cutoff_hz=a.cutoff_hz,
         filter_order=a.filter_order, source=f"bag {bag_dir}")
 
 

@@ -52,6 +52,10 @@ tr.worst td { background: #fff4e0; }
 tr.infeasible td, tr.failed td { color: #6b6b6b; background: #f4f4f4; }
 figure { margin: 1em 0; }
 figure img { max-width: 100%; height: auto; border: 1px solid #ddd; }
+figure div.hotmap { position: relative; display: inline-block; max-width: 100%; }
+figure div.hotmap img { display: block; border: 0; outline: 1px solid #ddd; }
+div.hotmap span.hot { position: absolute; }
+div.hotmap span.hot:hover { outline: 2px solid #1d1d1d; }
 figcaption { font-size: .85em; color: #444; max-width: 1000px; }
 p.note { font-size: .85em; color: #444; }
 nav ul { columns: 2; font-size: .9em; }
@@ -69,6 +73,8 @@ class ArmSection:
     family_figures: Mapping[str, tuple[FigureImage, ...]]
     table_links: Mapping[str, tuple[str, str]]
     """family (or 'overview') → (Markdown path, CSV path), relative to report.html."""
+    residual_figures: tuple[FigureImage, ...] = ()
+    """The overlay/envelope and residual spectrum figures of the arm."""
 
 
 def _e(value: object) -> str:
@@ -99,11 +105,23 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], *, numeric: Seq
     return "\n".join(out)
 
 
+def _percent(value: float) -> str:
+    return f"{100.0 * value:.3f}%"
+
+
 def figure_html(fig: FigureImage) -> str:
+    """The figure as a data-URI image; its hotspots as transparent boxes placed in percent
+    of the image (so they follow it when the page scales it) that show a title on hover."""
     data = base64.b64encode(fig.png).decode("ascii")
-    return (f'<figure id="fig-{_e(anchor(fig.name))}">'
-            f'<img src="data:image/png;base64,{data}" alt="{_e(fig.title)}" '
-            f'width="{fig.width_px}" height="{fig.height_px}">'
+    img = (f'<img src="data:image/png;base64,{data}" alt="{_e(fig.title)}" '
+           f'width="{fig.width_px}" height="{fig.height_px}">')
+    if fig.hotspots:
+        spots = "".join(
+            f'<span class="hot" title="{_e(h.text)}" style="left:{_percent(h.left)};'
+            f'top:{_percent(h.top)};width:{_percent(h.width)};height:{_percent(h.height)}">'
+            "</span>" for h in fig.hotspots)
+        img = f'<div class="hotmap">{img}{spots}</div>'
+    return (f'<figure id="fig-{_e(anchor(fig.name))}">{img}'
             f"<figcaption>{_e(fig.caption)}</figcaption></figure>")
 
 
@@ -238,6 +256,9 @@ def arm_section_html(section: ArmSection) -> str:
     if section.history_figures:
         out.append("<h3>Time histories: the reference and the best trial of each family</h3>")
         out += [figure_html(f) for f in section.history_figures]
+    if section.residual_figures:
+        out.append("<h3>Residual vibration: the best trials against the reference</h3>")
+        out += [figure_html(f) for f in section.residual_figures]
     for table in ov.families:
         out.append(f'<h3 id="table-{_e(anchor(table.stem))}">{_e(table.title)}</h3>')
         out.append(family_table_html(table))

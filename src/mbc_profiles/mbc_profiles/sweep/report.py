@@ -52,7 +52,8 @@ class BatchHistories:
             sample_rate_hz=config.sample_rate_hz, command_t_s=run.command.t_s,
             command_v=run.command.volts_v, reference_t_s=run.command.t_s,
             reference_speed_radps=run.command.omega_radps, joint_t_s=run.command.t_s,
-            joint_speed_radps=run.plant.joint_speed_radps, cutoff_hz=settings.cutoff_hz,
+            joint_speed_radps=run.plant.joint_speed_radps, joint_angle_t_s=run.command.t_s,
+            joint_angle_rad=run.plant.joint_angle_rad, cutoff_hz=settings.cutoff_hz,
             filter_order=settings.filter_order, source="batch re-run of the trial")
 
 
