@@ -107,3 +107,14 @@ def test_damping_formula_and_no_estimate_without_decay() -> None:
     assert log_decrement_damping(t, growing, f_hz=5.0, sample_rate_hz=FS)[0] is None
     silent = np.full(t.size, 1e-4) * np.sin(2 * math.pi * 5.0 * t)  # below the floor
     assert log_decrement_damping(t, silent, f_hz=5.0, sample_rate_hz=FS) == (None, 0)
+
+
+def test_times_count_in_whole_nanoseconds_only() -> None:
+    # A bag's stamps are the live float times rounded to (sec, nanosec): same metrics.
+    t, y = damped(6.85, 0.02)
+    sec, nanosec = np.divmod(np.rint(t * 1e9).astype(np.int64), 1_000_000_000)
+    from_bag = sec + nanosec * 1e-9
+    assert np.any(from_bag != t)
+    a = residual_metrics(t, y, t_m_s=1.0, sample_rate_hz=FS)
+    b = residual_metrics(from_bag, y, t_m_s=1.0, sample_rate_hz=FS)
+    assert a == b and a.settling_time_s is not None and a.damping_ratio is not None

@@ -17,6 +17,9 @@ the zero-phase filtered bending acceleration y(t) in the window t_m ≤ t < t_m 
   ζ = δ / √(4π² + δ²). None with fewer than :data:`DECREMENT_MIN_PEAKS` peaks or no decay.
 
 For y = A e^{−ζ ω_n t} sin(ω_d t) these give back f_d = f_n √(1 − ζ²) and ζ (a test checks it).
+
+Times enter only as whole nanoseconds (the resolution of a ROS stamp, as the residual window
+is chosen), so a live record and the bag made from it give the same metrics to the bit.
 """
 
 from __future__ import annotations
@@ -70,6 +73,17 @@ def _as_arrays(t_s: npt.ArrayLike, y: npt.ArrayLike) -> tuple[FloatArray, FloatA
     return t, v
 
 
+def _ns(t_s: FloatArray | float) -> npt.NDArray[np.int64]:
+    return np.asarray(np.rint(np.asarray(t_s, dtype=np.float64) * 1e9), dtype=np.int64)
+
+
+def _relative_s(t: FloatArray) -> FloatArray:
+    """Times from the first sample, computed from whole nanoseconds: the same numbers for a
+    live record and the bag made from it (whose stamps differ from it below 1 ns)."""
+    t_ns = _ns(t)
+    return np.asarray((t_ns - t_ns[0]) / 1e9, dtype=np.float64)
+
+
 def peak_residual(y: npt.ArrayLike) -> float:
     """max |y| (m/s²)."""
     return float(np.max(np.abs(np.asarray(y, dtype=np.float64))))
@@ -87,7 +101,7 @@ def settling_time(t_s: npt.ArrayLike, y: npt.ArrayLike, *, t_m_s: float,
     last = int(above[-1])
     if last == t.size - 1:
         return None
-    return max(0.0, float(t[last + 1]) - t_m_s)
+    return max(0.0, int(_ns(float(t[last + 1])) - _ns(t_m_s)) / 1e9)
 
 
 def residual_psd(y: npt.ArrayLike, *, sample_rate_hz: float) -> tuple[FloatArray, FloatArray]:
@@ -144,7 +158,8 @@ def log_decrement_damping(t_s: npt.ArrayLike, y: npt.ArrayLike, *, f_hz: float,
                           sample_rate_hz: float, floor_mps2: float = DAMPING_FLOOR_MPS2
                           ) -> tuple[float | None, int]:
     """(ζ or None, peaks used): the log-decrement estimate of the module doc."""
-    tp, vp = decrement_peaks(t_s, y, f_hz=f_hz, sample_rate_hz=sample_rate_hz,
+    t, v = _as_arrays(t_s, y)
+    tp, vp = decrement_peaks(_relative_s(t), v, f_hz=f_hz, sample_rate_hz=sample_rate_hz,
                              floor_mps2=floor_mps2)
     if tp.size < DECREMENT_MIN_PEAKS:
         return None, int(tp.size)
