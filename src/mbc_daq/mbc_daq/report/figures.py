@@ -1,34 +1,44 @@
-"""The report's figures: PNG images drawn with matplotlib's Agg canvas (no display, no pyplot).
+"""The report's per-trial and per-family figures: time histories, command volts, RMS lines, bars.
 
-Each function returns a :class:`FigureImage` (the PNG bytes, its title, a caption saying what
-it shows, its size in pixels). Figures are drawn on their own ``Figure`` objects, never on
-pyplot's global state, so they can be drawn from any thread and nothing is left open. PNGs
-carry no software/version metadata, so the same data give the same bytes.
+Each function returns a :class:`~mbc_daq.report.figure_base.FigureImage` (the PNG bytes, its
+title, a caption saying what it shows, its size in pixels), drawn as
+:mod:`mbc_daq.report.figure_base` says. The families' heatmaps are in
+:mod:`mbc_daq.report.figures_grid`, the residual overlays and spectra in
+:mod:`mbc_daq.report.figures_residual`.
 """
 
 from __future__ import annotations
 
-import io
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
-import numpy.typing as npt
-from matplotlib.artist import Artist
-from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.legend import Legend
 from matplotlib.ticker import FuncFormatter
 
 from mbc_daq.report.data import STATUS_OK, ReportTrial
+from mbc_daq.report.figure_base import (
+    DPI,
+    FILTERED_COLOUR,
+    INFEASIBLE_COLOUR,
+    RAW_COLOUR,
+    REFERENCE_COLOUR,
+    WINDOW_COLOUR,
+    FigureImage,
+    Margins,
+    constrained_figure,
+    figure_legend,
+    fixed_figure,
+    integrate,
+    legend_anchor,
+    mark_window,
+    minor_log_label,
+    not_recorded,
+    outside_legend,
+    render_figure,
+)
 from mbc_daq.report.histories import TrialHistory
 from mbc_daq.report.tables import FAMILY_TITLES, PARAM_LABELS, FamilyTable, format_param
 from mbc_plant.core.rig import AnalogOutput
-
-DPI = 100
-"""Pixels per inch of every figure: sizes in pixels are 100 × the sizes in inches."""
 
 HISTORY_SIZE_IN = (10.0, 8.0)
 VOLTAGE_SIZE_IN = (10.0, 4.0)
@@ -38,174 +48,6 @@ BAR_MIN_WIDTH_IN = 6.0
 BAR_WIDTH_PER_TRIAL_IN = 0.2
 ZOOM_HALF_WIDTH_S = 0.015
 LINE_STYLES = ("-", "--", ":", "-.")
-
-WINDOW_COLOUR = "#f2c14e"
-RAW_COLOUR = "#8fb3d9"
-FILTERED_COLOUR = "#1f4e79"
-REFERENCE_COLOUR = "#c0392b"
-INFEASIBLE_COLOUR = "#7f7f7f"
-
-
-@dataclass(frozen=True)
-class Hotspot:
-    """A rectangle of a figure with a text shown on hover in report.html (fractions of the
-    image's width and height, from its top-left corner)."""
-
-    left: float
-    top: float
-    width: float
-    height: float
-    text: str
-
-
-@dataclass(frozen=True)
-class FigureImage:
-    """One rendered figure."""
-
-    name: str
-    """File stem, e.g. 'L363-history-L363-M1-rz1-z0.1-rc0'."""
-    title: str
-    caption: str
-    png: bytes
-    width_px: int
-    height_px: int
-    hotspots: tuple[Hotspot, ...] = ()
-    legend_clashes: tuple[str, ...] = ()
-    """Plotted points a legend box covers (:func:`legend_clashes`); empty when none."""
-
-
-def legend_clashes(fig: Figure) -> tuple[str, ...]:
-    """Where a legend box covers data: for every legend of a drawn figure, the lines (and
-    markers) of any axes with a visible point inside the legend's window extent."""
-    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
-    legends: list[Legend] = list(fig.legends)
-    legends += [lg for ax in fig.axes if (lg := ax.get_legend()) is not None]
-    boxes = [lg.get_window_extent(renderer) for lg in legends]
-    out = []
-    for ax in fig.axes:
-        area = ax.get_window_extent(renderer)
-        for line in ax.get_lines():
-            xy = np.asarray(line.get_xydata(), dtype=np.float64)
-            if not (line.get_visible() and xy.size):
-                continue
-            pts = line.get_transform().transform(xy)
-            pts = pts[np.all(np.isfinite(pts), axis=1)]
-            shown = ((pts[:, 0] >= area.x0) & (pts[:, 0] <= area.x1)
-                     & (pts[:, 1] >= area.y0) & (pts[:, 1] <= area.y1))
-            pts = pts[shown]
-            for box in boxes:
-                covered = int(np.count_nonzero(
-                    (pts[:, 0] >= box.x0) & (pts[:, 0] <= box.x1)
-                    & (pts[:, 1] >= box.y0) & (pts[:, 1] <= box.y1)))
-                if covered:
-                    out.append(f"{ax.get_ylabel() or 'axes'}: a legend covers {covered} "
-                               f"points of {line.get_label()!r}")
-    return tuple(out)
-
-
-def render_figure(fig: Figure, *, name: str, title: str, caption: str,
-            hotspots: Callable[[Figure], Sequence[Hotspot]] | None = None) -> FigureImage:
-    canvas = FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    canvas.print_png(buf, metadata={"Software": None})
-    width, height = canvas.get_width_height()
-    return FigureImage(name=name, title=title, caption=caption, png=buf.getvalue(),
-                       width_px=int(width), height_px=int(height),
-                       hotspots=tuple(hotspots(fig)) if hotspots is not None else (),
-                       legend_clashes=legend_clashes(fig))
-
-
-def data_hotspot(fig: Figure, ax: Axes, *, x0: float, y0: float, x1: float, y1: float,
-                 text: str) -> Hotspot:
-    """The hotspot of a data-coordinate rectangle of ax (after the figure was drawn)."""
-    (px0, py0), (px1, py1) = ax.transData.transform([(x0, y0), (x1, y1)])
-    width, height = fig.canvas.get_width_height()
-    left, right = sorted((float(px0), float(px1)))
-    bottom, top = sorted((float(py0), float(py1)))
-    return Hotspot(left=left / width, top=1.0 - top / height, width=(right - left) / width,
-                   height=(top - bottom) / height, text=text)
-
-
-def outside_legend(ax: Axes, **kwargs: object) -> Legend:
-    """A legend to the right of the axes, outside the plotting area (never covers data)."""
-    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
-                     fontsize=8, **kwargs)  # type: ignore[arg-type]
-
-
-def figure_legend(fig: Figure, axes: Sequence[Axes], *, loc: str = "outside right upper",
-                  ncol: int = 1, anchor: tuple[float, float] | None = None) -> Legend | None:
-    """One legend for several axes, outside them (default: at the figure's right; None: no
-    labels). ``anchor``: the point (figure fraction) ``loc`` is placed at, for figures laid
-    out by :func:`fixed_figure` (which leave a margin for it)."""
-    handles: list[Artist] = []
-    labels: list[str] = []
-    for ax in axes:
-        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
-            if text not in labels:  # the same trial drawn on several axes: once
-                handles.append(handle)
-                labels.append(text)
-    if not handles:
-        return None
-    if anchor is not None:
-        return fig.legend(handles, labels, loc=loc, bbox_to_anchor=anchor, fontsize=8,
-                          ncol=ncol, borderaxespad=0.0)
-    return fig.legend(handles, labels, loc=loc, fontsize=8, ncol=ncol)
-
-
-@dataclass(frozen=True)
-class Margins:
-    """A fixed layout: margins in inches (legend_in: a right margin kept for a legend)."""
-
-    left_in: float = 0.8
-    right_in: float = 0.25
-    top_in: float = 0.7
-    bottom_in: float = 0.55
-    hspace: float = 0.3
-    wspace: float = 0.3
-    legend_in: float = 0.0
-
-
-def fixed_figure(size_in: tuple[float, float], *, margins: Margins) -> Figure:
-    """A figure with a fixed layout (no layout engine: a constrained layout costs about half
-    of a many-axes figure's drawing time); the axes added afterwards fill the rest."""
-    width, height = size_in
-    fig = Figure(figsize=size_in, dpi=DPI)
-    fig.subplots_adjust(left=margins.left_in / width,
-                        right=1.0 - (margins.right_in + margins.legend_in) / width,
-                        bottom=margins.bottom_in / height, top=1.0 - margins.top_in / height,
-                        hspace=margins.hspace, wspace=margins.wspace)
-    return fig
-
-
-def legend_anchor(fig: Figure, *, margins: Margins) -> tuple[float, float]:
-    """Where a figure legend starts in the right margin of a fixed_figure ('upper left')."""
-    width, height = fig.get_size_inches()
-    return (1.0 - (margins.legend_in - 0.1) / width, 1.0 - margins.top_in / height)
-
-
-def _figure(size_in: tuple[float, float]) -> Figure:
-    return Figure(figsize=size_in, dpi=DPI, layout="constrained")
-
-
-def _not_recorded(ax: Axes, what: str) -> None:
-    ax.text(0.5, 0.5, f"{what}: not recorded", transform=ax.transAxes, ha="center",
-            va="center", color=INFEASIBLE_COLOUR)
-
-
-def mark_window(ax: Axes, h: TrialHistory, *, label: str | None = None) -> None:
-    """A light marker of the residual window: a strip along the top, dotted edges."""
-    ax.axvspan(h.t_m_s, h.t_end_s, ymin=0.97, ymax=1.0, color=WINDOW_COLOUR, alpha=0.9, lw=0,
-               label=label)
-    for edge in (h.t_m_s, h.t_end_s):
-        ax.axvline(edge, color=INFEASIBLE_COLOUR, lw=0.7, ls=":")
-
-
-def integrate(t_s: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
-              ) -> npt.NDArray[np.float64]:
-    """∫ v dt from t_s[0] (trapezoids): the commanded angle from the commanded speed."""
-    if t_s.size == 0:
-        return np.zeros(0)
-    return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t_s))])
 
 
 # -- time histories ---------------------------------------------------------------------------
@@ -231,9 +73,9 @@ def history_figure(h: TrialHistory, *, label: str, name: str) -> FigureImage:
         ax_p.plot(h.joint_angle_t_s, np.degrees(h.joint_angle_rad), color=FILTERED_COLOUR,
                   lw=1.0, ls="--")
     if not (h.reference_t_s.size or h.joint_t_s.size):
-        _not_recorded(ax_w, "commanded and joint speed")
+        not_recorded(ax_w, "commanded and joint speed")
     if not (h.reference_t_s.size or h.joint_angle_t_s.size):
-        _not_recorded(ax_p, "joint angle")
+        not_recorded(ax_p, "joint angle")
     ax_w.set_ylabel("joint speed (rad/s)")
     ax_p.set_ylabel("joint angle (°)")
 
@@ -251,7 +93,7 @@ def history_figure(h: TrialHistory, *, label: str, name: str) -> FigureImage:
         ax_v.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=0.9, color="#555555",
                   label="speed command VC (DAC)")
     else:
-        _not_recorded(ax_v, "speed command")
+        not_recorded(ax_v, "speed command")
     ax_v.set_ylabel("VC (V)")
     for ax in (ax_w, ax_p, ax_v):
         mark_window(ax, h)
@@ -279,7 +121,7 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
     """The speed command the myRIO writes (12-bit DAC, held per tick) for several trials,
     with a zoom on the first trial's peak that shows the DAC's steps."""
     out = output if output is not None else AnalogOutput()
-    fig = _figure(VOLTAGE_SIZE_IN)
+    fig = constrained_figure(VOLTAGE_SIZE_IN)
     ax, zoom = fig.subplots(1, 2, width_ratios=(3, 1))
     drawn = [(label, h) for label, h in items if h.command_t_s.size]
     for label, h in drawn:
@@ -287,8 +129,8 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
             target.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=1.0,
                         label=f"{label}: {h.trial_id}")
     if not drawn:
-        _not_recorded(ax, "speed command")
-        _not_recorded(zoom, "speed command")
+        not_recorded(ax, "speed command")
+        not_recorded(zoom, "speed command")
     else:
         h0 = drawn[0][1]
         k = int(np.argmax(np.abs(h0.command_v)))
@@ -322,14 +164,6 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
 
 # -- RMS against the design parameters --------------------------------------------------------
 
-def minor_log_label(value: float, _pos: object) -> str:
-    """Label the 2× and 5× minor ticks of a log axis (plain numbers, no powers of ten)."""
-    if not (math.isfinite(value) and value > 0.0):
-        return ""
-    mantissa = value / 10.0 ** math.floor(math.log10(value) + 1e-12)
-    return f"{value:g}" if round(mantissa) in (2, 5) else ""
-
-
 def _x_param(table: FamilyTable) -> str:
     for candidate in ("zeta", "r_n"):
         if candidate in table.param_names:
@@ -354,7 +188,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
     groups: dict[tuple[float, ...], list[ReportTrial]] = {}
     for t in table.rows:
         groups.setdefault(_group_key(t, groups_of), []).append(t)
-    fig = _figure(PARAM_SIZE_IN)
+    fig = constrained_figure(PARAM_SIZE_IN)
     ax = fig.subplots()
     any_rms = False
     infeasible_x: list[float] = []
@@ -385,7 +219,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
                 color=INFEASIBLE_COLOUR, transform=ax.get_xaxis_transform(),
                 label=f"infeasible or failed ({len(infeasible_x)})")
     if not any_rms:
-        _not_recorded(ax, "residual RMS")
+        not_recorded(ax, "residual RMS")
     x_label = PARAM_LABELS.get(x_name, x_name)
     ax.set_xlabel(f"{x_label} (design parameter, dimensionless)" if x_name in ("zeta", "r_n")
                   else x_label)
@@ -416,7 +250,7 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
     """Reduction ratio of every trial of a family as bars; reference, best and infeasible marked.
     """
     n = len(table.rows)
-    fig = _figure(bar_figure_size_in(n))
+    fig = constrained_figure(bar_figure_size_in(n))
     ax = fig.subplots()
     xs = np.arange(n)
     values = [t.reduction_pct if t.reduction_pct is not None else 0.0 for t in table.rows]
@@ -468,9 +302,14 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
 
 __all__ = [
     "DPI",
+    "FILTERED_COLOUR",
     "HISTORY_SIZE_IN",
+    "INFEASIBLE_COLOUR",
     "PARAM_SIZE_IN",
+    "RAW_COLOUR",
+    "REFERENCE_COLOUR",
     "VOLTAGE_SIZE_IN",
+    "WINDOW_COLOUR",
     "FigureImage",
     "bar_figure_size_in",
     "history_figure",

@@ -26,7 +26,7 @@ from matplotlib.patches import Rectangle
 from matplotlib.ticker import FuncFormatter
 
 from mbc_daq.report.data import ReportTrial
-from mbc_daq.report.figures import (
+from mbc_daq.report.figure_base import (
     FILTERED_COLOUR,
     INFEASIBLE_COLOUR,
     REFERENCE_COLOUR,
@@ -38,9 +38,9 @@ from mbc_daq.report.figures import (
     fixed_figure,
     legend_anchor,
     minor_log_label,
-    reduction_bar_figure,
     render_figure,
 )
+from mbc_daq.report.figures import reduction_bar_figure
 from mbc_daq.report.tables import FAMILY_TITLES, PARAM_LABELS, FamilyTable, format_param
 
 GRID_ROW = "r_z"

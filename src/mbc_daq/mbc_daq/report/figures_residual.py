@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mbc_daq.core.residual_metrics import SETTLING_THRESHOLD_MPS2, envelope, residual_psd
-from mbc_daq.report.figures import (
+from mbc_daq.report.figure_base import (
     FILTERED_COLOUR,
     INFEASIBLE_COLOUR,
     REFERENCE_COLOUR,
@@ -54,8 +54,8 @@ def overlay_figure(reference: TrialHistory, bests: Sequence[tuple[str, TrialHist
         top = max(top, float(np.max(np.abs(y))))
         is_ref = h is reference
         colour = REFERENCE_COLOUR if is_ref else BEST_COLOURS[(k - 1) % len(BEST_COLOURS)]
-        ax_lin.plot(t, y, color=colour, lw=0.8 if is_ref else 1.0, alpha=0.8 if is_ref else 1.0,
-                    zorder=1 if is_ref else 2, label=f"{label}: {h.trial_id}")
+        ax_lin.plot(t, y, color=colour, lw=0.8 if is_ref else 1.0, zorder=1 if is_ref else 2,
+                    label=f"{label}: {h.trial_id}")
         window = max(1, round(ENVELOPE_WINDOW_S * h.sample_rate_hz))
         ax_log.plot(t, np.maximum(envelope(y, window_samples=window), ENVELOPE_FLOOR_MPS2),
                     color=colour, lw=1.0)

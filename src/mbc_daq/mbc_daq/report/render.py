@@ -282,6 +282,7 @@ def render_report(sweep_dir: str | os.PathLike[str], summary: ReportData | Mappi
             modal.append((c.arm.key, _modal_caption(c, data.settings), modal_rows(c)))
             md_parts += [render_markdown(c), ""]
 
+    warnings += [f"figure {f.name}: {clash}" for f in figures for clash in f.legend_clashes]
     md_parts += ["## Figures", ""]
     md_parts += [f"![{f.title}]({FIGURES_DIR}/{f.name}.png)" for f in figures]
     if warnings:
