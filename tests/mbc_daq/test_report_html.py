@@ -27,14 +27,23 @@ from matplotlib.image import imread
 from mbc_daq.report import ReportFiles, TrialHistory, render_report
 from mbc_daq.report.data import report_data_from_summary
 from mbc_daq.report.figures import FILTERED_COLOUR
+from mbc_daq.report.figures_grid import BEST_OUTLINE, HATCH_FACE
 from mbc_daq.report.tables import family_tables
 from tests.mbc_daq.test_report_figures import count_colour, hex_rgb, synthetic_history
-from tests.mbc_daq.test_report_tables import hand_summary
+from tests.mbc_daq.test_report_tables import INFEASIBLE_REASON, hand_summary
 
 REPO = Path(__file__).resolve().parents[2]
 HEADER_COLOUR = (0xE8, 0xEE, 0xF5)  # th background in the page's CSS
-WINDOW = (1280, 4000)
+WINDOW = (1280, 16000)  # the whole page of the hand-made report (about 12 000 px tall)
 NO_HISTORY = "L363-M2-rn0.5"  # its history source fails: the report must go on
+NEW_FIGURES = ("L363-M1-reduction", "L363-M2-reduction", "L363-M3-reduction", "L363-overlay",
+               "L363-spectrum", "L500-M2-reduction")
+# L363: 3 families × (RMS, reduction), 3 histories (reference, best M1, best M3; best M2 has
+# none), overlay, spectrum, voltage; L500 (no reference, so no best): M2's two figures.
+EXPECTED_FIGURES = 3 * 2 + 3 + 3 + 2
+# hover boxes: every trial in each panel of the heatmaps (M1: 4 × 2, M3: 2 × 2) and lines
+# (L363 M2: 3 × 2, L500 M2: 2 × 2)
+EXPECTED_HOTSPOTS = 8 + 4 + 6 + 4
 
 
 def histories(trial_id: str) -> TrialHistory:
@@ -177,6 +186,10 @@ def test_chromium_renders_the_page(report: ReportFiles, tmp_path: Path) -> None:
     assert count_colour(px, HEADER_COLOUR, tol=3) > 20_000  # table header cells
     # A time-history figure: its filtered-acceleration trace, drawn by the browser.
     assert count_colour(px, hex_rgb(FILTERED_COLOUR), tol=10) > 1500
+    # The heatmaps and r_n lines: the best cells' outlines / rings, the hatched infeasible
+    # cells (M1 of L363, both panels) and value (M2 of L363, r_n = 1 failed).
+    assert count_colour(px, hex_rgb(BEST_OUTLINE), tol=40) > 1500
+    assert count_colour(px, hex_rgb(HATCH_FACE), tol=3) > 5000
 
 
 @pytest.mark.slow
@@ -190,9 +203,19 @@ def test_chromium_dom_holds_every_table_and_image(report: ReportFiles, tmp_path:
     assert [t.get("class") for t in dom.all("table")] == [
         t.get("class") for t in source.all("table")]
     images = dom.all("img")
-    assert len(images) == len(report.figures) > 10
-    assert all(img["src"].startswith("data:image/png;base64,") for img in images)
+    assert len(images) == len(report.figures) == EXPECTED_FIGURES
+    prefix = "data:image/png;base64,"
+    assert all(img["src"].startswith(prefix) for img in images)
+    for img in images:  # every figure the browser holds is a real, non-blank image
+        rgba = imread(io.BytesIO(base64.b64decode(img["src"][len(prefix):])), format="png")
+        assert float(np.std(rgba[..., :3])) > 0.04, img["alt"]
     assert any("L363-M1-rz1-z0.1-rc2" in t for t in dom.text)
+    figure_ids = {a["id"] for t, a in dom.tags if t == "figure"}
+    assert {f"fig-{name}" for name in NEW_FIGURES} <= figure_ids
+    hot = [a for t, a in dom.tags if t == "span" and a.get("class") == "hot"]
+    assert len(hot) == EXPECTED_HOTSPOTS
+    assert any(a["title"] == f"L363-M1-rz2-z0.2-rc0: infeasible: {INFEASIBLE_REASON}"
+               for a in hot)
 
 
 def test_summary_report_imports_no_ros(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ mbc_profiles.sweep.report, so this test imports both.)
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import re
 from contextlib import redirect_stdout
@@ -45,7 +46,14 @@ def test_sweep_report_uses_batch_reruns_identical_to_the_sweep(tmp_path: Path) -
             for family in ("M1", "M2", "M3")}
     reference = "L363-M1-rz1-z0.1-rc0"
     assert summary.arms[0].reference_trial_id == reference
-    assert len(files.figures) == 3 * 2 + len({reference, *best.values()}) + 1
+    # per family RMS + reduction; a history per plotted trial; voltage, overlay, spectrum
+    assert len(files.figures) == 3 * 2 + len({reference, *best.values()}) + 3
+    assert {"L363-overlay.png", "L363-spectrum.png", "L363-command-voltage.png"} <= names
+    for trial_id in (reference, *best.values()):
+        # the re-run's residual metrics are the sweep's too
+        metrics = histories(trial_id).residual().metrics
+        assert metrics is not None
+        assert dataclasses.asdict(metrics) == summary.trial(trial_id).residual_metrics
     for trial_id in (reference, *best.values()):
         assert f"L363-history-{trial_id}.png" in names
         # The re-run is the sweep's run: the same RMS, bit for bit.
