@@ -13,6 +13,7 @@ import io
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -122,13 +123,18 @@ def data_hotspot(fig: Figure, ax: Axes, *, x0: float, y0: float, x1: float, y1: 
                    height=(top - bottom) / height, text=text)
 
 
-def outside_legend(ax: Axes, **kwargs: object) -> Legend:
+def outside_legend(ax: Axes) -> Legend:
     """A legend to the right of the axes, outside the plotting area (never covers data)."""
     return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
-                     fontsize=8, **kwargs)  # type: ignore[arg-type]
+                     fontsize=8)
 
 
-def figure_legend(fig: Figure, axes: Sequence[Axes], *, loc: str = "outside right upper",
+LegendLoc = Literal["upper left", "outside right upper", "outside lower center"]
+"""Where figure_legend puts a legend: 'upper left' at an anchor in a fixed_figure's margin,
+the others outside the axes of a constrained layout."""
+
+
+def figure_legend(fig: Figure, axes: Sequence[Axes], *, loc: LegendLoc = "outside right upper",
                   ncol: int = 1, anchor: tuple[float, float] | None = None) -> Legend | None:
     """One legend for several axes, outside them (default: at the figure's right; None: no
     labels). ``anchor``: the point (figure fraction) ``loc`` is placed at, for figures laid
