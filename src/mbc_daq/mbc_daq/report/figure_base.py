@@ -19,9 +19,11 @@ import numpy as np
 import numpy.typing as npt
 from matplotlib.artist import Artist
 from matplotlib.axes import Axes
+from matplotlib.axis import XAxis, YAxis
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.legend import Legend
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from mbc_daq.report.histories import TrialHistory
 
@@ -210,6 +212,14 @@ def integrate(t_s: npt.NDArray[np.float64], v: npt.NDArray[np.float64]
     return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t_s))])
 
 
+def plain_log_axis(axis: XAxis | YAxis, *, minor_labels: bool = True) -> None:
+    """Plain-number tick labels on a log axis (0.2, 1, 5; no 10^n: mathtext is slow to lay
+    out), the 2× and 5× minor ticks labelled too unless minor_labels is False."""
+    axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    axis.set_minor_formatter(FuncFormatter(minor_log_label) if minor_labels
+                             else NullFormatter())
+
+
 def minor_log_label(value: float, _pos: object) -> str:
     """Label the 2× and 5× minor ticks of a log axis (plain numbers, no powers of ten)."""
     if not (math.isfinite(value) and value > 0.0):
@@ -240,5 +250,6 @@ __all__ = [
     "minor_log_label",
     "not_recorded",
     "outside_legend",
+    "plain_log_axis",
     "render_figure",
 ]

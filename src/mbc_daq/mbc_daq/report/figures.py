@@ -13,7 +13,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from matplotlib.ticker import FuncFormatter
 
 from mbc_daq.report.data import STATUS_OK, ReportTrial
 from mbc_daq.report.figure_base import (
@@ -31,9 +30,9 @@ from mbc_daq.report.figure_base import (
     integrate,
     legend_anchor,
     mark_window,
-    minor_log_label,
     not_recorded,
     outside_legend,
+    plain_log_axis,
     render_figure,
 )
 from mbc_daq.report.histories import TrialHistory
@@ -208,9 +207,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
         infeasible_x += [t.params[x_name] for t in rows if not t.has_rms]
     if any_rms:
         ax.set_yscale("log")
-        plain = FuncFormatter(lambda v, _pos: f"{v:g}")
-        ax.yaxis.set_major_formatter(plain)
-        ax.yaxis.set_minor_formatter(FuncFormatter(minor_log_label))
+        plain_log_axis(ax.yaxis)
     if reference_rms_mps2 is not None and reference_rms_mps2 > 0.0:
         ax.axhline(reference_rms_mps2, color=REFERENCE_COLOUR, lw=1.0, ls="--",
                    label=f"reference {reference_rms_mps2:.4f} m/s²")

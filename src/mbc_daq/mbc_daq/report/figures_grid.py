@@ -23,7 +23,6 @@ from matplotlib.axes import Axes
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
-from matplotlib.ticker import FuncFormatter
 
 from mbc_daq.report.data import ReportTrial
 from mbc_daq.report.figure_base import (
@@ -37,7 +36,7 @@ from mbc_daq.report.figure_base import (
     figure_legend,
     fixed_figure,
     legend_anchor,
-    minor_log_label,
+    plain_log_axis,
     render_figure,
 )
 from mbc_daq.report.figures import reduction_bar_figure
@@ -175,7 +174,7 @@ def heatmap_figure(table: FamilyTable, *, name: str) -> FigureImage:
         bar = fig.colorbar(mesh, ax=list(axes[:, col]), label=label, fraction=0.05,  # type: ignore[arg-type]
                            pad=0.02)
         if col == 1:
-            bar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _p: f"{v:g}"))
+            plain_log_axis(bar.ax.yaxis)
 
     def hotspots(drawn: Figure) -> list[Hotspot]:
         return [data_hotspot(drawn, ax, x0=j - 0.5, y0=i - 0.5, x1=j + 0.5, y1=i + 0.5,
@@ -198,8 +197,7 @@ def heatmap_figure(table: FamilyTable, *, name: str) -> FigureImage:
 
 def _log_axis(ax: Axes) -> None:
     ax.set_yscale("log")
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _p: f"{v:g}"))
-    ax.yaxis.set_minor_formatter(FuncFormatter(minor_log_label))
+    plain_log_axis(ax.yaxis)
 
 
 def line_figure(table: FamilyTable, *, reference_rms_mps2: float | None, name: str

@@ -27,6 +27,7 @@ from mbc_daq.report.figure_base import (
     fixed_figure,
     legend_anchor,
     mark_window,
+    plain_log_axis,
     render_figure,
 )
 from mbc_daq.report.histories import TrialHistory
@@ -61,6 +62,7 @@ def overlay_figure(reference: TrialHistory, bests: Sequence[tuple[str, TrialHist
                     color=colour, lw=1.0)
     ax_lin.set_ylim(-1.05 * top, 1.05 * top)
     ax_log.set_yscale("log")
+    plain_log_axis(ax_log.yaxis, minor_labels=False)
     ax_log.set_ylim(ENVELOPE_FLOOR_MPS2, 2.0 * top)
     ax_log.axhline(SETTLING_THRESHOLD_MPS2, color=INFEASIBLE_COLOUR, lw=0.8, ls=":",
                    label=f"settling threshold {SETTLING_THRESHOLD_MPS2:g} m/s²")
@@ -106,6 +108,7 @@ def spectrum_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str,
                 label=f"{label}: {h.trial_id}")
         f_max = max(f_max, 1.5 * h.cutoff_hz)
     ax.set_yscale("log")
+    plain_log_axis(ax.yaxis, minor_labels=False)
     for value, style, what in ((design_f1_hz, "--", "design f1"), (plant_f1_hz, ":",
                                                                     "plant f1")):
         if value is not None and math.isfinite(value):
