@@ -31,6 +31,7 @@ from mbc_daq.report.figure_base import (
     render_figure,
 )
 from mbc_daq.report.histories import TrialHistory
+from mbc_daq.report.tables import ArmOverview
 
 OVERLAY_SIZE_IN = (10.0, 4.8)
 SPECTRUM_SIZE_IN = (10.0, 4.5)
@@ -128,4 +129,21 @@ def spectrum_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str,
     return render_figure(fig, name=name, title=title, caption=caption)
 
 
-__all__ = ["OVERLAY_SIZE_IN", "SPECTRUM_SIZE_IN", "overlay_figure", "spectrum_figure"]
+def arm_residual_figures(ov: ArmOverview, plotted: Sequence[tuple[str, TrialHistory]]
+                         ) -> list[FigureImage]:
+    """The arm's overlay (when its reference was plotted) and residual spectrum."""
+    if not plotted:
+        return []
+    arm = ov.arm.arm
+    out = []
+    reference = next((h for label, h in plotted if label == "reference"), None)
+    if reference is not None:
+        bests = [(label, h) for label, h in plotted if label != "reference"]
+        out.append(overlay_figure(reference, bests, arm=arm, name=f"{arm}-overlay"))
+    out.append(spectrum_figure(plotted, arm=arm, design_f1_hz=ov.arm.design_f1_hz,
+                               plant_f1_hz=ov.arm.plant_f1_hz, name=f"{arm}-spectrum"))
+    return out
+
+
+__all__ = ["OVERLAY_SIZE_IN", "SPECTRUM_SIZE_IN", "arm_residual_figures", "overlay_figure",
+           "spectrum_figure"]

@@ -40,7 +40,7 @@ from mbc_daq.report.figures import (
     voltage_figure,
 )
 from mbc_daq.report.figures_grid import family_overview_figure
-from mbc_daq.report.figures_residual import overlay_figure, spectrum_figure
+from mbc_daq.report.figures_residual import arm_residual_figures
 from mbc_daq.report.histories import HistorySource, TrialHistory, history_from_bag
 from mbc_daq.report.modal import modal_comparisons, modal_rows
 from mbc_daq.report.page import ArmSection, page_html, settings_rows
@@ -169,22 +169,6 @@ def _plotted_trials(ov: ArmOverview) -> list[tuple[str, ReportTrial]]:
     return chosen
 
 
-def _residual_figures(ov: ArmOverview, plotted: Sequence[tuple[str, TrialHistory]]
-                      ) -> list[FigureImage]:
-    """The arm's overlay (when its reference was plotted) and residual spectrum."""
-    if not plotted:
-        return []
-    arm = ov.arm.arm
-    out = []
-    reference = next((h for label, h in plotted if label == "reference"), None)
-    if reference is not None:
-        bests = [(label, h) for label, h in plotted if label != "reference"]
-        out.append(overlay_figure(reference, bests, arm=arm, name=f"{arm}-overlay"))
-    out.append(spectrum_figure(plotted, arm=arm, design_f1_hz=ov.arm.design_f1_hz,
-                               plant_f1_hz=ov.arm.plant_f1_hz, name=f"{arm}-spectrum"))
-    return out
-
-
 # -- the report -------------------------------------------------------------------------------
 
 def _modal_caption(c: ModalComparison, settings: Mapping[str, Any]) -> str:
@@ -268,7 +252,7 @@ def render_report(sweep_dir: str | os.PathLike[str], summary: ReportData | Mappi
             plotted.append((label, h))
         voltage = (voltage_figure(plotted, arm=arm, name=f"{arm}-command-voltage")
                    if plotted else None)
-        residual_figs = _residual_figures(ov, plotted)
+        residual_figs = arm_residual_figures(ov, plotted)
         figures += history_figs + residual_figs + ([voltage] if voltage is not None else [])
         sections.append(ArmSection(overview=ov, history_figures=tuple(history_figs),
                                    voltage_figure=voltage, family_figures=family_figs,
