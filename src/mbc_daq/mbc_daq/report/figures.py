@@ -1,33 +1,45 @@
-"""The report's figures: PNG images drawn with matplotlib's Agg canvas (no display, no pyplot).
+"""The report's per-trial and per-family figures: time histories, command volts, RMS lines, bars.
 
-Each function returns a :class:`FigureImage` (the PNG bytes, its title, a caption saying what
-it shows, its size in pixels). Figures are drawn on their own ``Figure`` objects, never on
-pyplot's global state, so they can be drawn from any thread and nothing is left open. PNGs
-carry no software/version metadata, so the same data give the same bytes.
+Each function returns a :class:`~mbc_daq.report.figure_base.FigureImage` (the PNG bytes, its
+title, a caption saying what it shows, its size in pixels), drawn as
+:mod:`mbc_daq.report.figure_base` says. The families' heatmaps are in
+:mod:`mbc_daq.report.figures_grid`, the residual overlays and spectra in
+:mod:`mbc_daq.report.figures_residual`.
 """
 
 from __future__ import annotations
 
-import io
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter
 
 from mbc_daq.report.data import STATUS_OK, ReportTrial
+from mbc_daq.report.figure_base import (
+    DPI,
+    FILTERED_COLOUR,
+    INFEASIBLE_COLOUR,
+    RAW_COLOUR,
+    REFERENCE_COLOUR,
+    WINDOW_COLOUR,
+    FigureImage,
+    Margins,
+    constrained_figure,
+    figure_legend,
+    fixed_figure,
+    integrate,
+    legend_anchor,
+    mark_window,
+    not_recorded,
+    outside_legend,
+    plain_log_axis,
+    render_figure,
+)
 from mbc_daq.report.histories import TrialHistory
 from mbc_daq.report.tables import FAMILY_TITLES, PARAM_LABELS, FamilyTable, format_param
 from mbc_plant.core.rig import AnalogOutput
 
-DPI = 100
-"""Pixels per inch of every figure: sizes in pixels are 100 × the sizes in inches."""
-
-HISTORY_SIZE_IN = (10.0, 6.5)
+HISTORY_SIZE_IN = (10.0, 8.0)
 VOLTAGE_SIZE_IN = (10.0, 4.0)
 PARAM_SIZE_IN = (8.0, 4.8)
 BAR_HEIGHT_IN = 4.8
@@ -36,88 +48,71 @@ BAR_WIDTH_PER_TRIAL_IN = 0.2
 ZOOM_HALF_WIDTH_S = 0.015
 LINE_STYLES = ("-", "--", ":", "-.")
 
-WINDOW_COLOUR = "#f2c14e"
-RAW_COLOUR = "#9bb7d4"
-FILTERED_COLOUR = "#1f4e79"
-REFERENCE_COLOUR = "#c0392b"
-INFEASIBLE_COLOUR = "#7f7f7f"
-
-
-@dataclass(frozen=True)
-class FigureImage:
-    """One rendered figure."""
-
-    name: str
-    """File stem, e.g. 'L363-history-L363-M1-rz1-z0.1-rc0'."""
-    title: str
-    caption: str
-    png: bytes
-    width_px: int
-    height_px: int
-
-
-def _render(fig: Figure, *, name: str, title: str, caption: str) -> FigureImage:
-    canvas = FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    canvas.print_png(buf, metadata={"Software": None})
-    width, height = canvas.get_width_height()
-    return FigureImage(name=name, title=title, caption=caption, png=buf.getvalue(),
-                       width_px=int(width), height_px=int(height))
-
-
-def _figure(size_in: tuple[float, float]) -> Figure:
-    return Figure(figsize=size_in, dpi=DPI, layout="constrained")
-
-
-def _not_recorded(ax: Axes, what: str) -> None:
-    ax.text(0.5, 0.5, f"{what}: not recorded", transform=ax.transAxes, ha="center",
-            va="center", color=INFEASIBLE_COLOUR)
-
-
-def _shade_window(ax: Axes, h: TrialHistory, *, label: str | None = None) -> None:
-    ax.axvspan(h.t_m_s, h.t_end_s, color=WINDOW_COLOUR, alpha=0.25, lw=0, label=label)
-    ax.axvline(h.t_m_s, color="k", lw=0.8, ls=":")
-
 
 # -- time histories ---------------------------------------------------------------------------
 
 def history_figure(h: TrialHistory, *, label: str, name: str) -> FigureImage:
-    """Commanded and joint speed, and tip acceleration with the residual window shaded."""
-    fig = _figure(HISTORY_SIZE_IN)
-    ax_w, ax_a = fig.subplots(2, 1, sharex=True)
+    """Speed and joint angle, the tip acceleration (samples and filtered) with the residual
+    window marked, and the speed command volts, on one time axis."""
+    margins = Margins(left_in=0.9, legend_in=2.6, hspace=0.25, wspace=0.3)
+    fig = fixed_figure(HISTORY_SIZE_IN, margins=margins)
+    axes = fig.subplot_mosaic([["speed", "angle"], ["accel", "accel"], ["volts", "volts"]],
+                              sharex=True, height_ratios=(1.0, 1.7, 0.7))
+    ax_w, ax_p, ax_a, ax_v = axes["speed"], axes["angle"], axes["accel"], axes["volts"]
     if h.reference_t_s.size:
         ax_w.plot(h.reference_t_s, h.reference_speed_radps, color=REFERENCE_COLOUR, lw=1.4,
-                  label="commanded ω_ref (profile)")
+                  label="commanded ω_ref / its angle (profile)")
+        ax_p.plot(h.reference_t_s, np.degrees(integrate(h.reference_t_s,
+                                                        h.reference_speed_radps)),
+                  color=REFERENCE_COLOUR, lw=1.4)
     if h.joint_t_s.size:
         ax_w.plot(h.joint_t_s, h.joint_speed_radps, color=FILTERED_COLOUR, lw=1.0, ls="--",
-                  label="joint speed dφ/dt")
+                  label="joint speed dφ/dt / angle φ")
+    if h.joint_angle_t_s.size:
+        ax_p.plot(h.joint_angle_t_s, np.degrees(h.joint_angle_rad), color=FILTERED_COLOUR,
+                  lw=1.0, ls="--")
     if not (h.reference_t_s.size or h.joint_t_s.size):
-        _not_recorded(ax_w, "commanded and joint speed")
-    _shade_window(ax_w, h)
+        not_recorded(ax_w, "commanded and joint speed")
+    if not (h.reference_t_s.size or h.joint_angle_t_s.size):
+        not_recorded(ax_p, "joint angle")
     ax_w.set_ylabel("joint speed (rad/s)")
-    if h.reference_t_s.size or h.joint_t_s.size:
-        ax_w.legend(loc="upper right", fontsize=8)
-    ax_w.grid(True, alpha=0.3)
+    ax_p.set_ylabel("joint angle (°)")
 
     t_f, y_f = h.filtered_record()
     window = h.window_mask(t_f)
     rms = float(np.sqrt(np.mean(y_f[window] ** 2))) if window.any() else math.nan
-    ax_a.plot(h.accel_t_s, h.accel_mps2, color=RAW_COLOUR, lw=0.6, label="as recorded")
-    ax_a.plot(t_f, y_f, color=FILTERED_COLOUR, lw=1.0,
+    ax_a.plot(h.accel_t_s, h.accel_mps2, ls="none", marker=".", ms=2.0, color=RAW_COLOUR,
+              zorder=1, label="as recorded (each sample)")
+    ax_a.plot(t_f, y_f, color=FILTERED_COLOUR, lw=0.9, zorder=2,
               label=f"{h.cutoff_hz:g} Hz Butterworth (zero-phase)")
-    _shade_window(ax_a, h, label=f"residual window, RMS {rms:.4f} m/s²")
-    ax_a.set_xlabel("time from motion start (s)")
-    ax_a.set_ylabel("tip acceleration, bending (m/s²)")
-    ax_a.legend(loc="upper right", fontsize=8)
-    ax_a.grid(True, alpha=0.3)
+    mark_window(ax_a, h, label=f"residual window, RMS {rms:.4f} m/s²")
+    ax_a.set_ylabel("tip acceleration,\nbending (m/s²)")
+
+    if h.command_t_s.size:
+        ax_v.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=0.9, color="#555555",
+                  label="speed command VC (DAC)")
+    else:
+        not_recorded(ax_v, "speed command")
+    ax_v.set_ylabel("VC (V)")
+    for ax in (ax_w, ax_p, ax_v):
+        mark_window(ax, h)
+    for ax in (ax_w, ax_p):
+        ax.tick_params(labelbottom=True)
+    for ax in (ax_w, ax_p, ax_a, ax_v):
+        ax.grid(True, alpha=0.3)
+    ax_v.set_xlabel("time from motion start (s)")
     ax_a.set_xlim(0.0, max(h.t_end_s, float(h.accel_t_s[-1]) if h.accel_t_s.size else 0.0))
+    figure_legend(fig, (ax_w, ax_a, ax_v), loc="upper left",
+                  anchor=legend_anchor(fig, margins=margins))
     title = f"{label}: {h.trial_id}"
     fig.suptitle(title)
-    caption = (f"{h.trial_id}: commanded (ideal profile) and joint speed, and the bending "
-               f"acceleration at the sensor as recorded and after the {h.cutoff_hz:g} Hz "
-               f"zero-phase Butterworth; shaded: the residual window {h.t_m_s:g} ≤ t < "
-               f"{h.t_end_s:g} s, whose RMS is {rms:.4f} m/s². Source: {h.source or 'n/a'}.")
-    return _render(fig, name=name, title=title, caption=caption)
+    caption = (f"{h.trial_id}: commanded (ideal profile) and joint speed, and beside it the "
+               "commanded and joint angle; the bending acceleration at the sensor, each "
+               f"recorded sample as a dot under the {h.cutoff_hz:g} Hz zero-phase Butterworth; "
+               f"the speed command volts below. The strip along the top and the dotted lines "
+               f"mark the residual window {h.t_m_s:g} ≤ t < {h.t_end_s:g} s, whose RMS is "
+               f"{rms:.4f} m/s². Source: {h.source or 'n/a'}.")
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name: str,
@@ -125,7 +120,7 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
     """The speed command the myRIO writes (12-bit DAC, held per tick) for several trials,
     with a zoom on the first trial's peak that shows the DAC's steps."""
     out = output if output is not None else AnalogOutput()
-    fig = _figure(VOLTAGE_SIZE_IN)
+    fig = constrained_figure(VOLTAGE_SIZE_IN)
     ax, zoom = fig.subplots(1, 2, width_ratios=(3, 1))
     drawn = [(label, h) for label, h in items if h.command_t_s.size]
     for label, h in drawn:
@@ -133,8 +128,8 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
             target.plot(h.command_t_s, h.command_v, drawstyle="steps-post", lw=1.0,
                         label=f"{label}: {h.trial_id}")
     if not drawn:
-        _not_recorded(ax, "speed command")
-        _not_recorded(zoom, "speed command")
+        not_recorded(ax, "speed command")
+        not_recorded(zoom, "speed command")
     else:
         h0 = drawn[0][1]
         k = int(np.argmax(np.abs(h0.command_v)))
@@ -146,7 +141,7 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
         zoom.set_xlim(t_peak - half, t_peak + half)
         zoom.set_ylim(float(v_near.min()) - pad, float(v_near.max()) + pad)
         zoom.set_title(f"zoom: {drawn[0][0]} peak, ±{half * 1e3:g} ms", fontsize=9)
-        ax.legend(loc="lower right", fontsize=8)
+        figure_legend(fig, (ax,), loc="outside lower center", ncol=min(len(drawn), 4))
     for v in (out.v_min_v, out.v_max_v):
         ax.axhline(v, color=INFEASIBLE_COLOUR, lw=0.8, ls="--")
     ax.set_xlabel("time from motion start (s)")
@@ -163,18 +158,10 @@ def voltage_figure(items: Sequence[tuple[str, TrialHistory]], *, arm: str, name:
                f"{', '.join(f'{lbl} ({h.trial_id})' for lbl, h in items)}; dashed: the "
                f"output's range; right: a zoom on the peak of the first, where the "
                f"{out.lsb_v * 1e3:.3f} mV steps show.")
-    return _render(fig, name=name, title=title, caption=caption)
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 # -- RMS against the design parameters --------------------------------------------------------
-
-def _minor_log_label(value: float, _pos: object) -> str:
-    """Label the 2× and 5× minor ticks of a log axis (plain numbers, no powers of ten)."""
-    if not (math.isfinite(value) and value > 0.0):
-        return ""
-    mantissa = value / 10.0 ** math.floor(math.log10(value) + 1e-12)
-    return f"{value:g}" if round(mantissa) in (2, 5) else ""
-
 
 def _x_param(table: FamilyTable) -> str:
     for candidate in ("zeta", "r_n"):
@@ -200,7 +187,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
     groups: dict[tuple[float, ...], list[ReportTrial]] = {}
     for t in table.rows:
         groups.setdefault(_group_key(t, groups_of), []).append(t)
-    fig = _figure(PARAM_SIZE_IN)
+    fig = constrained_figure(PARAM_SIZE_IN)
     ax = fig.subplots()
     any_rms = False
     infeasible_x: list[float] = []
@@ -220,9 +207,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
         infeasible_x += [t.params[x_name] for t in rows if not t.has_rms]
     if any_rms:
         ax.set_yscale("log")
-        plain = FuncFormatter(lambda v, _pos: f"{v:g}")
-        ax.yaxis.set_major_formatter(plain)
-        ax.yaxis.set_minor_formatter(FuncFormatter(_minor_log_label))
+        plain_log_axis(ax.yaxis)
     if reference_rms_mps2 is not None and reference_rms_mps2 > 0.0:
         ax.axhline(reference_rms_mps2, color=REFERENCE_COLOUR, lw=1.0, ls="--",
                    label=f"reference {reference_rms_mps2:.4f} m/s²")
@@ -231,13 +216,13 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
                 color=INFEASIBLE_COLOUR, transform=ax.get_xaxis_transform(),
                 label=f"infeasible or failed ({len(infeasible_x)})")
     if not any_rms:
-        _not_recorded(ax, "residual RMS")
+        not_recorded(ax, "residual RMS")
     x_label = PARAM_LABELS.get(x_name, x_name)
     ax.set_xlabel(f"{x_label} (design parameter, dimensionless)" if x_name in ("zeta", "r_n")
                   else x_label)
     ax.set_ylabel("residual RMS (m/s²)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, ncol=2 if len(groups) > 4 else 1)
+    outside_legend(ax)
     family = FAMILY_TITLES.get(table.family, table.family)
     title = f"{table.arm} {family}: residual RMS vs {x_label}"
     fig.suptitle(title)
@@ -246,7 +231,7 @@ def rms_vs_param_figure(table: FamilyTable, *, reference_rms_mps2: float | None,
     caption = (f"{table.arm} {family}: residual RMS (log scale) against {x_label}, {lines}; "
                "dashed: the arm's reference; × on the axis: infeasible or failed trials (no "
                "RMS).")
-    return _render(fig, name=name, title=title, caption=caption)
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 def bar_figure_size_in(n_trials: int) -> tuple[float, float]:
@@ -262,7 +247,7 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
     """Reduction ratio of every trial of a family as bars; reference, best and infeasible marked.
     """
     n = len(table.rows)
-    fig = _figure(bar_figure_size_in(n))
+    fig = constrained_figure(bar_figure_size_in(n))
     ax = fig.subplots()
     xs = np.arange(n)
     values = [t.reduction_pct if t.reduction_pct is not None else 0.0 for t in table.rows]
@@ -290,7 +275,7 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
                 color=INFEASIBLE_COLOUR,
                 label=f"no RMS: infeasible or failed ({len(missing)})")
     if refs or missing:
-        ax.legend(loc="best", fontsize=8, framealpha=0.9)
+        outside_legend(ax)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xticks(xs, [_short_label(t, table.param_names) for t in table.rows], rotation=90,
                   fontsize=7)
@@ -309,14 +294,19 @@ def reduction_bar_figure(table: FamilyTable, *, name: str) -> FigureImage:
     caption = (f"{table.arm} {family}: (RMS_ref − RMS) / RMS_ref × 100 % of every trial in "
                "sweep order; red: the reference (0 %), green: the family's best, orange: "
                "worse than the reference, grey: not comparable (saturated); × : no RMS.")
-    return _render(fig, name=name, title=title, caption=caption)
+    return render_figure(fig, name=name, title=title, caption=caption)
 
 
 __all__ = [
     "DPI",
+    "FILTERED_COLOUR",
     "HISTORY_SIZE_IN",
+    "INFEASIBLE_COLOUR",
     "PARAM_SIZE_IN",
+    "RAW_COLOUR",
+    "REFERENCE_COLOUR",
     "VOLTAGE_SIZE_IN",
+    "WINDOW_COLOUR",
     "FigureImage",
     "bar_figure_size_in",
     "history_figure",

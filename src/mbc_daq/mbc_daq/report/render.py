@@ -36,10 +36,11 @@ from mbc_daq.report.data import (
 from mbc_daq.report.figures import (
     FigureImage,
     history_figure,
-    reduction_bar_figure,
     rms_vs_param_figure,
     voltage_figure,
 )
+from mbc_daq.report.figures_grid import family_overview_figure
+from mbc_daq.report.figures_residual import arm_residual_figures
 from mbc_daq.report.histories import HistorySource, TrialHistory, history_from_bag
 from mbc_daq.report.modal import modal_comparisons, modal_rows
 from mbc_daq.report.page import ArmSection, page_html, settings_rows
@@ -229,7 +230,9 @@ def render_report(sweep_dir: str | os.PathLike[str], summary: ReportData | Mappi
                 figs.append(rms_vs_param_figure(
                     table, reference_rms_mps2=ov.arm.reference_rms_mps2,
                     name=f"{table.stem}-rms"))
-            figs.append(reduction_bar_figure(table, name=f"{table.stem}-reduction"))
+            figs.append(family_overview_figure(
+                table, reference_rms_mps2=ov.arm.reference_rms_mps2,
+                name=f"{table.stem}-reduction"))
             family_figs[table.family] = tuple(figs)
             figures += figs
         history_figs: list[FigureImage] = []
@@ -249,10 +252,11 @@ def render_report(sweep_dir: str | os.PathLike[str], summary: ReportData | Mappi
             plotted.append((label, h))
         voltage = (voltage_figure(plotted, arm=arm, name=f"{arm}-command-voltage")
                    if plotted else None)
-        figures += history_figs + ([voltage] if voltage is not None else [])
+        residual_figs = arm_residual_figures(ov, plotted)
+        figures += history_figs + residual_figs + ([voltage] if voltage is not None else [])
         sections.append(ArmSection(overview=ov, history_figures=tuple(history_figs),
                                    voltage_figure=voltage, family_figures=family_figs,
-                                   table_links=links))
+                                   table_links=links, residual_figures=tuple(residual_figs)))
 
     modal: list[tuple[str, str, list[list[str]]]] = []
     if modal_table:
@@ -262,6 +266,7 @@ def render_report(sweep_dir: str | os.PathLike[str], summary: ReportData | Mappi
             modal.append((c.arm.key, _modal_caption(c, data.settings), modal_rows(c)))
             md_parts += [render_markdown(c), ""]
 
+    warnings += [f"figure {f.name}: {clash}" for f in figures for clash in f.legend_clashes]
     md_parts += ["## Figures", ""]
     md_parts += [f"![{f.title}]({FIGURES_DIR}/{f.name}.png)" for f in figures]
     if warnings:

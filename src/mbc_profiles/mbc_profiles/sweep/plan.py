@@ -12,6 +12,7 @@ import this module.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import traceback
 from collections.abc import Callable
@@ -125,7 +126,18 @@ def record_from_result(base: TrialRecord, result: dict[str, str], *, bag: str) -
         torque_saturated_ticks=int(result["torque_saturated_ticks"]),
         peak_motor_torque_nm=number("peak_motor_torque_nm"),
         peak_gearbox_torque_nm=number("peak_gearbox_torque_nm"),
-        n_samples=int(result["n_samples"]), bag=bag)
+        n_samples=int(result["n_samples"]), bag=bag,
+        residual_metrics=_metrics(result.get("residual_metrics", "none")))
+
+
+def _metrics(text: str) -> dict[str, float | int | None] | None:
+    """The analyzer's residual metrics (JSON of ResidualMetrics' fields), None if absent."""
+    if text == "none":
+        return None
+    value = json.loads(text)
+    if not isinstance(value, dict):
+        raise ValueError(f"trial_result residual_metrics = {text!r} is not a JSON object")
+    return value
 
 
 __all__ = ["ON_FAILURE_CHOICES", "ON_FAILURE_CONTINUE", "ON_FAILURE_STOP", "PlannedTrial",
