@@ -15,11 +15,13 @@
 2. ``rclpy.init`` with the whole argv (if rcl refuses, e.g. a bad ROS_DOMAIN_ID: exit 2),
    the node built (a ParameterOverrideError is printed: exit 2), then the executable's own
    ``run`` (spinning until shut down for the rig nodes).
-3. **Quiet ends.** Ctrl-C (SIGINT) and SIGTERM shut the context down (rclpy's handlers);
-   the resulting KeyboardInterrupt / ExternalShutdownException ends the program with the
-   executable's interrupted status and no traceback; the node is destroyed and rclpy shut
-   down whatever happened. Callbacks that were running when the context went away end quietly
-   too (mbc_plant.rig_node.ShutdownSafeNode).
+3. **Quiet ends.** For the rig nodes (:func:`spin_until_shutdown`) Ctrl-C and SIGTERM set a
+   stop flag that the spin loop checks between slices; executor, node and context are then
+   closed in that order (exit 0). For the server and the sweep, rclpy's handlers shut the
+   context down and the resulting KeyboardInterrupt / ExternalShutdownException ends the
+   program with the executable's interrupted status (130) and no traceback. Either way the
+   node is destroyed and rclpy shut down whatever happened, and callbacks that were running
+   when the context went away end quietly (mbc_plant.rig_node.ShutdownSafeNode).
 """
 
 from __future__ import annotations
