@@ -138,6 +138,8 @@ def test_sigint_then_resume_gives_the_uninterrupted_results(
     assert status == 130, stderr
     assert exit_s < EXIT_WITHIN_S, f"took {exit_s:.2f} s to exit after SIGINT"
     assert "interrupted" in stderr
+    assert "[FATAL]" not in stderr and "Error occurred at" not in stderr, stderr
+    assert f"-p output_dir:={out.resolve()}" in stderr  # the resume hint names the directory
     _assert_consistent_incomplete(out, allow_half_bag=False)
     kept = _finished(out)
 
@@ -155,6 +157,7 @@ def test_sigterm_stops_like_sigint(graph_domain_id: int, tmp_path: Path) -> None
     status, exit_s, stderr = _interrupt(graph_domain_id, out, signal.SIGTERM)
     assert status == 130, stderr
     assert exit_s < EXIT_WITHIN_S, f"took {exit_s:.2f} s to exit after SIGTERM"
+    assert "[FATAL]" not in stderr and "Error occurred at" not in stderr, stderr
     _assert_consistent_incomplete(out, allow_half_bag=False)
 
 

@@ -120,9 +120,10 @@ class ShutdownSafeNode(Node):
     possibly while a callback runs — e.g. the plant publishing a run of ~200 ticks, a
     sweep worker being stopped. The callback's next publish then raises ("publisher's context
     is invalid") and the executor would log it as [FATAL] with a traceback. Every
-    subscription, timer and service callback created here is wrapped: an exception raised
-    after the context is no longer ok ends the callback without a result (the trial in
-    progress is not one anyway); any other exception propagates as before.
+    subscription, timer and service callback created here is wrapped: an exception (or a
+    KeyboardInterrupt) raised after the context is no longer ok ends the callback without a
+    result (the trial in progress is not one anyway); any other exception propagates as
+    before.
     """
 
     def _quiet_after_shutdown(self, callback: Callable[..., Any]) -> Callable[..., Any]:
@@ -132,7 +133,10 @@ class ShutdownSafeNode(Node):
         def guarded(*args: Any) -> Any:
             try:
                 return callback(*args)
-            except Exception:
+            except (Exception, KeyboardInterrupt):
+                # KeyboardInterrupt too: rclpy's SIGINT handler shuts the context down, then
+                # Python's raises it in whatever callback runs (a Ctrl-C'd jobs:=1 sweep
+                # printed [FATAL] for it); the spin loop notices the shutdown and ends
                 if context.ok():
                     raise
                 return None
