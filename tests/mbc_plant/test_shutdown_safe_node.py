@@ -57,6 +57,29 @@ def test_callbacks_raise_while_ok_and_end_quietly_after_shutdown(context: Any) -
         node.destroy_node()
 
 
+def test_a_ctrl_c_in_a_callback_propagates_while_ok_and_ends_quietly_after_shutdown(
+        context: Any) -> None:
+    """rclpy's SIGINT handler shuts the context down, then Python's raises KeyboardInterrupt
+    in whatever callback runs: after the shutdown that ends the callback, before it the
+    interrupt is the program's."""
+    from std_msgs.msg import Float64
+
+    from mbc_plant.rig_node import ShutdownSafeNode
+
+    def interrupted(msg: Float64) -> None:
+        raise KeyboardInterrupt
+
+    node = ShutdownSafeNode("guarded_ctrl_c", context=context)
+    try:
+        sub = node.create_subscription(Float64, "/x", interrupted, 10)
+        with pytest.raises(KeyboardInterrupt):
+            sub.callback(Float64())
+        context.shutdown()
+        assert sub.callback(Float64()) is None
+    finally:
+        node.destroy_node()
+
+
 def test_a_fault_after_shutdown_is_not_reported(context: Any) -> None:
     from mbc_plant.plant_node import PlantNode
     from mbc_plant.rig_node import TrialState
