@@ -57,9 +57,6 @@ LAZY_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {
     ("mbc_daq.report.render", "mbc_daq.offline"):
         "render_report_from_bags only: mbc_daq.offline loads rclpy, which rendering a report "
         "from summary.json must not",
-    ("mbc_daq.report.page", "mbc_daq.report.modal"):
-        "no measured reason: mbc_daq.report's __init__ loads report.modal anyway; left as it "
-        "is only because mbc_daq/report/* is being reworked on another branch (move it up there)",
 }
 """Function-level imports of our own modules that are allowed, with the reason beside each.
 

@@ -120,7 +120,7 @@ OUTPUT_DIR = ParamSpec(
 EXTERNAL_NODES = ParamSpec(
     name="external_nodes", default=False,
     description="Run only the server here; plant, glink and analyzer run as separate processes "
-                "on the same ROS domain.")
+                "on the same ROS domain (a public graph: see observe_domain's risk).")
 ON_FAILURE = ParamSpec(
     name="on_failure", default=ON_FAILURE_CHOICES[0], choices=ON_FAILURE_CHOICES,
     description="After a failed trial: 'continue' with the next one, or 'stop' the sweep (the "

@@ -19,6 +19,7 @@ from urllib.parse import quote
 from mbc_daq.report.data import ReportArm, ReportData
 from mbc_daq.report.figures import FigureImage
 from mbc_daq.report.metric_columns import METRIC_HEADERS, metric_cells
+from mbc_daq.report.modal import MODAL_HEADER
 from mbc_daq.report.tables import (
     OVERVIEW_HEADER,
     ArmOverview,
@@ -220,7 +221,6 @@ def family_table_html(table: FamilyTable) -> str:
 
 
 def modal_section(comparisons: Sequence[tuple[str, str, Sequence[Sequence[str]]]]) -> str:
-    from mbc_daq.report.modal import MODAL_HEADER
 
     if not comparisons:
         return ""
