@@ -59,9 +59,9 @@ def test_callbacks_raise_while_ok_and_end_quietly_after_shutdown(context: Any) -
 
 def test_a_ctrl_c_in_a_callback_propagates_while_ok_and_ends_quietly_after_shutdown(
         context: Any) -> None:
-    """rclpy's SIGINT handler shuts the context down, then Python's raises KeyboardInterrupt
-    in whatever callback runs: after the shutdown that ends the callback, before it the
-    interrupt is the program's."""
+    """Without rclpy's signal handlers (as here) a KeyboardInterrupt is the program's while
+    the context is ok; after the shutdown it ends the callback. (With rclpy's handlers it
+    always ends the callback: they shut the context down themselves.)"""
     from std_msgs.msg import Float64
 
     from mbc_plant.rig_node import ShutdownSafeNode

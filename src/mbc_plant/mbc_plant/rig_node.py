@@ -34,6 +34,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions, get_current_signal_handlers_options
 from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
@@ -133,10 +134,15 @@ class ShutdownSafeNode(Node):
         def guarded(*args: Any) -> Any:
             try:
                 return callback(*args)
-            except (Exception, KeyboardInterrupt):
-                # KeyboardInterrupt too: rclpy's SIGINT handler shuts the context down, then
-                # Python's raises it in whatever callback runs (a Ctrl-C'd jobs:=1 sweep
-                # printed [FATAL] for it); the spin loop notices the shutdown and ends
+            except KeyboardInterrupt:
+                # Ctrl-C in a callback: when rclpy's signal handlers are installed they shut
+                # the context down (from their own thread, possibly just after this), and the
+                # spin loop ends on that; raising here only printed [FATAL] (jobs:=1 sweep)
+                if context.ok() and get_current_signal_handlers_options() == \
+                        SignalHandlerOptions.NO:
+                    raise
+                return None
+            except Exception:
                 if context.ok():
                     raise
                 return None
