@@ -9,7 +9,7 @@ another foreign node arrives, so a test knows discovery works on the domain (``r
 its node, subscriptions and publishers exist), and on SIGTERM
 one JSON line: the messages it received that no foreign node marked (``from_sweep``), those
 of other foreign nodes (``from_peer``; its own are ignored), and every node name it ever saw
-besides foreign ones (``strangers``).
+besides foreign ones (``strangers``). A third argument ``listen`` makes it publish nothing.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def mark_of(msg: Any) -> int | None:
     return sec - MARK_CLOCK_SEC if MARK_CLOCK_SEC <= sec < MARK_CLOCK_SEC + 1000 else None
 
 
-def main(name: str, number: int) -> int:
+def main(name: str, number: int, *, listen_only: bool = False) -> int:
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
     context = Context()
@@ -91,7 +91,7 @@ def main(name: str, number: int) -> int:
                            junk(spec.msg_type, number)))
 
     def tick() -> None:
-        for publisher, msg in publishers:
+        for publisher, msg in publishers if not listen_only else ():
             publisher.publish(msg)
         for other, _namespace in node.get_node_names_and_namespaces():
             if not other.startswith(FOREIGN_PREFIX):
@@ -115,4 +115,4 @@ def main(name: str, number: int) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], int(sys.argv[2])))
+    sys.exit(main(sys.argv[1], int(sys.argv[2]), listen_only=sys.argv[3:] == ["listen"]))

@@ -43,12 +43,13 @@ T_R_S = 0.3
 class ForeignRigs:
     """Foreign nodes as processes on one domain; ``stop()`` returns each one's report."""
 
-    def __init__(self, domain_id: int, count: int) -> None:
+    def __init__(self, domain_id: int, count: int, *, listen_only: bool = False) -> None:
         self.procs: list[subprocess.Popen[str]] = []
         self.lines: list[list[str]] = []
         for number in range(1, count + 1):
             proc = subprocess.Popen(
-                [sys.executable, str(FOREIGN_RIG), f"foreign_{number}", str(number)],
+                [sys.executable, str(FOREIGN_RIG), f"foreign_{number}", str(number),
+                 *(["listen"] if listen_only else [])],
                 env=node_env(domain_id), cwd=REPO, stdout=subprocess.PIPE, text=True)
             lines: list[str] = []
             threading.Thread(target=self._read, args=(proc, lines), daemon=True).start()
@@ -148,16 +149,18 @@ def test_foreign_nodes_on_the_sweeps_domain_never_exchange_a_message_with_it(
 
 def test_observe_domain_opts_in_to_a_public_graph_the_foreign_node_sees(
         public_domain_id: int, tmp_path: Path) -> None:
-    """The opt-in is real: the same foreign node now discovers the sweep's nodes and gets its
-    messages — and its junk reaches the sweep (the trials fail: that is the risk)."""
-    with ForeignRigs(public_domain_id, 1) as rigs:
+    """The opt-in is real: a listening foreign node discovers the sweep's nodes and gets its
+    messages, mbc/speed_command included (the stated risk). Paced in real time, so the sweep
+    lives longer than discovery takes here (up to ~3 s)."""
+    with ForeignRigs(public_domain_id, 1, listen_only=True) as rigs:
         rigs.wait_ready()  # so it sees the sweep from its start
         done = _sweep(public_domain_id, tmp_path / "sweep", f"observe_domain:={public_domain_id}",
-                      "trial_timeout_s:=5.0")
+                      "t_r_s:=2.0", "real_time:=true")
         [report] = rigs.stop()
     assert f"PUBLIC graph on ROS domain {public_domain_id}" in done.stderr, done.stderr
+    assert done.returncode == 0, done.stderr
     assert set(report["strangers"]) >= SWEEP_NODES, report
-    assert report["from_sweep"].get(rt.READY, 0) > 0, report
+    assert report["from_sweep"].get(rt.SPEED_COMMAND, 0) > 0, report
 
 
 def test_a_public_test_graph_never_takes_a_domain_with_foreign_nodes(

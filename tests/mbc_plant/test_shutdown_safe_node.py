@@ -58,12 +58,14 @@ def test_callbacks_raise_while_ok_and_end_quietly_after_shutdown(context: Any) -
 
 
 def test_a_ctrl_c_in_a_callback_propagates_while_ok_and_ends_quietly_after_shutdown(
-        context: Any) -> None:
+        context: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     """Without rclpy's signal handlers (as here) a KeyboardInterrupt is the program's while
     the context is ok; after the shutdown it ends the callback. (With rclpy's handlers it
     always ends the callback: they shut the context down themselves.)"""
+    from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Float64
 
+    from mbc_plant import rig_node
     from mbc_plant.rig_node import ShutdownSafeNode
 
     def interrupted(msg: Float64) -> None:
@@ -72,8 +74,16 @@ def test_a_ctrl_c_in_a_callback_propagates_while_ok_and_ends_quietly_after_shutd
     node = ShutdownSafeNode("guarded_ctrl_c", context=context)
     try:
         sub = node.create_subscription(Float64, "/x", interrupted, 10)
+        # the handler options are process-wide state an earlier test may have changed
+        monkeypatch.setattr(rig_node, "get_current_signal_handlers_options",
+                            lambda: SignalHandlerOptions.NO)
         with pytest.raises(KeyboardInterrupt):
             sub.callback(Float64())
+        monkeypatch.setattr(rig_node, "get_current_signal_handlers_options",
+                            lambda: SignalHandlerOptions.ALL)
+        assert sub.callback(Float64()) is None  # rclpy's handlers will shut the context down
+        monkeypatch.setattr(rig_node, "get_current_signal_handlers_options",
+                            lambda: SignalHandlerOptions.NO)
         context.shutdown()
         assert sub.callback(Float64()) is None
     finally:
