@@ -171,3 +171,26 @@ def test_a_shaped_trapezoid_keeps_its_area_ends_on_time_and_is_continuous(
     # ≤ the base's peak (the amplitudes sum to 1); a grid can miss a short steep segment.
     assert np.max(np.abs(np.diff(omega))) <= base.peak_abs_alpha_radps2 * (
         t[1] - t[0]) * (1 + 1e-9) + 1e-12
+
+
+@given(name=st.sampled_from(sorted(SHAPERS)), zeta_fraction=st.floats(0.0, 1.0),
+       accel_fraction=st.floats(0.05, 0.95), cruise_fraction=st.floats(0.0, 0.8))
+def test_a_shaped_trapezoids_peaks_bound_and_meet_a_dense_evaluation(
+        name: str, zeta_fraction: float, accel_fraction: float, cruise_fraction: float) -> None:
+    shaper = SHAPERS[name](F_HZ, zeta_fraction * MAX_ZETA[name])
+    t_base = 0.6
+    t_c = cruise_fraction * t_base
+    t_a = accel_fraction * (t_base - t_c)
+    base = trapezoid(theta_m_rad=1.0, t_a_s=t_a, t_c_s=t_c, t_d_s=t_base - t_c - t_a)
+    shaped = ShapedProfile(base=base, shaper=shaper)
+    t = np.linspace(0.0, shaped.t_m_s, 20001)
+    dense_omega = shaped.omega_radps(t)
+    dense_alpha = shaped.alpha_radps2(t)
+    assert shaped.feasible and shaped.feasibility == base.feasibility
+    # The breakpoints hold the true extremes: a dense grid never exceeds them and comes
+    # within one grid step's change of them.
+    assert np.abs(dense_omega).max() <= abs(shaped.omega_max_radps) * (1 + 1e-12)
+    step_change = base.peak_abs_alpha_radps2 * (t[1] - t[0])
+    assert np.abs(dense_omega).max() >= abs(shaped.omega_max_radps) - step_change
+    assert np.abs(dense_alpha).max() <= shaped.peak_abs_alpha_radps2 * (1 + 1e-12)
+    assert shaped.omega_max_radps <= base.omega_max_radps * (1 + 1e-12)

@@ -20,7 +20,8 @@ Rig-limit check (:func:`check_rig_limits`), rigid-body, lossless, no friction:
 * peak gearbox output torque k J_load |α|_pk ≤ ``max_output_torque_nm``
   (the torque the gear must pass to the arm);
 
-with |α|_pk = max(|ω_max| / t_a, |ω_max| / t_d), J_load the arm's inertia about
+with ω_max and |α|_pk the profile's own (:class:`~mbc_profiles.core.motion.MotionProfile`;
+for a trapezoid |α|_pk = max(|ω_max| / t_a, |ω_max| / t_d)), J_load the arm's inertia about
 the joint (including sensor and hub; supplied by the plant core) and k the
 ``dynamic_load_factor`` (1 = rigid body; up to 2 covers the elastic overshoot of
 a flexible load under a step in acceleration). The elastic arm is not simulated
@@ -47,12 +48,8 @@ from numpy.typing import ArrayLike, NDArray
 from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
 from mbc_plant.core.constants import RPM_TO_RAD_PER_S
 from mbc_plant.core.rig import AnalogOutput, HarmonicDrive, Rig, ServoDrive
-from mbc_profiles.core.profiles import (
-    Feasibility,
-    FloatArray,
-    InfeasibleProfileError,
-    ProfileDesign,
-)
+from mbc_profiles.core.motion import MotionProfile
+from mbc_profiles.core.profiles import Feasibility, FloatArray, InfeasibleProfileError
 
 IntArray = NDArray[np.int64]
 
@@ -137,7 +134,7 @@ class RigCheck:
         return self.feasibility.feasible
 
 
-def check_rig_limits(design: ProfileDesign, *, j_load_kgm2: float, rig: Rig | None = None,
+def check_rig_limits(design: MotionProfile, *, j_load_kgm2: float, rig: Rig | None = None,
                      dynamic_load_factor: float = 1.0) -> RigCheck:
     """Can the rig follow this design? Checks listed in the module docstring."""
     r = rig if rig is not None else Rig()
@@ -218,7 +215,7 @@ def trial_tick_count(*, t_m_s: float, t_r_s: float, control_rate_hz: float) -> i
     return round((t_m_s + t_r_s) * control_rate_hz) + 1
 
 
-def _block(design: ProfileDesign, rig: Rig, k0: int, k1: int) -> CommandBlock:
+def _block(design: MotionProfile, rig: Rig, k0: int, k1: int) -> CommandBlock:
     tick = np.arange(k0, k1, dtype=np.int64)
     t_s = tick / rig.control_rate_hz
     omega = design.omega_radps(t_s)
@@ -230,12 +227,11 @@ def _block(design: ProfileDesign, rig: Rig, k0: int, k1: int) -> CommandBlock:
 class CommandStream:
     """Streaming speed command of one trial; its state is the next tick index."""
 
-    def __init__(self, design: ProfileDesign, *, rig: Rig | None = None,
+    def __init__(self, design: MotionProfile, *, rig: Rig | None = None,
                  t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> None:
         if not design.feasible:
             raise InfeasibleProfileError(
-                f"no command for an infeasible {design.family.value} profile: "
-                f"{design.feasibility.reason}")
+                f"no command for an infeasible profile: {design.feasibility.reason}")
         self._design = design
         self._rig = rig if rig is not None else Rig()
         self._n_ticks = trial_tick_count(t_m_s=design.t_m_s, t_r_s=t_r_s,
@@ -243,7 +239,7 @@ class CommandStream:
         self._tick = 0
 
     @property
-    def design(self) -> ProfileDesign:
+    def design(self) -> MotionProfile:
         return self._design
 
     @property
@@ -282,7 +278,7 @@ class CommandStream:
         self._tick = 0
 
 
-def command_batch(design: ProfileDesign, *, rig: Rig | None = None,
+def command_batch(design: MotionProfile, *, rig: Rig | None = None,
                   t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> CommandBlock:
     """The whole trial's command at once; equals any blocking of :class:`CommandStream`."""
     stream = CommandStream(design, rig=rig, t_r_s=t_r_s)

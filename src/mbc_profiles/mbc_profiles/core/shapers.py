@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mbc_profiles.core.profiles import FloatArray, ProfileDesign
+from mbc_profiles.core.profiles import Feasibility, FloatArray, ProfileDesign
 
 DEFAULT_EI_TOLERANCE = 0.05
 EI_TOLERANCE_RANGE = (0.0, 0.2)
@@ -244,6 +244,34 @@ class ShapedProfile:
     @property
     def theta_m_rad(self) -> float:
         return self.base.theta_m_rad
+
+    @property
+    def feasibility(self) -> Feasibility:
+        return self.base.feasibility
+
+    @property
+    def feasible(self) -> bool:
+        return self.base.feasible
+
+    def _breakpoints(self) -> FloatArray:
+        """Where a segment of ω starts: the base trapezoid's breakpoints after each impulse."""
+        b = self.base
+        own = np.array([0.0, b.t_a_s, b.t_a_s + b.t_c_s, b.t_m_s])
+        return np.asarray((own[None, :] + np.asarray(self.shaper.times_s)[:, None]).ravel(),
+                          dtype=np.float64)
+
+    @property
+    def omega_max_radps(self) -> float:
+        """ω is piecewise linear (a sum of shifted trapezoids): it peaks at a breakpoint."""
+        omega = self.omega_radps(self._breakpoints())
+        return float(omega[np.argmax(np.abs(omega))])
+
+    @property
+    def peak_abs_alpha_radps2(self) -> float:
+        """α is constant between breakpoints: its values are those at the midpoints (not at
+        the breakpoints themselves, where t − t_i can round to either side of the base's)."""
+        knots = np.unique(self._breakpoints())
+        return float(np.max(np.abs(self.alpha_radps2(0.5 * (knots[1:] + knots[:-1])))))
 
     def _sum(self, evaluate: Callable[[ArrayLike], FloatArray], t_s: ArrayLike) -> FloatArray:
         t = np.asarray(t_s, dtype=np.float64)
