@@ -125,8 +125,12 @@ typecheck: venv
 
 # MBC_REQUIRE_VENV=1: tests that need the installed venv (or the browser) fail, not skip, if
 # it is missing; MBC_CHROMIUM tells the report test which browser `make browser` checked.
+# PYTEST_WORKERS: pytest-xdist workers (the `ros`/`slow` tests stay one at a time in one of
+# them: tests/conftest.py); PYTEST_WORKERS=0 runs everything in this process.
+PYTEST_WORKERS ?= 2
 pytest: venv browser
-	MBC_REQUIRE_VENV=1 MBC_CHROMIUM="$(CHROMIUM)" $(VENV_PY) -m pytest $(PYTEST_ARGS)
+	MBC_REQUIRE_VENV=1 MBC_CHROMIUM="$(CHROMIUM)" $(VENV_PY) -m pytest \
+	  -n $(PYTEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 lock:
 	$(PYTHON) tools/lock_requirements.py --python $(PYTHON) --input requirements/dev.txt \

@@ -49,6 +49,23 @@ def pytest_configure(config: pytest.Config) -> None:
         "ROS_LOG_DIR", str(Path(tempfile.gettempdir()) / f"mbc-rig-test-ros-log-{os.getuid()}"))
 
 
+GRAPH_GROUP = "graph"
+ROS_AND_SLOW_GROUP = "ros-and-slow"
+"""With `make test`'s `-n 2 --dist loadgroup` (pytest-xdist), the composed-graph tests
+(tests/graph) run one at a time in one group and the other `ros` or `slow` tests one at a
+time in another, so at most two such tests run at once, one per core, and the unit tests
+fill the gaps. Most of a graph test's wall time is waiting
+(timeouts, discovery), which the other worker's tests overlap."""
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if Path(str(item.path)).parent.name == "graph":
+            item.add_marker(pytest.mark.xdist_group(GRAPH_GROUP))
+        elif item.get_closest_marker("ros") or item.get_closest_marker("slow"):
+            item.add_marker(pytest.mark.xdist_group(ROS_AND_SLOW_GROUP))
+
+
 @pytest.fixture(scope="session")
 def ros_domain_ids() -> Iterator[DomainIdPool]:
     from tests.ros_harness import DomainIdPool

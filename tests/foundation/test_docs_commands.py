@@ -194,7 +194,8 @@ def _make_recipe(argv: Sequence[str]) -> list[DocCommand]:
                           *argv[1:]], cwd=REPO_ROOT, capture_output=True, text=True,
                          timeout=120, check=False)
     assert dry.returncode == 0, f"make -n {shlex.join(argv[1:])}: {dry.stderr.strip()}"
-    return [replace(c, where="make -n") for line in dry.stdout.splitlines() if line.strip()
+    recipe = dry.stdout.replace("\\\n", " ")  # a recipe line continued with a backslash
+    return [replace(c, where="make -n") for line in recipe.splitlines() if line.strip()
             for c in commands_of_text(f"```bash\n{line}\n```\n", doc="make -n")]
 
 
