@@ -7,6 +7,7 @@ The full design is run once in-process and once as a separate program at the sam
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import subprocess
@@ -455,3 +456,27 @@ def test_a_batch_trial_written_to_a_bag_reanalyses_to_its_rms(tmp_path: Path,
     assert result.rms_mps2 == record.rms_mps2 and result.live_match is True
     assert result.residual.n_window == run.residual.n_window
     assert result.rail_count == record.saturation_count == 0
+
+
+# -- the paper's design from its shipped files, against the code before issue 11 -------------
+
+GOLDEN = Path(__file__).parent / "data" / "paper_batch_golden.json"
+"""Digests of every part of the batch summary.json of the paper's design as the code wrote it
+before arms and tasks became files (its "about" says how it was made)."""
+
+
+def _digest(part: Any) -> str:
+    return hashlib.sha256(json.dumps(part, allow_nan=False).encode()).hexdigest()[:20]
+
+
+@pytest.mark.slow
+def test_paper_design_equals_the_summary_before_issue_11_record_by_record(
+        full: FullRuns) -> None:
+    golden = json.loads(GOLDEN.read_text(encoding="utf-8"))
+    written = json.loads(full.summary.to_json())
+    assert _digest(written["settings"]) == golden["settings"]
+    assert {a["arm"]: _digest(a) for a in written["arms"]} == golden["arms"]
+    trials = {t["trial_id"]: _digest(t) for t in written["trials"]}
+    assert list(trials) == list(golden["trials"])
+    differing = [tid for tid, digest in trials.items() if digest != golden["trials"][tid]]
+    assert differing == []
