@@ -38,7 +38,7 @@ def subset_request(limit: int) -> SweepRequest:
 def simulated_seconds(request: SweepRequest, feasible_ids: set[str]) -> float:
     """Sum of t_m + t_r (as ticks / rate) over the feasible trials of the request."""
     rate = request.settings.rig.control_rate_hz
-    return sum(trial_tick_count(t_m_s=t.design.t_m_s, t_r_s=request.settings.t_r_s,
+    return sum(trial_tick_count(t_m_s=t.profile.t_m_s, t_r_s=request.settings.t_r_s,
                                 control_rate_hz=rate) / rate
                for t in request.trials() if t.trial_id in feasible_ids)
 

@@ -48,7 +48,7 @@ def test_real_time_mode_paces_ticks_and_changes_nothing_else(graph_domain_id: in
     wall_s = time.monotonic() - start
     [record] = summary.trials
     assert record.status == STATUS_OK, record.reason
-    simulated_s = trial.design.t_m_s + 0.05
+    simulated_s = trial.profile.t_m_s + 0.05
     assert summary.extra["simulated_time_s"] == pytest.approx(simulated_s)
     assert wall_s >= simulated_s  # paced by the wall clock at the control period
     settings = request.settings

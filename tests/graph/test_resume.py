@@ -305,7 +305,7 @@ def test_estimated_bag_bytes_is_rate_times_simulated_time() -> None:
 
     request = small_request(arms=("L363",), families=("M2",))  # one trial, t_m 1 s (L363)
     (trial,) = request.trials()
-    simulated_s = trial.design.t_m_s + request.settings.t_r_s
+    simulated_s = trial.profile.t_m_s + request.settings.t_r_s
     assert estimated_bag_bytes(request) == pytest.approx(
         simulated_s * BAG_BYTES_PER_SIMULATED_S, abs=1.0)
     assert estimated_bag_bytes(request, skip=[trial.trial_id]) == 0

@@ -265,7 +265,7 @@ def _residual_window(trial_id: str, *, settings_: SweepSettings, plant: PlantMod
     trial = next(tr for tr in arm_trials("L363") if tr.trial_id == trial_id)
     run = run_trial(trial, plant=plant, settings=settings_)
     assert run.samples is not None
-    history = TrialHistory(trial_id=trial_id, t_m_s=trial.design.t_m_s, t_r_s=settings_.t_r_s,
+    history = TrialHistory(trial_id=trial_id, t_m_s=trial.profile.t_m_s, t_r_s=settings_.t_r_s,
                            accel_t_s=run.samples.t_true_s,
                            accel_mps2=run.samples.accel_mps2[:, 0],
                            sample_rate_hz=settings_.glink.sample_rate_hz)

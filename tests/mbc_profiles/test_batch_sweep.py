@@ -43,7 +43,7 @@ from mbc_plant.trial_descriptor import descriptor_to_status
 from mbc_profiles import sweep_batch
 from mbc_profiles.core import trial as trial_module
 from mbc_profiles.core.doe import DoeGrid
-from mbc_profiles.core.records import profile_params, record_from_run
+from mbc_profiles.core.records import record_from_run
 from mbc_profiles.core.trial import run_trial, trial_seed
 from mbc_profiles.sweep import batch
 from mbc_profiles.sweep.batch import run_batch_sweep
@@ -303,10 +303,11 @@ def test_a_trial_whose_command_the_plant_rejects_fails_alone(monkeypatch: pytest
     by one, so only that trial fails, with the plant's own message."""
     doomed = "L363-M1-rz2-z0.1-rc0"
     real = trial_module.command_batch
+    doomed_profile = next(t.profile for t in SweepRequest().trials() if t.trial_id == doomed)
 
     def corrupted(design: Any, **kwargs: Any) -> Any:
         block = real(design, **kwargs)
-        if profile_params(design.params) == full.summary.trial(doomed).params:
+        if design == doomed_profile:
             volts = block.volts_v.copy()
             volts[7] = math.nan
             return dataclasses.replace(block, volts_v=volts)

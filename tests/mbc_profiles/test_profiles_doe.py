@@ -19,9 +19,7 @@ from mbc_profiles.core.doe import (
 from mbc_profiles.core.profiles import (
     Family,
     M1Params,
-    M2Params,
-    M3Params,
-    TrapezoidParams,
+    ProfileDesign,
     modification_1,
     modification_2,
     modification_3,
@@ -34,6 +32,12 @@ R_N = {"L363": ["0", "0.5", "1", "1.5", "2", "2.5", "3"],
                 "6.5", "7", "7.5", "8", "8.5", "9", "9.5", "10"]}
 
 
+def design(trial: Trial) -> ProfileDesign:
+    """A paper trial's move, which is a trapezoidal ProfileDesign."""
+    assert isinstance(trial.profile, ProfileDesign)
+    return trial.profile
+
+
 def _expected_ids(arm: str) -> list[str]:
     ids = [f"{arm}-M1-rz{rz}-z{z}-rc{rc}" for rz in "123" for z in ZETAS for rc in "02"]
     ids += [f"{arm}-M2-rn{rn}" for rn in R_N[arm]]
@@ -44,7 +48,7 @@ def _expected_ids(arm: str) -> list[str]:
 def _by_family(trials: list[Trial]) -> dict[Family, int]:
     counts = dict.fromkeys(Family, 0)
     for t in trials:
-        counts[t.family] += 1
+        counts[Family(t.family)] += 1
     return counts
 
 
@@ -73,44 +77,44 @@ def test_deterministic_and_ids_match_designs() -> None:
     first, second = list(paper_doe()), list(paper_doe())
     assert first == second
     for t in first:
-        assert t.trial_id == trial_id(t.arm_key, t.design.params)
-        assert t.trial_id.startswith(t.arm_key + "-" + t.family.value + "-")
+        assert t.trial_id == trial_id(t.arm_key, t.family, t.params)
+        assert t.trial_id.startswith(t.arm_key + "-" + t.family + "-")
         arm = ARMS[t.arm_key]
-        assert t.design.theta_m_rad == arm.theta_m_rad and t.design.t_m_s == arm.t_m_s
-        assert t.design.f1_hz == arm.design_f1_hz
+        assert design(t).theta_m_rad == arm.theta_m_rad and design(t).t_m_s == arm.t_m_s
+        assert design(t).f1_hz == arm.design_f1_hz
 
 
 def test_trials_carry_the_family_designs() -> None:
     trials = {t.trial_id: t for t in paper_doe()}
     arm = ARMS["L363"]
     task = {"theta_m_rad": arm.theta_m_rad, "t_m_s": 1.0, "f1_hz": 6.839}
-    assert trials["L363-M1-rz2-z0.3-rc0"].design == modification_1(r_z=2.0, zeta=0.3, r_c=0.0,
+    assert design(trials["L363-M1-rz2-z0.3-rc0"]) == modification_1(r_z=2.0, zeta=0.3, r_c=0.0,
                                                                    **task)
-    assert trials["L363-M2-rn1.5"].design == modification_2(r_n=1.5, **task)
-    assert trials["L363-M3-rz3-z0.7"].design == modification_3(r_z=3.0, zeta=0.7, **task)
-    assert trials["L500-M1-rz1-z0.1-rc0"].design.params == M1Params(1.0, 0.1, 0.0)
-    assert trials["L500-M1-rz1-z0.1-rc0"].design.f1_hz == 4.173
+    assert design(trials["L363-M2-rn1.5"]) == modification_2(r_n=1.5, **task)
+    assert design(trials["L363-M3-rz3-z0.7"]) == modification_3(r_z=3.0, zeta=0.7, **task)
+    assert design(trials["L500-M1-rz1-z0.1-rc0"]).params == M1Params(1.0, 0.1, 0.0)
+    assert design(trials["L500-M1-rz1-z0.1-rc0"]).f1_hz == 4.173
 
 
 def test_infeasible_rows_are_reported_with_reason() -> None:
     # L500 M2: t_n = 1 / (2 · 4.173) = 0.1198179 s, t_d = 0.75 − r_n t_n > 0 ⇔ r_n < 6.2595:
     # r_n = 6 is the last feasible row (t_d = 0.03109 s); 6.5 … 10 (8 rows) are infeasible.
-    m2 = [t for t in arm_trials("L500") if t.family is Family.M2]
-    bad = [t for t in m2 if not t.design.feasible]
+    m2 = [t for t in arm_trials("L500") if t.family == Family.M2]
+    bad = [t for t in m2 if not design(t).feasible]
     assert [t.trial_id for t in bad] == [f"L500-M2-rn{rn}" for rn in R_N["L500"][13:]]
     six = next(t for t in m2 if t.trial_id == "L500-M2-rn6")
-    assert six.design.feasible and six.design.t_d_s == pytest.approx(0.03109274, rel=1e-6)
+    assert design(six).feasible and design(six).t_d_s == pytest.approx(0.03109274, rel=1e-6)
     # r_n = 6.5: t_d = 0.75 − 6.5 · 0.1198179 = −0.02882 s
-    assert bad[0].design.feasibility.reason == (
+    assert design(bad[0]).feasibility.reason == (
         "t_a = t_d = -0.02882 s ≤ 0: r_n t_n = 0.7788 s reaches t_m/2 = 0.75 s; r_n must be "
         "< t_m / (2 t_n) = 6.2595; lower r_n or lengthen t_m")
     # L363 M2 never runs out of time: 3 · 0.0731101 = 0.219 s < 0.5 s
-    assert all(t.design.feasible for t in arm_trials("L363") if t.family is Family.M2)
+    assert all(design(t).feasible for t in arm_trials("L363") if t.family == Family.M2)
     # M3 r_z = 3, ζ = 0.9: t_1m = 3 / (2 f1 √0.19) = 0.5032 s > 0.5 (L363), 0.8246 s > 0.75 (L500)
-    infeasible = [t.trial_id for t in paper_doe() if not t.design.feasible]
+    infeasible = [t.trial_id for t in paper_doe() if not design(t).feasible]
     assert infeasible == ["L363-M3-rz3-z0.9"] + [t.trial_id for t in bad] + ["L500-M3-rz3-z0.9"]
     m3 = {t.trial_id: t for t in paper_doe()}["L363-M3-rz3-z0.9"]
-    assert "t_1m = r_z π / w_d = 0.5032 s" in m3.design.feasibility.reason
+    assert "t_1m = r_z π / w_d = 0.5032 s" in design(m3).feasibility.reason
 
 
 def test_reference_candidates() -> None:
@@ -129,11 +133,12 @@ def test_format_number_is_stable() -> None:
     assert [format_number(x) for x in (1.0, 0.0, -0.0, 1.5, 10.0, 2.5e-5, 1e12)] == [
         "1", "0", "0", "1.5", "10", "2.5e-5", "1e12"]
     grid = DoeGrid(m1_zeta=tuple(0.1 * i for i in range(1, 4)), m1_r_z=(1,), m1_r_c=(0,))
-    ids = [t.trial_id for t in arm_trials("L363", grid=grid) if t.family is Family.M1]
+    ids = [t.trial_id for t in arm_trials("L363", grid=grid) if t.family == Family.M1]
     assert ids == ["L363-M1-rz1-z0.1-rc0", "L363-M1-rz1-z0.2-rc0", "L363-M1-rz1-z0.3-rc0"]
-    assert trial_id("L363", TrapezoidParams(0.2, 0.5, 0.3)) == "L363-TRAP-ta0.2-tc0.5-td0.3"
-    assert trial_id("L500", M3Params(2.0, 0.25)) == "L500-M3-rz2-z0.25"
-    assert trial_id("L500", M2Params(0.5)) == "L500-M2-rn0.5"
+    trap = {"t_a_s": 0.2, "t_c_s": 0.5, "t_d_s": 0.3}
+    assert trial_id("L363", "TRAP", trap) == "L363-TRAP-ta0.2-tc0.5-td0.3"
+    assert trial_id("L500", "M3", {"r_z": 2.0, "zeta": 0.25}) == "L500-M3-rz2-z0.25"
+    assert trial_id("L500", "M2", {"r_n": 0.5}) == "L500-M2-rn0.5"
 
 
 def test_grids_and_f1_are_configurable() -> None:
@@ -143,10 +148,10 @@ def test_grids_and_f1_are_configurable() -> None:
     assert [t.trial_id for t in trials] == [
         "L363-M1-rz2-z0.5-rc0", "L363-M1-rz2-z0.5-rc1", "L363-M2-rn0", "L363-M2-rn0.25",
         "L363-M3-rz1-z0.2", "L363-M3-rz2-z0.2"]
-    assert all(t.design.f1_hz == 6.85 for t in trials)
+    assert all(design(t).f1_hz == 6.85 for t in trials)
     only_l500 = list(paper_doe(arms=["L500"], grids={"L500": grid}, f1_hz={"L500": 4.187}))
     assert [t.trial_id[:5] for t in only_l500] == ["L500-"] * 6
-    assert only_l500[0].design.f1_hz == 4.187
+    assert design(only_l500[0]).f1_hz == 4.187
     reversed_order = [t.arm_key for t in paper_doe(arms=["L500", "L363"])]
     assert reversed_order[0] == "L500" and reversed_order[-1] == "L363"
 

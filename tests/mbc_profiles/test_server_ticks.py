@@ -22,7 +22,7 @@ pytestmark = pytest.mark.ros
 
 def _block_of_a_trial(n: int) -> tuple[CommandStream, CommandBlock]:
     trial = next(t for t in paper_doe(arms=["L363"]))
-    stream = CommandStream(trial.design, rig=Rig(), t_r_s=0.5)
+    stream = CommandStream(trial.profile, rig=Rig(), t_r_s=0.5)
     stream.step(3)  # a block that does not start at tick 0
     return stream, stream.step(n)
 

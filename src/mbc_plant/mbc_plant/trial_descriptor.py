@@ -60,9 +60,10 @@ class TrialDescriptor:
     theta_m_rad: float
     t_m_s: float
     t_r_s: float
-    t_a_s: float
-    t_c_s: float
-    t_d_s: float
+    t_a_s: float | None
+    t_c_s: float | None
+    t_d_s: float | None
+    """A trapezoidal design's durations (the paper's families, TRAP); None for other moves."""
     omega_max_radps: float
     n_ticks: int
     control_rate_hz: float

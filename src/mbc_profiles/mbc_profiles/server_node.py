@@ -179,7 +179,7 @@ class ProfileServer(ShutdownSafeNode):
                                   "outcome")
         self._job = job
         self._future = Future()
-        self._stream = CommandStream(job.trial.design, rig=job.rig, t_r_s=job.t_r_s)
+        self._stream = CommandStream(job.trial.profile, rig=job.rig, t_r_s=job.t_r_s)
         if self._stream.n_ticks != job.descriptor.n_ticks:
             raise ValueError(f"descriptor n_ticks = {job.descriptor.n_ticks} but the command "
                              f"has {self._stream.n_ticks} ticks")

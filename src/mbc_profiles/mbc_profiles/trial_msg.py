@@ -13,7 +13,7 @@ from pathlib import Path
 from mbc_plant.trial_descriptor import TrialDescriptor
 from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.doe import Trial
-from mbc_profiles.core.records import profile_params
+from mbc_profiles.core.records import trapezoid_durations
 from mbc_profiles.core.trial import SweepSettings, trial_glink_config
 
 
@@ -21,16 +21,18 @@ def build_descriptor(trial: Trial, *, settings: SweepSettings, sweep_id: str,
                      trial_index: int, bag_dir: Path,
                      progress_every_ticks: int) -> TrialDescriptor:
     """The descriptor of one feasible trial (its durations must be feasible)."""
-    design = trial.design
+    profile = trial.profile
+    t_a, t_c, t_d = trapezoid_durations(profile) or (None, None, None)
     config = trial_glink_config(settings, trial.trial_id)
     rig = settings.rig
     return TrialDescriptor(
         trial_id=trial.trial_id, sweep_id=sweep_id, trial_index=trial_index,
-        arm=trial.arm_key, family=design.family.value, params=profile_params(design.params),
-        design_f1_hz=design.f1_hz, theta_m_rad=design.theta_m_rad, t_m_s=design.t_m_s,
-        t_r_s=settings.t_r_s, t_a_s=design.t_a_s, t_c_s=design.t_c_s, t_d_s=design.t_d_s,
-        omega_max_radps=design.omega_max_radps,
-        n_ticks=trial_tick_count(t_m_s=design.t_m_s, t_r_s=settings.t_r_s,
+        arm=trial.arm_key, family=trial.family, params=dict(trial.params),
+        design_f1_hz=trial.task.design_f1_hz, theta_m_rad=trial.task.theta_m_rad,
+        t_m_s=profile.t_m_s,
+        t_r_s=settings.t_r_s, t_a_s=t_a, t_c_s=t_c, t_d_s=t_d,
+        omega_max_radps=profile.omega_max_radps,
+        n_ticks=trial_tick_count(t_m_s=profile.t_m_s, t_r_s=settings.t_r_s,
                                  control_rate_hz=rig.control_rate_hz),
         control_rate_hz=rig.control_rate_hz, progress_every_ticks=progress_every_ticks,
         daq_rate_hz=config.sample_rate_hz, daq_start_offset_s=config.start_offset_s,

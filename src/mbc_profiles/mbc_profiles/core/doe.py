@@ -24,17 +24,15 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from mbc_plant.core.rig import ARMS, arm_case
-from mbc_profiles.core.profiles import (
-    Family,
-    M1Params,
-    M2Params,
-    M3Params,
-    ProfileDesign,
-    ProfileParams,
-    modification_1,
-    modification_2,
-    modification_3,
+from mbc_profiles.core.families import (
+    MoveTask,
+    build_profile,
+    family_params,
+    format_number,
+    trial_id,
 )
+from mbc_profiles.core.motion import MotionProfile
+from mbc_profiles.core.profiles import Family
 
 REFERENCE_R_Z = 1.0
 REFERENCE_ZETA = 0.1
@@ -42,17 +40,6 @@ REFERENCE_ZETA = 0.1
 
 class DoeError(ValueError):
     """A design-of-experiments grid or option is invalid."""
-
-
-def format_number(x: float) -> str:
-    """Stable decimal text for ids: ≤ 10 significant digits, no trailing zeros, no '-0'."""
-    if not math.isfinite(x):
-        raise DoeError(f"cannot format {x!r} in a trial id: values must be finite")
-    text = f"{float(x):.10g}"
-    if "e" in text:
-        mantissa, exponent = text.split("e")
-        text = f"{mantissa}e{int(exponent)}"
-    return "0" if text in ("0", "-0") else text
 
 
 @dataclass(frozen=True)
@@ -151,31 +138,29 @@ def paper_grid(arm_key: str) -> DoeGrid:
     return DoeGrid(m2_r_n=paper_r_n(PAPER_R_N_MAX[arm_key]))
 
 
-def trial_id(arm_key: str, params: ProfileParams) -> str:
-    """Readable, stable id of a DoE trial, e.g. 'L363-M1-rz2-z0.3-rc0'."""
-    f = format_number
-    if isinstance(params, M1Params):
-        tail = f"M1-rz{f(params.r_z)}-z{f(params.zeta)}-rc{f(params.r_c)}"
-    elif isinstance(params, M2Params):
-        tail = f"M2-rn{f(params.r_n)}"
-    elif isinstance(params, M3Params):
-        tail = f"M3-rz{f(params.r_z)}-z{f(params.zeta)}"
-    else:
-        tail = (f"TRAP-ta{f(params.t_a_s)}-tc{f(params.t_c_s)}-td{f(params.t_d_s)}")
-    return f"{arm_key}-{tail}"
-
-
 @dataclass(frozen=True)
 class Trial:
-    """One row of a design of experiments: id, arm and the (possibly infeasible) design."""
+    """One trial: its id, arm, family tag and parameters, the task, and the move they make.
+
+    The move is any :class:`~mbc_profiles.core.motion.MotionProfile` (possibly infeasible);
+    ``family`` and ``params`` rebuild it through the registry
+    (:func:`mbc_profiles.core.families.build_profile`) from ``task``.
+    """
 
     trial_id: str
     arm_key: str
-    design: ProfileDesign
+    family: str
+    params: Mapping[str, float] = field(hash=False)
+    task: MoveTask
+    profile: MotionProfile
 
-    @property
-    def family(self) -> Family:
-        return self.design.family
+
+def make_trial(arm_key: str, family: str, params: Mapping[str, float], *,
+               task: MoveTask) -> Trial:
+    """The trial of a family's parameters on an arm: its id and its move (registry-built)."""
+    values = family_params(family, params)
+    return Trial(trial_id=trial_id(arm_key, family, values), arm_key=arm_key, family=family,
+                 params=values, task=task, profile=build_profile(family, values, task))
 
 
 def arm_trials(arm_key: str, *, grid: DoeGrid | None = None,
@@ -189,20 +174,20 @@ def arm_trials(arm_key: str, *, grid: DoeGrid | None = None,
     f1 = arm.design_f1_hz if f1_hz is None else f1_hz
     if not (math.isfinite(f1) and f1 > 0.0):
         raise DoeError(f"f1_hz = {f1_hz!r} is outside the allowed range (0, inf)")
-    task = {"theta_m_rad": arm.theta_m_rad, "t_m_s": arm.t_m_s, "f1_hz": f1}
+    task = MoveTask(theta_m_rad=arm.theta_m_rad, t_m_s=arm.t_m_s, design_f1_hz=f1)
 
-    def make(design: ProfileDesign) -> Trial:
-        return Trial(trial_id=trial_id(arm_key, design.params), arm_key=arm_key, design=design)
+    def make(family: Family, **params: float) -> Trial:
+        return make_trial(arm_key, family.value, params, task=task)
 
     for r_z in g.m1_r_z:
         for zeta in g.m1_zeta:
             for r_c in g.m1_r_c:
-                yield make(modification_1(r_z=r_z, zeta=zeta, r_c=r_c, **task))
+                yield make(Family.M1, r_z=r_z, zeta=zeta, r_c=r_c)
     for r_n in g.m2_r_n:
-        yield make(modification_2(r_n=r_n, **task))
+        yield make(Family.M2, r_n=r_n)
     for r_z in g.m3_r_z:
         for zeta in g.m3_zeta:
-            yield make(modification_3(r_z=r_z, zeta=zeta, **task))
+            yield make(Family.M3, r_z=r_z, zeta=zeta)
 
 
 def paper_doe(*, arms: Sequence[str] | None = None, grids: Mapping[str, DoeGrid] | None = None,
@@ -239,4 +224,5 @@ def reference_candidate_ids(arm_key: str, *, grid: DoeGrid | None = None,
         raise DoeError(
             f"the M1 grid of {arm_key} lacks the reference r_z = {format_number(r_z)}, "
             f"ζ = {format_number(zeta)}; add them to m1_r_z / m1_zeta")
-    return tuple(trial_id(arm_key, M1Params(r_z=r_z, zeta=zeta, r_c=r_c)) for r_c in g.m1_r_c)
+    return tuple(trial_id(arm_key, Family.M1.value, {"r_z": r_z, "zeta": zeta, "r_c": r_c})
+                 for r_c in g.m1_r_c)

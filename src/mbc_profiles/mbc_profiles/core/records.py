@@ -2,7 +2,7 @@
 
 The schema itself, its codec and summary.json's I/O live in mbc_daq (the lower package, which
 the report shares); what only the profile package knows stays here: a design's parameters
-under the report's names (:func:`profile_params`), a record of a :class:`TrialRun`
+(:func:`trapezoid_durations`), a record of a :class:`TrialRun`
 (:func:`record_from_run`), the sweep settings as plain values (:func:`settings_dict`) and the
 per-arm facts and reductions of a whole sweep (:func:`summarise`, through the one analysis
 implementation, mbc_daq.core.analysis).
@@ -26,7 +26,8 @@ from mbc_daq.core.results import (
 from mbc_plant.core.modal import in_plane_modes
 from mbc_plant.core.plant import PlantModel
 from mbc_plant.core.rig import arm_case
-from mbc_profiles.core.profiles import M1Params, M2Params, M3Params, TrapezoidParams
+from mbc_profiles.core.motion import MotionProfile
+from mbc_profiles.core.profiles import ProfileDesign
 from mbc_profiles.core.trial import SweepSettings, TrialRun
 
 
@@ -34,30 +35,35 @@ def _finite_or_none(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def profile_params(params: M1Params | M2Params | M3Params | TrapezoidParams) -> dict[str, float]:
-    """A design's parameters under the names the analysis and reports use."""
-    return {k: float(v) for k, v in dataclasses.asdict(params).items()}
+def trapezoid_durations(profile: MotionProfile) -> tuple[float, float, float] | None:
+    """(t_a, t_c, t_d) of a trapezoidal design (the paper's families and TRAP); None for a
+    move that has no such durations."""
+    if isinstance(profile, ProfileDesign):
+        return profile.t_a_s, profile.t_c_s, profile.t_d_s
+    return None
 
 
 def record_from_run(run: TrialRun, *, bag: str | None = None) -> TrialRecord:
     """The record of a trial as the batch engine ran it (the graph adds its live figures)."""
-    design = run.trial.design
+    trial = run.trial
+    profile = trial.profile
     check = run.rig_check
     plant = run.plant
-    durations_ok = design.feasible
+    t_a, t_c, t_d = trapezoid_durations(profile) or (None, None, None)
     return TrialRecord(
-        trial_id=run.trial.trial_id,
-        arm=run.trial.arm_key,
-        length_mm=arm_case(run.trial.arm_key).length_mm,
-        family=design.family.value,
-        params=profile_params(design.params),
+        trial_id=trial.trial_id,
+        arm=trial.arm_key,
+        length_mm=arm_case(trial.arm_key).length_mm,
+        family=trial.family,
+        params=dict(trial.params),
         status=STATUS_OK if run.feasible else STATUS_INFEASIBLE,
         feasible=run.feasible,
         reason=check.feasibility.reason,
-        t_a_s=design.t_a_s,
-        t_c_s=design.t_c_s,
-        t_d_s=design.t_d_s,
-        omega_max_radps=_finite_or_none(design.omega_max_radps) if durations_ok else None,
+        t_a_s=t_a,
+        t_c_s=t_c,
+        t_d_s=t_d,
+        omega_max_radps=(_finite_or_none(profile.omega_max_radps) if profile.feasible
+                         else None),
         peak_command_v=_finite_or_none(check.peak_command_v),
         rms_mps2=None if run.residual is None else run.residual.rms_mps2,
         saturation_count=run.saturation_count,

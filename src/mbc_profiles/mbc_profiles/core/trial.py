@@ -116,7 +116,7 @@ class TrialRun:
 
 def check_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> RigCheck:
     """The trial's feasibility on this rig (durations and rig limits)."""
-    return check_rig_limits(trial.design, j_load_kgm2=plant.modes.joint_inertia_kgm2,
+    return check_rig_limits(trial.profile, j_load_kgm2=plant.modes.joint_inertia_kgm2,
                             rig=settings.rig)
 
 
@@ -141,7 +141,7 @@ class TrialPlan:
 def plan_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> TrialPlan:
     """The trial's rig check and, when feasible, its myRIO command."""
     rig_check = check_trial(trial, plant=plant, settings=settings)
-    command = (command_batch(trial.design, rig=settings.rig, t_r_s=settings.t_r_s)
+    command = (command_batch(trial.profile, rig=settings.rig, t_r_s=settings.t_r_s)
                if rig_check.feasible else None)
     return TrialPlan(trial=trial, rig_check=rig_check, command=command)
 
@@ -163,7 +163,7 @@ def finish_trial(plan: TrialPlan, outputs: PlantOutputs | None, *,
     config = trial_glink_config(settings, plan.trial.trial_id)
     samples = glink_batch(outputs.sensor_specific_force_mps2, config=config)
     residual = residual_rms(samples.t_true_s, samples.accel_mps2[:, 0],
-                            t_m_s=plan.trial.design.t_m_s, sample_rate_hz=config.sample_rate_hz,
+                            t_m_s=plan.trial.profile.t_m_s, sample_rate_hz=config.sample_rate_hz,
                             t_r_s=settings.t_r_s, cutoff_hz=settings.cutoff_hz,
                             order=settings.filter_order)
     return TrialRun(trial=plan.trial, rig_check=plan.rig_check, command=command, plant=outputs,

@@ -9,7 +9,7 @@ from mbc_daq.core.results import SweepSummary, TrialRecord
 from mbc_plant.core.plant import FloatArray, PlantModel, PlantOutputs, simulate
 from mbc_plant.core.plant_lockstep import simulate_many
 from mbc_profiles.core.doe import Trial
-from mbc_profiles.core.records import profile_params, record_from_run, summarise
+from mbc_profiles.core.records import record_from_run, summarise
 from mbc_profiles.core.trial import TrialPlan, finish_trial, plan_trial
 from mbc_profiles.sweep.output import software_versions
 from mbc_profiles.sweep.request import SweepRequest
@@ -43,8 +43,8 @@ class _ArmOutputs:
 def _failed(trial: Trial, error: Exception) -> TrialRecord:
     last = traceback.extract_tb(error.__traceback__)[-1]
     return TrialRecord.failed(
-        trial.trial_id, arm=trial.arm_key, family=trial.family.value,
-        params=profile_params(trial.design.params),
+        trial.trial_id, arm=trial.arm_key, family=trial.family,
+        params=trial.params,
         reason=f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})")
 
 

@@ -37,9 +37,9 @@ class SweepBook:
         self.records[index] = record
         if record.status != STATUS_FAILED and record.bag is not None:
             settings = self.request.settings
-            self.ticks += trial_tick_count(t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
+            self.ticks += trial_tick_count(t_m_s=trial.profile.t_m_s, t_r_s=settings.t_r_s,
                                            control_rate_hz=settings.rig.control_rate_hz)
-            self.simulated_s += trial.design.t_m_s + settings.t_r_s
+            self.simulated_s += trial.profile.t_m_s + settings.t_r_s
 
     def record(self, index: int) -> TrialRecord | None:
         return self.records.get(index, self.kept.get(self.trials[index].trial_id))

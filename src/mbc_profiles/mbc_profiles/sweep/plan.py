@@ -25,7 +25,7 @@ from mbc_plant.core.rig import Rig
 from mbc_plant.rig_reports import TrialResult
 from mbc_plant.trial_descriptor import TrialDescriptor
 from mbc_profiles.core.doe import Trial
-from mbc_profiles.core.records import profile_params, record_from_run
+from mbc_profiles.core.records import record_from_run
 from mbc_profiles.core.trial import SweepSettings, TrialRun, check_trial
 from mbc_profiles.trial_msg import build_descriptor
 
@@ -115,8 +115,8 @@ def record_of_outcome(planned: PlannedTrial, outcome: TrialOutcome) -> TrialReco
 
 
 def failed_record(trial: Trial, reason: str) -> TrialRecord:
-    return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, family=trial.family.value,
-                              params=profile_params(trial.design.params), reason=reason)
+    return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, family=trial.family,
+                              params=trial.params, reason=reason)
 
 
 def record_from_result(base: TrialRecord, result: TrialResult, *, bag: str) -> TrialRecord:

@@ -46,7 +46,7 @@ class BatchHistories:
                              "): it has no time history")
         config = trial_glink_config(settings, trial_id)
         return TrialHistory(
-            trial_id=trial_id, t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
+            trial_id=trial_id, t_m_s=trial.profile.t_m_s, t_r_s=settings.t_r_s,
             accel_t_s=run.samples.t_true_s, accel_mps2=run.samples.accel_mps2[:, 0],
             sample_rate_hz=config.sample_rate_hz, command_t_s=run.command.t_s,
             command_v=run.command.volts_v, reference_t_s=run.command.t_s,

@@ -61,7 +61,7 @@ class SweepRequest:
         chosen = set(self.families)
         return [t for t in paper_doe(arms=self.arms, grids=dict(self.grids) or None,
                                      f1_hz={a: self.design_f1(a) for a in self.arms})
-                if t.family.value in chosen]
+                if t.family in chosen]
 
 
 def parse_list(name: str, text: str | Sequence[str]) -> tuple[str, ...]:

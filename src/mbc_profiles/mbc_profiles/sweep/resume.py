@@ -210,8 +210,8 @@ def remove_stale_bag(bag_dir: Path, *, output_dir: Path) -> bool:
 def estimated_bag_bytes(request: SweepRequest, *, skip: Sequence[str] = ()) -> int:
     """Bytes the bags of the request's trials (except ``skip``) are estimated to take."""
     skipped = set(skip)
-    simulated_s = sum(t.design.t_m_s + request.settings.t_r_s for t in request.trials()
-                      if t.trial_id not in skipped and t.design.feasible)
+    simulated_s = sum(t.profile.t_m_s + request.settings.t_r_s for t in request.trials()
+                      if t.trial_id not in skipped and t.profile.feasible)
     return math.ceil(simulated_s * BAG_BYTES_PER_SIMULATED_S)
 
 

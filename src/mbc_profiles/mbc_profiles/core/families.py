@@ -1,0 +1,186 @@
+"""Profile families by tag: how a trial's move is rebuilt from its family and parameters.
+
+A trial is (arm, task, family tag, parameters as a name → float mapping); the registry
+:data:`FAMILIES` maps each tag to a :class:`FamilySpec` whose ``build`` turns the parameters
+and the move's task (:class:`MoveTask`: θ_m, t_m, the design f1) into a
+:class:`~mbc_profiles.core.motion.MotionProfile`. The batch engine, the records, the trial
+descriptor and the standalone server use only this, so a family added with
+:func:`register_family` runs everywhere without a branch on its name.
+
+The paper's families (SPEC §3) are registered here: M1 (r_z, ζ, r_c), M2 (r_n), M3 (r_z, ζ)
+and TRAP (t_a, t_c, t_d, the plain trapezoid/triangle). A family's parameters are given in
+its spec's order, which is also the order of the trial id's fields (``L363-M1-rz2-z0.3-rc0``)
+and of the record's ``params``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from mbc_profiles.core.motion import MotionProfile
+from mbc_profiles.core.profiles import (
+    Family,
+    ProfileDesign,
+    modification_1,
+    modification_2,
+    modification_3,
+    trapezoid,
+)
+
+
+class FamilyError(ValueError):
+    """An unknown family tag, or parameters that do not fit the family; names them."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class MoveTask:
+    """The move a profile is designed for: θ_m in t_m, against the design frequency f1."""
+
+    theta_m_rad: float
+    t_m_s: float
+    design_f1_hz: float | None
+    """None only for a family that needs none (TRAP)."""
+
+
+FamilyBuilder = Callable[[Mapping[str, float], MoveTask], MotionProfile]
+"""(parameters by name, task) → the move; infeasible moves are returned, not raised."""
+
+
+@dataclass(frozen=True)
+class FamilyParam:
+    """One parameter of a family: its name (as in records and descriptors) and its id tag."""
+
+    name: str
+    id_tag: str
+    """Prefix of its value in the trial id, e.g. 'rz' in 'L363-M1-rz2-z0.3-rc0'."""
+
+
+@dataclass(frozen=True)
+class FamilySpec:
+    """A profile family: its tag, its parameters in order, and how to build a move."""
+
+    tag: str
+    title: str
+    params: tuple[FamilyParam, ...]
+    build: FamilyBuilder
+    needs_design_f1: bool = True
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+
+FAMILIES: dict[str, FamilySpec] = {}
+"""Every known family by tag (the paper's, and any registered by another module)."""
+
+
+def register_family(spec: FamilySpec) -> FamilySpec:
+    """Add a family to :data:`FAMILIES` (a tag is registered once)."""
+    if spec.tag in FAMILIES:
+        raise FamilyError(f"family {spec.tag!r} is registered already")
+    if not spec.tag or "-" in spec.tag:
+        raise FamilyError(f"family tag {spec.tag!r} must be non-empty and hold no '-' "
+                          "(trial ids use '-' between fields)")
+    FAMILIES[spec.tag] = spec
+    return spec
+
+
+def family_spec(tag: str) -> FamilySpec:
+    """The spec of a tag; the error lists the known tags."""
+    try:
+        return FAMILIES[tag]
+    except KeyError:
+        raise FamilyError(f"unknown profile family {tag!r}; known: "
+                          f"{', '.join(FAMILIES)}") from None
+
+
+def family_params(tag: str, params: Mapping[str, float]) -> dict[str, float]:
+    """The parameters as floats in the family's order; names the missing or unknown ones."""
+    spec = family_spec(tag)
+    missing = [n for n in spec.param_names if n not in params]
+    unknown = sorted(set(params) - set(spec.param_names))
+    if missing or unknown:
+        raise FamilyError(
+            f"family {tag} takes parameters {', '.join(spec.param_names)}"
+            + (f"; missing: {', '.join(missing)}" if missing else "")
+            + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
+    out: dict[str, float] = {}
+    for name in spec.param_names:
+        value = params[name]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
+                float(value)):
+            raise FamilyError(f"family {tag} parameter {name} = {value!r} must be a finite "
+                              "number")
+        out[name] = float(value)
+    return out
+
+
+def build_profile(tag: str, params: Mapping[str, float], task: MoveTask) -> MotionProfile:
+    """The move of a family for these parameters and task (infeasible designs included)."""
+    spec = family_spec(tag)
+    values = family_params(tag, params)
+    if spec.needs_design_f1 and task.design_f1_hz is None:
+        raise FamilyError(f"family {tag} needs a design frequency f1 (design_f1_hz)")
+    return spec.build(values, task)
+
+
+def format_number(x: float) -> str:
+    """Stable decimal text for ids: ≤ 10 significant digits, no trailing zeros, no '-0'."""
+    if not math.isfinite(x):
+        raise FamilyError(f"cannot format {x!r} in a trial id: values must be finite")
+    text = f"{float(x):.10g}"
+    if "e" in text:
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}e{int(exponent)}"
+    return "0" if text in ("0", "-0") else text
+
+
+def trial_id(arm_key: str, tag: str, params: Mapping[str, float]) -> str:
+    """Readable, stable id of a trial: the arm, the family tag and each parameter's id tag
+    and value in the family's order, e.g. 'L363-M1-rz2-z0.3-rc0', 'L363-TRAP-ta0.4-tc0-td0.4'."""
+    values = family_params(tag, params)
+    fields = [f"{p.id_tag}{format_number(values[p.name])}" for p in family_spec(tag).params]
+    return "-".join([arm_key, tag, *fields])
+
+
+def _f1(task: MoveTask) -> float:
+    assert task.design_f1_hz is not None  # build_profile checked needs_design_f1
+    return task.design_f1_hz
+
+
+def _m1(p: Mapping[str, float], task: MoveTask) -> ProfileDesign:
+    return modification_1(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s, f1_hz=_f1(task),
+                          r_z=p["r_z"], zeta=p["zeta"], r_c=p["r_c"])
+
+
+def _m2(p: Mapping[str, float], task: MoveTask) -> ProfileDesign:
+    return modification_2(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s, f1_hz=_f1(task),
+                          r_n=p["r_n"])
+
+
+def _m3(p: Mapping[str, float], task: MoveTask) -> ProfileDesign:
+    return modification_3(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s, f1_hz=_f1(task),
+                          r_z=p["r_z"], zeta=p["zeta"])
+
+
+def _trap(p: Mapping[str, float], task: MoveTask) -> ProfileDesign:
+    """The durations are the parameters: t_m is their sum (the task's t_m is not used)."""
+    return trapezoid(theta_m_rad=task.theta_m_rad, t_a_s=p["t_a_s"], t_c_s=p["t_c_s"],
+                     t_d_s=p["t_d_s"])
+
+
+for _spec in (
+        FamilySpec(tag=Family.M1.value, title="Modification-1", build=_m1,
+                   params=(FamilyParam("r_z", "rz"), FamilyParam("zeta", "z"),
+                           FamilyParam("r_c", "rc"))),
+        FamilySpec(tag=Family.M2.value, title="Modification-2", build=_m2,
+                   params=(FamilyParam("r_n", "rn"),)),
+        FamilySpec(tag=Family.M3.value, title="Modification-3", build=_m3,
+                   params=(FamilyParam("r_z", "rz"), FamilyParam("zeta", "z"))),
+        FamilySpec(tag=Family.TRAPEZOID.value, title="trapezoid", build=_trap,
+                   needs_design_f1=False,
+                   params=(FamilyParam("t_a_s", "ta"), FamilyParam("t_c_s", "tc"),
+                           FamilyParam("t_d_s", "td")))):
+    register_family(_spec)
