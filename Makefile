@@ -26,7 +26,8 @@ LOCK := requirements/lock.txt
 REQUIREMENTS_STAMP := $(VENV)/.stamp-requirements
 PACKAGES_STAMP := $(VENV)/.stamp-packages
 PACKAGE_INPUTS := $(foreach p,$(PACKAGES),$(wildcard $(p)/setup.py $(p)/setup.cfg \
-	$(p)/package.xml $(p)/resource $(p)/resource/* $(p)/config $(p)/config/*))
+	$(p)/package.xml $(p)/resource $(p)/resource/* $(p)/config $(p)/config/* \
+	$(p)/arms/*.yaml $(p)/tasks/*.yaml))
 INSTALLER_INPUTS := $(wildcard tools/ament_venv/*.py tools/ros2_front_end/*.py)
 
 # What ruff and mypy check: every tree that exists of these.

@@ -20,6 +20,7 @@
 
   <!-- Numeric core (SPEC §4 decision 1). -->
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-threadpoolctl</exec_depend>
 

@@ -17,6 +17,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE_NAME]),
         ("share/" + PACKAGE_NAME, ["package.xml"]),
         ("share/" + PACKAGE_NAME + "/config", sorted(f for f in glob("config/*") if isfile(f))),
+        ("share/" + PACKAGE_NAME + "/tasks", sorted(glob("tasks/*.yaml"))),
     ],
     # Runtime dependencies are declared in package.xml (rosdep) and pinned for the venv in
     # requirements/; none are listed here so that pip never resolves ROS packages by itself.

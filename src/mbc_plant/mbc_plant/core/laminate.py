@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from mbc_plant.core.rig import ArmGeometry, Ply
+from mbc_plant.core.rig import ArmGeometry, Ply, PlyLayer
 
 FloatArray = NDArray[np.float64]
 
@@ -54,13 +54,31 @@ class LaminateStiffness:
 def laminate_abd(*, ply: Ply, layup_deg: tuple[float, ...],
                  thickness_m: float) -> LaminateStiffness:
     """ABD matrices for equal-thickness plies stacked from the bottom face up."""
-    n = len(layup_deg)
-    z = np.linspace(-thickness_m / 2.0, thickness_m / 2.0, n + 1)
+    each = thickness_m / len(layup_deg)
+    return laminate_abd_layers(tuple(PlyLayer(material=ply, angle_deg=a, thickness_m=each)
+                                     for a in layup_deg), thickness_m=thickness_m)
+
+
+def ply_boundaries_m(layers: tuple[PlyLayer, ...], *, thickness_m: float) -> FloatArray:
+    """z of the ply interfaces from −t/2 to t/2 (equal plies: evenly spaced, exactly as
+    ``np.linspace``; otherwise −t/2 plus the running sum of the ply thicknesses)."""
+    n = len(layers)
+    if all(p.thickness_m == layers[0].thickness_m for p in layers):
+        return np.linspace(-thickness_m / 2.0, thickness_m / 2.0, n + 1)
+    z = -thickness_m / 2.0 + np.concatenate(([0.0], np.cumsum([p.thickness_m for p in layers])))
+    z[-1] = thickness_m / 2.0
+    return np.asarray(z, dtype=np.float64)
+
+
+def laminate_abd_layers(layers: tuple[PlyLayer, ...], *,
+                        thickness_m: float) -> LaminateStiffness:
+    """ABD matrices of plies (each its own material, angle and thickness), bottom face up."""
+    z = ply_boundaries_m(layers, thickness_m=thickness_m)
     a = np.zeros((3, 3))
     b = np.zeros((3, 3))
     d = np.zeros((3, 3))
-    for k, angle in enumerate(layup_deg):
-        qbar = rotated_stiffness_pa(ply, angle)
+    for k, layer in enumerate(layers):
+        qbar = rotated_stiffness_pa(layer.material, layer.angle_deg)
         a += qbar * (z[k + 1] - z[k])
         b += qbar * (z[k + 1] ** 2 - z[k] ** 2) / 2.0
         d += qbar * (z[k + 1] ** 3 - z[k] ** 3) / 3.0
@@ -93,8 +111,8 @@ def section_properties(geometry: ArmGeometry) -> SectionProperties:
     Torsion uses GJ = 4 b / d66 · (1 − 0.630 t/b), the thin-strip Saint-Venant
     value with the first-order edge correction for a rectangle.
     """
-    lam = laminate_abd(ply=geometry.ply, layup_deg=geometry.layup_deg,
-                       thickness_m=geometry.thickness_m)
+    layers = geometry.layers
+    lam = laminate_abd_layers(layers, thickness_m=geometry.thickness_m)
     b_m = geometry.width_m
     t_m = geometry.thickness_m
     if np.max(np.abs(lam.b_n)) > 1e-9 * np.max(np.abs(lam.a_npm)) * t_m:
@@ -111,7 +129,7 @@ def section_properties(geometry: ArmGeometry) -> SectionProperties:
     membrane_modulus_pa = 1.0 / (t_m * a_inv[0, 0])
     ei_out = membrane_modulus_pa * t_m * b_m**3 / 12.0
     gj = 4.0 * b_m / d_inv[2, 2] * (1.0 - 0.630 * t_m / b_m)
-    rho = geometry.ply.density_kgpm3
+    rho = mean_density_kgpm3(layers, thickness_m=t_m)
     return SectionProperties(
         ei_inplane_nm2=float(ei_in),
         ei_outofplane_nm2=float(ei_out),
@@ -120,3 +138,11 @@ def section_properties(geometry: ArmGeometry) -> SectionProperties:
         polar_inertia_per_length_kgm=rho * b_m * t_m * (b_m**2 + t_m**2) / 12.0,
         rotary_inertia_inplane_per_length_kgm=rho * b_m * t_m**3 / 12.0,
     )
+
+
+def mean_density_kgpm3(layers: tuple[PlyLayer, ...], *, thickness_m: float) -> float:
+    """The section's density: the plies' one density, or their thickness-weighted mean."""
+    densities = {p.material.density_kgpm3 for p in layers}
+    if len(densities) == 1:
+        return densities.pop()
+    return sum(p.material.density_kgpm3 * p.thickness_m for p in layers) / thickness_m

@@ -115,6 +115,19 @@ class Ply:
 
 
 @dataclass(frozen=True)
+class PlyLayer:
+    """One ply of a lay-up: its material, fibre angle from the arm axis and thickness."""
+
+    material: Ply
+    angle_deg: float
+    thickness_m: float
+
+    def __post_init__(self) -> None:
+        _require("ply thickness_m", self.thickness_m, low=0.0)
+        _require("ply angle_deg", self.angle_deg, low=-360.0, high=360.0, low_inclusive=True)
+
+
+@dataclass(frozen=True)
 class ArmGeometry:
     """One flexible composite link: section, lay-up, length and sensor."""
 
@@ -137,6 +150,12 @@ class ArmGeometry:
     depth. It adds m·e² to the rotary inertia (in-plane bending and torsion)."""
     rayleigh_alpha_per_s: float = 0.00171
     rayleigh_beta_s: float = 0.00085
+    plies: tuple[PlyLayer, ...] = ()
+    """Explicit plies (material, angle, thickness each) from one face to the other through
+    the thickness; empty: ``layup_deg`` plies of ``ply``, each thickness_m / n thick."""
+    sensor_inertias_kgm2: tuple[float, float, float] | None = None
+    """The sensor's rotary inertias (in-plane bending, out-of-plane bending, torsion) about
+    its centre of mass, given; None: from sensor_housing_m and sensor_mount_offset_m."""
 
     def __post_init__(self) -> None:
         _require("length_m", self.length_m, low=0.0, high=10.0)
@@ -153,10 +172,30 @@ class ArmGeometry:
         _require("rayleigh_beta_s", self.rayleigh_beta_s, low=0.0, low_inclusive=True)
         if not self.layup_deg:
             raise RigParameterError("layup_deg is empty: give at least one ply angle")
+        if self.plies:
+            total = sum(p.thickness_m for p in self.plies)
+            if not math.isclose(total, self.thickness_m, rel_tol=1e-9):
+                raise RigParameterError(
+                    f"the plies' thicknesses add up to {total!r} m, not thickness_m = "
+                    f"{self.thickness_m!r} m")
+        for axis, inertia in zip(("in-plane", "out-of-plane", "polar"),
+                                 self.sensor_inertias_kgm2 or (), strict=False):
+            _require(f"sensor_inertias_kgm2 ({axis})", inertia, low=0.0, low_inclusive=True)
+
+    @property
+    def layers(self) -> tuple[PlyLayer, ...]:
+        """The plies through the thickness (explicit, or layup_deg of ply, equal thickness)."""
+        if self.plies:
+            return self.plies
+        each = self.thickness_m / len(self.layup_deg)
+        return tuple(PlyLayer(material=self.ply, angle_deg=a, thickness_m=each)
+                     for a in self.layup_deg)
 
     @property
     def sensor_inertia_inplane_kgm2(self) -> float:
         """Sensor's rotary inertia about the vertical axis through its centre (in-plane bending)."""
+        if self.sensor_inertias_kgm2 is not None:
+            return self.sensor_inertias_kgm2[0]
         length, _, depth = self.sensor_housing_m
         return self.sensor_mass_kg * ((length**2 + depth**2) / 12.0
                                       + self.sensor_mount_offset_m**2)
@@ -164,12 +203,16 @@ class ArmGeometry:
     @property
     def sensor_inertia_outofplane_kgm2(self) -> float:
         """Sensor's rotary inertia about the horizontal cross axis (out-of-plane bending)."""
+        if self.sensor_inertias_kgm2 is not None:
+            return self.sensor_inertias_kgm2[1]
         length, height, _ = self.sensor_housing_m
         return self.sensor_mass_kg * (length**2 + height**2) / 12.0
 
     @property
     def sensor_inertia_polar_kgm2(self) -> float:
         """Sensor's rotary inertia about the arm's axis (torsion)."""
+        if self.sensor_inertias_kgm2 is not None:
+            return self.sensor_inertias_kgm2[2]
         _, height, depth = self.sensor_housing_m
         return self.sensor_mass_kg * ((height**2 + depth**2) / 12.0
                                       + self.sensor_mount_offset_m**2)
