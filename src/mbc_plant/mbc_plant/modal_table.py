@@ -7,10 +7,10 @@ import json
 import sys
 from dataclasses import asdict
 
+from mbc_plant.arm_files import paper_arms
 from mbc_plant.cli_args import EXIT_USAGE, finite_number, integer
 from mbc_plant.core.beam_fe import MIN_ELEMENTS
 from mbc_plant.core.modal import DEFAULT_N_ELEMENTS
-from mbc_plant.core.rig import ARMS, Rig, arm_case
 from mbc_plant.core.table2 import compare_with_table2, render_markdown
 
 EXIT_STATUSES = (f"Exit status: 0 the table was printed; {EXIT_USAGE} a bad option (nothing is "
@@ -23,7 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="First-principles and calibrated modes of the arms beside the paper's "
                     "Table 2 (no ROS: nothing is started).",
         epilog=EXIT_STATUSES)
-    parser.add_argument("--arm", action="append", choices=sorted(ARMS),
+    parser.add_argument("--arm", action="append", choices=sorted(paper_arms()),
                         help="arm to report (repeatable; default: all)")
     parser.add_argument("--n-elements", default=DEFAULT_N_ELEMENTS,
                         type=integer("n_elements", low=MIN_ELEMENTS,
@@ -41,10 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    rig = Rig()
-    comparisons = [compare_with_table2(arm_case(key), rig=rig, max_hz=args.max_hz,
+    arms = paper_arms()
+    comparisons = [compare_with_table2(arms[key], max_hz=args.max_hz,
                                        n_elements=args.n_elements)
-                   for key in (args.arm or sorted(ARMS))]
+                   for key in (args.arm or sorted(arms))]
     if args.format == "json":
         json.dump([{"arm": c.arm.key, "stiffness_scale": c.stiffness_scale,
                     "modes": [asdict(r) for r in c.rows]} for c in comparisons],

@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.plant import DrivePlant, PlantModel
-from mbc_plant.core.rig import Rig, arm_case
+from mbc_plant.core.rig import Rig
 from mbc_plant.rig_cdr import decode_vector3_stamped
 from mbc_plant.rig_cdr_encoders import (
     diagnostic_status_cdr,
@@ -52,6 +52,7 @@ from mbc_plant.sim_time import tick_ns_table, tick_stamps
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 PlantKey = tuple[str, Rig, float | None, int, int]
+"""(arm_definition, rig, calibration target, modes, elements)."""
 
 EXECUTABLE = Executable(
     package="mbc_plant", name="plant", node_name=rt.PLANT, params_file="plant.yaml",
@@ -69,14 +70,15 @@ EXECUTABLE = Executable(
 
 
 def plant_key(descriptor: TrialDescriptor) -> PlantKey:
-    """What determines a trial's PlantModel: arm, rig, calibration target, modes, elements."""
-    return (descriptor.arm, descriptor.rig, descriptor.plant_calibrate_f1_hz,
+    """What determines a trial's PlantModel: the arm's definition, rig, calibration target,
+    modes, elements."""
+    return (descriptor.arm_definition, descriptor.rig, descriptor.plant_calibrate_f1_hz,
             descriptor.plant_n_modes, descriptor.plant_n_elements)
 
 
 def build_plant_model(descriptor: TrialDescriptor) -> PlantModel:
     """The trial's plant, built exactly as mbc_profiles.core.trial.SweepSettings.build_plant."""
-    return PlantModel.build(arm_case(descriptor.arm).geometry, rig=descriptor.rig,
+    return PlantModel.build(descriptor.arm_model.geometry, rig=descriptor.rig,
                             calibrate_f1_hz=descriptor.plant_calibrate_f1_hz,
                             n_modes=descriptor.plant_n_modes,
                             n_elements=descriptor.plant_n_elements)

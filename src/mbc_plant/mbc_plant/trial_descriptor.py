@@ -18,15 +18,18 @@ Offline analysis (mbc_daq.offline) reads a bag's descriptor with this codec too:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from mbc_plant.core.arm_model import ArmModel, ArmModelError, arm_from_json
 from mbc_plant.core.rig import AnalogOutput, HarmonicDrive, Rig, ServoDrive
 
-DESCRIPTOR_VERSION = 1
+DESCRIPTOR_VERSION = 2
+"""2: the arm and task definitions travel (arm_definition, task_definition; issue 11)."""
 NONE_TEXT = "none"
 
 LEVEL_OK = 0
@@ -83,6 +86,12 @@ class TrialDescriptor:
     plant_calibrate_f1_hz: float | None
     plant_n_modes: int
     plant_n_elements: int
+    arm_definition: str
+    """The arm's whole definition (mbc_plant.core.arm_model.arm_to_json): the plant is built
+    from it, so a node started alone and a bag's re-analysis need no arm file."""
+    task_definition: str
+    """The task's whole definition as JSON (mbc_profiles.core.task.task_to_mapping), or
+    '{}' for a trial that has none; read by mbc_profiles."""
     bag_dir: str
     rig: Rig = field(default_factory=Rig)
     """Output, servo and gearbox; its control rate is ``control_rate_hz``."""
@@ -113,6 +122,23 @@ class TrialDescriptor:
                 f"control_rate_hz = {self.control_rate_hz!r}")
         if not self.bag_dir:
             raise DescriptorError("bag_dir is empty: the analyzer needs a directory")
+        if self.arm_model.key != self.arm:
+            raise DescriptorError(f"arm_definition names arm {self.arm_model.key!r}, not "
+                                  f"arm = {self.arm!r}")
+        try:
+            task = json.loads(self.task_definition)
+        except json.JSONDecodeError as err:
+            raise DescriptorError(f"task_definition is not JSON: {err}") from None
+        if not isinstance(task, dict):
+            raise DescriptorError("task_definition must be a JSON object")
+
+    @functools.cached_property
+    def arm_model(self) -> ArmModel:
+        """The arm, parsed from arm_definition (DescriptorError naming the field)."""
+        try:
+            return arm_from_json(self.arm_definition, source="descriptor arm_definition")
+        except ArmModelError as err:
+            raise DescriptorError(str(err)) from None
 
     # -- codec -------------------------------------------------------------------------------
 

@@ -20,8 +20,8 @@ analyzer progress, no result), in which case the reason names the node or topic 
 silent. Nothing else depends on wall time.
 
 Standalone (``ros2 run mbc_profiles server``, mbc_profiles.server_standalone) it runs the one
-trial named by ``trial_id`` of the paper's design against plant, glink and analyzer nodes
-running elsewhere. The parameters are the tables of mbc_profiles.server_params
+trial named by ``trial_id`` (any arm, task and parameters) against plant, glink and analyzer
+nodes running elsewhere. The parameters are the tables of mbc_profiles.server_params
 (SERVER_PARAMETERS, and STANDALONE_PARAMETERS when standalone), declared by the node and
 printed by ``--help``. The tick messages are written by mbc_profiles.server_ticks, the
 reasons of a silent trial by mbc_profiles.server_diagnosis.
@@ -67,6 +67,7 @@ from mbc_profiles.server_diagnosis import (
     stall_diagnosis,
 )
 from mbc_profiles.server_params import (
+    ARM_FILE,
     NOISE_SEED,
     OUTPUT_DIR,
     PROGRESS_EVERY,
@@ -75,6 +76,7 @@ from mbc_profiles.server_params import (
     SERVER_PARAMETERS,
     STANDALONE_PARAMETERS,
     T_R_S,
+    TASK_FILE,
     TRIAL_ID,
     TRIAL_TIMEOUT_S,
     WINDOW,
@@ -118,7 +120,8 @@ class ProfileServer(ShutdownSafeNode):
         self.standalone: StandaloneJob | None = None
         if standalone:
             self.standalone = StandaloneJob(
-                trial_id=values[TRIAL_ID.name], output_dir=values[OUTPUT_DIR.name],
+                trial_id=values[TRIAL_ID.name], arm_file=values[ARM_FILE.name],
+                task_file=values[TASK_FILE.name], output_dir=values[OUTPUT_DIR.name],
                 t_r_s=values[T_R_S.name], noise_seed=values[NOISE_SEED.name])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 

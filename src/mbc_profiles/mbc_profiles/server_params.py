@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S
 from mbc_plant import rig_topics as rt
 from mbc_plant.ros_params import ParamKind, ParamSpec
-from mbc_profiles.core.doe import reference_candidate_ids
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT
 
 WINDOW = ParamSpec(
@@ -53,21 +52,33 @@ NOISE_SEED = ParamSpec(
     description="Noise seed of the sweep; each trial's G-Link noise seed derives from it and "
                 "the trial.")
 TRIAL_ID = ParamSpec(
-    name="trial_id", default=reference_candidate_ids("L363")[0],
-    description="The trial of the paper's design to run, e.g. L500-M2-rn1.5 (ids as in "
-                "summary.json).")
+    name="trial_id", default="L363-M1-rz1-z0.1-rc0",
+    description="The trial to run, by id (as in summary.json): any parameters of a "
+                "registered family on the arm of arm_file / task_file, on the grid or not, "
+                "e.g. L500-M2-rn1.5 or L363-M2-rn1.25.")
+ARM_FILE = ParamSpec(
+    name="arm_file", default="",
+    description="Arm file of the trial's arm (docs/ARM_AND_TASK_FILES.md); empty = the "
+                "paper's shipped arm named by trial_id.")
+TASK_FILE = ParamSpec(
+    name="task_file", default="",
+    description="Task file of that arm (θ_m, t_m, design f1); empty = the shipped task of "
+                "the arm named by trial_id.")
 OUTPUT_DIR = ParamSpec(
     name="output_dir", default=str(DEFAULT_OUTPUT_ROOT),
     description="Directory that receives the trial's bag, as <output_dir>/<trial_id>/.")
-STANDALONE_PARAMETERS: tuple[ParamSpec, ...] = (TRIAL_ID, OUTPUT_DIR, T_R_S, NOISE_SEED)
+STANDALONE_PARAMETERS: tuple[ParamSpec, ...] = (TRIAL_ID, ARM_FILE, TASK_FILE, OUTPUT_DIR, T_R_S,
+                                                NOISE_SEED)
 """What ``ros2 run mbc_profiles server`` declares besides SERVER_PARAMETERS."""
 
 
 @dataclass(frozen=True)
 class StandaloneJob:
-    """Parameters of ``ros2 run mbc_profiles server`` (one trial of the paper's design)."""
+    """Parameters of ``ros2 run mbc_profiles server`` (one trial of any arm and task)."""
 
     trial_id: str
+    arm_file: str
+    task_file: str
     output_dir: str
     t_r_s: float
     noise_seed: int

@@ -1,5 +1,5 @@
-"""`ros2 run mbc_profiles server`: the profile server alone, running one trial of the paper's
-design against plant, glink and analyzer nodes that run as separate processes.
+"""`ros2 run mbc_profiles server`: the profile server alone, running one trial (any arm, task
+and parameters) against plant, glink and analyzer nodes that run as separate processes.
 
 The node is mbc_profiles.server_node.ProfileServer (standalone: its SERVER_PARAMETERS and
 STANDALONE_PARAMETERS); the trial runs through mbc_profiles.sweep.runner like one trial of a
@@ -16,21 +16,32 @@ from pathlib import Path
 
 from mbc_daq.core.results import STATUS_FAILED
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import load_arm_file, paper_arm
 from mbc_plant.cli_args import EXIT_USAGE
 from mbc_plant.ros_main import EXIT_INTERRUPTED, Executable, run_main
-from mbc_profiles.core.doe import paper_doe
+from mbc_profiles.core.doe import Trial, make_trial
+from mbc_profiles.core.families import parse_trial_id
 from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.paper_design import paper_task
 from mbc_profiles.server_node import ProfileServer
-from mbc_profiles.server_params import SERVER_PARAMETERS, STANDALONE_PARAMETERS, TRIAL_ID
+from mbc_profiles.server_params import (
+    SERVER_PARAMETERS,
+    STANDALONE_PARAMETERS,
+    TRIAL_ID,
+    StandaloneJob,
+)
+from mbc_profiles.sweep.request import SweepRequest, settings_for_arms
 from mbc_profiles.sweep.runner import GraphRunner, graph_record
+from mbc_profiles.task_files import load_task_file
 
 EXECUTABLE = Executable(
     package="mbc_profiles", name="server", node_name=rt.SERVER, params_file="sweep.yaml",
     parameters=SERVER_PARAMETERS + STANDALONE_PARAMETERS, interrupted_status=EXIT_INTERRUPTED,
     example=(f"{TRIAL_ID.name}:=L500-M2-rn1.5", "output_dir:=bags/manual", "t_r_s:=1.0"),
-    about=f"""The profile server (the myRIO's clock) alone: runs the one trial trial_id of the
-    paper's design against `ros2 run mbc_plant plant`, `ros2 run mbc_daq glink` and `ros2 run
-    mbc_daq analyzer` running separately on the same ROS_DOMAIN_ID. It waits for their
+    about=f"""The profile server (the myRIO's clock) alone: runs the one trial trial_id (any
+    parameters of a family, on the task's grid or not; the arm and task of arm_file and
+    task_file, default the paper's shipped ones) against `ros2 run mbc_plant plant`, `ros2
+    run mbc_daq glink` and `ros2 run mbc_daq analyzer` running separately on the same ROS_DOMAIN_ID. It waits for their
     endpoints, publishes the trial descriptor on {rt.TRIAL}, then the speed command tick by
     tick under flow control, and prints the analyzer's residual RMS and the bag written to
     <output_dir>/<trial_id>/.
@@ -41,25 +52,43 @@ EXECUTABLE = Executable(
     mbc_profiles sweep`.""")
 
 
+def standalone_request(job: StandaloneJob) -> tuple[SweepRequest, Trial]:
+    """The one-trial request of the server's parameters: its arm and task (files, or the
+    shipped ones of the arm the id names) and the trial the id describes, on the task's grid
+    or not. ValueError (a DefinitionError, FamilyError, …) names what is wrong."""
+    arm_key, family, params = parse_trial_id(job.trial_id)
+    arm = load_arm_file(job.arm_file) if job.arm_file else paper_arm(arm_key)
+    task = load_task_file(job.task_file) if job.task_file else paper_task(arm_key)
+    if arm.key != arm_key or task.arm != arm_key:
+        raise ValueError(f"trial_id {job.trial_id!r} is of arm {arm_key}, but the arm file "
+                         f"names {arm.key} and the task file {task.arm}")
+    base = SweepSettings(t_r_s=job.t_r_s,
+                         glink=dataclasses.replace(SweepSettings().glink, seed=job.noise_seed))
+    request = SweepRequest(arms=(arm.key,), families=task.families, arm_models=(arm,),
+                           tasks=(task,), settings=settings_for_arms((arm,), base=base))
+    trial = make_trial(arm_key, family, params, task=request.move_task(arm_key))
+    return request, trial
+
+
 def run_standalone(server: ProfileServer) -> int:
     """Run the server's one trial (its standalone parameters) and print how it ended."""
     assert server.standalone is not None
     job = server.standalone
-    trial = next((t for t in paper_doe() if t.trial_id == job.trial_id), None)
-    if trial is None:
-        print(f"server: parameter {TRIAL_ID.name} = {job.trial_id!r} is not a trial of the "
-              "paper's design (e.g. L363-M1-rz1-z0.1-rc0, L500-M2-rn1.5)", file=sys.stderr)
+    try:
+        request, trial = standalone_request(job)
+    except ValueError as error:
+        print(f"server: {error}", file=sys.stderr)
         return EXIT_USAGE
-    base = SweepSettings()
-    settings = SweepSettings(t_r_s=job.t_r_s,
-                             glink=dataclasses.replace(base.glink, seed=job.noise_seed))
+    settings = request.settings
+    arm = request.arm(trial.arm_key)
     print(f"server: trial {trial.trial_id}: waiting for {', '.join(server.ready_nodes)} "
           f"(ROS domain {server.context.get_domain_id()}, up to {server.trial_timeout_s:g} s of "
           "silence)", file=sys.stderr, flush=True)
     with GraphRunner(server=server, external_nodes=True) as runner:
-        record = graph_record(trial, plant=settings.build_plant(trial.arm_key),
-                              settings=settings, runner=runner, sweep_id="server",
-                              trial_index=0, output_dir=Path(job.output_dir),
+        record = graph_record(trial, arm=arm, task=request.task(trial.arm_key),
+                              plant=settings.build_plant(arm), settings=settings,
+                              runner=runner, sweep_id="server", trial_index=0,
+                              output_dir=Path(job.output_dir),
                               progress_every=server.progress_every)
     detail = (f"RMS {record.rms_mps2!r} m/s², bag {record.bag}"
               if record.rms_mps2 is not None else record.reason)

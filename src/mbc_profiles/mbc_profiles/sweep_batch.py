@@ -23,13 +23,18 @@ from mbc_daq.core.glink import (
 )
 from mbc_daq.core.results import write_json_atomic
 from mbc_plant.cli_args import EXIT_USAGE
-from mbc_plant.core.rig import ARMS, Rig
+from mbc_plant.core.rig import Rig
 from mbc_profiles.core.trial import SWEEP_SAMPLE_RATES_HZ, SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.console import headline, trial_progress
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
 from mbc_profiles.sweep.report import batch_histories, write_sweep_report
-from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
+from mbc_profiles.sweep.request import (
+    SWEEP_FAMILIES,
+    SweepRequest,
+    parse_list,
+    request_from_files,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,13 +43,28 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Exit status: 0 done; 1 the report could not be written (summary.json is "
                "complete); 2 a bad option or an output directory that cannot be created "
                "(checked before any trial runs).")
-    p.add_argument("--arms", default=",".join(ARMS),
-                   help=f"comma-separated arms (default: {','.join(ARMS)})")
-    p.add_argument("--families", default=",".join(SWEEP_FAMILIES),
-                   help=f"comma-separated families (default: {','.join(SWEEP_FAMILIES)})")
-    p.add_argument("--t-r", type=float, default=DEFAULT_RESIDUAL_TIME_S, dest="t_r_s",
-                   help=f"residual time t_r in s, one for every trial (default "
-                        f"{DEFAULT_RESIDUAL_TIME_S:g})")
+    p.add_argument("--arm-file", action="append", default=[], dest="arm_files",
+                   metavar="FILE",
+                   help="an arm file (docs/ARM_AND_TASK_FILES.md; repeatable); default: the "
+                        "paper's shipped arms L363 and L500")
+    p.add_argument("--task-file", action="append", default=[], dest="task_files",
+                   metavar="FILE",
+                   help="a task file for one of the arms (repeatable); default: the shipped "
+                        "task of each shipped arm (an arm file of your own needs one)")
+    p.add_argument("--arms", default="",
+                   help="comma-separated arms to run, by name (default: every arm)")
+    p.add_argument("--families", default="",
+                   help=f"comma-separated families, of {','.join(SWEEP_FAMILIES)} (default: "
+                        "each task's)")
+    p.add_argument("--design-f1", default="", dest="design_f1_hz",
+                   help="profile design frequency in Hz, comma-separated, one per arm run "
+                        "(default: the task's design_f1_hz, else the arm model's own mode 1)")
+    p.add_argument("--plant-f1", default="", dest="plant_f1_hz",
+                   help="plant mode-1 calibration target in Hz, comma-separated, one per arm "
+                        "run (default: the arm file's calibration.mode1_target_hz)")
+    p.add_argument("--t-r", type=float, default=None, dest="t_r_s",
+                   help=f"residual time t_r in s, one for every trial (default: the task "
+                        f"files' t_r_s, else {DEFAULT_RESIDUAL_TIME_S:g})")
     p.add_argument("--control-rate", type=float, default=Rig().control_rate_hz,
                    help="myRIO control rate in Hz, ≤ 1000 (default 1000)")
     p.add_argument("--daq-rate", type=float, default=DEFAULT_SAMPLE_RATE_HZ,
@@ -66,10 +86,23 @@ def request_from_args(args: argparse.Namespace) -> SweepRequest:
     rig = Rig(control_rate_hz=args.control_rate)
     glink = GLinkConfig(sample_rate_hz=args.daq_rate, control_rate_hz=rig.control_rate_hz,
                         noise_rms_mg=args.noise_mg, seed=args.seed)
-    settings = SweepSettings(t_r_s=args.t_r_s, rig=rig, glink=glink,
-                             calibrate_plant=not args.uncalibrated)
-    return SweepRequest(arms=parse_list("arms", args.arms),
-                        families=parse_list("families", args.families), settings=settings)
+    settings = SweepSettings(rig=rig, glink=glink, calibrate_plant=not args.uncalibrated,
+                             t_r_s=DEFAULT_RESIDUAL_TIME_S)
+    return request_from_files(
+        arm_files=args.arm_files, task_files=args.task_files,
+        arms=parse_list("arms", args.arms) if args.arms else (),
+        families=parse_list("families", args.families) if args.families else (),
+        design_f1_hz=_numbers("--design-f1", args.design_f1_hz),
+        plant_f1_hz=_numbers("--plant-f1", args.plant_f1_hz), t_r_s=args.t_r_s, base=settings)
+
+
+def _numbers(name: str, text: str) -> tuple[float, ...]:
+    if not text:
+        return ()
+    try:
+        return tuple(float(v) for v in parse_list(name, text))
+    except ValueError:
+        raise ValueError(f"{name} = {text!r} must be comma-separated numbers (Hz)") from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -51,7 +51,7 @@ from mbc_daq.core.glink import (
 )
 from mbc_daq.core.results import STATUS_FAILED, SweepSummary, write_json_atomic
 from mbc_plant import rig_topics as rt
-from mbc_plant.core.rig import ARMS, Rig
+from mbc_plant.core.rig import Rig
 from mbc_plant.private_graph import PrivateGraphError, init_context
 from mbc_plant.rig_node import rig_node_kwargs, startup_line
 from mbc_plant.ros_main import EXIT_INTERRUPTED, Executable, run_main
@@ -62,7 +62,7 @@ from mbc_plant.ros_params import (
     declare_all,
     reject_undeclared_overrides,
 )
-from mbc_profiles.core.doe import GRID_BOUNDS, paper_grid
+from mbc_profiles.core.doe import GRID_BOUNDS
 from mbc_profiles.core.trial import SWEEP_SAMPLE_RATES_HZ, SweepSettings
 from mbc_profiles.server_params import NOISE_SEED, T_R_S
 from mbc_profiles.sweep.console import headline, resume_command, trial_progress
@@ -75,7 +75,7 @@ from mbc_profiles.sweep.output import (
     software_versions,
     update_latest_link,
 )
-from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest
+from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, request_from_files
 from mbc_profiles.sweep.resume import (
     SUMMARY_NAME,
     OutputDirError,
@@ -85,12 +85,34 @@ from mbc_profiles.sweep.resume import (
     load_resume_state,
 )
 
+ARM_FILE = ParamSpec(
+    name="arm_file", default=(), kind=ParamKind.NAMES,
+    description="Arm file(s) (docs/ARM_AND_TASK_FILES.md): one path or a list [a.yaml, "
+                "b.yaml] of arms on one drive; empty = the paper's shipped arms L363, L500.")
+TASK_FILE = ParamSpec(
+    name="task_file", default=(), kind=ParamKind.NAMES,
+    description="Task file(s), one per arm of your own (a shipped arm without one keeps its "
+                "shipped task); empty = the shipped tasks.")
 ARMS_PARAM = ParamSpec(
-    name="arms", default=tuple(ARMS), kind=ParamKind.NAMES, choices=tuple(ARMS),
-    description="The arms of the design.")
+    name="arms", default=(), kind=ParamKind.NAMES,
+    description="The arms to run, by name; empty = every arm of the arm files.")
 FAMILIES = ParamSpec(
-    name="families", default=SWEEP_FAMILIES, kind=ParamKind.NAMES, choices=SWEEP_FAMILIES,
-    description="The profile families of the design (Modification-1/2/3).")
+    name="families", default=(), kind=ParamKind.NAMES, choices=SWEEP_FAMILIES,
+    description="The profile families to run (Modification-1/2/3); empty = each task's.")
+DESIGN_F1_HZ = ParamSpec(
+    name="design_f1_hz", default=None, kind=ParamKind.DOUBLES,
+    constraints="one value > 0 per arm run, in order",
+    description="Profile design frequency f1 (Hz) per arm; unset = the task's design_f1_hz "
+                "(the paper's: Table 2 simulated), else the arm model's own mode 1.")
+PLANT_F1_HZ = ParamSpec(
+    name="plant_f1_hz", default=None, kind=ParamKind.DOUBLES,
+    constraints="one value > 0 per arm run, in order",
+    description="Plant mode-1 calibration target (Hz) per arm; unset = the arm file's "
+                "calibration.mode1_target_hz (the paper's: Table 2 measured).")
+SWEEP_T_R_S = dataclasses.replace(
+    T_R_S, default=0.0, float_range=(0.0, 60.0),
+    description="Residual time t_r (s) after the motion, the window of the residual RMS; one "
+                "value for every trial; 0 = the task files' t_r_s (3 s for the paper's).")
 CONTROL_RATE_HZ = ParamSpec(
     name="control_rate_hz", default=Rig().control_rate_hz, float_range=(1.0, 1000.0),
     constraints="the speed-loop rate must be a multiple of it",
@@ -124,7 +146,8 @@ GRIDS: tuple[ParamSpec, ...] = tuple(
 """DoeGrid fields settable as double arrays; unset = the paper's grid of each arm."""
 
 SWEEP_PARAMETERS: tuple[ParamSpec, ...] = (
-    ARMS_PARAM, FAMILIES, T_R_S, CONTROL_RATE_HZ, DAQ_RATE_HZ, NOISE_RMS_MG, NOISE_SEED,
+    ARM_FILE, TASK_FILE, ARMS_PARAM, FAMILIES, DESIGN_F1_HZ, PLANT_F1_HZ, SWEEP_T_R_S,
+    CONTROL_RATE_HZ, DAQ_RATE_HZ, NOISE_RMS_MG, NOISE_SEED,
     CALIBRATE_PLANT, OUTPUT_DIR, REPORT, *OPTION_PARAMETERS, *GRIDS)
 """The sweep node's parameters: the design, where the results go, and how the graph runs
 (mbc_profiles.sweep.options: window … real_time are the server's, passed on to it)."""
@@ -194,13 +217,15 @@ class SweepNode(Node):
             glink = GLinkConfig(sample_rate_hz=daq_rate_hz, control_rate_hz=rig.control_rate_hz,
                                 noise_rms_mg=values[NOISE_RMS_MG.name],
                                 seed=values[NOISE_SEED.name])
-            settings = SweepSettings(t_r_s=values[T_R_S.name], rig=rig, glink=glink,
+            settings = SweepSettings(rig=rig, glink=glink,
                                      calibrate_plant=values[CALIBRATE_PLANT.name])
-            arm_keys: tuple[str, ...] = values[ARMS_PARAM.name]
-            arm_grids = tuple((key, dataclasses.replace(paper_grid(key), **grids))
-                              for key in arm_keys) if grids else ()
-            request = SweepRequest(arms=arm_keys, families=values[FAMILIES.name],
-                                   grids=arm_grids, settings=settings)
+            t_r_s: float = values[SWEEP_T_R_S.name]
+            request = request_from_files(
+                arm_files=values[ARM_FILE.name], task_files=values[TASK_FILE.name],
+                arms=values[ARMS_PARAM.name], families=values[FAMILIES.name],
+                grid_overrides=grids, design_f1_hz=values[DESIGN_F1_HZ.name] or (),
+                plant_f1_hz=values[PLANT_F1_HZ.name] or (), t_r_s=t_r_s or None,
+                base=settings)
         except ValueError as err:
             raise refuse(str(err)) from None
         try:

@@ -8,16 +8,20 @@ the analysis from t_m, t_r, the DAQ rate and the filter settings.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+from mbc_plant.core.arm_model import ArmModel, arm_to_json
 from mbc_plant.trial_descriptor import TrialDescriptor
 from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.records import trapezoid_durations
+from mbc_profiles.core.task import TaskDefinition, task_to_mapping
 from mbc_profiles.core.trial import SweepSettings, trial_glink_config
 
 
-def build_descriptor(trial: Trial, *, settings: SweepSettings, sweep_id: str,
+def build_descriptor(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None,
+                     settings: SweepSettings, sweep_id: str,
                      trial_index: int, bag_dir: Path,
                      progress_every_ticks: int) -> TrialDescriptor:
     """The descriptor of one feasible trial (its durations must be feasible)."""
@@ -41,6 +45,9 @@ def build_descriptor(trial: Trial, *, settings: SweepSettings, sweep_id: str,
         daq_range_g=config.range_g, daq_bits=config.bits, noise_rms_mg=config.noise_rms_mg,
         noise_seed=config.seed, cutoff_hz=settings.cutoff_hz,
         filter_order=settings.filter_order,
-        plant_calibrate_f1_hz=settings.plant_target_hz(trial.arm_key),
+        plant_calibrate_f1_hz=settings.plant_target_hz(arm),
         plant_n_modes=settings.n_modes, plant_n_elements=settings.n_elements,
+        arm_definition=arm_to_json(arm),
+        task_definition=json.dumps({} if task is None else task_to_mapping(task),
+                                   allow_nan=False, separators=(",", ":")),
         bag_dir=str(bag_dir), rig=rig)

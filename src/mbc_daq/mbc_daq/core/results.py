@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from mbc_daq.core.residual_metrics import ResidualMetrics
-from mbc_plant.core.rig import arm_case
 
 SCHEMA_VERSION = 1
 """The summary.json schema this code writes and reads."""
@@ -90,10 +89,10 @@ class TrialRecord:
         return r is not None and math.isfinite(r) and r >= 0.0
 
     @classmethod
-    def failed(cls, trial_id: str, *, arm: str, family: str, params: Mapping[str, float],
-               reason: str) -> TrialRecord:
+    def failed(cls, trial_id: str, *, arm: str, length_mm: int, family: str,
+               params: Mapping[str, float], reason: str) -> TrialRecord:
         """A trial that could not be run to the end (the error is the reason)."""
-        return cls(trial_id=trial_id, arm=arm, length_mm=arm_case(arm).length_mm,
+        return cls(trial_id=trial_id, arm=arm, length_mm=length_mm,
                    family=family, params=dict(params), status=STATUS_FAILED, feasible=True,
                    reason=reason, t_a_s=None, t_c_s=None, t_d_s=None, omega_max_radps=None,
                    peak_command_v=None, rms_mps2=None, saturation_count=0,

@@ -32,7 +32,6 @@ from mbc_daq.core.results import (
     SweepSummary,
     TrialRecord,
 )
-from mbc_plant.core.rig import ARMS
 
 if TYPE_CHECKING:  # the bag side imports rclpy; summary-only reports never need it
     from mbc_daq.offline.bag_analysis import BagAnalysis
@@ -85,11 +84,9 @@ def _bag_record(a: BagAnalysis, *, prior: TrialRecord | None,
     """A trial's record from its bag; what a bag does not record from the prior row."""
     d = a.descriptor
     assert d is not None
-    case = ARMS.get(d.arm)
     return TrialRecord(
         trial_id=d.trial_id, arm=d.arm,
-        length_mm=(prior.length_mm if prior is not None
-                   else case.length_mm if case is not None else 0),
+        length_mm=prior.length_mm if prior is not None else d.arm_model.length_mm,
         family=d.family, params=dict(d.params), status=STATUS_OK, feasible=True, reason="",
         t_a_s=d.t_a_s, t_c_s=d.t_c_s, t_d_s=d.t_d_s, omega_max_radps=d.omega_max_radps,
         peak_command_v=None if prior is None else prior.peak_command_v,
@@ -213,13 +210,12 @@ def _arms_from_bags(analyses: Sequence[BagAnalysis], references: Sequence[ArmRef
     out: list[ArmSummary] = []
     for ref in references:
         old = prior_arms.get(ref.arm)
-        case = ARMS.get(ref.arm)
         d = descriptors.get(ref.arm)
         theta_rad = None if d is None else d.theta_m_rad
         out.append(ArmSummary(
             arm=ref.arm,
             length_mm=(old.length_mm if old is not None
-                       else case.length_mm if case is not None else None),
+                       else d.arm_model.length_mm if d is not None else None),
             theta_m_deg=(old.theta_m_deg if old is not None
                          else None if theta_rad is None or not math.isfinite(theta_rad)
                          else math.degrees(theta_rad)),

@@ -9,8 +9,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from mbc_plant.arm_files import paper_arms
 from mbc_plant.core.modal import DEFAULT_N_ELEMENTS
-from mbc_plant.core.rig import ARMS, HarmonicDrive, Rig
+from mbc_plant.core.rig import HarmonicDrive, Rig
 from mbc_plant.core.table2 import ModalComparison, compare_with_table2
 
 
@@ -23,7 +24,8 @@ def _float(settings: Mapping[str, Any], key: str) -> float | None:
 
 def modal_comparisons(arm_keys: tuple[str, ...], *, settings: Mapping[str, Any]
                       ) -> tuple[ModalComparison, ...]:
-    """compare_with_table2 for every arm of the sweep the rig knows (others are skipped)."""
+    """compare_with_table2 for every arm of the sweep that is a shipped arm with published
+    (Table 2) frequencies; others are skipped."""
     stiffness = _float(settings, "joint_stiffness_nm_per_rad")
     gearbox = (HarmonicDrive() if stiffness is None
                else HarmonicDrive(stiffness_nm_per_rad=stiffness))
@@ -33,12 +35,13 @@ def modal_comparisons(arm_keys: tuple[str, ...], *, settings: Mapping[str, Any]
     targets = settings.get("plant_f1_hz")
     targets = targets if isinstance(targets, Mapping) else {}
     out = []
+    arms = paper_arms()
     for key in arm_keys:
-        if key not in ARMS:
+        if key not in arms or not arms[key].has_table2:
             continue
         target = targets.get(key)
         out.append(compare_with_table2(
-            ARMS[key], rig=rig, n_elements=n_elements,
+            arms[key], rig=rig, n_elements=n_elements,
             calibrate_f1_hz=None if not isinstance(target, int | float) else float(target)))
     return tuple(out)
 

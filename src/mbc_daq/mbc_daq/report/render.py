@@ -170,7 +170,7 @@ def _plotted_trials(ov: ArmOverview) -> list[tuple[str, TrialRecord]]:
 def _modal_caption(c: ModalComparison, settings: Mapping[str, Any]) -> str:
     targets = settings.get("plant_f1_hz")
     target = targets.get(c.arm.key) if isinstance(targets, Mapping) else None
-    f1 = c.arm.plant_f1_hz if target is None else float(target)
+    f1 = c.target_f1_hz if target is None else float(target)
     ran = "calibrated" if settings.get("calibrate_plant", True) else "first-principles"
     return (f"{c.arm.key} (L = {c.arm.length_mm} mm): calibrated bending stiffness × "
             f"{c.stiffness_scale:.4f} puts mode 1 at {f1:g} Hz; the sweep ran the {ran} "

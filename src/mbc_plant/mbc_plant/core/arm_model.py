@@ -112,6 +112,10 @@ def _material(s: Section) -> Ply:
     return Ply(**values)
 
 
+def _triple(values: tuple[float, ...] | None) -> tuple[float, float, float] | None:
+    return None if values is None else (values[0], values[1], values[2])
+
+
 def arm_from_mapping(data: Mapping[str, Any], *, source: str = "arm") -> ArmModel:
     """Validate a parsed arm file (or :func:`arm_to_mapping`'s dict) into an ArmModel."""
     top = Section(data, path="", source=source)
@@ -147,10 +151,11 @@ def arm_from_mapping(data: Mapping[str, Any], *, source: str = "arm") -> ArmMode
     sensor = top.section("sensor", what="mass_kg, distance_from_tip_m and its inertia")
     mass = sensor.number("mass_kg", unit="kg", ge=0.0)
     from_tip = sensor.number("distance_from_tip_m", unit="m", ge=0.0, le=length)
-    inertias = sensor.numbers("rotary_inertias_kgm2", unit="kg·m²", length=3, ge=0.0,
-                              optional=True)
+    inertias = _triple(sensor.numbers("rotary_inertias_kgm2", unit="kg·m²", length=3, ge=0.0,
+                                      optional=True))
     if inertias is None:
-        housing = sensor.numbers("housing_m", unit="m", length=3, ge=0.0)
+        housing = _triple(sensor.numbers("housing_m", unit="m", length=3, ge=0.0))
+        assert housing is not None
         mount = sensor.number("mount_offset_m", unit="m", ge=0.0, le=1.0)
     else:
         housing, mount = (0.0, 0.0, 0.0), 0.0  # unused: the inertias are given

@@ -224,62 +224,6 @@ class ArmGeometry:
 
 
 @dataclass(frozen=True)
-class ArmCase:
-    """An arm of the paper with its motion task and its Table 2 frequencies."""
-
-    key: str
-    geometry: ArmGeometry
-    theta_m_rad: float
-    t_m_s: float
-    table2_sim_hz: tuple[float, float, float]
-    table2_exp_hz: tuple[float, float, float]
-
-    @property
-    def length_mm(self) -> int:
-        return round(self.geometry.length_m * 1000.0)
-
-    @property
-    def design_f1_hz(self) -> float:
-        """Default profile design frequency: the simulation column (SPEC §3)."""
-        return self.table2_sim_hz[0]
-
-    @property
-    def plant_f1_hz(self) -> float:
-        """Default plant calibration target: the experiment column (SPEC §3)."""
-        return self.table2_exp_hz[0]
-
-
-ARMS: dict[str, ArmCase] = {
-    "L363": ArmCase(
-        key="L363",
-        geometry=ArmGeometry(length_m=0.363),
-        theta_m_rad=math.radians(60.0),
-        t_m_s=1.0,
-        table2_sim_hz=(6.839, 45.804, 82.004),
-        table2_exp_hz=(6.850, 46.920, 84.307),
-    ),
-    "L500": ArmCase(
-        key="L500",
-        geometry=ArmGeometry(length_m=0.500),
-        theta_m_rad=math.radians(75.0),
-        t_m_s=1.5,
-        table2_sim_hz=(4.173, 28.011, 44.538),
-        table2_exp_hz=(4.187, 29.952, 46.025),
-    ),
-}
-"""The paper's two arms, keyed by the id prefix used in trial ids."""
-
-
-def arm_case(key: str) -> ArmCase:
-    """Look up an arm by key ('L363', 'L500'); the error lists the known keys."""
-    try:
-        return ARMS[key]
-    except KeyError:
-        raise RigParameterError(
-            f"unknown arm {key!r}; known arms: {', '.join(sorted(ARMS))}") from None
-
-
-@dataclass(frozen=True)
 class Rig:
     """Everything between the myRIO output and the arm root."""
 

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mbc_plant.core.modal import DEFAULT_N_ELEMENTS, NamedMode, all_modes, calibrate_stiffness_scale
-from mbc_plant.core.rig import ArmCase, Rig
+from mbc_plant.core.arm_model import ArmModel
+from mbc_plant.core.modal import (
+    DEFAULT_N_ELEMENTS,
+    NamedMode,
+    all_modes,
+    calibrate_stiffness_scale,
+    in_plane_modes,
+)
+from mbc_plant.core.rig import Rig
 
 
 @dataclass(frozen=True)
@@ -32,13 +39,20 @@ class ModeRow:
 
 @dataclass(frozen=True)
 class ModalComparison:
-    arm: ArmCase
+    arm: ArmModel
     stiffness_scale: float
     target_f1_hz: float
     rows: tuple[ModeRow, ...]
 
 
-def compare_with_table2(arm: ArmCase, *, rig: Rig | None = None, max_hz: float = 150.0,
+def in_plane_f1_hz(arm: ArmModel, *, k_m: float, n_elements: int) -> float:
+    """The arm model's own (first-principles) mode 1 on a joint of stiffness k_m."""
+    modes = in_plane_modes(arm.geometry, joint_stiffness_nm_per_rad=k_m, n_modes=1,
+                           n_elements=n_elements)
+    return float(modes.frequencies_hz[0])
+
+
+def compare_with_table2(arm: ArmModel, *, rig: Rig | None = None, max_hz: float = 150.0,
                         calibrate_f1_hz: float | None = None,
                         n_elements: int = DEFAULT_N_ELEMENTS) -> ModalComparison:
     """Model modes up to max_hz for one arm, each paper mode matched to the nearest model mode.
@@ -49,9 +63,12 @@ def compare_with_table2(arm: ArmCase, *, rig: Rig | None = None, max_hz: float =
     calibrated column scales every modulus of the laminate by the same factor
     (a calibration of the material), so out-of-plane and torsion modes move too.
     """
-    rig = rig if rig is not None else Rig()
+    rig = rig if rig is not None else arm.rig()
     k_m = rig.gearbox.stiffness_nm_per_rad
-    target = arm.plant_f1_hz if calibrate_f1_hz is None else calibrate_f1_hz
+    sim_hz, exp_hz = arm.published_sim_hz or (), arm.published_exp_hz or ()
+    target = calibrate_f1_hz if calibrate_f1_hz is not None else arm.calibrate_f1_hz
+    if target is None:
+        target = exp_hz[0] if exp_hz else in_plane_f1_hz(arm, k_m=k_m, n_elements=n_elements)
     scale = calibrate_stiffness_scale(arm.geometry, target_f1_hz=target,
                                       joint_stiffness_nm_per_rad=k_m, n_elements=n_elements)
     raw = all_modes(arm.geometry, joint_stiffness_nm_per_rad=k_m, n_elements=n_elements)
@@ -59,7 +76,7 @@ def compare_with_table2(arm: ArmCase, *, rig: Rig | None = None, max_hz: float =
                     stiffness_scale=scale)
     by_key = {(m.kind, m.order): m for m in cal}
     matched: dict[tuple[str, int], int] = {}
-    for i, paper_hz in enumerate(arm.table2_exp_hz):
+    for i, paper_hz in enumerate(exp_hz):
         nearest: NamedMode = min(raw, key=lambda m: abs(m.frequency_hz - paper_hz))
         matched.setdefault((nearest.kind, nearest.order), i)
     rows = []
@@ -73,8 +90,8 @@ def compare_with_table2(arm: ArmCase, *, rig: Rig | None = None, max_hz: float =
             excited_by_planar_motion=mode.excited_by_planar_motion,
             first_principles_hz=mode.frequency_hz, calibrated_hz=by_key[key].frequency_hz,
             paper_mode=None if paper is None else paper + 1,
-            paper_sim_hz=None if paper is None else arm.table2_sim_hz[paper],
-            paper_exp_hz=None if paper is None else arm.table2_exp_hz[paper]))
+            paper_sim_hz=None if paper is None else sim_hz[paper],
+            paper_exp_hz=None if paper is None else exp_hz[paper]))
     return ModalComparison(arm=arm, stiffness_scale=scale, target_f1_hz=target,
                            rows=tuple(rows))
 

@@ -1,10 +1,11 @@
-"""The paper's design of experiments (SPEC §3 table) as a generator of trials.
+"""A design of experiments (SPEC §3 table) as a generator of trials.
 
-Per arm (task θ_m, t_m from ``mbc_plant.core.rig.ARMS``), in this order:
-Modification-1 over r_z × ζ × r_c (r_z outermost, r_c innermost), then
-Modification-2 over r_n, then Modification-3 over r_z × ζ. Arms come in the
-order asked for (default: the order of ``ARMS``, L363 then L500). Infeasible
-designs are yielded too, carrying their reason, so that every row is reported.
+Per arm (its task's θ_m, t_m and design f1), family by family in the order given (the
+paper's: M1, M2, M3), each over the product of its parameters' grids in the family's
+parameter order, the first outermost: Modification-1 over r_z × ζ × r_c (r_c innermost),
+Modification-2 over r_n, Modification-3 over r_z × ζ. Infeasible designs are yielded too,
+carrying their reason, so that every row is reported. The paper's arms and tasks are files
+(mbc_profiles.paper_design reads them); this module reads none.
 
 Trial ids read ``<arm>-<family>-<params>``, e.g. ``L363-M1-rz2-z0.3-rc0``,
 ``L363-M2-rn1.5``, ``L500-M3-rz1-z0.1``. Numbers are printed with at most 10
@@ -19,15 +20,16 @@ analysis: :func:`reference_candidate_ids` gives the ids to choose from.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from mbc_plant.core.rig import ARMS, arm_case
 from mbc_profiles.core.families import (
     MoveTask,
     build_profile,
     family_params,
+    family_spec,
     format_number,
     trial_id,
 )
@@ -88,26 +90,25 @@ def _grid(name: str, values: Iterable[float]) -> tuple[float, ...]:
     return grid
 
 
-PAPER_R_Z: tuple[float, ...] = (1.0, 2.0, 3.0)
-PAPER_ZETA: tuple[float, ...] = tuple(i / 10 for i in range(1, 10))
-PAPER_R_C: tuple[float, ...] = (0.0, 2.0)
-PAPER_R_N_MAX: dict[str, float] = {"L363": 3.0, "L500": 10.0}
-"""Largest r_n of the paper's Modification-2 grid per arm (step 0.5 from 0)."""
+_PAPER_R_Z: tuple[float, ...] = (1.0, 2.0, 3.0)
+_PAPER_ZETA: tuple[float, ...] = tuple(i / 10 for i in range(1, 10))
+_PAPER_R_C: tuple[float, ...] = (0.0, 2.0)
 
 
 @dataclass(frozen=True)
 class DoeGrid:
     """One arm's parameter grids, validated and frozen as tuples.
 
-    The default m2_r_n is L363's (0…3); use :func:`paper_grid` for an arm's own grid.
+    The defaults are the L363 grid, for grids built in code (tests); a sweep's grids come
+    from its task files (mbc_profiles.core.task), the paper's from the shipped ones.
     """
 
-    m1_r_z: tuple[float, ...] = PAPER_R_Z
-    m1_zeta: tuple[float, ...] = PAPER_ZETA
-    m1_r_c: tuple[float, ...] = PAPER_R_C
+    m1_r_z: tuple[float, ...] = _PAPER_R_Z
+    m1_zeta: tuple[float, ...] = _PAPER_ZETA
+    m1_r_c: tuple[float, ...] = _PAPER_R_C
     m2_r_n: tuple[float, ...] = field(default_factory=lambda: paper_r_n(3.0))
-    m3_r_z: tuple[float, ...] = PAPER_R_Z
-    m3_zeta: tuple[float, ...] = PAPER_ZETA
+    m3_r_z: tuple[float, ...] = _PAPER_R_Z
+    m3_zeta: tuple[float, ...] = _PAPER_ZETA
 
     def __post_init__(self) -> None:
         for name in GRID_BOUNDS:
@@ -130,12 +131,13 @@ def paper_r_n(r_n_max: float, *, step: float = 0.5) -> tuple[float, ...]:
     return tuple(k * step for k in range(count))
 
 
-def paper_grid(arm_key: str) -> DoeGrid:
-    """The SPEC §3 grid of an arm (M2 r_n up to 3 for L363, up to 10 for L500)."""
-    arm_case(arm_key)  # unknown arm: error listing the known ones
-    if arm_key not in PAPER_R_N_MAX:
-        raise DoeError(f"the paper gives no grid for arm {arm_key!r}; pass grid= explicitly")
-    return DoeGrid(m2_r_n=paper_r_n(PAPER_R_N_MAX[arm_key]))
+def grid_field(family: str, param: str) -> str:
+    """The DoeGrid field of a family's parameter: 'm1_r_z'."""
+    return f"{family.lower()}_{param}"
+
+
+GRID_FAMILIES: tuple[str, ...] = (Family.M1.value, Family.M2.value, Family.M3.value)
+"""The families a DoeGrid holds grids for."""
 
 
 @dataclass(frozen=True)
@@ -163,53 +165,23 @@ def make_trial(arm_key: str, family: str, params: Mapping[str, float], *,
                  params=values, task=task, profile=build_profile(family, values, task))
 
 
-def arm_trials(arm_key: str, *, grid: DoeGrid | None = None,
-               f1_hz: float | None = None) -> Iterator[Trial]:
-    """The trials of one arm: M1, M2, M3 in the table's nested-loop order.
-
-    f1_hz defaults to the arm's ``design_f1_hz`` (Table 2 simulation column).
-    """
-    arm = arm_case(arm_key)
-    g = grid if grid is not None else paper_grid(arm_key)
-    f1 = arm.design_f1_hz if f1_hz is None else f1_hz
-    if not (math.isfinite(f1) and f1 > 0.0):
-        raise DoeError(f"f1_hz = {f1_hz!r} is outside the allowed range (0, inf)")
-    task = MoveTask(theta_m_rad=arm.theta_m_rad, t_m_s=arm.t_m_s, design_f1_hz=f1)
-
-    def make(family: Family, **params: float) -> Trial:
-        return make_trial(arm_key, family.value, params, task=task)
-
-    for r_z in g.m1_r_z:
-        for zeta in g.m1_zeta:
-            for r_c in g.m1_r_c:
-                yield make(Family.M1, r_z=r_z, zeta=zeta, r_c=r_c)
-    for r_n in g.m2_r_n:
-        yield make(Family.M2, r_n=r_n)
-    for r_z in g.m3_r_z:
-        for zeta in g.m3_zeta:
-            yield make(Family.M3, r_z=r_z, zeta=zeta)
+def grid_trials(arm_key: str, *, task: MoveTask, grid: DoeGrid,
+                families: Sequence[str] = GRID_FAMILIES) -> Iterator[Trial]:
+    """The trials of one arm: each family in order, over the product of its grids."""
+    f1 = task.design_f1_hz
+    if f1 is None or not (math.isfinite(f1) and f1 > 0.0):
+        raise DoeError(f"design_f1_hz = {f1!r} is outside the allowed range (0, inf)")
+    for family in families:
+        if family not in GRID_FAMILIES:
+            raise DoeError(f"no grid for family {family!r}; grids exist for "
+                           f"{', '.join(GRID_FAMILIES)}")
+        names = family_spec(family).param_names
+        axes = [getattr(grid, grid_field(family, name)) for name in names]
+        for values in itertools.product(*axes):
+            yield make_trial(arm_key, family, dict(zip(names, values, strict=True)), task=task)
 
 
-def paper_doe(*, arms: Sequence[str] | None = None, grids: Mapping[str, DoeGrid] | None = None,
-              f1_hz: Mapping[str, float] | None = None) -> Iterator[Trial]:
-    """The default sweep: every arm (default: all of ``ARMS`` in order), M1, M2, M3.
-
-    ``grids`` and ``f1_hz`` override the paper's grid / design frequency per arm key.
-    """
-    keys = tuple(ARMS) if arms is None else tuple(arms)
-    if not keys:
-        raise DoeError("arms is empty: give at least one arm key")
-    if len(set(keys)) != len(keys):
-        raise DoeError(f"arms {keys!r} repeats an arm: trial ids would clash")
-    for mapping_name, mapping in (("grids", grids), ("f1_hz", f1_hz)):
-        extra = sorted(set(mapping or {}) - set(keys))
-        if extra:
-            raise DoeError(f"{mapping_name} names arms not in the sweep: {', '.join(extra)}")
-    for key in keys:
-        yield from arm_trials(key, grid=(grids or {}).get(key), f1_hz=(f1_hz or {}).get(key))
-
-
-def reference_candidate_ids(arm_key: str, *, grid: DoeGrid | None = None,
+def reference_candidate_ids(arm_key: str, *, grid: DoeGrid,
                             r_z: float = REFERENCE_R_Z,
                             zeta: float = REFERENCE_ZETA) -> tuple[str, ...]:
     """Ids of the reference candidates: M1 at (r_z, ζ) for every r_c of the grid.
@@ -217,8 +189,7 @@ def reference_candidate_ids(arm_key: str, *, grid: DoeGrid | None = None,
     The analysis picks the one with the larger residual RMS (SPEC §3). Raises
     when the grid does not contain the reference point.
     """
-    arm_case(arm_key)
-    g = grid if grid is not None else paper_grid(arm_key)
+    g = grid
     if not any(format_number(v) == format_number(r_z) for v in g.m1_r_z) or not any(
             format_number(v) == format_number(zeta) for v in g.m1_zeta):
         raise DoeError(

@@ -16,6 +16,7 @@ and of the record's ``params``.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -143,6 +144,27 @@ def trial_id(arm_key: str, tag: str, params: Mapping[str, float]) -> str:
     values = family_params(tag, params)
     fields = [f"{p.id_tag}{format_number(values[p.name])}" for p in family_spec(tag).params]
     return "-".join([arm_key, tag, *fields])
+
+
+_ID_NUMBER = r"(-?(?:\d+\.?\d*|\.\d+)(?:e-?\d+)?)"
+
+
+def parse_trial_id(text: str) -> tuple[str, str, dict[str, float]]:
+    """(arm, family tag, parameters) of a trial id of any registered family, on the grid or
+    not: 'L363-M2-rn1.25' → ('L363', 'M2', {'r_n': 1.25}). FamilyError says what is wrong."""
+    parts = text.split("-", 2)
+    if len(parts) < 2:
+        raise FamilyError(f"trial id {text!r} is not <arm>-<family>-<parameters>, e.g. "
+                          "L363-M2-rn1.5")
+    arm, tag = parts[0], parts[1]
+    spec = family_spec(tag)
+    rest = parts[2] if len(parts) == 3 else ""
+    pattern = "-".join(re.escape(p.id_tag) + _ID_NUMBER for p in spec.params)
+    match = re.fullmatch(pattern, rest)
+    if match is None:
+        example = "-".join(f"{p.id_tag}<{p.name}>" for p in spec.params)
+        raise FamilyError(f"trial id {text!r}: family {tag} ids read {arm}-{tag}-{example}")
+    return arm, tag, {p.name: float(v) for p, v in zip(spec.params, match.groups(), strict=True)}
 
 
 def _f1(task: MoveTask) -> float:

@@ -23,9 +23,10 @@ from mbc_daq.core.results import (
     SweepSummary,
     TrialRecord,
 )
-from mbc_plant.core.modal import in_plane_modes
+from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.plant import PlantModel
-from mbc_plant.core.rig import arm_case
+from mbc_plant.core.table2 import in_plane_f1_hz
+from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.profiles import ProfileDesign
 from mbc_profiles.core.trial import SweepSettings, TrialRun
@@ -43,7 +44,7 @@ def trapezoid_durations(profile: MotionProfile) -> tuple[float, float, float] | 
     return None
 
 
-def record_from_run(run: TrialRun, *, bag: str | None = None) -> TrialRecord:
+def record_from_run(run: TrialRun, *, length_mm: int, bag: str | None = None) -> TrialRecord:
     """The record of a trial as the batch engine ran it (the graph adds its live figures)."""
     trial = run.trial
     profile = trial.profile
@@ -53,7 +54,7 @@ def record_from_run(run: TrialRun, *, bag: str | None = None) -> TrialRecord:
     return TrialRecord(
         trial_id=trial.trial_id,
         arm=trial.arm_key,
-        length_mm=arm_case(trial.arm_key).length_mm,
+        length_mm=length_mm,
         family=trial.family,
         params=dict(trial.params),
         status=STATUS_OK if run.feasible else STATUS_INFEASIBLE,
@@ -107,7 +108,8 @@ def settings_dict(settings: SweepSettings) -> dict[str, Any]:
 
 
 def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
-              plants: Mapping[str, PlantModel], design_f1_hz: Mapping[str, float],
+              plants: Mapping[str, PlantModel], arms: Mapping[str, ArmModel],
+              tasks: Mapping[str, MoveTask],
               sweep_id: str, engine: str, software: Mapping[str, str],
               missing_trials: Iterable[str] = ()) -> SweepSummary:
     """Attach references and reduction ratios (per arm) and the per-arm facts."""
@@ -118,18 +120,17 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
                                      is_reference=by_id[r.trial_id].is_reference,
                                      note=by_id[r.trial_id].note)
                  for r in records)
-    arms = []
+    summaries = []
     for arm_key, plant in plants.items():
-        arm = arm_case(arm_key)
+        arm, task = arms[arm_key], tasks[arm_key]
         ref = report.reference(arm_key) if any(r.arm == arm_key for r in records) else None
-        uncalibrated = in_plane_modes(arm.geometry,
-                                      joint_stiffness_nm_per_rad=plant.modes.joint_stiffness_nm_per_rad,
-                                      n_modes=1, n_elements=plant.n_elements)
-        arms.append(ArmSummary(
-            arm=arm_key, length_mm=arm.length_mm, theta_m_deg=math.degrees(arm.theta_m_rad),
-            t_m_s=arm.t_m_s, design_f1_hz=design_f1_hz[arm_key],
+        uncalibrated_hz = in_plane_f1_hz(arm, k_m=plant.modes.joint_stiffness_nm_per_rad,
+                                         n_elements=plant.n_elements)
+        summaries.append(ArmSummary(
+            arm=arm_key, length_mm=arm.length_mm, theta_m_deg=math.degrees(task.theta_m_rad),
+            t_m_s=task.t_m_s, design_f1_hz=task.design_f1_hz,
             plant_f1_hz=float(plant.modes.frequencies_hz[0]),
-            plant_f1_uncalibrated_hz=float(uncalibrated.frequencies_hz[0]),
+            plant_f1_uncalibrated_hz=uncalibrated_hz,
             plant_f1_calibrated_hz=(float(plant.modes.frequencies_hz[0])
                                     if plant.calibrated_to_f1_hz is not None else None),
             stiffness_scale=plant.modes.stiffness_scale,
@@ -139,5 +140,5 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
             reference_note="" if ref is None else ref.note))
     missing = tuple(missing_trials)
     return SweepSummary(sweep_id=sweep_id, engine=engine, software=dict(software),
-                        settings=settings_dict(settings), arms=tuple(arms), trials=rows,
+                        settings=settings_dict(settings), arms=tuple(summaries), trials=rows,
                         complete=not missing, missing_trials=missing)

@@ -22,12 +22,18 @@ from dataclasses import dataclass
 from typing import Any
 
 from mbc_plant.core.definition_io import DefinitionError, Section, load_yaml_mapping
-from mbc_profiles.core.doe import GRID_BOUNDS, REFERENCE_R_Z, REFERENCE_ZETA, DoeError, DoeGrid
+from mbc_profiles.core.doe import (
+    GRID_BOUNDS,
+    GRID_FAMILIES,
+    REFERENCE_R_Z,
+    REFERENCE_ZETA,
+    DoeError,
+    DoeGrid,
+    grid_field,
+)
 from mbc_profiles.core.families import family_spec
 
 TASK_FILE_VERSION = 1
-GRID_FAMILIES = ("M1", "M2", "M3")
-"""The families a task file gives grids for (their DoeGrid fields: m1_r_z, …)."""
 
 
 class TaskError(DefinitionError):
@@ -54,11 +60,6 @@ class TaskDefinition:
     @property
     def theta_m_rad(self) -> float:
         return math.radians(self.theta_m_deg)
-
-
-def grid_field(family: str, param: str) -> str:
-    """The DoeGrid field of a family's parameter: 'm1_r_z'."""
-    return f"{family.lower()}_{param}"
 
 
 def _grid_values(s: Section, key: str, *, family: str) -> tuple[float, ...]:

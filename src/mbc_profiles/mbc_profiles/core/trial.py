@@ -17,9 +17,10 @@ import numpy as np
 from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S, ResidualRms, residual_rms
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER
 from mbc_daq.core.glink import GLINK_SAMPLE_RATES_HZ, GLinkConfig, GLinkSamples, glink_batch
+from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.modal import DEFAULT_N_ELEMENTS, DEFAULT_N_MODES
 from mbc_plant.core.plant import PlantModel, PlantOutputs, simulate
-from mbc_plant.core.rig import Rig, arm_case
+from mbc_plant.core.rig import Rig
 from mbc_profiles.core.command import CommandBlock, RigCheck, check_rig_limits, command_batch
 from mbc_profiles.core.doe import Trial
 
@@ -42,7 +43,8 @@ class SweepSettings:
     glink: GLinkConfig = field(default_factory=GLinkConfig)
     """Its seed is the sweep's noise seed; each trial derives its own from it."""
     calibrate_plant: bool = True
-    """Calibrate each arm's mode 1 to plant_f1_hz (default: Table 2 experiment)."""
+    """Calibrate each arm's mode 1 to plant_f1_hz (default: its arm file's calibration
+    target; an arm without one runs first-principles)."""
     plant_f1_hz: tuple[tuple[str, float], ...] = ()
     """Per-arm override of the calibration target, e.g. (("L363", 6.9),)."""
     n_modes: int = DEFAULT_N_MODES
@@ -66,19 +68,19 @@ class SweepSettings:
         if not 1 <= self.filter_order <= 8:
             raise SweepSettingsError(f"filter_order = {self.filter_order!r} is outside [1, 8]")
         for key, f1 in self.plant_f1_hz:
-            arm_case(key)
             if not (math.isfinite(f1) and f1 > 0.0):
                 raise SweepSettingsError(f"plant_f1_hz[{key}] = {f1!r} must be > 0 Hz")
 
-    def plant_target_hz(self, arm_key: str) -> float | None:
+    def plant_target_hz(self, arm: ArmModel) -> float | None:
         """Mode-1 calibration target of an arm's plant, None when uncalibrated."""
         if not self.calibrate_plant:
             return None
-        return dict(self.plant_f1_hz).get(arm_key, arm_case(arm_key).plant_f1_hz)
+        return dict(self.plant_f1_hz).get(arm.key, arm.calibrate_f1_hz)
 
-    def build_plant(self, arm_key: str) -> PlantModel:
-        return PlantModel.build(arm_case(arm_key).geometry, rig=self.rig,
-                                calibrate_f1_hz=self.plant_target_hz(arm_key),
+    def build_plant(self, arm: ArmModel) -> PlantModel:
+        """The arm's plant on this sweep's rig (the request checks the arm's drive is it)."""
+        return PlantModel.build(arm.geometry, rig=self.rig,
+                                calibrate_f1_hz=self.plant_target_hz(arm),
                                 n_modes=self.n_modes, n_elements=self.n_elements)
 
 

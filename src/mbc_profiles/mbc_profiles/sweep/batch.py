@@ -40,10 +40,10 @@ class _ArmOutputs:
         return simulate(self._plant, command_v)
 
 
-def _failed(trial: Trial, error: Exception) -> TrialRecord:
+def _failed(trial: Trial, error: Exception, *, length_mm: int) -> TrialRecord:
     last = traceback.extract_tb(error.__traceback__)[-1]
     return TrialRecord.failed(
-        trial.trial_id, arm=trial.arm_key, family=trial.family,
+        trial.trial_id, arm=trial.arm_key, length_mm=length_mm, family=trial.family,
         params=trial.params,
         reason=f"{type(error).__name__}: {error} (at {last.filename}:{last.lineno})")
 
@@ -59,7 +59,8 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
     """
     settings = request.settings
     trials = request.trials()
-    plants: dict[str, PlantModel] = {key: settings.build_plant(key) for key in request.arms}
+    plants: dict[str, PlantModel] = {key: settings.build_plant(request.arm(key))
+                                     for key in request.arms}
     by_arm: dict[str, list[int]] = {}
     for i, trial in enumerate(trials):
         by_arm.setdefault(trial.arm_key, []).append(i)
@@ -67,12 +68,13 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
     done = 0
     for arm_key, indices in by_arm.items():
         plant = plants[arm_key]
+        length_mm = request.arm(arm_key).length_mm
         plans: dict[int, TrialPlan] = {}
         for i in indices:
             try:
                 plans[i] = plan_trial(trials[i], plant=plant, settings=settings)
             except Exception as error:  # one trial's failure must not end the sweep
-                records[i] = _failed(trials[i], error)
+                records[i] = _failed(trials[i], error, length_mm=length_mm)
         outputs = _ArmOutputs(plant, [plan.command.volts_v for plan in plans.values()
                                       if plan.command is not None])
         for i in indices:
@@ -85,13 +87,14 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
             try:
                 run = finish_trial(plan, None if plan.command is None
                                    else outputs.next(plan.command.volts_v), settings=settings)
-                records[i] = record_from_run(run)
+                records[i] = record_from_run(run, length_mm=length_mm)
             except Exception as error:  # one trial's failure must not end the sweep
-                records[i] = _failed(trials[i], error)
+                records[i] = _failed(trials[i], error, length_mm=length_mm)
     if progress is not None and trials:
         progress(len(trials), len(trials), trials[-1])
     return summarise([records[i] for i in range(len(trials))], settings=settings, plants=plants,
-                     design_f1_hz={a: request.design_f1(a) for a in request.arms},
+                     arms={a: request.arm(a) for a in request.arms},
+                     tasks={a: request.move_task(a) for a in request.arms},
                      sweep_id=sweep_id, engine="batch", software=software_versions())
 
 __all__ = ["run_batch_sweep"]

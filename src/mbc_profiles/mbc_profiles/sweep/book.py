@@ -54,7 +54,8 @@ class SweepBook:
         missing = [t.trial_id for i, t in enumerate(self.trials) if self.record(i) is None]
         request = self.request
         summary = summarise(rows, settings=request.settings, plants=self.plants,
-                            design_f1_hz={a: request.design_f1(a) for a in request.arms},
+                            arms={a: request.arm(a) for a in request.arms},
+                            tasks={a: request.move_task(a) for a in request.arms},
                             sweep_id=self.sweep_id, engine="graph", software=software_versions(),
                             missing_trials=missing)
         return dataclasses.replace(summary, extra={"request": request_identity(request)})

@@ -99,7 +99,8 @@ def run_on_pool(book: SweepBook, pool: TrialPool, *,
         try:
             planned = prepare(i, trial)
         except Exception as error:  # e.g. a bag directory holding a user's files
-            book.add(i, failed_record(trial, error_reason(error)))
+            book.add(i, failed_record(trial, error_reason(error), length_mm=book.request.arm(
+                trial.arm_key).length_mm))
             if on_failure == ON_FAILURE_STOP:
                 return trial.trial_id  # nothing is started, the rest missing
             continue

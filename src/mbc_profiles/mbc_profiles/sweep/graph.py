@@ -75,14 +75,17 @@ def run_graph_sweep(request: SweepRequest, options: GraphSweepOptions = DEFAULT_
     ``jobs`` = 1 and summary.json lists them in design order.
     """
     settings = request.settings
-    plants: dict[str, PlantModel] = {key: settings.build_plant(key) for key in request.arms}
+    plants: dict[str, PlantModel] = {key: settings.build_plant(request.arm(key))
+                                     for key in request.arms}
     kept = dict(resume.kept) if resume is not None else {}
     book = SweepBook(request, sweep_id=sweep_id, plants=plants, kept=kept)
     start = time.monotonic()
 
     def prepare(index: int, trial: Trial) -> PlannedTrial:
         clear_bag_dir(output_dir / trial.trial_id, output_dir=output_dir)
-        return plan_trial(trial, plant=plants[trial.arm_key], settings=settings,
+        return plan_trial(trial, arm=request.arm(trial.arm_key),
+                          task=request.task(trial.arm_key), plant=plants[trial.arm_key],
+                          settings=settings,
                           sweep_id=sweep_id, trial_index=index, output_dir=output_dir,
                           progress_every=options.progress_every)
 

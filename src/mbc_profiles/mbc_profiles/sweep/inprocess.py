@@ -63,7 +63,8 @@ def run_in_process(book: SweepBook, *, make_runner: Callable[[], GraphRunner],
                 if not runner.context.ok():  # the error is the shutdown's: not a result
                     break
                 interrupted_bag = None
-                record = failed_record(trial, error_reason(error))
+                record = failed_record(trial, error_reason(error), length_mm=book.request.arm(
+                    trial.arm_key).length_mm)
             book.add(i, record)
             if record.status == STATUS_FAILED and on_failure == ON_FAILURE_STOP:
                 stopped_on = trial.trial_id  # this trial is recorded; the rest are missing

@@ -20,12 +20,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mbc_daq.core.results import TrialRecord, metrics_from_mapping
+from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.plant import PlantModel
 from mbc_plant.core.rig import Rig
 from mbc_plant.rig_reports import TrialResult
 from mbc_plant.trial_descriptor import TrialDescriptor
 from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.records import record_from_run
+from mbc_profiles.core.task import TaskDefinition
 from mbc_profiles.core.trial import SweepSettings, TrialRun, check_trial
 from mbc_profiles.trial_msg import build_descriptor
 
@@ -81,18 +83,20 @@ class PlannedTrial:
     """Where its bag goes, as the caller gave output_dir (the descriptor has it absolute)."""
 
 
-def plan_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings, sweep_id: str,
-               trial_index: int, output_dir: Path, progress_every: int) -> PlannedTrial:
+def plan_trial(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None, plant: PlantModel,
+               settings: SweepSettings, sweep_id: str, trial_index: int, output_dir: Path,
+               progress_every: int) -> PlannedTrial:
     """Check a trial's feasibility and, if feasible, build its descriptor and server job."""
     rig_check = check_trial(trial, plant=plant, settings=settings)
     base = record_from_run(TrialRun(trial=trial, rig_check=rig_check, command=None,
-                                    plant=None, samples=None, residual=None))
+                                    plant=None, samples=None, residual=None),
+                           length_mm=arm.length_mm)
     bag_dir = output_dir / trial.trial_id
     if not rig_check.feasible:
         return PlannedTrial(index=trial_index, trial=trial, base=base, job=None, bag_dir=bag_dir)
     # Absolute for the analyzer (it may run in another process and directory); the record
     # keeps the path as the caller gave it (relative to the sweep's working directory).
-    descriptor = build_descriptor(trial, settings=settings, sweep_id=sweep_id,
+    descriptor = build_descriptor(trial, arm=arm, task=task, settings=settings, sweep_id=sweep_id,
                                   trial_index=trial_index, bag_dir=bag_dir.absolute(),
                                   progress_every_ticks=progress_every)
     job = TrialJob(trial=trial, rig=settings.rig, t_r_s=settings.t_r_s, descriptor=descriptor)
@@ -110,12 +114,13 @@ def longest_first(planned: PlannedTrial) -> tuple[int, int]:
 def record_of_outcome(planned: PlannedTrial, outcome: TrialOutcome) -> TrialRecord:
     """The results row of a trial that ran: the analyzer's figures, or failed with the reason."""
     if not outcome.ok or outcome.result is None:
-        return failed_record(planned.trial, outcome.reason)
+        return failed_record(planned.trial, outcome.reason, length_mm=planned.base.length_mm)
     return record_from_result(planned.base, outcome.result, bag=str(planned.bag_dir))
 
 
-def failed_record(trial: Trial, reason: str) -> TrialRecord:
-    return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, family=trial.family,
+def failed_record(trial: Trial, reason: str, *, length_mm: int) -> TrialRecord:
+    return TrialRecord.failed(trial.trial_id, arm=trial.arm_key, length_mm=length_mm,
+                              family=trial.family,
                               params=trial.params, reason=reason)
 
 

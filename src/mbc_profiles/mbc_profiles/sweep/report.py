@@ -32,7 +32,8 @@ class BatchHistories:
 
     def _plant(self, arm_key: str) -> PlantModel:
         if arm_key not in self._plants:
-            self._plants[arm_key] = self._request.settings.build_plant(arm_key)
+            self._plants[arm_key] = self._request.settings.build_plant(
+                self._request.arm(arm_key))
         return self._plants[arm_key]
 
     def __call__(self, trial_id: str) -> TrialHistory:

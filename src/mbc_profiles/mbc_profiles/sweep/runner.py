@@ -24,11 +24,13 @@ from mbc_daq.analyzer_node import AnalyzerNode
 from mbc_daq.core.results import TrialRecord
 from mbc_daq.glink_node import GLinkNode
 from mbc_plant import rig_topics as rt
+from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.plant import PlantModel
 from mbc_plant.plant_node import PlantNode
 from mbc_plant.private_graph import init_context
 from mbc_plant.spin import SPIN_SLICE_S, spin_for, spin_until_future_done
 from mbc_profiles.core.doe import Trial
+from mbc_profiles.core.task import TaskDefinition
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.server_node import ProfileServer
 from mbc_profiles.sweep.executors import EXECUTOR_EVENTS, make_executor
@@ -152,11 +154,13 @@ class GraphRunner:
         self.close()
 
 
-def graph_record(trial: Trial, *, plant: PlantModel, settings: SweepSettings,
+def graph_record(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None,
+                 plant: PlantModel, settings: SweepSettings,
                  runner: GraphRunner, sweep_id: str, trial_index: int, output_dir: Path,
                  progress_every: int) -> TrialRecord:
     """One trial through the graph as a results row (same fields as the batch engine's)."""
-    planned = plan_trial(trial, plant=plant, settings=settings, sweep_id=sweep_id,
+    planned = plan_trial(trial, arm=arm, task=task, plant=plant, settings=settings,
+                         sweep_id=sweep_id,
                          trial_index=trial_index, output_dir=output_dir,
                          progress_every=progress_every)
     if planned.job is None:
