@@ -17,6 +17,7 @@ from typing import Any
 from mbc_daq.bag import BagMessage, iter_bag_messages
 from mbc_daq.core.results import SweepSummary
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
 from mbc_profiles.core.doe import DoeGrid
 from mbc_profiles.core.trial import SweepSettings, TrialRun
 from mbc_profiles.sweep.plan import longest_first, plan_trial
@@ -158,8 +159,9 @@ class NodeProcesses:
 def dispatch_order(request: SweepRequest) -> list[str]:
     """The feasible trials in the order a pool or a cluster hands them out (longest first)."""
     settings = request.settings
-    plants = {arm: settings.build_plant(arm) for arm in request.arms}
-    planned = [plan_trial(t, plant=plants[t.arm_key], settings=settings, sweep_id=SWEEP_ID,
+    plants = {arm: settings.build_plant(paper_arm(arm)) for arm in request.arms}
+    planned = [plan_trial(t, arm=request.arm(t.arm_key), task=request.task(t.arm_key),
+                          plant=plants[t.arm_key], settings=settings, sweep_id=SWEEP_ID,
                           trial_index=i, output_dir=Path("out"), progress_every=50)
                for i, t in enumerate(request.trials())]
     return [p.trial.trial_id for p in sorted((p for p in planned if p.job is not None),

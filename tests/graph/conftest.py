@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from mbc_plant.arm_files import paper_arm
 from tests.graph._support import SWEEP_ID, EngineRuns, small_request
 
 
@@ -54,7 +55,7 @@ def engine_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[EngineRuns
     wall_s = time.monotonic() - start
     batch = run_batch_sweep(request, sweep_id=SWEEP_ID)
     settings = request.settings
-    plants = {arm: settings.build_plant(arm) for arm in request.arms}
+    plants = {arm: settings.build_plant(paper_arm(arm)) for arm in request.arms}
     runs = {t.trial_id: run_trial(t, plant=plants[t.arm_key], settings=settings)
             for t in request.trials()}
     yield EngineRuns(request=request, graph=graph, batch=batch, batch_runs=runs,

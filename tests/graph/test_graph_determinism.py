@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from mbc_daq.core.results import STATUS_OK
+from mbc_plant.arm_files import paper_arm
 from mbc_profiles.core.trial import run_trial
 from mbc_profiles.sweep.graph import run_graph_sweep
 from mbc_profiles.sweep.options import GraphSweepOptions
@@ -52,6 +53,6 @@ def test_real_time_mode_paces_ticks_and_changes_nothing_else(graph_domain_id: in
     assert summary.extra["simulated_time_s"] == pytest.approx(simulated_s)
     assert wall_s >= simulated_s  # paced by the wall clock at the control period
     settings = request.settings
-    batch = run_trial(trial, plant=settings.build_plant("L363"), settings=settings)
+    batch = run_trial(trial, plant=settings.build_plant(paper_arm("L363")), settings=settings)
     assert batch.residual is not None
     assert record.rms_mps2 == batch.residual.rms_mps2

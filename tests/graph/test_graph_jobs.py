@@ -275,8 +275,8 @@ def _rows(out: Path) -> list[dict[str, Any]]:
 
 
 def test_cli_interrupt_then_resume_with_jobs2(graph_domain_id: int, tmp_path: Path) -> None:
-    from mbc_profiles.core.doe import paper_grid
     from mbc_profiles.core.trial import SweepSettings
+    from mbc_profiles.paper_design import paper_grid
     from mbc_profiles.sweep.batch import run_batch_sweep
 
     out = tmp_path / "sweep"

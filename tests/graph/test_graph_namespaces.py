@@ -25,7 +25,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.sim_time import tick_ns
+from mbc_profiles.paper_design import paper_task
 from mbc_profiles.server_node import ServerState
 from mbc_profiles.sweep.plan import TrialJob, plan_trial
 from mbc_profiles.sweep.runner import GraphRunner
@@ -46,7 +48,8 @@ def _job(output_dir: Path) -> TrialJob:
     request = reference_request()
     [trial] = request.trials()
     settings = request.settings
-    planned = plan_trial(trial, plant=settings.build_plant(trial.arm_key), settings=settings,
+    planned = plan_trial(trial, arm=paper_arm(trial.arm_key), task=paper_task(trial.arm_key),
+                         plant=settings.build_plant(paper_arm(trial.arm_key)), settings=settings,
                          sweep_id=SWEEP_ID, trial_index=0, output_dir=output_dir,
                          progress_every=rt.DEFAULT_PROGRESS_EVERY_TICKS)
     assert planned.job is not None

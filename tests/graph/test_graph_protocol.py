@@ -14,6 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.sim_time import (
     SimTimeError,
     cdr_stamp_ns,
@@ -31,15 +32,16 @@ from mbc_plant.trial_descriptor import (
     descriptor_to_status,
     is_abort,
 )
-from mbc_profiles.core.doe import paper_doe
 from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.paper_design import paper_doe, paper_task
 from mbc_profiles.trial_msg import build_descriptor
 
 REFERENCE = next(t for t in paper_doe(arms=["L363"]) if t.trial_id == "L363-M1-rz1-z0.1-rc0")
 
 
 def _descriptor(**changes: Any) -> TrialDescriptor:
-    base = build_descriptor(REFERENCE, settings=SweepSettings(t_r_s=0.5), sweep_id="s1",
+    base = build_descriptor(REFERENCE, arm=paper_arm("L363"), task=paper_task("L363"),
+                            settings=SweepSettings(t_r_s=0.5), sweep_id="s1",
                             trial_index=3, bag_dir=Path("/tmp/bags/x"), progress_every_ticks=50)
     return dataclasses.replace(base, **changes)
 
@@ -106,7 +108,7 @@ def test_descriptor_of_a_trial_carries_the_batch_settings() -> None:
     from mbc_profiles.core.command import trial_tick_count
     assert d.n_ticks == trial_tick_count(t_m_s=1.0, t_r_s=0.5, control_rate_hz=1000.0)
     assert d.t_m_s == 1.0 and d.t_r_s == 0.5
-    assert d.plant_calibrate_f1_hz == settings.plant_target_hz("L363") == 6.850
+    assert d.plant_calibrate_f1_hz == settings.plant_target_hz(paper_arm("L363")) == 6.850
     assert d.daq_rate_hz == 617.0 and d.cutoff_hz == 30.0 and d.filter_order == 2
     assert d.rig == settings.rig
     from mbc_profiles.core.trial import trial_seed

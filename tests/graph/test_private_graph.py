@@ -26,8 +26,8 @@ import pytest
 
 from mbc_daq.core.results import load_summary
 from mbc_plant import rig_topics as rt
-from mbc_profiles.core.doe import paper_grid
 from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.paper_design import paper_grid
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.request import SweepRequest
 from tests.graph._support import REPO, node_env

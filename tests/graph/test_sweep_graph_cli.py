@@ -11,7 +11,7 @@ import pytest
 
 from mbc_daq.bag import check_bag
 from mbc_daq.core.results import load_summary
-from mbc_profiles.core.doe import paper_grid
+from mbc_profiles.paper_design import paper_grid
 from tests.graph._support import REPO, node_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -25,6 +25,8 @@ from mbc_daq.bag import QosDescription, Rosbag2McapWriter
 from mbc_daq.offline.descriptor import LIVE_RMS_KEY, live_custom_data
 from mbc_daq.offline.topics import TRIAL_TYPE
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
+from mbc_plant.core.arm_model import arm_to_json
 from mbc_plant.core.rig import Rig
 from mbc_plant.sim_time import seconds_to_ns
 from mbc_plant.trial_descriptor import TrialDescriptor, abort_status, descriptor_to_status
@@ -81,6 +83,7 @@ def descriptor(trial_id: str, *, t_m_s: float = 1.0, index: int = 0, t_r_s: floa
         key = part.rstrip("0123456789.")
         params[names[key]] = float(part[len(key):])
     return TrialDescriptor(
+        arm_definition=arm_to_json(paper_arm(arm)), task_definition="{}",
         trial_id=trial_id, sweep_id=sweep_id, trial_index=index, arm=arm, family=family,
         params=params, design_f1_hz=6.839 if arm == "L363" else 4.173,
         theta_m_rad=math.radians(60.0 if arm == "L363" else 75.0), t_m_s=t_m_s, t_r_s=t_r_s,

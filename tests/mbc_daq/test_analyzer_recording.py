@@ -28,6 +28,8 @@ from mbc_daq.analyzer_node import LAYOUT, AnalyzerNode
 from mbc_daq.bag import bag_is_complete, iter_bag_messages
 from mbc_daq.core.analysis import residual_rms
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
+from mbc_plant.core.arm_model import arm_to_json
 from mbc_plant.rig_cdr_encoders import (
     clock_encoder,
     imu_encoder,
@@ -61,6 +63,7 @@ class Sent:
 
 def _descriptor(bag_dir: Path) -> TrialDescriptor:
     return TrialDescriptor(
+        arm_definition=arm_to_json(paper_arm("L363")), task_definition="{}",
         trial_id="L363-M1-test", sweep_id="analyzer-test", trial_index=0, arm="L363",
         family="M1", params={}, design_f1_hz=None, theta_m_rad=1.0, t_m_s=0.2, t_r_s=0.1,
         t_a_s=0.05, t_c_s=0.1, t_d_s=0.05, omega_max_radps=10.0, n_ticks=N_TICKS,

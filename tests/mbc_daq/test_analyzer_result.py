@@ -11,6 +11,8 @@ import pytest
 
 from mbc_daq.analyzer_result import LiveReductions, live_residual, trial_result
 from mbc_daq.core.analysis import TrialMeasurement, reduction_table, residual_rms
+from mbc_plant.arm_files import paper_arm
+from mbc_plant.core.arm_model import arm_to_json
 from mbc_plant.rig_reports import GLinkProgress, PlantStatus
 from mbc_plant.sim_time import NS_PER_S, seconds_to_ns, stamps_to_s
 from mbc_plant.trial_descriptor import TrialDescriptor
@@ -21,6 +23,7 @@ DAQ_HZ = 617.0
 def _descriptor(trial_id: str = "L363-M1-rn1", *, sweep_id: str = "s1", family: str = "M1",
                 rn: float = 1.0, params: dict[str, float] | None = None) -> TrialDescriptor:
     return TrialDescriptor(
+        arm_definition=arm_to_json(paper_arm("L363")), task_definition="{}",
         trial_id=trial_id, sweep_id=sweep_id, trial_index=0, arm="L363", family=family,
         params={"r_n": rn} if params is None else params, design_f1_hz=None,
         theta_m_rad=1.0, t_m_s=0.5, t_r_s=1.0, t_a_s=0.1, t_c_s=0.3, t_d_s=0.1,

@@ -34,10 +34,11 @@ from mbc_daq.core.modal_synthetic import (
 )
 from mbc_daq.core.modal_window import ModalIdError
 from mbc_daq.report.histories import TrialHistory
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.plant import PlantModel, matrices_of
-from mbc_plant.core.rig import arm_case
-from mbc_profiles.core.doe import arm_trials
 from mbc_profiles.core.trial import SweepSettings, run_trial
+from mbc_profiles.paper_design import arm_trials
+from tests.paper import arm_case
 
 TOLERANCE = {1: (0.005, 0.15), 10: (0.02, 0.40)}
 """Noise scale → (relative f tolerance, relative ζ tolerance)."""
@@ -249,12 +250,12 @@ def _twin_plants() -> dict[str, tuple[SweepSettings, PlantModel]]:
     plants = {}
     for name, factor in (("6.85 Hz", 1.0), ("-10 %", 0.9), ("+7 %", 1.07)):
         settings_ = dataclasses.replace(base, plant_f1_hz=(("L363", f1 * factor),))
-        plants[name] = (settings_, settings_.build_plant("L363"))
+        plants[name] = (settings_, settings_.build_plant(paper_arm("L363")))
     geometry = arm_case("L363").geometry
     damped = dataclasses.replace(geometry, rayleigh_alpha_per_s=2 * geometry.rayleigh_alpha_per_s,
                                  rayleigh_beta_s=2 * geometry.rayleigh_beta_s)
     plants["2 × damping"] = (base, PlantModel.build(damped, rig=base.rig,
-                                                    calibrate_f1_hz=base.plant_target_hz("L363"),
+                                                    calibrate_f1_hz=base.plant_target_hz(paper_arm("L363")),
                                                     n_modes=base.n_modes,
                                                     n_elements=base.n_elements))
     return plants

@@ -33,11 +33,13 @@ from mbc_daq.report import (
     render_report_from_bags,
 )
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.sim_time import seconds_to_ns, split_ns
 from mbc_plant.trial_descriptor import descriptor_to_status
 from mbc_profiles.core.doe import DoeGrid
 from mbc_profiles.core.records import record_from_run, summarise
 from mbc_profiles.core.trial import SweepSettings, TrialRun, run_trial
+from mbc_profiles.paper_design import paper_task
 from mbc_profiles.sweep.report import BatchHistories
 from mbc_profiles.sweep.request import SweepRequest
 from mbc_profiles.trial_msg import build_descriptor
@@ -67,7 +69,9 @@ def write_trial_bag(bag_dir: Path, run: TrialRun, *, index: int, settings: Sweep
     """The trial's streams as the analyzer records them (log time = the sample's stamp)."""
     assert run.command is not None and run.plant is not None and run.samples is not None
     # The graph's descriptor through the graph's codec, as the server publishes it.
-    desc = build_descriptor(run.trial, settings=settings, sweep_id=sweep_id, trial_index=index,
+    desc = build_descriptor(run.trial, arm=paper_arm(run.trial.arm_key),
+                            task=paper_task(run.trial.arm_key), settings=settings,
+                            sweep_id=sweep_id, trial_index=index,
                             bag_dir=bag_dir.absolute(), progress_every_ticks=50)
     cmd, plant, samples = run.command, run.plant, run.samples
     with Rosbag2McapWriter(bag_dir, fsync=False) as bag:
@@ -122,7 +126,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> RecordedSweep:
     request = small_request()
     settings = request.settings
     sweep_dir = tmp_path_factory.mktemp("graph-like") / "sweep"
-    plant = settings.build_plant("L363")
+    plant = settings.build_plant(paper_arm("L363"))
     records = []
     for i, trial in enumerate(request.trials()):
         run = run_trial(trial, plant=plant, settings=settings)
@@ -131,9 +135,10 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> RecordedSweep:
             bag = trial.trial_id
             write_trial_bag(sweep_dir / bag, run, index=i, settings=settings,
                             sweep_id="offline-test")
-        records.append(record_from_run(run, bag=bag))
+        records.append(record_from_run(run, length_mm=363, bag=bag))
     summary = summarise(records, settings=settings, plants={"L363": plant},
-                        design_f1_hz={"L363": request.design_f1("L363")},
+                        arms={"L363": request.arm("L363")},
+                        tasks={"L363": request.move_task("L363")},
                         sweep_id="offline-test", engine="graph",
                         software={"mbc_daq": "0.1.0"})
     (sweep_dir / "summary.json").write_text(summary.to_json())

@@ -16,14 +16,14 @@ from mbc_plant.core.modal import (
     in_plane_fe,
     in_plane_modes,
 )
-from mbc_plant.core.rig import ARMS
 from mbc_plant.core.table2 import compare_with_table2
+from tests.paper import ARMS
 
 K_M = 16000.0
 
 
 def _row(arm_key: str, kind: str, order: int):  # type: ignore[no-untyped-def]
-    rows = compare_with_table2(ARMS[arm_key]).rows
+    rows = compare_with_table2(ARMS[arm_key].model).rows
     return next(r for r in rows if r.kind == kind and r.order == order)
 
 
@@ -51,7 +51,7 @@ def test_l363_mode1_uncalibrated_value_is_the_documented_one() -> None:
 
 @pytest.mark.parametrize("arm_key", sorted(ARMS))
 def test_paper_modes_are_in_plane_1_out_of_plane_1_in_plane_2(arm_key: str) -> None:
-    rows = compare_with_table2(ARMS[arm_key]).rows
+    rows = compare_with_table2(ARMS[arm_key].model).rows
     matched = {r.paper_mode: (r.kind, r.order) for r in rows if r.paper_mode is not None}
     assert matched == {1: ("in-plane bending", 1), 2: ("out-of-plane bending", 1),
                        3: ("in-plane bending", 2)}

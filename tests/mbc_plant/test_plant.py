@@ -20,12 +20,14 @@ import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.constants import STANDARD_GRAVITY_MPS2
 from mbc_plant.core.modal import DEFAULT_N_MODES, in_plane_fe
 from mbc_plant.core.plant import DrivePlant, PlantInputError, PlantModel, PlantOutputs, simulate
-from mbc_plant.core.rig import ARMS, Rig, ServoDrive
-from mbc_profiles.core.doe import paper_doe
+from mbc_plant.core.rig import Rig, ServoDrive
 from mbc_profiles.core.trial import SweepSettings, run_trial
+from mbc_profiles.paper_design import paper_doe
+from tests.paper import ARMS
 
 FloatArray = np.ndarray
 H_S = 1.0e-3  # control period of the default rig
@@ -436,7 +438,7 @@ TRUNCATION_TRIALS = ("L363-M1-rz1-z0.1-rc0", "L363-M3-rz2-z0.7",
 def _trial_rms(trial_id: str, n_modes: int) -> float:
     trial = next(tr for tr in paper_doe(arms=[trial_id[:4]]) if tr.trial_id == trial_id)
     sweep = SweepSettings(n_modes=n_modes)
-    run = run_trial(trial, plant=sweep.build_plant(trial.arm_key), settings=sweep)
+    run = run_trial(trial, plant=sweep.build_plant(paper_arm(trial.arm_key)), settings=sweep)
     assert run.residual is not None, run.rig_check
     return run.residual.rms_mps2
 

@@ -15,7 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mbc_plant.core.plant import DrivePlant, PlantModel, PlantOutputs, matrices_of
-from mbc_plant.core.rig import ARMS, Rig, ServoDrive
+from mbc_plant.core.rig import Rig, ServoDrive
+from tests.paper import ARMS
 
 
 @functools.cache

@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 from mbc_plant.core import plant_lockstep
 from mbc_plant.core.plant import DrivePlant, PlantInputError, PlantModel, PlantOutputs, simulate
 from mbc_plant.core.plant_lockstep import simulate_many
-from mbc_plant.core.rig import ARMS, Rig, ServoDrive
+from mbc_plant.core.rig import Rig, ServoDrive
+from tests.paper import ARMS
 
 
 @functools.cache

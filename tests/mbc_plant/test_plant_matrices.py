@@ -18,7 +18,7 @@ from mbc_plant.core.plant_matrices import (
     drive_inertia_output_kgm2,
     speed_loop_gains,
 )
-from mbc_plant.core.rig import ARMS
+from tests.paper import ARMS
 
 ARM_KEYS = sorted(ARMS)
 

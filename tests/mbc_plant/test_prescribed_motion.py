@@ -29,7 +29,8 @@ from hypothesis import strategies as st
 
 from mbc_plant.core.modal import ArmModes
 from mbc_plant.core.plant import PlantModel, simulate
-from mbc_plant.core.rig import ARMS, ArmGeometry
+from mbc_plant.core.rig import ArmGeometry
+from tests.paper import ARMS
 
 FloatArray = np.ndarray
 

@@ -37,6 +37,7 @@ from mbc_daq.offline.bag_analysis import analyze_bag
 from mbc_daq.offline.descriptor import DESCRIPTOR_KEY, LIVE_RMS_KEY
 from mbc_daq.offline.topics import TRIAL_TYPE
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.plant import simulate
 from mbc_plant.sim_time import seconds_to_ns, split_ns
 from mbc_plant.trial_descriptor import descriptor_to_status
@@ -352,10 +353,11 @@ SWEEP_LEVEL = ("reduction_pct", "comparable", "is_reference", "note")
 def test_records_equal_the_trials_run_one_by_one(full: FullRuns) -> None:
     """The batch engine steps an arm's trials side by side; run_trial runs one alone."""
     request = SweepRequest()
-    plants = {arm: request.settings.build_plant(arm) for arm in request.arms}
+    plants = {arm: request.settings.build_plant(paper_arm(arm)) for arm in request.arms}
     for trial in request.trials()[::9]:
         alone = record_from_run(run_trial(trial, plant=plants[trial.arm_key],
-                                          settings=request.settings))
+                                          settings=request.settings),
+                                length_mm=request.arm(trial.arm_key).length_mm)
         in_sweep = dataclasses.asdict(full.summary.trial(trial.trial_id))
         assert {k: v for k, v in dataclasses.asdict(alone).items() if k not in SWEEP_LEVEL} == {
             k: v for k, v in in_sweep.items() if k not in SWEEP_LEVEL}
@@ -364,7 +366,7 @@ def test_records_equal_the_trials_run_one_by_one(full: FullRuns) -> None:
 def test_finishing_a_plan_needs_outputs_exactly_when_feasible() -> None:
     request = _small_request()
     settings = request.settings
-    plant = settings.build_plant("L363")
+    plant = settings.build_plant(paper_arm("L363"))
     [feasible, *_] = request.trials()
     plan = trial_module.plan_trial(feasible, plant=plant, settings=settings)
     assert plan.command is not None
@@ -432,13 +434,15 @@ def test_a_batch_trial_written_to_a_bag_reanalyses_to_its_rms(tmp_path: Path,
                                                              full: FullRuns) -> None:
     request = SweepRequest(arms=("L500",))
     [trial] = [t for t in request.trials() if t.trial_id == "L500-M3-rz1-z0.9"]
-    run = run_trial(trial, plant=request.settings.build_plant("L500"),
+    run = run_trial(trial, plant=request.settings.build_plant(paper_arm("L500")),
                     settings=request.settings)
     assert run.samples is not None and run.residual is not None
     record = full.summary.trial(trial.trial_id)
     assert run.residual.rms_mps2 == record.rms_mps2
     # The graph's own descriptor, through the graph's codec, as the analyzer records it.
-    desc = build_descriptor(trial, settings=request.settings, sweep_id="test-full",
+    desc = build_descriptor(trial, arm=request.arm(trial.arm_key),
+                            task=request.task(trial.arm_key), settings=request.settings,
+                            sweep_id="test-full",
                             trial_index=0, bag_dir=tmp_path / "bag", progress_every_ticks=50)
     custom_data = {DESCRIPTOR_KEY: desc.to_json(), LIVE_RMS_KEY: repr(record.rms_mps2)}
     with Rosbag2McapWriter(tmp_path / "bag", fsync=False, custom_data=custom_data) as bag:

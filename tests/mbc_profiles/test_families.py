@@ -10,8 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.trial_descriptor import TrialDescriptor
-from mbc_profiles.core.doe import make_trial, paper_doe
+from mbc_profiles.core.doe import make_trial
 from mbc_profiles.core.families import (
     FAMILIES,
     FamilyError,
@@ -28,6 +29,7 @@ from mbc_profiles.core.profiles import modification_1, modification_3, trapezoid
 from mbc_profiles.core.records import record_from_run
 from mbc_profiles.core.smooth_profiles import CycloidalProfile
 from mbc_profiles.core.trial import SweepSettings, run_trial
+from mbc_profiles.paper_design import paper_doe
 from mbc_profiles.trial_msg import build_descriptor
 
 TASK = MoveTask(theta_m_rad=math.radians(60.0), t_m_s=1.0, design_f1_hz=6.839)
@@ -85,15 +87,16 @@ def test_a_registered_family_runs_through_the_batch_engine_and_the_descriptor(
     trial = make_trial("L363", "CYC", {"fraction": 0.5}, task=TASK)
     assert trial.trial_id == "L363-CYC-f0.5"
     settings = SweepSettings(t_r_s=0.5)
-    run = run_trial(trial, plant=settings.build_plant("L363"), settings=settings)
-    record = record_from_run(run)
+    run = run_trial(trial, plant=settings.build_plant(paper_arm("L363")), settings=settings)
+    record = record_from_run(run, length_mm=363)
     assert record.status == "ok" and record.family == "CYC" and record.params == {
         "fraction": 0.5}
     assert (record.t_a_s, record.t_c_s, record.t_d_s) == (None, None, None)
     # cycloid: ω_max = 2 θ_m / t_m at τ = 1/2
     assert record.omega_max_radps == pytest.approx(2.0 * TASK.theta_m_rad * 0.5, rel=1e-12)
     assert record.rms_mps2 is not None and record.rms_mps2 > 0.0
-    descriptor = build_descriptor(trial, settings=settings, sweep_id="s", trial_index=0,
+    descriptor = build_descriptor(trial, arm=paper_arm("L363"), task=None, settings=settings,
+                                  sweep_id="s", trial_index=0,
                                   bag_dir=tmp_path, progress_every_ticks=50)
     again = TrialDescriptor.from_json(descriptor.to_json())
     assert again == descriptor and again.t_a_s is None

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mbc_plant.core.rig import ARMS, AnalogOutput, Rig, ServoDrive
+from mbc_plant.core.rig import AnalogOutput, Rig, ServoDrive
 from mbc_profiles.core.command import (
     CommandBlock,
     CommandError,
@@ -33,6 +33,7 @@ from mbc_profiles.core.profiles import (
     modification_2,
     trapezoid,
 )
+from tests.paper import ARMS
 
 LSB_V = 20.0 / 4096.0  # 0.0048828125 V, exact in binary
 

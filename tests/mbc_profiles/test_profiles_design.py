@@ -11,7 +11,6 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import integrate
 
-from mbc_plant.core.rig import ARMS
 from mbc_profiles.core.profiles import (
     Family,
     InfeasibleProfileError,
@@ -29,6 +28,7 @@ from mbc_profiles.core.profiles import (
     modification_3,
     trapezoid,
 )
+from tests.paper import ARMS
 
 L363 = ARMS["L363"]
 L500 = ARMS["L500"]

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from mbc_plant.core.rig import ARMS, RigParameterError
+from mbc_plant.core.rig import RigParameterError
 from mbc_profiles.core.doe import (
     DoeError,
     DoeGrid,
     Trial,
-    arm_trials,
     format_number,
-    paper_doe,
-    paper_grid,
     reference_candidate_ids,
     trial_id,
 )
@@ -24,6 +21,8 @@ from mbc_profiles.core.profiles import (
     modification_2,
     modification_3,
 )
+from mbc_profiles.paper_design import arm_trials, paper_doe, paper_grid
+from tests.paper import ARMS
 
 # Written out as text, independently of the code's number formatting.
 ZETAS = ["0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9"]
@@ -118,10 +117,12 @@ def test_infeasible_rows_are_reported_with_reason() -> None:
 
 
 def test_reference_candidates() -> None:
-    assert reference_candidate_ids("L363") == ("L363-M1-rz1-z0.1-rc0", "L363-M1-rz1-z0.1-rc2")
-    assert reference_candidate_ids("L500") == ("L500-M1-rz1-z0.1-rc0", "L500-M1-rz1-z0.1-rc2")
+    assert reference_candidate_ids("L363", grid=paper_grid("L363")) == (
+        "L363-M1-rz1-z0.1-rc0", "L363-M1-rz1-z0.1-rc2")
+    assert reference_candidate_ids("L500", grid=paper_grid("L500")) == (
+        "L500-M1-rz1-z0.1-rc0", "L500-M1-rz1-z0.1-rc2")
     ids = {t.trial_id for t in paper_doe()}
-    assert set(reference_candidate_ids("L363")) <= ids
+    assert set(reference_candidate_ids("L363", grid=paper_grid("L363"))) <= ids
     assert reference_candidate_ids("L363", grid=DoeGrid(m1_r_c=(0.0,))) == (
         "L363-M1-rz1-z0.1-rc0",)
     with pytest.raises(DoeError, match="reference"):

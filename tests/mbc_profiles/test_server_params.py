@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from mbc_plant import rig_topics as rt
-from mbc_profiles.core.doe import paper_doe
+from mbc_profiles.paper_design import paper_doe
 from mbc_profiles.server_params import (
     PROGRESS_EVERY,
     SERVER_PARAMETERS,

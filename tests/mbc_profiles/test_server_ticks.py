@@ -13,7 +13,7 @@ from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
 from mbc_plant.sim_time import tick_stamps
 from mbc_profiles.core.command import CommandBlock, CommandStream
-from mbc_profiles.core.doe import paper_doe
+from mbc_profiles.paper_design import paper_doe
 from mbc_profiles.server_ticks import TickPublisher
 from tests.ros_harness import RosTestGraph
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from mbc_plant.arm_files import paper_arm
 from mbc_profiles.core.doe import DoeGrid
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.sweep.plan import PlannedTrial, longest_first, plan_trial
@@ -19,8 +20,9 @@ def _planned() -> list[PlannedTrial]:
                    m3_r_z=(2.0, 3.0), m3_zeta=(0.9,))
     request = SweepRequest(arms=("L363", "L500"), grids=(("L363", grid), ("L500", grid)),
                            settings=SweepSettings(t_r_s=0.5))
-    plants = {arm: request.settings.build_plant(arm) for arm in request.arms}
-    return [plan_trial(t, plant=plants[t.arm_key], settings=request.settings, sweep_id="s",
+    plants = {arm: request.settings.build_plant(paper_arm(arm)) for arm in request.arms}
+    return [plan_trial(t, arm=request.arm(t.arm_key), task=request.task(t.arm_key),
+                       plant=plants[t.arm_key], settings=request.settings, sweep_id="s",
                        trial_index=i, output_dir=Path("out"), progress_every=50)
             for i, t in enumerate(request.trials())]
 
