@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import pytest
 
-from mbc_plant.core.rig import RigParameterError
 from mbc_profiles.core.doe import (
     DoeError,
     DoeGrid,
@@ -176,7 +175,7 @@ def test_grid_validation(kwargs: dict[str, tuple[float, ...]], message: str) -> 
 
 
 def test_sweep_option_validation() -> None:
-    with pytest.raises(RigParameterError, match="known arms"):
+    with pytest.raises(DoeError, match="shipped tasks are for L363, L500"):
         list(arm_trials("L999"))
     with pytest.raises(DoeError, match="f1_hz"):
         list(arm_trials("L363", f1_hz=0.0))

@@ -42,8 +42,8 @@ EXECUTABLE = Executable(
     parameters of a family, on the task's grid or not; the arm and task of arm_file and
     task_file, default the paper's shipped ones) against `ros2 run mbc_plant plant`, `ros2
     run mbc_daq glink` and `ros2 run mbc_daq analyzer` running separately on the same
-    ROS_DOMAIN_ID. It waits for their endpoints, publishes the trial descriptor on {rt.TRIAL}, then the speed command tick by
-    tick under flow control, and prints the analyzer's residual RMS and the bag written to
+    ROS_DOMAIN_ID. It waits for their endpoints, publishes the trial descriptor on
+    {rt.TRIAL}, then the speed command tick by tick under flow control, and prints the analyzer's residual RMS and the bag written to
     <output_dir>/<trial_id>/.
 
     Exit status 0 when the trial ran, 1 when it failed (the reason names the node or topic,
