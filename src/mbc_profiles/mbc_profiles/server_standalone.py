@@ -43,8 +43,8 @@ EXECUTABLE = Executable(
     task_file, default the paper's shipped ones) against `ros2 run mbc_plant plant`, `ros2
     run mbc_daq glink` and `ros2 run mbc_daq analyzer` running separately on the same
     ROS_DOMAIN_ID. It waits for their endpoints, publishes the trial descriptor on
-    {rt.TRIAL}, then the speed command tick by tick under flow control, and prints the analyzer's residual RMS and the bag written to
-    <output_dir>/<trial_id>/.
+    {rt.TRIAL}, then the speed command tick by tick under flow control, and prints the analyzer's
+    residual RMS and the bag written to <output_dir>/<trial_id>/.
 
     Exit status 0 when the trial ran, 1 when it failed (the reason names the node or topic,
     e.g. a node that never appeared within trial_timeout_s), 2 for a bad command line or

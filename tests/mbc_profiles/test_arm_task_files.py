@@ -1,0 +1,124 @@
+"""Arm and task files: the shipped paper files, a custom arm, and bad input refused (exit 2)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mbc_plant.arm_files import load_arm_file, paper_arm, shipped_arms_dir
+from mbc_plant.core.arm_model import arm_from_json, arm_to_json
+from mbc_plant.core.definition_io import DefinitionError
+from mbc_plant.core.laminate import section_properties
+from mbc_plant.core.rig import ArmGeometry
+from mbc_profiles.sweep.batch import run_batch_sweep
+from mbc_profiles.sweep.request import request_from_files
+
+PAPER = shipped_arms_dir() / "L363.yaml"
+CUSTOM_ARM = """\
+arm_file_version: 1
+name: L420
+length_m: 0.420
+section: {width_m: 0.020, thickness_m: 0.003}
+materials:
+  epoxy_glass: {density_kgpm3: 1510, e1_pa: 40.51e+9, e2_pa: 13.96e+9, e3_pa: 13.96e+9,
+                nu12: 0.22, nu13: 0.22, nu23: 0.11, g12_pa: 3.1e+9, g13_pa: 3.1e+9,
+                g23_pa: 1.5e+9}
+plies:
+  - {material: epoxy_glass, angle_deg: 0, thickness_m: 0.0005}
+  - {material: epoxy_glass, angle_deg: 45, thickness_m: 0.0005}
+  - {material: epoxy_glass, angle_deg: -45, thickness_m: 0.0005}
+  - {material: epoxy_glass, angle_deg: -45, thickness_m: 0.0005}
+  - {material: epoxy_glass, angle_deg: 45, thickness_m: 0.0005}
+  - {material: epoxy_glass, angle_deg: 0, thickness_m: 0.0005}
+sensor: {mass_kg: 0.054, distance_from_tip_m: 0.100, housing_m: [0.058, 0.043, 0.026],
+         mount_offset_m: 0.0145}
+joint_stiffness_nm_per_rad: 16000
+drive: {gear_ratio: 100, max_output_torque_nm: 108, vcm_rpm: 3000, vc_full_scale_v: 10,
+        speed_loop_bandwidth_hz: 50, speed_loop_integral_ratio: 4, speed_loop_rate_hz: 4000,
+        rated_torque_nm: 0.64, max_torque_nm: 1.9, rated_speed_rpm: 3000,
+        max_speed_rpm: 4500, rotor_inertia_kgm2: 0.26e-4}
+damping: {rayleigh_alpha_per_s: 0.00171, rayleigh_beta_s: 0.00085}
+"""
+CUSTOM_TASK = """\
+task_file_version: 1
+arm: L420
+theta_m_deg: 60
+t_m_s: 1.2
+t_r_s: 1.0
+families:
+  M2: {r_n: [0, 1]}
+"""
+
+
+def _write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_the_shipped_arm_is_the_paper_arm_bit_for_bit() -> None:
+    arm = paper_arm("L363")
+    # the pre-issue-11 code's arm: ArmGeometry defaults with L = 0.363 m
+    assert section_properties(arm.geometry) == section_properties(ArmGeometry(length_m=0.363))
+    assert arm.geometry.sensor_inertia_inplane_kgm2 == ArmGeometry(
+        length_m=0.363).sensor_inertia_inplane_kgm2
+    assert arm_from_json(arm_to_json(arm)) == arm
+
+
+def test_a_custom_arm_runs_in_batch_with_its_own_task(tmp_path: Path) -> None:
+    request = request_from_files(arm_files=[str(_write(tmp_path, "arm.yaml", CUSTOM_ARM))],
+                                 task_files=[str(_write(tmp_path, "task.yaml", CUSTOM_TASK))])
+    arm = request.arm("L420")
+    assert arm.geometry.sensor_position_m == pytest.approx(0.320, abs=1e-15)
+    # no design_f1_hz in the task: the arm model's own first-principles mode 1
+    assert request.design_f1("L420") == pytest.approx(
+        request.settings.build_plant(arm).modes.frequencies_hz[0], rel=1e-12)
+    summary = run_batch_sweep(request, sweep_id="custom")
+    assert [t.trial_id for t in summary.trials] == ["L420-M2-rn0", "L420-M2-rn1"]
+    assert all(t.status == "ok" and t.length_mm == 420 for t in summary.trials)
+    assert summary.settings["t_r_s"] == 1.0
+    # no calibration target in the file: the plant runs first-principles
+    assert summary.arms[0].plant_f1_calibrated_hz is None
+    assert summary.arms[0].plant_f1_hz == summary.arms[0].plant_f1_uncalibrated_hz
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (("    ", "    "), None),
+    (("damping: {rayleigh_alpha_per_s: 0.00171, rayleigh_beta_s: 0.00085}\n", ""),
+     "damping is missing"),
+    (("angle_deg: -45, thickness_m: 0.0005}\n  - {material: epoxy_glass, angle_deg: -45, "
+      "thickness_m: 0.0005}", "angle_deg: -45, thickness_m: 0.0005}\n  - {material: "
+      "epoxy_glass, angle_deg: -45, thickness_m: -0.001}"),
+     r"plies\[3\]\.thickness_m = -0\.001 m must be > 0 m"),
+    (("distance_from_tip_m: 0.100", "distance_from_tip_m: 0.500"),
+     r"sensor\.distance_from_tip_m = 0\.5 m must be ≥ 0 and ≤ 0\.42 m"),
+    (("length_m: 0.420\n", "length_m: 0.420\nlength_mm: 420\n"), "unknown key\\(s\\) length_mm"),
+])
+def test_bad_arm_files_name_the_field(tmp_path: Path, change: tuple[str, str],
+                                      message: str | None) -> None:
+    path = _write(tmp_path, "arm.yaml", CUSTOM_ARM.replace(*change))
+    if message is None:
+        assert load_arm_file(path).key == "L420"
+        return
+    with pytest.raises(DefinitionError, match=message):
+        load_arm_file(path)
+
+
+def test_a_file_that_is_not_yaml_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(DefinitionError, match="not a YAML file at line 2"):
+        load_arm_file(_write(tmp_path, "arm.yaml", "name: [L420\n"))
+
+
+def test_sweep_batch_exits_2_naming_the_field_and_writes_nothing(tmp_path: Path) -> None:
+    bad = _write(tmp_path, "arm.yaml",
+                 CUSTOM_ARM.replace("thickness_m: 0.0005}\n", "thickness_m: -0.001}\n", 1))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "mbc_profiles.sweep_batch", "--arm-file",
+                           str(bad), "--output-dir", str(out)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert "plies[0].thickness_m = -0.001 m must be > 0 m" in proc.stderr
+    assert not out.exists()
