@@ -36,7 +36,10 @@ from mbc_daq.core.results import (
 )
 from mbc_daq.offline.descriptor import LIVE_RMS_KEY, custom_data_descriptor
 from mbc_daq.offline.errors import OfflineAnalysisError
+from mbc_plant.core.arm_model import arm_to_mapping
+from mbc_plant.core.definition_io import differences
 from mbc_profiles.core.records import settings_dict
+from mbc_profiles.core.task import task_to_mapping
 from mbc_profiles.sweep.request import SweepRequest
 
 SUMMARY_NAME = "summary.json"
@@ -66,7 +69,10 @@ def request_identity(request: SweepRequest) -> dict[str, Any]:
                     for arm in request.arms}
     return {"arms": list(request.arms), "families": list(request.families),
             "grids": trials_grids,
-            "design_f1_hz": {arm: request.design_f1(arm) for arm in request.arms}}
+            "design_f1_hz": {arm: request.design_f1(arm) for arm in request.arms},
+            "arm_definitions": {arm: arm_to_mapping(request.arm(arm)) for arm in request.arms},
+            "task_definitions": {arm: task_to_mapping(request.task(arm))
+                                 for arm in request.arms}}
 
 
 @dataclass(frozen=True)
@@ -133,7 +139,10 @@ def _differences(data: Mapping[str, Any], request: SweepRequest, *,
     identity = json.loads(json.dumps(request_identity(request)))
     recorded = data.get("extra", {}).get("request", {})
     for key in identity:
-        if recorded.get(key) != identity[key]:
+        if key.endswith("_definitions"):  # name the changed fields of an arm or task file
+            out.extend(f"{key[:-1]} {d}" for d in differences(recorded.get(key, {}),
+                                                               identity[key]))
+        elif recorded.get(key) != identity[key]:
             out.append(f"{key}: {recorded.get(key)!r} there, {identity[key]!r} now")
     for name in OUR_PACKAGES:
         there = data.get("software", {}).get(name)
