@@ -7,6 +7,7 @@ The full design is run once in-process and once as a separate program at the sam
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import subprocess
@@ -36,13 +37,14 @@ from mbc_daq.offline.bag_analysis import analyze_bag
 from mbc_daq.offline.descriptor import DESCRIPTOR_KEY, LIVE_RMS_KEY
 from mbc_daq.offline.topics import TRIAL_TYPE
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.plant import simulate
 from mbc_plant.sim_time import seconds_to_ns, split_ns
 from mbc_plant.trial_descriptor import descriptor_to_status
 from mbc_profiles import sweep_batch
 from mbc_profiles.core import trial as trial_module
 from mbc_profiles.core.doe import DoeGrid
-from mbc_profiles.core.records import profile_params, record_from_run
+from mbc_profiles.core.records import record_from_run
 from mbc_profiles.core.trial import run_trial, trial_seed
 from mbc_profiles.sweep import batch
 from mbc_profiles.sweep.batch import run_batch_sweep
@@ -302,10 +304,11 @@ def test_a_trial_whose_command_the_plant_rejects_fails_alone(monkeypatch: pytest
     by one, so only that trial fails, with the plant's own message."""
     doomed = "L363-M1-rz2-z0.1-rc0"
     real = trial_module.command_batch
+    doomed_profile = next(t.profile for t in SweepRequest().trials() if t.trial_id == doomed)
 
     def corrupted(design: Any, **kwargs: Any) -> Any:
         block = real(design, **kwargs)
-        if profile_params(design.params) == full.summary.trial(doomed).params:
+        if design == doomed_profile:
             volts = block.volts_v.copy()
             volts[7] = math.nan
             return dataclasses.replace(block, volts_v=volts)
@@ -350,10 +353,11 @@ SWEEP_LEVEL = ("reduction_pct", "comparable", "is_reference", "note")
 def test_records_equal_the_trials_run_one_by_one(full: FullRuns) -> None:
     """The batch engine steps an arm's trials side by side; run_trial runs one alone."""
     request = SweepRequest()
-    plants = {arm: request.settings.build_plant(arm) for arm in request.arms}
+    plants = {arm: request.settings.build_plant(paper_arm(arm)) for arm in request.arms}
     for trial in request.trials()[::9]:
         alone = record_from_run(run_trial(trial, plant=plants[trial.arm_key],
-                                          settings=request.settings))
+                                          settings=request.settings),
+                                length_mm=request.arm(trial.arm_key).length_mm)
         in_sweep = dataclasses.asdict(full.summary.trial(trial.trial_id))
         assert {k: v for k, v in dataclasses.asdict(alone).items() if k not in SWEEP_LEVEL} == {
             k: v for k, v in in_sweep.items() if k not in SWEEP_LEVEL}
@@ -362,7 +366,7 @@ def test_records_equal_the_trials_run_one_by_one(full: FullRuns) -> None:
 def test_finishing_a_plan_needs_outputs_exactly_when_feasible() -> None:
     request = _small_request()
     settings = request.settings
-    plant = settings.build_plant("L363")
+    plant = settings.build_plant(paper_arm("L363"))
     [feasible, *_] = request.trials()
     plan = trial_module.plan_trial(feasible, plant=plant, settings=settings)
     assert plan.command is not None
@@ -430,13 +434,15 @@ def test_a_batch_trial_written_to_a_bag_reanalyses_to_its_rms(tmp_path: Path,
                                                              full: FullRuns) -> None:
     request = SweepRequest(arms=("L500",))
     [trial] = [t for t in request.trials() if t.trial_id == "L500-M3-rz1-z0.9"]
-    run = run_trial(trial, plant=request.settings.build_plant("L500"),
+    run = run_trial(trial, plant=request.settings.build_plant(paper_arm("L500")),
                     settings=request.settings)
     assert run.samples is not None and run.residual is not None
     record = full.summary.trial(trial.trial_id)
     assert run.residual.rms_mps2 == record.rms_mps2
     # The graph's own descriptor, through the graph's codec, as the analyzer records it.
-    desc = build_descriptor(trial, settings=request.settings, sweep_id="test-full",
+    desc = build_descriptor(trial, arm=request.arm(trial.arm_key),
+                            task=request.task(trial.arm_key), settings=request.settings,
+                            sweep_id="test-full",
                             trial_index=0, bag_dir=tmp_path / "bag", progress_every_ticks=50)
     custom_data = {DESCRIPTOR_KEY: desc.to_json(), LIVE_RMS_KEY: repr(record.rms_mps2)}
     with Rosbag2McapWriter(tmp_path / "bag", fsync=False, custom_data=custom_data) as bag:
@@ -455,3 +461,27 @@ def test_a_batch_trial_written_to_a_bag_reanalyses_to_its_rms(tmp_path: Path,
     assert result.rms_mps2 == record.rms_mps2 and result.live_match is True
     assert result.residual.n_window == run.residual.n_window
     assert result.rail_count == record.saturation_count == 0
+
+
+# -- the paper's design from its shipped files, against the code before issue 11 -------------
+
+GOLDEN = Path(__file__).parent / "data" / "paper_batch_golden.json"
+"""Digests of every part of the batch summary.json of the paper's design as the code wrote it
+before arms and tasks became files (its "about" says how it was made)."""
+
+
+def _digest(part: Any) -> str:
+    return hashlib.sha256(json.dumps(part, allow_nan=False).encode()).hexdigest()[:20]
+
+
+@pytest.mark.slow
+def test_paper_design_equals_the_summary_before_issue_11_record_by_record(
+        full: FullRuns) -> None:
+    golden = json.loads(GOLDEN.read_text(encoding="utf-8"))
+    written = json.loads(full.summary.to_json())
+    assert _digest(written["settings"]) == golden["settings"]
+    assert {a["arm"]: _digest(a) for a in written["arms"]} == golden["arms"]
+    trials = {t["trial_id"]: _digest(t) for t in written["trials"]}
+    assert list(trials) == list(golden["trials"])
+    differing = [tid for tid, digest in trials.items() if digest != golden["trials"][tid]]
+    assert differing == []
