@@ -13,6 +13,7 @@ NAMES = ParamSpec(name="arms", default=("L363", "L500"), kind=ParamKind.NAMES,
 DOUBLES = ParamSpec(name="grid", default=None, kind=ParamKind.DOUBLES, float_range=(0.0, 5.0),
                     description="A grid.")
 DOUBLE = ParamSpec(name="t_r_s", default=3.0, float_range=(0.001, 60.0), description="t_r.")
+FILES = ParamSpec(name="arm_file", default=(), kind=ParamKind.NAMES, description="Files.")
 CHOICE = ParamSpec(name="executor", default="events", choices=("events", "single"),
                    description="Executor.")
 
@@ -22,6 +23,8 @@ CHOICE = ParamSpec(name="executor", default="events", choices=("events", "single
     (NAMES, " L363 , L500 ", ("L363", "L500")),
     (NAMES, ["L500", "L363"], ("L500", "L363")),
     (NAMES, ["L363,L500"], ("L363", "L500")),
+    (FILES, [], ()),
+    (FILES, ["a.yaml"], ("a.yaml",)),
     (DOUBLES, None, None),
     (DOUBLES, [2], (2.0,)),
     (DOUBLES, array.array("q", [1, 2]), (1.0, 2.0)),
@@ -42,6 +45,8 @@ def test_accepted_values_are_coerced(spec: ParamSpec, value: object, expected: o
 @pytest.mark.parametrize(("spec", "value", "needle"), [
     (NAMES, "L363,L999", "parameter arms = L363,L999 names 'L999', not one of L363, L500"),
     (NAMES, "L363,", "has an empty name"),
+    (NAMES, [], "has an empty name"),
+    (FILES, "", "has an empty name"),
     (NAMES, 3, "is not a list of names"),
     (NAMES, [1, 2], "is not a list of names"),
     (DOUBLES, 2.0, "parameter grid = 2.0 is not an array"),

@@ -199,6 +199,8 @@ def coerce(spec: ParamSpec, value: Any, *, node_name: str) -> Any:
             raise refuse("is not an array")
         return tuple(number(v) for v in value)
     if kind is ParamKind.NAMES:
+        if isinstance(value, (list, tuple)) and not value and not spec.default:
+            return ()  # a list that is empty by default: "empty = the default set"
         if isinstance(value, str):
             items = value.split(",")
         elif isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
