@@ -53,9 +53,10 @@ GRAPH_GROUP = "graph"
 ROS_AND_SLOW_GROUP = "ros-and-slow"
 """With `make test`'s `-n 2 --dist loadgroup` (pytest-xdist), the composed-graph tests
 (tests/graph) run one at a time in one group and the other `ros` or `slow` tests one at a
-time in another, so at most two such tests run at once, one per core, and the unit tests
-fill the gaps. Most of a graph test's wall time is waiting
-(timeouts, discovery), which the other worker's tests overlap."""
+time in another, so at most two such tests run at once, one per core, and the unit tests fill
+the gaps. Most of a graph test's wall time is waiting (timeouts, discovery), which the other
+worker's tests overlap. The unit tests of a file form a group of their own, so a
+module-scoped fixture (e.g. the full batch design) is computed once, not once per worker."""
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -64,6 +65,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.xdist_group(GRAPH_GROUP))
         elif item.get_closest_marker("ros") or item.get_closest_marker("slow"):
             item.add_marker(pytest.mark.xdist_group(ROS_AND_SLOW_GROUP))
+        else:
+            item.add_marker(pytest.mark.xdist_group(f"file:{item.path}"))
 
 
 @pytest.fixture(scope="session")
