@@ -20,6 +20,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
 
   <!-- Numeric core (SPEC §4 decision 1). -->
   <exec_depend>python3-numpy</exec_depend>

@@ -133,7 +133,7 @@ def _column(name: str, values: Sequence[float] | ArrayLike, *, source: str,
                               "one per sample")
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
-        raise TrajectoryError(f"{source}: {name}[{int(bad[0])}] = {arr[bad[0]]!r} is not a "
+        raise TrajectoryError(f"{source}: {name}[{int(bad[0])}] = {float(arr[bad[0]])!r} is not a "
                               "finite number")
     return arr
 
@@ -190,15 +190,15 @@ def _time_column(t_s: Sequence[float] | ArrayLike, *, source: str,
         raise TrajectoryError(f"{source}: {t.size} sample(s); a trajectory needs at least "
                               f"{MIN_SAMPLES} (its start and its end)")
     if t[0] != 0.0:
-        raise TrajectoryError(f"{source}: {time_name}[0] = {t[0]!r}; the move starts at "
+        raise TrajectoryError(f"{source}: {time_name}[0] = {float(t[0])!r}; the move starts at "
                               "t = 0 s: shift the times so the first is 0")
     steps = np.diff(t)
     bad = np.flatnonzero(~(steps > 0.0))
     if bad.size:
         i = int(bad[0]) + 1
         raise TrajectoryError(f"{source}: {time_name} is not strictly increasing: "
-                              f"{time_name}[{i}] = {t[i]!r} ≤ {time_name}[{i - 1}] = "
-                              f"{t[i - 1]!r}; sort the samples and remove repeated times")
+                              f"{time_name}[{i}] = {float(t[i])!r} ≤ {time_name}[{i - 1}] = "
+                              f"{float(t[i - 1])!r}; sort the samples and remove repeated times")
     return t
 
 

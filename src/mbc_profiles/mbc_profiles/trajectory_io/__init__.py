@@ -1,0 +1,1 @@
+"""Reading trajectories of one's own: CSV, YAML samples, JointTrajectory (YAML or bag)."""
