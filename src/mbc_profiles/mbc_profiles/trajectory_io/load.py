@@ -32,27 +32,30 @@ class TrajectorySource:
     """The joint of a JointTrajectory with several."""
     topic: str | None = None
     """The bag topic (default: the bag's only JointTrajectory topic)."""
+    index: int | None = None
+    """Which message of the bag topic (default: the topic must hold exactly one)."""
 
 
 _Reader = Callable[[TrajectorySource], TrajectorySamples]
 
 
 def _csv(source: TrajectorySource) -> TrajectorySamples:
-    if source.joint is not None or source.topic is not None:
+    if source.joint is not None or source.topic is not None or source.index is not None:
         raise TrajectoryFileError(f"{source.path}: a CSV file holds one joint and no topics; "
-                                  "drop the joint / topic options")
+                                  "drop the joint / topic / index options")
     return read_trajectory_csv(source.path)
 
 
 def _yaml(source: TrajectorySource) -> TrajectorySamples:
-    if source.topic is not None:
-        raise TrajectoryFileError(f"{source.path}: the topic option applies to a bag; this "
-                                  "is a YAML file")
+    if source.topic is not None or source.index is not None:
+        raise TrajectoryFileError(f"{source.path}: the topic and index options apply to a "
+                                  "bag; this is a YAML file")
     return read_trajectory_yaml(source.path, joint=source.joint)
 
 
 def _bag(source: TrajectorySource) -> TrajectorySamples:
-    return read_bag_trajectory(source.path, topic=source.topic, joint=source.joint)
+    return read_bag_trajectory(source.path, topic=source.topic, joint=source.joint,
+                               index=source.index)
 
 
 FILE_READERS: dict[str, _Reader] = {".csv": _csv, ".yaml": _yaml, ".yml": _yaml}
