@@ -15,13 +15,18 @@ from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from mbc_daq.bag import QosDescription, Rosbag2McapWriter
-from mbc_profiles.core.trajectory import SampleKind, position_samples, speed_samples
+from mbc_profiles.core.trajectory import (
+    SampleKind,
+    TrajectorySamples,
+    position_samples,
+    speed_samples,
+)
 from mbc_profiles.trajectory_io.bag_topic import JOINT_TRAJECTORY_TYPE
 from mbc_profiles.trajectory_io.errors import TrajectoryFileError
 from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
 
 
-def _load(path: Path, **kw: Any) -> object:
+def _load(path: Path, **kw: Any) -> TrajectorySamples:
     return load_trajectory(TrajectorySource(path=path, **kw))
 
 
