@@ -10,9 +10,8 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from builtin_interfaces.msg import Duration
 from rclpy.serialization import serialize_message
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from mbc_daq.bag import QosDescription, Rosbag2McapWriter
 from mbc_profiles.core.trajectory import (
@@ -24,6 +23,7 @@ from mbc_profiles.core.trajectory import (
 from mbc_profiles.trajectory_io.bag_topic import JOINT_TRAJECTORY_TYPE
 from mbc_profiles.trajectory_io.errors import TrajectoryFileError
 from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
+from tests.mbc_profiles._trajectory_msgs import joint_trajectory_message
 
 
 def _load(path: Path, **kw: Any) -> TrajectorySamples:
@@ -134,19 +134,6 @@ def _bag_with(tmp_path: Path, messages: list[JointTrajectory], topic: str = "/ar
         for i, msg in enumerate(messages):
             bag.write(topic, serialize_message(msg), log_time_ns=i)
     return bag_dir
-
-
-def joint_trajectory_message(t: np.ndarray, positions: np.ndarray,
-                             velocities: np.ndarray | None = None) -> JointTrajectory:
-    msg = JointTrajectory(joint_names=["joint1"])
-    for i, ti in enumerate(t):
-        sec = int(ti)
-        nanosec = round((float(ti) - sec) * 1e9)
-        msg.points.append(JointTrajectoryPoint(
-            positions=[float(positions[i])],
-            velocities=[] if velocities is None else [float(velocities[i])],
-            time_from_start=Duration(sec=sec, nanosec=nanosec)))
-    return msg
 
 
 def test_joint_trajectory_from_a_bag_topic(tmp_path: Path) -> None:
