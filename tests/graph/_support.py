@@ -31,17 +31,20 @@ REFERENCE_TRIAL = "L363-M1-rz1-z0.1-rc0"
 
 
 def small_request(*, arms: Sequence[str] = ("L363", "L500"), t_r_s: float = T_R_S,
-                  families: Sequence[str] = ("M1", "M2", "M3")) -> SweepRequest:
-    """5 feasible trials (L363 M1 reference, M2, M3; L500 M1, M3) and 2 infeasible ones."""
+                  families: Sequence[str] = ("M1", "M2", "M3"),
+                  reference: Sequence[str] = ("auto",)) -> SweepRequest:
+    """5 feasible trials (L363 M1 reference, M2, M3; L500 M1 reference, M3) and 2 infeasible
+    ones. Each arm's grid holds its reference, so a request of all families adds none; a
+    request without M1 adds the arm's reference unless ``reference`` is ``none``."""
     grids = {
         "L363": DoeGrid(m1_r_z=(1.0,), m1_zeta=(0.1,), m1_r_c=(0.0,), m2_r_n=(1.5,),
                         m3_r_z=(2.0, 3.0), m3_zeta=(0.9,)),
-        "L500": DoeGrid(m1_r_z=(2.0,), m1_zeta=(0.3,), m1_r_c=(2.0,), m2_r_n=(7.0,),
+        "L500": DoeGrid(m1_r_z=(1.0,), m1_zeta=(0.1,), m1_r_c=(2.0,), m2_r_n=(7.0,),
                         m3_r_z=(1.0,), m3_zeta=(0.5,)),
     }
     return SweepRequest(arms=tuple(arms), families=tuple(families),
                         grids=tuple((a, grids[a]) for a in arms),
-                        settings=SweepSettings(t_r_s=t_r_s))
+                        settings=SweepSettings(t_r_s=t_r_s), reference=tuple(reference))
 
 
 def reference_request() -> SweepRequest:

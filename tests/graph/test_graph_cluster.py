@@ -169,7 +169,8 @@ def test_cli_interrupt_of_a_cluster_sweep_drops_the_running_trials(
     out = tmp_path / "sweep"
     args = [sys.executable, "-m", "mbc_profiles.sweep_graph", "--ros-args"]
     for param in ("arms:=L363", "families:=M2", "m2_r_n:=[0.5, 1.0, 1.5, 2.0]", "t_r_s:=0.5",
-                  "report:=false", f"cluster:={cluster_runs.address}", f"output_dir:={out}"):
+                  "report:=false", f"cluster:={cluster_runs.address}", f"output_dir:={out}",
+                  "reference:=none"):
         args += ["-p", param]
     proc = subprocess.Popen(args, env=node_env(graph_domain_id), cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

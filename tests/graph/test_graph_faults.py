@@ -226,7 +226,7 @@ def test_cli_on_failure_stop_exits_1_with_the_rest_missing(graph_domain_id: int,
     with on_failure:=stop the sweep ends there (exit 1, not 130), the rest missing."""
     out = tmp_path / "stop"
     done = _sweep_cli(graph_domain_id, "arms:=L363", "families:=M2", "m2_r_n:=[1.0, 1.5]",
-                      "t_r_s:=0.5",
+                      "t_r_s:=0.5", "reference:=none",
                       "external_nodes:=true", "trial_timeout_s:=0.5", "on_failure:=stop",
                       f"output_dir:={out}")
     assert done.returncode == 1, (done.stdout, done.stderr)

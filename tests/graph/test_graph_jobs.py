@@ -254,7 +254,7 @@ def test_single_threaded_executor_gives_the_same_record(jobs_runs: JobsRuns,
 # -- the CLI: interrupt a jobs=2 sweep, resume it with jobs=2 ------------------------------------
 
 CLI_REQUEST = ("arms:=L363", "families:=M2", "m2_r_n:=[0.5, 1.0, 1.5, 2.0]", "t_r_s:=0.5",
-               "report:=false", "jobs:=2")
+               "report:=false", "jobs:=2", "reference:=none")
 CLI_TRIALS = ["L363-M2-rn0.5", "L363-M2-rn1", "L363-M2-rn1.5", "L363-M2-rn2"]
 
 
@@ -331,7 +331,8 @@ def test_cli_interrupt_then_resume_with_jobs2(graph_domain_id: int, tmp_path: Pa
     grid = dataclasses.replace(paper_grid("L363"), m2_r_n=(0.5, 1.0, 1.5, 2.0))
     batch = run_batch_sweep(SweepRequest(arms=("L363",), families=("M2",),
                                          grids=(("L363", grid),),
-                                         settings=SweepSettings(t_r_s=0.5)), sweep_id="b")
+                                         settings=SweepSettings(t_r_s=0.5),
+                                         reference=("none",)), sweep_id="b")
     for row, expected in zip(final["trials"], batch.trials, strict=True):
         assert row["bag"] == str(out / row["trial_id"]) and check_bag(row["bag"]).complete
         assert dataclasses.replace(TrialRecord.from_mapping(row), bag=None) == expected

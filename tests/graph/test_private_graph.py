@@ -113,7 +113,8 @@ def _sweep(domain_id: int, out: Path, *params: str) -> subprocess.CompletedProce
     """The CLI sweep on the caller's domain ``domain_id`` (ROS_DOMAIN_ID)."""
     args = [sys.executable, "-m", "mbc_profiles.sweep_graph", "--ros-args"]
     for param in ("arms:=L363", "families:=M2", f"m2_r_n:={list(M2_R_N)}",
-                  f"t_r_s:={T_R_S}", f"output_dir:={out}", "report:=false", *params):
+                  f"t_r_s:={T_R_S}", f"output_dir:={out}", "report:=false", "reference:=none",
+                  *params):
         args += ["-p", param]
     return subprocess.run(args, env=node_env(domain_id), cwd=REPO, capture_output=True,
                           text=True, timeout=300, check=False)
@@ -123,7 +124,7 @@ def _batch_rms() -> dict[str, float | None]:
     request = SweepRequest(arms=("L363",), families=("M2",),
                            grids=(("L363", dataclasses.replace(paper_grid("L363"),
                                                                m2_r_n=M2_R_N)),),
-                           settings=SweepSettings(t_r_s=T_R_S))
+                           settings=SweepSettings(t_r_s=T_R_S), reference=("none",))
     return {t.trial_id: t.rms_mps2 for t in run_batch_sweep(request, sweep_id="batch").trials}
 
 

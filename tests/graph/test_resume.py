@@ -25,7 +25,8 @@ from tests.graph._support import REPO, node_env, wait_until
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-REQUEST = ("arms:=L363", "families:=M2", "m2_r_n:=[0.5, 1.0]", "t_r_s:=0.5", "report:=false")
+REQUEST = ("arms:=L363", "families:=M2", "m2_r_n:=[0.5, 1.0]", "t_r_s:=0.5", "report:=false",
+           "reference:=none")
 TRIAL_IDS = ["L363-M2-rn0.5", "L363-M2-rn1"]
 EXIT_WITHIN_S = 3.0
 
@@ -303,7 +304,8 @@ def test_estimated_bag_bytes_is_rate_times_simulated_time() -> None:
     from mbc_profiles.sweep.resume import BAG_BYTES_PER_SIMULATED_S, estimated_bag_bytes
     from tests.graph._support import small_request
 
-    request = small_request(arms=("L363",), families=("M2",))  # one trial, t_m 1 s (L363)
+    request = small_request(arms=("L363",), families=("M2",),  # one trial, t_m 1 s (L363)
+                            reference=("none",))
     (trial,) = request.trials()
     simulated_s = trial.design.t_m_s + request.settings.t_r_s
     assert estimated_bag_bytes(request) == pytest.approx(

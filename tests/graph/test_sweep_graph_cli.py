@@ -29,7 +29,7 @@ def _sweep(domain_id: int, *params: str, timeout_s: float = 120.0
 def test_sweep_writes_bags_summary_and_headline(graph_domain_id: int, tmp_path: Path) -> None:
     out = tmp_path / "sweep"
     done = _sweep(graph_domain_id, "arms:=L363", "families:=M2", "m2_r_n:=[0.5, 1.0]",
-                  "t_r_s:=0.3", f"output_dir:={out}")
+                  "t_r_s:=0.3", f"output_dir:={out}", "reference:=none")
     assert done.returncode == 0, done.stderr
     summary = load_summary(out / "summary.json")
     assert summary.engine == "graph"

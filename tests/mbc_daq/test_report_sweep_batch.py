@@ -95,6 +95,7 @@ def test_sweep_batch_prints_where_the_report_is(tmp_path: Path) -> None:
     out = io.StringIO()
     with redirect_stdout(out):
         code = sweep_batch.main(["--arms", "L363", "--families", "M2", "--t-r", "0.5",
+                                 "--reference", "none",
                                  "--output-dir", str(tmp_path / "sweep")])
     assert code == 0
     text = out.getvalue()
@@ -111,6 +112,7 @@ def test_sweep_batch_no_report(tmp_path: Path) -> None:
     out = io.StringIO()
     with redirect_stdout(out):
         code = sweep_batch.main(["--arms", "L363", "--families", "M2", "--t-r", "0.5",
+                                 "--reference", "none",
                                  "--no-report", "--output-dir", str(tmp_path)])
     assert code == 0 and "report:" not in out.getvalue()
     assert (tmp_path / "summary.json").is_file() and not (tmp_path / "report.html").exists()

@@ -173,13 +173,16 @@ def test_best_worst_and_ratios_per_family_and_arm(data: Any) -> None:
     assert "| M2 | 3 | 0 | 1 | L363-M2-rn0.5 | 0.5000 | 90.0 |" in text
 
 
-def test_arm_without_reference_says_so_and_has_no_reductions(data: Any) -> None:
+def test_arm_without_reference_says_so_and_ranks_by_rms(data: Any) -> None:
     ov = arm_overview(data, "L500")
     assert ov.reference is None
-    assert all(t.reduction_pct is None and not t.comparable for t in data.arm_trials("L500"))
+    assert all(t.reduction_pct is None for t in data.arm_trials("L500"))
     text = overview_markdown(ov)
     assert "Reference: none" in text and "reductions are undefined" in text
-    assert "No comparable trial in this arm." in text
+    # still ranked by RMS (issue 11 item 6): best 0.25 m/s², worst 0.75 m/s²
+    assert ov.overall.best is not None and ov.overall.best.trial_id == "L500-M2-rn0.5"
+    assert ov.overall.worst is not None and ov.overall.worst.trial_id == "L500-M2-rn0"
+    assert ov.overall.ratio == pytest.approx(3.0)
 
 
 def _parse_csv(text: str) -> list[dict[str, str]]:

@@ -185,8 +185,10 @@ def test_reduction_ratios_hand_made() -> None:
     }
     for tid, pct in expect.items():
         assert rows[tid].reduction_pct == pytest.approx(pct, abs=1e-12), tid
-    for tid in ("L363-M2-rn3", "L363-M3-rz3-z0.9", "L500-M1-rz1-z0.1-rc2", "L600-M2-rn1"):
+    for tid in ("L363-M2-rn3", "L363-M3-rz3-z0.9", "L500-M1-rz1-z0.1-rc2"):
         assert rows[tid].reduction_pct is None and not rows[tid].comparable, tid
+    # an arm without a reference: no reduction, but still ranked by its RMS (issue 11 item 6)
+    assert rows["L600-M2-rn1"].reduction_pct is None and rows["L600-M2-rn1"].comparable
     assert rows["L363-M3-rz3-z0.9"].rms_mps2 is None      # NaN = failed = no RMS
     assert rows["L500-M2-rn5"].saturated and not rows["L500-M2-rn5"].comparable
     assert "saturated" in rows["L500-M2-rn5"].note
@@ -198,6 +200,26 @@ def test_reduction_ratios_hand_made() -> None:
     assert best[("L363", "M2")].reduction_pct == pytest.approx(75.0)
     assert best[("L500", "M2")].trial_id == "L500-M2-rn4"  # rn5 is larger but saturated
     assert ("L600", "M2") not in best
+
+
+def test_a_named_reference_replaces_the_rule_for_its_arm() -> None:
+    rule = ReferenceRule(named=("L363-M2-rn1",))
+    report = reduction_table(HAND_SET, rule=rule)
+    ref363 = report.reference("L363")
+    assert ref363.trial_id == "L363-M2-rn1" and ref363.note == "named by the user"
+    rows = {r.trial_id: r for r in report.rows}
+    assert rows["L363-M2-rn1"].is_reference and rows["L363-M2-rn1"].reduction_pct == 0.0
+    assert rows["L363-M1-rz1-z0.1-rc2"].reduction_pct == pytest.approx(
+        (0.25 - 1.0) / 0.25 * 100.0)
+    assert report.reference("L500").trial_id == "L500-M1-rz1-z0.1-rc0"  # the rule still
+
+
+def test_no_reference_ranks_by_rms_without_reductions() -> None:
+    report = reduction_table(HAND_SET, rule=ReferenceRule(enabled=False))
+    assert all(r.trial_id is None and "ranked by RMS" in r.note for r in report.references)
+    rows = {r.trial_id: r for r in report.rows}
+    assert all(r.reduction_pct is None and not r.is_reference for r in report.rows)
+    assert rows["L363-M2-rn1"].comparable and not rows["L500-M2-rn5"].comparable  # saturated
 
 
 def test_saturated_reference_makes_its_arm_not_comparable() -> None:

@@ -47,7 +47,7 @@ from mbc_profiles.core.trial import run_trial, trial_seed
 from mbc_profiles.sweep import batch
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.console import headline
-from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep.request import SweepRequest, SweepRequestError
 from mbc_profiles.trial_msg import build_descriptor
 
 EXPECTED_INFEASIBLE = {
@@ -382,6 +382,8 @@ def test_finishing_a_plan_needs_outputs_exactly_when_feasible() -> None:
 
 @pytest.mark.slow
 def test_program_for_one_arm_and_family(tmp_path: Path, full: FullRuns) -> None:
+    """families M2 alone: the reference candidates are run too (issue 11 item 6) and the M2
+    trials get the full design's reductions."""
     out = tmp_path / "m2"
     proc = subprocess.run(
         [sys.executable, "-m", "mbc_profiles.sweep_batch", "--arms", "L363", "--families", "M2",
@@ -389,19 +391,53 @@ def test_program_for_one_arm_and_family(tmp_path: Path, full: FullRuns) -> None:
     assert proc.returncode == 0, proc.stderr
     data = load_summary(out / "summary.json")
     ids = [t.trial_id for t in data.trials]
-    assert ids == [f"L363-M2-rn{rn}" for rn in ("0", "0.5", "1", "1.5", "2", "2.5", "3")]
+    m2 = [f"L363-M2-rn{rn}" for rn in ("0", "0.5", "1", "1.5", "2", "2.5", "3")]
+    assert ids == ["L363-M1-rz1-z0.1-rc0", "L363-M1-rz1-z0.1-rc2", *m2]
     reference = {t.trial_id: t for t in full.summary.trials}
     assert [t.rms_mps2 for t in data.trials] == [reference[i].rms_mps2 for i in ids]
-    # No M1 trial ran, so there is no reference and no reduction.
-    assert data.arms[0].reference_trial_id is None
-    assert all(t.reduction_pct is None for t in data.trials)
+    full_arm = next(a for a in full.summary.arms if a.arm == "L363")
+    assert data.arms[0].reference_trial_id == full_arm.reference_trial_id
+    assert [t.reduction_pct for t in data.trials] == [reference[i].reduction_pct for i in ids]
+    assert all(t.comparable for t in data.trials)
+    added = [t for t in data.trials if t.family == "M1"]
+    assert all(t.note.startswith("run as a reference candidate") for t in added)
+    assert sum(t.is_reference for t in data.trials) == 1
     lines = proc.stdout.splitlines()
-    assert lines[0].endswith("(batch): 7 trials, t_r = 3 s")
-    assert "L363: design f1 6.839 Hz, plant f1 6.850 Hz; reference none" in lines[1]
-    assert lines[2] == "    best M2: none comparable"
+    assert lines[0].endswith("(batch): 9 trials, t_r = 3 s")
+    assert (f"L363: design f1 6.839 Hz, plant f1 6.850 Hz; reference "
+            f"{full_arm.reference_trial_id}") in lines[1]
+    best = max((t for t in data.trials if t.family == "M2"),
+               key=lambda t: t.reduction_pct or 0.0)
+    assert any(line.startswith(f"    best M2: {best.trial_id}  RMS {best.rms_mps2:.4f} m/s², "
+                               "reduction ") for line in lines)
     assert lines[-2] == f"results: {out / 'summary.json'}"
     assert lines[-1].startswith(f"report: {out / 'report.html'}")
     assert not (tmp_path / "latest").exists()     # an explicit --output-dir gets no link
+
+
+def test_no_reference_ranks_by_rms(full: FullRuns) -> None:
+    request = SweepRequest(arms=("L363",), families=("M2",), reference=("none",))
+    summary = run_batch_sweep(request, sweep_id="none")
+    assert [t.family for t in summary.trials] == ["M2"] * 7   # nothing added
+    assert summary.arms[0].reference_trial_id is None
+    assert all(t.reduction_pct is None and t.comparable for t in summary.trials)
+    expected = {t.trial_id: t.rms_mps2 for t in full.summary.trials}
+    assert all(t.rms_mps2 == expected[t.trial_id] for t in summary.trials)
+    best = min(summary.trials, key=lambda t: t.rms_mps2 or 0.0)
+    assert f"best M2: {best.trial_id}  RMS {best.rms_mps2:.4f} m/s²\n" in headline(summary) + "\n"
+
+
+def test_a_named_reference_gives_reductions_against_it(full: FullRuns) -> None:
+    request = SweepRequest(arms=("L363",), families=("M2",), reference=("L363-M2-rn1",))
+    summary = run_batch_sweep(request, sweep_id="named")
+    rows = {t.trial_id: t for t in summary.trials}
+    ref_rms = rows["L363-M2-rn1"].rms_mps2
+    assert ref_rms is not None and summary.arms[0].reference_trial_id == "L363-M2-rn1"
+    for t in summary.trials:
+        assert t.rms_mps2 is not None
+        assert t.reduction_pct == pytest.approx((ref_rms - t.rms_mps2) / ref_rms * 100, abs=1e-12)
+    with pytest.raises(SweepRequestError, match=r"'L363-M3-rz1-z0\.1' is not a trial of this"):
+        SweepRequest(arms=("L363",), families=("M2",), reference=("L363-M3-rz1-z0.1",))
 
 
 @pytest.mark.parametrize(("args", "words"), [

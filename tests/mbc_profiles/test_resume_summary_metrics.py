@@ -21,11 +21,12 @@ from mbc_profiles.sweep.resume import ResumeMismatchError, load_resume_state, re
 
 
 def request() -> SweepRequest:
-    """One feasible and one infeasible M3 trial (r_z = 3, ζ = 0.9 cannot be run)."""
+    """One feasible and one infeasible M3 trial (r_z = 3, ζ = 0.9 cannot be run); no
+    reference, so that no reference candidate is added (issue 11 item 6)."""
     grid = DoeGrid(m1_r_z=(1.0,), m1_zeta=(0.1,), m1_r_c=(0.0,), m2_r_n=(1.0,),
                    m3_r_z=(2.0, 3.0), m3_zeta=(0.9,))
     return SweepRequest(arms=("L363",), families=("M3",), grids=(("L363", grid),),
-                        settings=SweepSettings(t_r_s=0.5))
+                        settings=SweepSettings(t_r_s=0.5), reference=("none",))
 
 
 def old_summary(req: SweepRequest) -> dict[str, Any]:

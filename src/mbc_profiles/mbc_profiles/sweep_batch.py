@@ -29,7 +29,13 @@ from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.console import headline, trial_progress
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
 from mbc_profiles.sweep.report import batch_histories, write_sweep_report
-from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, parse_list
+from mbc_profiles.sweep.request import (
+    REFERENCE_AUTO,
+    REFERENCE_NONE,
+    SWEEP_FAMILIES,
+    SweepRequest,
+    parse_list,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,6 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"comma-separated arms (default: {','.join(ARMS)})")
     p.add_argument("--families", default=",".join(SWEEP_FAMILIES),
                    help=f"comma-separated families (default: {','.join(SWEEP_FAMILIES)})")
+    p.add_argument("--reference", default=REFERENCE_AUTO,
+                   help=f"the reference of the reductions: {REFERENCE_AUTO} (Modification-1 "
+                        "r_z = 1, ζ = 0.1, the larger RMS over r_c; run even when --families "
+                        f"leaves M1 out), {REFERENCE_NONE} (no reductions; the tables rank by "
+                        "RMS) or comma-separated trial ids of the design, one per arm "
+                        f"(default {REFERENCE_AUTO})")
     p.add_argument("--t-r", type=float, default=DEFAULT_RESIDUAL_TIME_S, dest="t_r_s",
                    help=f"residual time t_r in s, one for every trial (default "
                         f"{DEFAULT_RESIDUAL_TIME_S:g})")
@@ -69,7 +81,8 @@ def request_from_args(args: argparse.Namespace) -> SweepRequest:
     settings = SweepSettings(t_r_s=args.t_r_s, rig=rig, glink=glink,
                              calibrate_plant=not args.uncalibrated)
     return SweepRequest(arms=parse_list("arms", args.arms),
-                        families=parse_list("families", args.families), settings=settings)
+                        families=parse_list("families", args.families), settings=settings,
+                        reference=parse_list("reference", args.reference))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -75,7 +75,7 @@ from mbc_profiles.sweep.output import (
     software_versions,
     update_latest_link,
 )
-from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest
+from mbc_profiles.sweep.request import REFERENCE_AUTO, SWEEP_FAMILIES, SweepRequest
 from mbc_profiles.sweep.resume import (
     SUMMARY_NAME,
     OutputDirError,
@@ -91,6 +91,12 @@ ARMS_PARAM = ParamSpec(
 FAMILIES = ParamSpec(
     name="families", default=SWEEP_FAMILIES, kind=ParamKind.NAMES, choices=SWEEP_FAMILIES,
     description="The profile families of the design (Modification-1/2/3).")
+REFERENCE = ParamSpec(
+    name="reference", default=(REFERENCE_AUTO,), kind=ParamKind.NAMES,
+    description="The reference of the reductions: auto = Modification-1 r_z = 1, zeta = 0.1 "
+                "(the larger RMS over r_c), run even when families or grids leave it out; "
+                "none = no reference (tables rank by RMS); or trial ids of the design, one "
+                "per arm.")
 CONTROL_RATE_HZ = ParamSpec(
     name="control_rate_hz", default=Rig().control_rate_hz, float_range=(1.0, 1000.0),
     constraints="the speed-loop rate must be a multiple of it",
@@ -124,7 +130,7 @@ GRIDS: tuple[ParamSpec, ...] = tuple(
 """DoeGrid fields settable as double arrays; unset = the paper's grid of each arm."""
 
 SWEEP_PARAMETERS: tuple[ParamSpec, ...] = (
-    ARMS_PARAM, FAMILIES, T_R_S, CONTROL_RATE_HZ, DAQ_RATE_HZ, NOISE_RMS_MG, NOISE_SEED,
+    ARMS_PARAM, FAMILIES, REFERENCE, T_R_S, CONTROL_RATE_HZ, DAQ_RATE_HZ, NOISE_RMS_MG, NOISE_SEED,
     CALIBRATE_PLANT, OUTPUT_DIR, REPORT, *OPTION_PARAMETERS, *GRIDS)
 """The sweep node's parameters: the design, where the results go, and how the graph runs
 (mbc_profiles.sweep.options: window … real_time are the server's, passed on to it)."""
@@ -200,7 +206,8 @@ class SweepNode(Node):
             arm_grids = tuple((key, dataclasses.replace(paper_grid(key), **grids))
                               for key in arm_keys) if grids else ()
             request = SweepRequest(arms=arm_keys, families=values[FAMILIES.name],
-                                   grids=arm_grids, settings=settings)
+                                   grids=arm_grids, settings=settings,
+                                   reference=values[REFERENCE.name])
         except ValueError as err:
             raise refuse(str(err)) from None
         try:

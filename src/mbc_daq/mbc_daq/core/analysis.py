@@ -19,7 +19,10 @@ the same samples.
 
 Reference and reduction. The reference of an arm is its Modification-1 trial
 with r_z = 1, ζ = 0.1; where several candidates (both r_c) have an RMS, the
-one with the larger RMS (worst case; ties: first in input order). Reduction
+one with the larger RMS (worst case; ties: first in input order). A trial named
+as the reference (``ReferenceRule.named``) replaces the rule for its arm; with
+``ReferenceRule.enabled`` false no arm has one, and the trials are still
+comparable (ranked) by RMS, without reductions. Reduction
 ratio = (RMS_ref − RMS) / RMS_ref × 100 %, per arm. Infeasible or failed trials
 carry no RMS (None or non-finite) and simply get no reduction. A trial whose
 acceleration saturated, or whose arm reference saturated, keeps its numbers
@@ -173,16 +176,27 @@ def has_rms(trial: TrialLike) -> bool:
     return r is not None and math.isfinite(r) and r >= 0.0
 
 
+NO_REFERENCE_NOTE = "no reference (reference none): trials ranked by RMS, no reductions"
+NAMED_REFERENCE_NOTE = "named by the user"
+
+
 @dataclass(frozen=True)
 class ReferenceRule:
-    """Which trials are reference candidates: a family and exact parameter values."""
+    """Which trials are reference candidates: a family and exact parameter values; or trials
+    named by id (an arm with a named trial takes it instead of the rule); or none at all."""
 
     family: str = "M1"
     params: tuple[tuple[str, float], ...] = (("r_z", 1.0), ("zeta", 0.1))
     abs_tol: float = 1e-9
     """Tolerance on parameter equality (ζ = 0.1 may arrive as 0.1000000001)."""
+    named: tuple[str, ...] = ()
+    """Trial ids named as references (at most one per arm; arms without one use the rule)."""
+    enabled: bool = True
+    """False: no arm has a reference (trials are still ranked by RMS)."""
 
     def matches(self, trial: TrialLike) -> bool:
+        if not self.enabled:
+            return False
         if trial.family != self.family:
             return False
         for key, want in self.params:
@@ -209,11 +223,19 @@ def select_reference(trials: Iterable[TrialLike], *, arm: str,
                      rule: ReferenceRule | None = None) -> ArmReference:
     """The worst-case (largest-RMS) reference candidate of `arm`; never raises for data."""
     rule = rule if rule is not None else ReferenceRule()
-    candidates = [tr for tr in trials if tr.arm == arm and rule.matches(tr)]
+    if not rule.enabled:
+        return ArmReference(arm=arm, trial_id=None, rms_mps2=None, candidate_ids=(),
+                            saturated=False, note=NO_REFERENCE_NOTE)
+    items = [tr for tr in trials if tr.arm == arm]
+    candidates = [tr for tr in items if tr.trial_id in rule.named]
+    named = bool(candidates)
+    if not named:
+        candidates = [tr for tr in items if rule.matches(tr)]
     ids = tuple(tr.trial_id for tr in candidates)
     usable = [tr for tr in candidates if has_rms(tr)]
     if not usable:
         why = ("no trial matches the reference rule" if not candidates
+               else f"the named reference {ids[0]} has no RMS (infeasible or failed)" if named
                else "no reference candidate has an RMS (all infeasible or failed)")
         return ArmReference(arm=arm, trial_id=None, rms_mps2=None, candidate_ids=ids,
                             saturated=False, note=why)
@@ -223,7 +245,7 @@ def select_reference(trials: Iterable[TrialLike], *, arm: str,
         if tr.rms_mps2 > best.rms_mps2:
             best = tr
     assert best.rms_mps2 is not None
-    note = ""
+    note = NAMED_REFERENCE_NOTE if named else ""
     if best.rms_mps2 == 0.0:
         note = "reference RMS is 0: reduction ratios are undefined"
     elif best.saturation_count > 0:
@@ -252,7 +274,8 @@ class TrialReduction:
     reduction_pct: float | None
     saturated: bool
     comparable: bool
-    """An RMS and a reduction exist and neither this trial nor the reference saturated."""
+    """Rankable by RMS: an RMS exists, this trial did not saturate, and, where the arm has a
+    reference, a reduction exists and the reference did not saturate either."""
     is_reference: bool
     note: str
 
@@ -315,7 +338,8 @@ def reduction_table(trials: Iterable[TrialLike], *,
         rows.append(TrialReduction(
             trial_id=tr.trial_id, arm=tr.arm, family=tr.family, rms_mps2=rms,
             reduction_pct=red, saturated=saturated,
-            comparable=red is not None and not saturated and not ref.saturated,
+            comparable=(rms is not None and not saturated
+                        and (ref.trial_id is None or (red is not None and not ref.saturated))),
             is_reference=ref.trial_id is not None and tr.trial_id == ref.trial_id,
             note="; ".join(notes)))
     return ReductionReport(references=tuple(refs[a] for a in arms), rows=tuple(rows))

@@ -4,8 +4,9 @@ Every table is built once as data (:class:`FamilyTable`, :class:`ArmOverview`) a
 Markdown (for a lab notebook), CSV (for a spreadsheet; numbers printed with ``repr`` so they
 parse back to the same floats) and HTML (in report.html) from that data.
 
-Best and worst of a family are taken over its *comparable* trials (an RMS and a reduction
-exist and neither the trial nor the reference saturated): best = smallest RMS, worst =
+Best and worst of a family are taken over its *comparable* trials (an RMS exists, the trial
+did not saturate and, where the arm has a reference, a reduction exists and the reference did
+not saturate; an arm without a reference is still ranked by RMS): best = smallest RMS, worst =
 largest, ties to the first in sweep order. "Reduced by N times" is the worst RMS over the
 best RMS of the same set.
 
@@ -21,6 +22,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from mbc_daq.core.analysis import NAMED_REFERENCE_NOTE
 from mbc_daq.core.results import (
     STATUS_FAILED,
     STATUS_INFEASIBLE,
@@ -292,7 +294,10 @@ def reference_text(ov: ArmOverview) -> str:
     arm = ov.arm
     if ov.reference is None or arm.reference_trial_id is None:
         why = f" ({arm.reference_note})" if arm.reference_note else ""
-        return f"Reference: none{why}; reductions are undefined."
+        return f"Reference: none{why}; reductions are undefined, trials ranked by RMS."
+    if arm.reference_note.startswith(NAMED_REFERENCE_NOTE):
+        return (f"Reference ({arm.reference_note}): {arm.reference_trial_id}, "
+                f"RMS {format_rms(arm.reference_rms_mps2)} m/s².")
     cands = arm.reference_candidates
     among = f"; the larger RMS of {', '.join(cands)}" if len(cands) > 1 else ""
     return (f"Reference (Modification-1, r_z = 1, ζ = 0.1{among}): {arm.reference_trial_id}, "

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from typing import Any
 
-from mbc_daq.core.analysis import reduction_table
+from mbc_daq.core.analysis import ReferenceRule, reduction_table
 from mbc_daq.core.results import (
     STATUS_INFEASIBLE,
     STATUS_OK,
@@ -100,17 +100,30 @@ def settings_dict(settings: SweepSettings) -> dict[str, Any]:
     }
 
 
+ADDED_REFERENCE_NOTE = ("run as a reference candidate: the requested families or grids leave "
+                        "out the reference (M1, r_z = 1, ζ = 0.1)")
+
+
+def _note(note: str, added: bool) -> str:
+    return "; ".join(n for n in (ADDED_REFERENCE_NOTE if added else "", note) if n)
+
+
 def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
               plants: Mapping[str, PlantModel], design_f1_hz: Mapping[str, float],
               sweep_id: str, engine: str, software: Mapping[str, str],
-              missing_trials: Iterable[str] = ()) -> SweepSummary:
-    """Attach references and reduction ratios (per arm) and the per-arm facts."""
-    report = reduction_table(records)
+              missing_trials: Iterable[str] = (), reference: ReferenceRule | None = None,
+              added_reference_ids: Collection[str] = ()) -> SweepSummary:
+    """Attach references and reduction ratios (per arm) and the per-arm facts.
+
+    ``reference``: the rule (default: the paper's); ``added_reference_ids``: the reference
+    candidates the sweep ran although its request left them out (their note says so)."""
+    report = reduction_table(records, rule=reference)
     by_id = {row.trial_id: row for row in report.rows}
     rows = tuple(dataclasses.replace(r, reduction_pct=by_id[r.trial_id].reduction_pct,
                                      comparable=by_id[r.trial_id].comparable,
                                      is_reference=by_id[r.trial_id].is_reference,
-                                     note=by_id[r.trial_id].note)
+                                     note=_note(by_id[r.trial_id].note,
+                                                r.trial_id in added_reference_ids))
                  for r in records)
     arms = []
     for arm_key, plant in plants.items():

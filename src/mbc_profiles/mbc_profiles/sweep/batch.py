@@ -92,6 +92,8 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
         progress(len(trials), len(trials), trials[-1])
     return summarise([records[i] for i in range(len(trials))], settings=settings, plants=plants,
                      design_f1_hz={a: request.design_f1(a) for a in request.arms},
-                     sweep_id=sweep_id, engine="batch", software=software_versions())
+                     sweep_id=sweep_id, engine="batch", software=software_versions(),
+                     reference=request.reference_rule(),
+                     added_reference_ids=request.added_reference_ids())
 
 __all__ = ["run_batch_sweep"]

@@ -56,7 +56,8 @@ class SweepBook:
         summary = summarise(rows, settings=request.settings, plants=self.plants,
                             design_f1_hz={a: request.design_f1(a) for a in request.arms},
                             sweep_id=self.sweep_id, engine="graph", software=software_versions(),
-                            missing_trials=missing)
+                            missing_trials=missing, reference=request.reference_rule(),
+                            added_reference_ids=request.added_reference_ids())
         return dataclasses.replace(summary, extra={"request": request_identity(request)})
 
 

@@ -38,13 +38,14 @@ def headline(summary: SweepSummary) -> str:
         families = sorted({t.family for t in rows})
         for family in families:
             ranked = [t for t in rows if t.family == family and t.comparable
-                      and t.reduction_pct is not None]
+                      and t.rms_mps2 is not None]
             if not ranked:
                 lines.append(f"    best {family}: none comparable")
                 continue
-            best = max(ranked, key=lambda t: t.reduction_pct or 0.0)
-            lines.append(f"    best {family}: {best.trial_id}  RMS {best.rms_mps2:.4f} m/s², "
-                         f"reduction {best.reduction_pct:.1f} %")
+            best = min(ranked, key=lambda t: t.rms_mps2 or 0.0)  # smallest RMS = largest reduction
+            tail = ("" if best.reduction_pct is None
+                    else f", reduction {best.reduction_pct:.1f} %")
+            lines.append(f"    best {family}: {best.trial_id}  RMS {best.rms_mps2:.4f} m/s²{tail}")
     return "\n".join(lines)
 
 

@@ -37,7 +37,7 @@ from mbc_daq.core.results import (
 from mbc_daq.offline.descriptor import LIVE_RMS_KEY, custom_data_descriptor
 from mbc_daq.offline.errors import OfflineAnalysisError
 from mbc_profiles.core.records import settings_dict
-from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep.request import REFERENCE_AUTO, SweepRequest
 
 SUMMARY_NAME = "summary.json"
 OUR_PACKAGES = ("mbc_profiles", "mbc_plant", "mbc_daq")
@@ -64,9 +64,12 @@ def request_identity(request: SweepRequest) -> dict[str, Any]:
     """What makes two runs the same sweep (plain JSON values), kept in summary.extra."""
     trials_grids = {arm: {k: list(v) for k, v in dataclasses.asdict(request.grid(arm)).items()}
                     for arm in request.arms}
-    return {"arms": list(request.arms), "families": list(request.families),
-            "grids": trials_grids,
-            "design_f1_hz": {arm: request.design_f1(arm) for arm in request.arms}}
+    identity: dict[str, Any] = {
+        "arms": list(request.arms), "families": list(request.families), "grids": trials_grids,
+        "design_f1_hz": {arm: request.design_f1(arm) for arm in request.arms}}
+    if request.reference != (REFERENCE_AUTO,):  # absent when auto: earlier summaries resume
+        identity["reference"] = list(request.reference)
+    return identity
 
 
 @dataclass(frozen=True)
