@@ -188,7 +188,7 @@ def test_array_spellings_a_ros_user_types_are_accepted(
 
 @pytest.mark.parametrize(("param", "needle"), [
     ("arms:=[L999]", "parameter arms = [L999] names 'L999', not one of L363, L500"),
-    ("families:=[M2, M4]", "parameter families = [M2, M4] names 'M4', not one of M1, M2, M3"),
+    ("families:=[M2, M4]", "parameter families = [M2, M4] names 'M4', not one of M1, M2, M3, TRAP"),
     ("arms:=[L363, '']", "parameter arms = [L363, \"\"] has an empty name"),
     ("arms:=7", "parameter arms = 7 is not a list of names; allowed: a string array"),
     ("m1_r_z:=2", "parameter m1_r_z = 2 is not an array; allowed: an array of numbers"),

@@ -491,3 +491,23 @@ def test_a_batch_trial_written_to_a_bag_reanalyses_to_its_rms(tmp_path: Path,
     assert result.rms_mps2 == record.rms_mps2 and result.live_match is True
     assert result.residual.n_window == run.residual.n_window
     assert result.rail_count == record.saturation_count == 0
+
+
+def test_trap_family_runs_with_the_added_reference(full: FullRuns) -> None:
+    grid = dataclasses.replace(DoeGrid(), trap_accel_fraction=(0.2, 0.5),
+                               trap_decel_fraction=(0.5,))
+    summary = run_batch_sweep(SweepRequest(arms=("L363",), families=("TRAP",),
+                                           grids=(("L363", grid),)), sweep_id="trap")
+    ids = [t.trial_id for t in summary.trials]
+    assert ids == ["L363-M1-rz1-z0.1-rc0", "L363-M1-rz1-z0.1-rc2",
+                   "L363-TRAP-ta0.2-tc0.3-td0.5", "L363-TRAP-ta0.5-tc0-td0.5"]
+    expected = {t.trial_id: t for t in full.summary.trials}
+    ref = summary.arms[0]
+    assert ref.reference_trial_id == next(a for a in full.summary.arms
+                                          if a.arm == "L363").reference_trial_id
+    for t in summary.trials[2:]:
+        assert t.family == "TRAP" and t.params["t_d_s"] == 0.5 and t.status == "ok"
+        assert t.rms_mps2 is not None and ref.reference_rms_mps2 is not None
+        assert t.reduction_pct == pytest.approx(
+            (ref.reference_rms_mps2 - t.rms_mps2) / ref.reference_rms_mps2 * 100, abs=1e-12)
+    assert [t.rms_mps2 for t in summary.trials[:2]] == [expected[i].rms_mps2 for i in ids[:2]]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mbc_plant.core.rig import ARMS, RigParameterError
+from mbc_plant.core.rig import ARMS, RigParameterError, arm_case
 from mbc_profiles.core.doe import (
     DoeError,
     DoeGrid,
@@ -180,3 +180,27 @@ def test_sweep_option_validation() -> None:
         list(paper_doe(arms=["L363", "L363"]))
     with pytest.raises(DoeError, match="empty"):
         list(paper_doe(arms=[]))
+
+
+def test_trap_family_spans_fractions_of_the_tasks_motion_time() -> None:
+    """TRAP (issue 11 item 4): t_a = a t_m, t_d = d t_m, t_c = t_m − t_a − t_d, area θ_m."""
+    grid = DoeGrid(trap_accel_fraction=(0.1, 0.5, 0.7), trap_decel_fraction=(0.2, 0.5))
+    trials = list(arm_trials("L500", grid=grid, families={Family.TRAPEZOID}))
+    assert [t.trial_id for t in trials] == [
+        "L500-TRAP-ta0.15-tc1.05-td0.3", "L500-TRAP-ta0.15-tc0.6-td0.75",
+        "L500-TRAP-ta0.75-tc0.45-td0.3", "L500-TRAP-ta0.75-tc0-td0.75",
+        "L500-TRAP-ta1.05-tc0.15-td0.3", "L500-TRAP-ta1.05-tc-0.3-td0.75"]
+    arm = arm_case("L500")
+    for t in trials[:-1]:
+        d = t.design
+        assert d.feasible and d.family is Family.TRAPEZOID
+        assert d.t_m_s == pytest.approx(arm.t_m_s, abs=1e-15)
+        assert d.omega_max_radps * (0.5 * (d.t_a_s + d.t_d_s) + d.t_c_s) == pytest.approx(
+            arm.theta_m_rad, rel=1e-15)
+    assert trials[3].design.t_c_s == 0.0  # a + d = 1: a triangle
+    assert trials[-1].design.feasibility.reason.startswith("t_c = -0.3 s < 0")  # a + d > 1
+    with pytest.raises(DoeError, match=r"trap_accel_fraction value 1\.5 is outside the allowed "
+                                       r"range \(0\.0, 1\.0\]"):
+        DoeGrid(trap_accel_fraction=(1.5,))
+    assert DoeGrid().trap_count == 25 and not any(
+        t.family is Family.TRAPEZOID for t in paper_doe())  # not in the paper's sweep

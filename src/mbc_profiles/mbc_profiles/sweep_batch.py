@@ -30,6 +30,7 @@ from mbc_profiles.sweep.console import headline, trial_progress
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
 from mbc_profiles.sweep.report import batch_histories, write_sweep_report
 from mbc_profiles.sweep.request import (
+    KNOWN_FAMILIES,
     REFERENCE_AUTO,
     REFERENCE_NONE,
     SWEEP_FAMILIES,
@@ -47,7 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arms", default=",".join(ARMS),
                    help=f"comma-separated arms (default: {','.join(ARMS)})")
     p.add_argument("--families", default=",".join(SWEEP_FAMILIES),
-                   help=f"comma-separated families (default: {','.join(SWEEP_FAMILIES)})")
+                   help=f"comma-separated families, of {','.join(KNOWN_FAMILIES)} (default: "
+                        f"{','.join(SWEEP_FAMILIES)}; TRAP: the plain trapezoid, t_a and t_d "
+                        "fractions 0.1 … 0.5 of t_m)")
     p.add_argument("--reference", default=REFERENCE_AUTO,
                    help=f"the reference of the reductions: {REFERENCE_AUTO} (Modification-1 "
                         "r_z = 1, ζ = 0.1, the larger RMS over r_c; run even when --families "

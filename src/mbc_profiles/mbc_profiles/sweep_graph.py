@@ -75,7 +75,12 @@ from mbc_profiles.sweep.output import (
     software_versions,
     update_latest_link,
 )
-from mbc_profiles.sweep.request import REFERENCE_AUTO, SWEEP_FAMILIES, SweepRequest
+from mbc_profiles.sweep.request import (
+    KNOWN_FAMILIES,
+    REFERENCE_AUTO,
+    SWEEP_FAMILIES,
+    SweepRequest,
+)
 from mbc_profiles.sweep.resume import (
     SUMMARY_NAME,
     OutputDirError,
@@ -89,8 +94,9 @@ ARMS_PARAM = ParamSpec(
     name="arms", default=tuple(ARMS), kind=ParamKind.NAMES, choices=tuple(ARMS),
     description="The arms of the design.")
 FAMILIES = ParamSpec(
-    name="families", default=SWEEP_FAMILIES, kind=ParamKind.NAMES, choices=SWEEP_FAMILIES,
-    description="The profile families of the design (Modification-1/2/3).")
+    name="families", default=SWEEP_FAMILIES, kind=ParamKind.NAMES, choices=KNOWN_FAMILIES,
+    description="The profile families of the design (Modification-1/2/3; TRAP: the plain "
+                "trapezoid over fractions of t_m, trap_accel_fraction x trap_decel_fraction).")
 REFERENCE = ParamSpec(
     name="reference", default=(REFERENCE_AUTO,), kind=ParamKind.NAMES,
     description="The reference of the reductions: auto = Modification-1 r_z = 1, zeta = 0.1 "

@@ -2,7 +2,12 @@
 
 Per arm (task θ_m, t_m from ``mbc_plant.core.rig.ARMS``), in this order:
 Modification-1 over r_z × ζ × r_c (r_z outermost, r_c innermost), then
-Modification-2 over r_n, then Modification-3 over r_z × ζ. Arms come in the
+Modification-2 over r_n, then Modification-3 over r_z × ζ, then the plain trapezoid
+(``TRAP``, not in the paper's sweep) over the fractions a × d of the task's t_m:
+t_a = a t_m, t_d = d t_m, t_c = t_m − t_a − t_d (a triangle when a + d = 1; infeasible,
+with the reason, when a + d > 1), so every TRAP trial makes the task's move (θ_m in t_m)
+like the Modifications; its id gives the durations in s, ``L363-TRAP-ta0.1-tc0.8-td0.1``.
+Only the families asked for are generated (default: the paper's M1, M2, M3). Arms come in the
 order asked for (default: the order of ``ARMS``, L363 then L500). Infeasible
 designs are yielded too, carrying their reason, so that every row is reported.
 
@@ -20,7 +25,7 @@ analysis: :func:`reference_candidate_ids` gives the ids to choose from.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from mbc_plant.core.rig import ARMS, arm_case
@@ -34,6 +39,7 @@ from mbc_profiles.core.profiles import (
     modification_1,
     modification_2,
     modification_3,
+    trapezoid,
 )
 
 REFERENCE_R_Z = 1.0
@@ -79,9 +85,11 @@ class GridBounds:
 _R_Z_BOUNDS = GridBounds(low=0.0, low_inclusive=False)
 _ZETA_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=1.0, high_inclusive=False)
 _NONNEG_BOUNDS = GridBounds(low=0.0, low_inclusive=True)
+_FRACTION_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=1.0, high_inclusive=True)
 GRID_BOUNDS: dict[str, GridBounds] = {
     "m1_r_z": _R_Z_BOUNDS, "m1_zeta": _ZETA_BOUNDS, "m1_r_c": _NONNEG_BOUNDS,
     "m2_r_n": _NONNEG_BOUNDS, "m3_r_z": _R_Z_BOUNDS, "m3_zeta": _ZETA_BOUNDS,
+    "trap_accel_fraction": _FRACTION_BOUNDS, "trap_decel_fraction": _FRACTION_BOUNDS,
 }
 """Every DoeGrid field and the values it allows."""
 
@@ -104,6 +112,8 @@ def _grid(name: str, values: Iterable[float]) -> tuple[float, ...]:
 PAPER_R_Z: tuple[float, ...] = (1.0, 2.0, 3.0)
 PAPER_ZETA: tuple[float, ...] = tuple(i / 10 for i in range(1, 10))
 PAPER_R_C: tuple[float, ...] = (0.0, 2.0)
+TRAP_FRACTIONS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5)
+"""Default TRAP grid of a = t_a / t_m and of d = t_d / t_m (25 trials, all a + d ≤ 1)."""
 PAPER_R_N_MAX: dict[str, float] = {"L363": 3.0, "L500": 10.0}
 """Largest r_n of the paper's Modification-2 grid per arm (step 0.5 from 0)."""
 
@@ -121,6 +131,8 @@ class DoeGrid:
     m2_r_n: tuple[float, ...] = field(default_factory=lambda: paper_r_n(3.0))
     m3_r_z: tuple[float, ...] = PAPER_R_Z
     m3_zeta: tuple[float, ...] = PAPER_ZETA
+    trap_accel_fraction: tuple[float, ...] = TRAP_FRACTIONS
+    trap_decel_fraction: tuple[float, ...] = TRAP_FRACTIONS
 
     def __post_init__(self) -> None:
         for name in GRID_BOUNDS:
@@ -131,6 +143,10 @@ class DoeGrid:
         """(M1, M2, M3) trial counts."""
         return (len(self.m1_r_z) * len(self.m1_zeta) * len(self.m1_r_c), len(self.m2_r_n),
                 len(self.m3_r_z) * len(self.m3_zeta))
+
+    @property
+    def trap_count(self) -> int:
+        return len(self.trap_accel_fraction) * len(self.trap_decel_fraction)
 
 
 def paper_r_n(r_n_max: float, *, step: float = 0.5) -> tuple[float, ...]:
@@ -178,9 +194,13 @@ class Trial:
         return self.design.family
 
 
-def arm_trials(arm_key: str, *, grid: DoeGrid | None = None,
-               f1_hz: float | None = None) -> Iterator[Trial]:
-    """The trials of one arm: M1, M2, M3 in the table's nested-loop order.
+PAPER_FAMILIES: tuple[Family, ...] = (Family.M1, Family.M2, Family.M3)
+
+
+def arm_trials(arm_key: str, *, grid: DoeGrid | None = None, f1_hz: float | None = None,
+               families: Collection[Family] = PAPER_FAMILIES) -> Iterator[Trial]:
+    """The trials of one arm: M1, M2, M3 (then TRAP) in the table's nested-loop order, of
+    the families asked for.
 
     f1_hz defaults to the arm's ``design_f1_hz`` (Table 2 simulation column).
     """
@@ -194,22 +214,36 @@ def arm_trials(arm_key: str, *, grid: DoeGrid | None = None,
     def make(design: ProfileDesign) -> Trial:
         return Trial(trial_id=trial_id(arm_key, design.params), arm_key=arm_key, design=design)
 
-    for r_z in g.m1_r_z:
+    for r_z in g.m1_r_z if Family.M1 in families else ():
         for zeta in g.m1_zeta:
             for r_c in g.m1_r_c:
                 yield make(modification_1(r_z=r_z, zeta=zeta, r_c=r_c, **task))
-    for r_n in g.m2_r_n:
+    for r_n in g.m2_r_n if Family.M2 in families else ():
         yield make(modification_2(r_n=r_n, **task))
-    for r_z in g.m3_r_z:
+    for r_z in g.m3_r_z if Family.M3 in families else ():
         for zeta in g.m3_zeta:
             yield make(modification_3(r_z=r_z, zeta=zeta, **task))
+    for a in g.trap_accel_fraction if Family.TRAPEZOID in families else ():
+        for d in g.trap_decel_fraction:
+            yield make(trap_of_fractions(theta_m_rad=arm.theta_m_rad, t_m_s=arm.t_m_s,
+                                         accel_fraction=a, decel_fraction=d))
+
+
+def trap_of_fractions(*, theta_m_rad: float, t_m_s: float, accel_fraction: float,
+                      decel_fraction: float) -> ProfileDesign:
+    """The TRAP design of the task: t_a = a t_m, t_d = d t_m, t_c = t_m − t_a − t_d."""
+    t_a = accel_fraction * t_m_s
+    t_d = decel_fraction * t_m_s
+    return trapezoid(theta_m_rad=theta_m_rad, t_a_s=t_a, t_c_s=t_m_s - t_a - t_d, t_d_s=t_d)
 
 
 def paper_doe(*, arms: Sequence[str] | None = None, grids: Mapping[str, DoeGrid] | None = None,
-              f1_hz: Mapping[str, float] | None = None) -> Iterator[Trial]:
+              f1_hz: Mapping[str, float] | None = None,
+              families: Collection[Family] = PAPER_FAMILIES) -> Iterator[Trial]:
     """The default sweep: every arm (default: all of ``ARMS`` in order), M1, M2, M3.
 
-    ``grids`` and ``f1_hz`` override the paper's grid / design frequency per arm key.
+    ``grids`` and ``f1_hz`` override the paper's grid / design frequency per arm key;
+    ``families`` chooses the families (TRAP among them if asked for).
     """
     keys = tuple(ARMS) if arms is None else tuple(arms)
     if not keys:
@@ -221,7 +255,8 @@ def paper_doe(*, arms: Sequence[str] | None = None, grids: Mapping[str, DoeGrid]
         if extra:
             raise DoeError(f"{mapping_name} names arms not in the sweep: {', '.join(extra)}")
     for key in keys:
-        yield from arm_trials(key, grid=(grids or {}).get(key), f1_hz=(f1_hz or {}).get(key))
+        yield from arm_trials(key, grid=(grids or {}).get(key), f1_hz=(f1_hz or {}).get(key),
+                              families=families)
 
 
 def reference_candidate_ids(arm_key: str, *, grid: DoeGrid | None = None,

@@ -24,6 +24,9 @@ from mbc_profiles.core.records import profile_params
 from mbc_profiles.core.trial import SweepSettings
 
 SWEEP_FAMILIES = (Family.M1.value, Family.M2.value, Family.M3.value)
+"""The default sweep's families (the paper's)."""
+KNOWN_FAMILIES = (*SWEEP_FAMILIES, Family.TRAPEZOID.value)
+"""Every family a sweep can run (TRAP: the plain trapezoid over fractions of t_m)."""
 REFERENCE_AUTO = "auto"
 """The paper's reference (M1, r_z = 1, ζ = 0.1, the larger RMS over r_c), run even when the
 request's families or grids leave it out."""
@@ -59,11 +62,11 @@ class SweepRequest:
         if len(set(self.arms)) != len(self.arms):
             raise SweepRequestError(f"arms {self.arms!r} lists an arm twice")
         if not self.families:
-            raise SweepRequestError(f"families is empty; choose from {', '.join(SWEEP_FAMILIES)}")
+            raise SweepRequestError(f"families is empty; choose from {', '.join(KNOWN_FAMILIES)}")
         for fam in self.families:
-            if fam not in SWEEP_FAMILIES:
+            if fam not in KNOWN_FAMILIES:
                 raise SweepRequestError(f"families: unknown family {fam!r}; known: "
-                                        f"{', '.join(SWEEP_FAMILIES)}")
+                                        f"{', '.join(KNOWN_FAMILIES)}")
         for key, f1 in self.design_f1_hz:
             if key not in self.arms:
                 raise SweepRequestError(f"design_f1_hz names arm {key!r}, not in arms")
@@ -108,10 +111,9 @@ class SweepRequest:
         return dict(self.grids).get(arm_key, paper_grid(arm_key))
 
     def _requested_trials(self) -> list[Trial]:
-        chosen = set(self.families)
-        return [t for t in paper_doe(arms=self.arms, grids=dict(self.grids) or None,
-                                     f1_hz={a: self.design_f1(a) for a in self.arms})
-                if t.family.value in chosen]
+        return list(paper_doe(arms=self.arms, grids=dict(self.grids) or None,
+                              f1_hz={a: self.design_f1(a) for a in self.arms},
+                              families={Family(f) for f in self.families}))
 
     def _reference_trials(self, arm_key: str) -> list[Trial]:
         """The paper's reference candidates of an arm: M1 at r_z = 1, ζ = 0.1 for every r_c
@@ -119,8 +121,8 @@ class SweepRequest:
         grid = dataclasses.replace(self.grid(arm_key), m1_r_z=(REFERENCE_R_Z,),
                                    m1_zeta=(REFERENCE_ZETA,))
         ids = set(reference_candidate_ids(arm_key, grid=grid))
-        return [t for t in arm_trials(arm_key, grid=grid, f1_hz=self.design_f1(arm_key))
-                if t.trial_id in ids]
+        return [t for t in arm_trials(arm_key, grid=grid, f1_hz=self.design_f1(arm_key),
+                                      families={Family.M1}) if t.trial_id in ids]
 
     def added_reference_ids(self) -> tuple[str, ...]:
         """Ids of the reference candidates run although the request leaves them out

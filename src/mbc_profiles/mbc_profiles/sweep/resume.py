@@ -36,6 +36,7 @@ from mbc_daq.core.results import (
 )
 from mbc_daq.offline.descriptor import LIVE_RMS_KEY, custom_data_descriptor
 from mbc_daq.offline.errors import OfflineAnalysisError
+from mbc_profiles.core.profiles import Family
 from mbc_profiles.core.records import settings_dict
 from mbc_profiles.sweep.request import REFERENCE_AUTO, SweepRequest
 
@@ -62,7 +63,9 @@ class OutputDirError(OSError):
 
 def request_identity(request: SweepRequest) -> dict[str, Any]:
     """What makes two runs the same sweep (plain JSON values), kept in summary.extra."""
-    trials_grids = {arm: {k: list(v) for k, v in dataclasses.asdict(request.grid(arm)).items()}
+    trap = Family.TRAPEZOID.value in request.families  # TRAP grids only when TRAP runs:
+    trials_grids = {arm: {k: list(v) for k, v in dataclasses.asdict(request.grid(arm)).items()
+                          if trap or not k.startswith("trap_")}  # earlier summaries resume
                     for arm in request.arms}
     identity: dict[str, Any] = {
         "arms": list(request.arms), "families": list(request.families), "grids": trials_grids,
