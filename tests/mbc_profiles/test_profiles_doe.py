@@ -21,6 +21,7 @@ from mbc_profiles.core.profiles import (
     M1Params,
     M2Params,
     M3Params,
+    ProfileDesign,
     TrapezoidParams,
     modification_1,
     modification_2,
@@ -51,9 +52,10 @@ def _by_family(trials: list[Trial]) -> dict[Family, int]:
 def test_counts_per_arm() -> None:
     l363 = list(arm_trials("L363"))
     l500 = list(arm_trials("L500"))
-    assert _by_family(l363) == {Family.M1: 54, Family.M2: 7, Family.M3: 27, Family.TRAPEZOID: 0}
+    assert _by_family(l363) == {Family.M1: 54, Family.M2: 7, Family.M3: 27, Family.TRAPEZOID: 0,
+                                Family.TRAJECTORY: 0}
     assert _by_family(l500) == {Family.M1: 54, Family.M2: 21, Family.M3: 27,
-                                Family.TRAPEZOID: 0}
+                                Family.TRAPEZOID: 0, Family.TRAJECTORY: 0}
     assert len(l363) == 88 and len(l500) == 102
     assert paper_grid("L363").counts == (54, 7, 27) and paper_grid("L500").counts == (54, 21, 27)
     assert len(list(paper_doe())) == 190
@@ -73,6 +75,7 @@ def test_deterministic_and_ids_match_designs() -> None:
     first, second = list(paper_doe()), list(paper_doe())
     assert first == second
     for t in first:
+        assert isinstance(t.design, ProfileDesign)
         assert t.trial_id == trial_id(t.arm_key, t.design.params)
         assert t.trial_id.startswith(t.arm_key + "-" + t.family.value + "-")
         arm = ARMS[t.arm_key]

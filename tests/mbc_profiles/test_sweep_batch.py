@@ -33,4 +33,4 @@ def test_help_names_every_exit_status(capsys: pytest.CaptureFixture[str]) -> Non
     assert exit_.value.code == 0
     out = " ".join(capsys.readouterr().out.split())
     assert "Exit status: 0 done; 1 the report could not be written" in out
-    assert "2 a bad option or an output directory that cannot be created" in out
+    assert "2 a bad option, a trajectory that cannot be read or run, or an output directory" in out

@@ -35,16 +35,20 @@ from mbc_profiles.sweep.request import (
     REFERENCE_NONE,
     SWEEP_FAMILIES,
     SweepRequest,
+    SweepRequestError,
     parse_list,
 )
+from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sweep_batch", description=__doc__.splitlines()[0],
         epilog="Exit status: 0 done; 1 the report could not be written (summary.json is "
-               "complete); 2 a bad option or an output directory that cannot be created "
-               "(checked before any trial runs).")
+               "complete); 2 a bad option, a trajectory that cannot be read or run, or an "
+               "output directory that cannot be created (checked before any trial runs, "
+               "nothing written). Example: sweep_batch --arms L363 --families trajectory "
+               "--trajectory move.csv")
     p.add_argument("--arms", default=",".join(ARMS),
                    help=f"comma-separated arms (default: {','.join(ARMS)})")
     p.add_argument("--families", default=",".join(SWEEP_FAMILIES),
@@ -57,6 +61,15 @@ def build_parser() -> argparse.ArgumentParser:
                         f"leaves M1 out), {REFERENCE_NONE} (no reductions; the tables rank by "
                         "RMS) or comma-separated trial ids of the design, one per arm "
                         f"(default {REFERENCE_AUTO})")
+    p.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
+                   help="the trajectory family's file: a CSV (t_s,theta_rad or t_s,omega_radps "
+                        "…), a YAML list of samples or JointTrajectory, or a rosbag2 bag "
+                        "directory with a JointTrajectory topic (docs/TRAJECTORIES.md); "
+                        "with --families …,trajectory")
+    p.add_argument("--joint", default=None,
+                   help="the joint of a JointTrajectory with several")
+    p.add_argument("--topic", default=None,
+                   help="the bag topic of the JointTrajectory (default: the bag's only one)")
     p.add_argument("--t-r", type=float, default=DEFAULT_RESIDUAL_TIME_S, dest="t_r_s",
                    help=f"residual time t_r in s, one for every trial (default "
                         f"{DEFAULT_RESIDUAL_TIME_S:g})")
@@ -83,9 +96,20 @@ def request_from_args(args: argparse.Namespace) -> SweepRequest:
                         noise_rms_mg=args.noise_mg, seed=args.seed)
     settings = SweepSettings(t_r_s=args.t_r_s, rig=rig, glink=glink,
                              calibrate_plant=not args.uncalibrated)
-    return SweepRequest(arms=parse_list("arms", args.arms),
-                        families=parse_list("families", args.families), settings=settings,
-                        reference=parse_list("reference", args.reference))
+    trajectory = None
+    if args.trajectory is not None:
+        trajectory = load_trajectory(TrajectorySource(path=args.trajectory, joint=args.joint,
+                                                      topic=args.topic))
+    elif args.joint is not None or args.topic is not None:
+        raise SweepRequestError("--joint and --topic choose inside a --trajectory file; give "
+                                "--trajectory")
+    request = SweepRequest(arms=parse_list("arms", args.arms),
+                           families=parse_list("families", args.families), settings=settings,
+                           reference=parse_list("reference", args.reference),
+                           trajectory=trajectory)
+    if trajectory is not None:  # the rig limits need each arm's plant (its inertia)
+        request.check_rig_limits({key: settings.build_plant(key) for key in request.arms})
+    return request
 
 
 def main(argv: list[str] | None = None) -> int:

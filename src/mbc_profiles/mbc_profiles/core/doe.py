@@ -41,6 +41,7 @@ from mbc_profiles.core.profiles import (
     modification_3,
     trapezoid,
 )
+from mbc_profiles.core.trajectory import TrajectoryProfile
 
 REFERENCE_R_Z = 1.0
 REFERENCE_ZETA = 0.1
@@ -183,11 +184,12 @@ def trial_id(arm_key: str, params: ProfileParams) -> str:
 
 @dataclass(frozen=True)
 class Trial:
-    """One row of a design of experiments: id, arm and the (possibly infeasible) design."""
+    """One row of a design of experiments: id, arm and the (possibly infeasible) design, a
+    family's or a trajectory of one's own."""
 
     trial_id: str
     arm_key: str
-    design: ProfileDesign
+    design: ProfileDesign | TrajectoryProfile
 
     @property
     def family(self) -> Family:

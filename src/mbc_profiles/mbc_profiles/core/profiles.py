@@ -56,6 +56,8 @@ class Family(StrEnum):
     M2 = "M2"
     M3 = "M3"
     TRAPEZOID = "TRAP"
+    TRAJECTORY = "trajectory"
+    """A joint trajectory of one's own (:mod:`mbc_profiles.core.trajectory`)."""
 
 
 @dataclass(frozen=True)

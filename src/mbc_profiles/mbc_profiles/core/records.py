@@ -27,6 +27,7 @@ from mbc_plant.core.modal import in_plane_modes
 from mbc_plant.core.plant import PlantModel
 from mbc_plant.core.rig import arm_case
 from mbc_profiles.core.profiles import M1Params, M2Params, M3Params, TrapezoidParams
+from mbc_profiles.core.trajectory import TrajectoryParams
 from mbc_profiles.core.trial import SweepSettings, TrialRun
 
 
@@ -34,7 +35,8 @@ def _finite_or_none(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def profile_params(params: M1Params | M2Params | M3Params | TrapezoidParams) -> dict[str, float]:
+def profile_params(params: M1Params | M2Params | M3Params | TrapezoidParams | TrajectoryParams
+                   ) -> dict[str, float]:
     """A design's parameters under the names the analysis and reports use."""
     return {k: float(v) for k, v in dataclasses.asdict(params).items()}
 
@@ -54,9 +56,9 @@ def record_from_run(run: TrialRun, *, bag: str | None = None) -> TrialRecord:
         status=STATUS_OK if run.feasible else STATUS_INFEASIBLE,
         feasible=run.feasible,
         reason=check.feasibility.reason,
-        t_a_s=design.t_a_s,
-        t_c_s=design.t_c_s,
-        t_d_s=design.t_d_s,
+        t_a_s=_finite_or_none(design.t_a_s),
+        t_c_s=_finite_or_none(design.t_c_s),
+        t_d_s=_finite_or_none(design.t_d_s),
         omega_max_radps=_finite_or_none(design.omega_max_radps) if durations_ok else None,
         peak_command_v=_finite_or_none(check.peak_command_v),
         rms_mps2=None if run.residual is None else run.residual.rms_mps2,

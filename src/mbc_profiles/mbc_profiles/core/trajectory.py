@@ -81,6 +81,8 @@ test_trajectory_equivalence.py``; docs/TRAJECTORIES.md gives the figures).
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -91,7 +93,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import BPoly
 
-from mbc_profiles.core.profiles import FEASIBLE, Feasibility, FloatArray
+from mbc_profiles.core.profiles import FEASIBLE, Family, Feasibility, FloatArray
 
 MIN_SAMPLES = 2
 """Fewest samples a trajectory may have."""
@@ -155,6 +157,12 @@ class TrajectorySamples:
     @property
     def n_samples(self) -> int:
         return len(self.t_s)
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the samples' kind, times and values (not of the source's name)."""
+        data = {"kind": self.kind.value, "t_s": self.t_s, "values": self.values}
+        return hashlib.sha256(json.dumps(data).encode()).hexdigest()
 
     @property
     def t_end_s(self) -> float:
@@ -248,6 +256,15 @@ def angle_interpolant(samples: TrajectorySamples) -> BPoly:
     return BPoly.from_derivatives(t, vals - np.array([vals[0, 0]] + [0.0] * (vals.shape[1] - 1)))
 
 
+@dataclass(frozen=True)
+class TrajectoryParams:
+    """What the records show of a trajectory as its parameters (all floats, SI)."""
+
+    n_samples: float
+    t_end_s: float
+    theta_end_rad: float
+
+
 def _cell_index(t: FloatArray, f_c: float) -> FloatArray:
     """Index k of the cell [t_k, t_k+1) holding each t (times at a tick snap to it)."""
     x = t * f_c
@@ -282,6 +299,17 @@ class TrajectoryProfile:
     @property
     def feasible(self) -> bool:
         return self.feasibility.feasible
+
+    family = Family.TRAJECTORY
+    f1_hz = None
+    """A trajectory has no design frequency."""
+    t_a_s = t_c_s = t_d_s = math.nan
+    """A trajectory has no trapezoid durations (NaN: records show none)."""
+
+    @property
+    def params(self) -> TrajectoryParams:
+        return TrajectoryParams(n_samples=float(self.samples.n_samples),
+                                t_end_s=self.samples.t_end_s, theta_end_rad=self.theta_end_rad)
 
     @property
     def omega_max_radps(self) -> float:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from mbc_daq.core.analysis import ReferenceRule, TrialMeasurement
+from mbc_plant.core.plant import PlantModel
 from mbc_plant.core.rig import ARMS, arm_case
 from mbc_profiles.core.doe import (
     REFERENCE_R_Z,
@@ -21,12 +22,14 @@ from mbc_profiles.core.doe import (
 )
 from mbc_profiles.core.profiles import Family
 from mbc_profiles.core.records import profile_params
-from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.core.trajectory import TrajectorySamples, trajectory_profile
+from mbc_profiles.core.trial import SweepSettings, check_trial
 
 SWEEP_FAMILIES = (Family.M1.value, Family.M2.value, Family.M3.value)
 """The default sweep's families (the paper's)."""
-KNOWN_FAMILIES = (*SWEEP_FAMILIES, Family.TRAPEZOID.value)
-"""Every family a sweep can run (TRAP: the plain trapezoid over fractions of t_m)."""
+KNOWN_FAMILIES = (*SWEEP_FAMILIES, Family.TRAPEZOID.value, Family.TRAJECTORY.value)
+"""Every family a sweep can run (TRAP: the plain trapezoid over fractions of t_m;
+trajectory: the request's trajectory, one trial per arm)."""
 REFERENCE_AUTO = "auto"
 """The paper's reference (M1, r_z = 1, ζ = 0.1, the larger RMS over r_c), run even when the
 request's families or grids leave it out."""
@@ -52,6 +55,8 @@ class SweepRequest:
     reference: tuple[str, ...] = (REFERENCE_AUTO,)
     """``auto``, ``none``, or trial ids of the sweep, at most one per arm (the other arms
     keep ``auto``)."""
+    trajectory: TrajectorySamples | None = None
+    """The samples of the ``trajectory`` family (given exactly when it is in families)."""
 
     def __post_init__(self) -> None:
         if not self.arms:
@@ -72,7 +77,52 @@ class SweepRequest:
                 raise SweepRequestError(f"design_f1_hz names arm {key!r}, not in arms")
             if not (math.isfinite(f1) and f1 > 0.0):
                 raise SweepRequestError(f"design_f1_hz[{key}] = {f1!r} must be > 0 Hz")
+        self._check_trajectory()
         self._check_reference()
+
+    def _check_trajectory(self) -> None:
+        wanted = Family.TRAJECTORY.value in self.families
+        if wanted and self.trajectory is None:
+            raise SweepRequestError("families names trajectory but no trajectory is given; "
+                                    "give the trajectory file (sweep_batch --trajectory FILE, "
+                                    "sweep -p trajectory_file:=FILE)")
+        if not wanted and self.trajectory is not None:
+            raise SweepRequestError(f"a trajectory ({self.trajectory.source}) is given but "
+                                    "families does not name trajectory; add it to families")
+        reasons = [f"{t.arm_key}: {r}" for t in self._trajectory_trials()
+                   for r in t.design.feasibility.reasons]
+        if reasons:
+            raise SweepRequestError("the trajectory cannot run: " + "; ".join(reasons))
+
+    def _trajectory_trials(self) -> list[Trial]:
+        """One trial per arm: the trajectory as that arm's move (its task θ_m, t_m)."""
+        if self.trajectory is None:
+            return []
+        out = []
+        for arm_key in self.arms:
+            arm = arm_case(arm_key)
+            profile = trajectory_profile(self.trajectory, theta_m_rad=arm.theta_m_rad,
+                                         t_m_s=arm.t_m_s,
+                                         control_rate_hz=self.settings.rig.control_rate_hz)
+            out.append(Trial(trial_id=trajectory_trial_id(arm_key, self.trajectory),
+                             arm_key=arm_key, design=profile))
+        return out
+
+    def check_rig_limits(self, plants: Mapping[str, PlantModel]) -> None:
+        """Refuse (SweepRequestError, every reason) a trajectory the rig cannot follow: the
+        command range and the torque limits of each arm's plant. The paper's families' rig
+        limits are per trial (reported, never refused): only the one given file is refused."""
+        reasons: list[str] = []
+        for trial in self._trajectory_trials():
+            check = check_trial(trial, plant=plants[trial.arm_key], settings=self.settings)
+            reasons.extend(f"{trial.arm_key}: {r}" for r in check.feasibility.reasons)
+        if reasons:
+            raise SweepRequestError(f"the trajectory {self.trajectory_source} cannot run on "
+                                    "the rig: " + "; ".join(reasons))
+
+    @property
+    def trajectory_source(self) -> str:
+        return "" if self.trajectory is None else self.trajectory.source
 
     def _check_reference(self) -> None:
         ref = self.reference
@@ -111,9 +161,16 @@ class SweepRequest:
         return dict(self.grids).get(arm_key, paper_grid(arm_key))
 
     def _requested_trials(self) -> list[Trial]:
-        return list(paper_doe(arms=self.arms, grids=dict(self.grids) or None,
-                              f1_hz={a: self.design_f1(a) for a in self.arms},
-                              families={Family(f) for f in self.families}))
+        grid_trials = list(paper_doe(arms=self.arms, grids=dict(self.grids) or None,
+                                     f1_hz={a: self.design_f1(a) for a in self.arms},
+                                     families={Family(f) for f in self.families}))
+        trajectories = {t.arm_key: t for t in self._trajectory_trials()}
+        out: list[Trial] = []
+        for arm_key in self.arms:  # each arm's grid trials, then its trajectory
+            out.extend(t for t in grid_trials if t.arm_key == arm_key)
+            if arm_key in trajectories:
+                out.append(trajectories[arm_key])
+        return out
 
     def _reference_trials(self, arm_key: str) -> list[Trial]:
         """The paper's reference candidates of an arm: M1 at r_z = 1, ζ = 0.1 for every r_c
@@ -147,6 +204,12 @@ class SweepRequest:
             out.extend(t for t in self._reference_trials(arm_key) if t.trial_id in added)
             out.extend(t for t in requested if t.arm_key == arm_key)
         return out
+
+
+def trajectory_trial_id(arm_key: str, samples: TrajectorySamples) -> str:
+    """``<arm>-trajectory-<first 10 hex digits of the samples' SHA-256>``: a changed file is
+    another trial (resume runs it again)."""
+    return f"{arm_key}-{Family.TRAJECTORY.value}-{samples.digest[:10]}"
 
 
 def _measured(trial: Trial) -> TrialMeasurement:
