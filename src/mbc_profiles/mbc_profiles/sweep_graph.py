@@ -79,6 +79,7 @@ from mbc_profiles.sweep.request import (
     KNOWN_FAMILIES,
     REFERENCE_AUTO,
     SWEEP_FAMILIES,
+    TRAJECTORY_FAMILY,
     SweepRequest,
 )
 from mbc_profiles.sweep.resume import (
@@ -199,6 +200,11 @@ class SweepNode(Node):
             raise refuse(f"parameter daq_rate_hz = {daq_rate_hz!r} is not a G-Link rate whose "
                          "Nyquist frequency is above the 30 Hz post-processing cut-off; "
                          f"allowed: {', '.join(f'{r:g}' for r in SWEEP_SAMPLE_RATES_HZ)}")
+        if TRAJECTORY_FAMILY in values[FAMILIES.name]:
+            raise refuse(f"parameter families names {TRAJECTORY_FAMILY}: trajectories run in the "
+                         "batch engine for now (ros2 run mbc_profiles sweep_batch --families "
+                         f"{TRAJECTORY_FAMILY} --trajectory FILE), until the trial descriptor "
+                         "carries them (issue 11 item 2)")
         grids = {spec.name: values[spec.name] for spec in GRIDS
                  if values[spec.name] is not None}
         try:

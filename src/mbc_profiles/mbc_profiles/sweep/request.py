@@ -27,7 +27,8 @@ from mbc_profiles.core.trial import SweepSettings, check_trial
 
 SWEEP_FAMILIES = (Family.M1.value, Family.M2.value, Family.M3.value)
 """The default sweep's families (the paper's)."""
-KNOWN_FAMILIES = (*SWEEP_FAMILIES, Family.TRAPEZOID.value, Family.TRAJECTORY.value)
+TRAJECTORY_FAMILY = Family.TRAJECTORY.value
+KNOWN_FAMILIES = (*SWEEP_FAMILIES, Family.TRAPEZOID.value, TRAJECTORY_FAMILY)
 """Every family a sweep can run (TRAP: the plain trapezoid over fractions of t_m;
 trajectory: the request's trajectory, one trial per arm)."""
 REFERENCE_AUTO = "auto"
