@@ -3,6 +3,7 @@ and in a bag, each strict, with errors naming the file and the line, column or f
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -14,15 +15,18 @@ from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory
 
 from mbc_daq.bag import QosDescription, Rosbag2McapWriter
+from mbc_profiles.core.profiles import modification_3
 from mbc_profiles.core.trajectory import (
     SampleKind,
     TrajectorySamples,
     position_samples,
     speed_samples,
+    trajectory_profile,
 )
 from mbc_profiles.trajectory_io.bag_topic import JOINT_TRAJECTORY_TYPE
 from mbc_profiles.trajectory_io.errors import TrajectoryFileError
 from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
+from tests.foundation._support import REPO_ROOT
 from tests.mbc_profiles._trajectory_msgs import joint_trajectory_message
 
 
@@ -154,3 +158,20 @@ def test_a_bag_topic_with_two_messages_asks_which(tmp_path: Path) -> None:
     bag2 = _bag_with(tmp_path / "two", [msg, second])
     assert load_trajectory(TrajectorySource(path=bag2, index=1)) == position_samples(
         [0.0, 2.0], [0.0, 3.0], source=f"{bag2}:/arm/traj[1]")
+
+
+@pytest.mark.parametrize("name", ["L363-M3-rz1-z0.1_omega.csv",
+                                  "L363-M3-rz1-z0.1_joint_trajectory.yaml"])
+def test_shipped_examples_are_the_m3_design(name: str) -> None:
+    """docs/examples: the L363 M3 r_z = 1, ζ = 0.1 design as speed samples and as a
+    JointTrajectory (the README's example); both give the design's exact cell averages."""
+    design = modification_3(theta_m_rad=math.radians(60.0), t_m_s=1.0, f1_hz=6.839, r_z=1.0,
+                            zeta=0.1)
+    samples = load_trajectory(TrajectorySource(path=REPO_ROOT / "docs" / "examples" / name))
+    profile = trajectory_profile(samples, theta_m_rad=design.theta_m_rad, t_m_s=1.0,
+                                 control_rate_hz=1000.0)
+    assert profile.feasible, profile.feasibility.reason
+    ticks = np.arange(1001) / 1000.0
+    exact = 1000.0 * np.diff(design.theta_rad(ticks))
+    # the JointTrajectory's times are whole nanoseconds: t_a moves by < 0.5 ns
+    np.testing.assert_allclose(profile.cells_radps, exact, rtol=0, atol=1e-8)
