@@ -6,7 +6,8 @@
 sweep:
   ros__parameters:
     arms: [L363, L500]      # or "L363,L500"
-    families: [M1, M2, M3]  # or "M1,M2,M3"
+    families: [M1, M2, M3]  # or "M1,M2,M3"; also TRAP (docs/TRAJECTORIES.md)
+    reference: [auto]       # auto, none, or trial ids (one per arm): the reductions' reference
     t_r_s: 3.0              # residual time, s (one value for every trial)
     control_rate_hz: 1000.0
     daq_rate_hz: 617.0      # 100, 256, 512 or 617 (50 is below the 30 Hz filter's Nyquist)
@@ -25,7 +26,8 @@ sweep:
     executor: "events"      # or "single": SingleThreadedExecutor (same results, slower)
     observe_domain: -1      # -1: private graph; N: public on ROS domain N (README "Safety")
     cluster: ""             # tcp://host:8786: on a Dask cluster's workers (README, several machines)
-    # Grid overrides for every arm (arrays of numbers), e.g. m1_r_z: [1, 2]; unset = paper's.
+    # Grid overrides for every arm (arrays of numbers), e.g. m1_r_z: [1, 2]; unset = paper's
+    # (TRAP: trap_accel_fraction, trap_decel_fraction, default [0.1, 0.2, 0.3, 0.4, 0.5]).
 server:
   ros__parameters:
     window: 200
