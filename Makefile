@@ -26,7 +26,8 @@ LOCK := requirements/lock.txt
 REQUIREMENTS_STAMP := $(VENV)/.stamp-requirements
 PACKAGES_STAMP := $(VENV)/.stamp-packages
 PACKAGE_INPUTS := $(foreach p,$(PACKAGES),$(wildcard $(p)/setup.py $(p)/setup.cfg \
-	$(p)/package.xml $(p)/resource $(p)/resource/* $(p)/config $(p)/config/*))
+	$(p)/package.xml $(p)/resource $(p)/resource/* $(p)/config $(p)/config/* \
+	$(p)/arms/*.yaml $(p)/tasks/*.yaml))
 INSTALLER_INPUTS := $(wildcard tools/ament_venv/*.py tools/ros2_front_end/*.py)
 
 # What ruff and mypy check: every tree that exists of these.
@@ -125,8 +126,12 @@ typecheck: venv
 
 # MBC_REQUIRE_VENV=1: tests that need the installed venv (or the browser) fail, not skip, if
 # it is missing; MBC_CHROMIUM tells the report test which browser `make browser` checked.
+# PYTEST_WORKERS: pytest-xdist workers (the `ros`/`slow` tests stay one at a time in one of
+# them: tests/conftest.py); PYTEST_WORKERS=0 runs everything in this process.
+PYTEST_WORKERS ?= 2
 pytest: venv browser
-	MBC_REQUIRE_VENV=1 MBC_CHROMIUM="$(CHROMIUM)" $(VENV_PY) -m pytest $(PYTEST_ARGS)
+	MBC_REQUIRE_VENV=1 MBC_CHROMIUM="$(CHROMIUM)" $(VENV_PY) -m pytest \
+	  -n $(PYTEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 lock:
 	$(PYTHON) tools/lock_requirements.py --python $(PYTHON) --input requirements/dev.txt \

@@ -24,6 +24,7 @@ from mbc_plant.core.plant import PlantModel, simulate
 from mbc_plant.core.rig import AnalogOutput, Rig
 from mbc_profiles.core.command import command_volts
 from mbc_profiles.core.doe import Trial
+from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.profiles import ProfileDesign, modification_3
 from mbc_profiles.core.trajectory import position_samples, trajectory_profile
@@ -31,6 +32,7 @@ from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.trajectory_io.bag_topic import JOINT_TRAJECTORY_TYPE
 from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
 from tests.mbc_profiles._trajectory_msgs import joint_trajectory_message
+from tests.paper import arm_case
 
 ARM = "L363"
 THETA_M = math.radians(60.0)
@@ -42,12 +44,15 @@ H = 1.0 / SETTINGS.rig.control_rate_hz
 
 @pytest.fixture(scope="module")
 def plant() -> PlantModel:
-    return SETTINGS.build_plant(ARM)
+    return SETTINGS.build_plant(arm_case(ARM).model)
 
 
 def _rms(trial_id: str, profile: MotionProfile, plant: PlantModel) -> float:
-    run = run_trial(Trial(trial_id=trial_id, arm_key=ARM, design=profile),  # type: ignore[arg-type]
-                    plant=plant, settings=SETTINGS)
+    """The batch chain's residual RMS of a move, under a given trial id (so its noise)."""
+    task = MoveTask(theta_m_rad=THETA_M, t_m_s=T_M, design_f1_hz=F1_DESIGN)
+    trial = Trial(trial_id=trial_id, arm_key=ARM, family="test", params={}, task=task,
+                  profile=profile)
+    run = run_trial(trial, plant=plant, settings=SETTINGS)
     assert run.feasible, run.rig_check.feasibility.reason
     assert run.residual is not None
     return run.residual.rms_mps2

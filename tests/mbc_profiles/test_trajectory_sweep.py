@@ -13,10 +13,12 @@ from mbc_daq.core.results import load_summary
 from mbc_plant.cli_args import EXIT_USAGE
 from mbc_profiles import sweep_batch
 from mbc_profiles.core.doe import Trial
+from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.profiles import modification_3, trapezoid
 from mbc_profiles.core.trajectory import position_samples, trajectory_profile
 from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.sweep.request import trajectory_trial_id
+from tests.paper import arm_case
 
 THETA_M = math.radians(60.0)
 M3 = modification_3(theta_m_rad=THETA_M, t_m_s=1.0, f1_hz=6.839, r_z=1.0, zeta=0.1)
@@ -47,8 +49,10 @@ def test_a_trajectory_file_runs_against_the_added_reference(tmp_path: Path) -> N
     settings = SweepSettings(t_r_s=0.5)
     profile = trajectory_profile(samples, theta_m_rad=THETA_M, t_m_s=1.0,
                                  control_rate_hz=1000.0)
-    run = run_trial(Trial(trial_id=traj_id, arm_key="L363", design=profile),
-                    plant=settings.build_plant("L363"), settings=settings)
+    task = MoveTask(theta_m_rad=THETA_M, t_m_s=1.0, design_f1_hz=6.839)
+    trial = Trial(trial_id=traj_id, arm_key="L363", family="trajectory", params={}, task=task,
+                  profile=profile)
+    run = run_trial(trial, plant=settings.build_plant(arm_case("L363").model), settings=settings)
     assert run.residual is not None and row.rms_mps2 == run.residual.rms_mps2
 
 

@@ -23,7 +23,7 @@ from mbc_daq.core.glink import (
 )
 from mbc_daq.core.results import write_json_atomic
 from mbc_plant.cli_args import EXIT_USAGE
-from mbc_plant.core.rig import ARMS, Rig
+from mbc_plant.core.rig import Rig
 from mbc_profiles.core.trial import SWEEP_SAMPLE_RATES_HZ, SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.console import headline, trial_progress
@@ -33,10 +33,10 @@ from mbc_profiles.sweep.request import (
     KNOWN_FAMILIES,
     REFERENCE_AUTO,
     REFERENCE_NONE,
-    SWEEP_FAMILIES,
     SweepRequest,
     SweepRequestError,
     parse_list,
+    request_from_files,
 )
 from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
 
@@ -47,20 +47,28 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Exit status: 0 done; 1 the report could not be written (summary.json is "
                "complete); 2 a bad option, a trajectory that cannot be read or run, or an "
                "output directory that cannot be created (checked before any trial runs, "
-               "nothing written). Example: sweep_batch --arms L363 --families trajectory "
+               "nothing written). Example: sweep_batch --arms L363 --families M2,trajectory "
                "--trajectory move.csv")
-    p.add_argument("--arms", default=",".join(ARMS),
-                   help=f"comma-separated arms (default: {','.join(ARMS)})")
-    p.add_argument("--families", default=",".join(SWEEP_FAMILIES),
+    p.add_argument("--arm-file", action="append", default=[], dest="arm_files",
+                   metavar="FILE",
+                   help="an arm file (docs/ARM_AND_TASK_FILES.md; repeatable); default: the "
+                        "paper's shipped arms L363 and L500")
+    p.add_argument("--task-file", action="append", default=[], dest="task_files",
+                   metavar="FILE",
+                   help="a task file for one of the arms (repeatable); default: the shipped "
+                        "task of each shipped arm (an arm file of your own needs one)")
+    p.add_argument("--arms", default="",
+                   help="comma-separated arms to run, by name (default: every arm)")
+    p.add_argument("--families", default="",
                    help=f"comma-separated families, of {','.join(KNOWN_FAMILIES)} (default: "
-                        f"{','.join(SWEEP_FAMILIES)}; TRAP: the plain trapezoid, t_a and t_d "
-                        "fractions 0.1 … 0.5 of t_m)")
+                        "each task's; TRAP: the plain trapezoid over the grid's t_a x t_c x "
+                        "t_d; trajectory: the --trajectory file)")
     p.add_argument("--reference", default=REFERENCE_AUTO,
                    help=f"the reference of the reductions: {REFERENCE_AUTO} (Modification-1 "
                         "r_z = 1, ζ = 0.1, the larger RMS over r_c; run even when --families "
-                        f"leaves M1 out), {REFERENCE_NONE} (no reductions; the tables rank by "
-                        "RMS) or comma-separated trial ids of the design, one per arm "
-                        f"(default {REFERENCE_AUTO})")
+                        f"or the grids leave it out), {REFERENCE_NONE} (no reductions; the "
+                        "tables rank by RMS) or comma-separated trial ids of the design, one "
+                        f"per arm (default {REFERENCE_AUTO})")
     p.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
                    help="the trajectory family's file: a CSV (t_s,theta_rad or t_s,omega_radps "
                         "…), a YAML list of samples or JointTrajectory, or a rosbag2 bag "
@@ -70,9 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the joint of a JointTrajectory with several")
     p.add_argument("--topic", default=None,
                    help="the bag topic of the JointTrajectory (default: the bag's only one)")
-    p.add_argument("--t-r", type=float, default=DEFAULT_RESIDUAL_TIME_S, dest="t_r_s",
-                   help=f"residual time t_r in s, one for every trial (default "
-                        f"{DEFAULT_RESIDUAL_TIME_S:g})")
+    p.add_argument("--design-f1", default="", dest="design_f1_hz",
+                   help="profile design frequency in Hz, comma-separated, one per arm run "
+                        "(default: the task's design_f1_hz, else the arm model's own mode 1)")
+    p.add_argument("--plant-f1", default="", dest="plant_f1_hz",
+                   help="plant mode-1 calibration target in Hz, comma-separated, one per arm "
+                        "run (default: the arm file's calibration.mode1_target_hz)")
+    p.add_argument("--t-r", type=float, default=None, dest="t_r_s",
+                   help=f"residual time t_r in s, one for every trial (default: the task "
+                        f"files' t_r_s, else {DEFAULT_RESIDUAL_TIME_S:g})")
     p.add_argument("--control-rate", type=float, default=Rig().control_rate_hz,
                    help="myRIO control rate in Hz, ≤ 1000 (default 1000)")
     p.add_argument("--daq-rate", type=float, default=DEFAULT_SAMPLE_RATE_HZ,
@@ -94,8 +108,8 @@ def request_from_args(args: argparse.Namespace) -> SweepRequest:
     rig = Rig(control_rate_hz=args.control_rate)
     glink = GLinkConfig(sample_rate_hz=args.daq_rate, control_rate_hz=rig.control_rate_hz,
                         noise_rms_mg=args.noise_mg, seed=args.seed)
-    settings = SweepSettings(t_r_s=args.t_r_s, rig=rig, glink=glink,
-                             calibrate_plant=not args.uncalibrated)
+    settings = SweepSettings(rig=rig, glink=glink, calibrate_plant=not args.uncalibrated,
+                             t_r_s=DEFAULT_RESIDUAL_TIME_S)
     trajectory = None
     if args.trajectory is not None:
         trajectory = load_trajectory(TrajectorySource(path=args.trajectory, joint=args.joint,
@@ -103,13 +117,26 @@ def request_from_args(args: argparse.Namespace) -> SweepRequest:
     elif args.joint is not None or args.topic is not None:
         raise SweepRequestError("--joint and --topic choose inside a --trajectory file; give "
                                 "--trajectory")
-    request = SweepRequest(arms=parse_list("arms", args.arms),
-                           families=parse_list("families", args.families), settings=settings,
-                           reference=parse_list("reference", args.reference),
-                           trajectory=trajectory)
+    request = request_from_files(
+        arm_files=args.arm_files, task_files=args.task_files,
+        arms=parse_list("arms", args.arms) if args.arms else (),
+        families=parse_list("families", args.families) if args.families else (),
+        design_f1_hz=_numbers("--design-f1", args.design_f1_hz),
+        plant_f1_hz=_numbers("--plant-f1", args.plant_f1_hz), t_r_s=args.t_r_s, base=settings,
+        reference=parse_list("reference", args.reference), trajectory=trajectory)
     if trajectory is not None:  # the rig limits need each arm's plant (its inertia)
-        request.check_rig_limits({key: settings.build_plant(key) for key in request.arms})
+        request.check_rig_limits({key: request.settings.build_plant(request.arm(key))
+                                  for key in request.arms})
     return request
+
+
+def _numbers(name: str, text: str) -> tuple[float, ...]:
+    if not text:
+        return ()
+    try:
+        return tuple(float(v) for v in parse_list(name, text))
+    except ValueError:
+        raise ValueError(f"{name} = {text!r} must be comma-separated numbers (Hz)") from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -93,7 +93,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import BPoly
 
-from mbc_profiles.core.profiles import FEASIBLE, Family, Feasibility, FloatArray
+from mbc_profiles.core.profiles import FEASIBLE, Feasibility, FloatArray
 
 MIN_SAMPLES = 2
 """Fewest samples a trajectory may have."""
@@ -256,15 +256,6 @@ def angle_interpolant(samples: TrajectorySamples) -> BPoly:
     return BPoly.from_derivatives(t, vals - np.array([vals[0, 0]] + [0.0] * (vals.shape[1] - 1)))
 
 
-@dataclass(frozen=True)
-class TrajectoryParams:
-    """What the records show of a trajectory as its parameters (all floats, SI)."""
-
-    n_samples: float
-    t_end_s: float
-    theta_end_rad: float
-
-
 def _cell_index(t: FloatArray, f_c: float) -> FloatArray:
     """Index k of the cell [t_k, t_k+1) holding each t (times at a tick snap to it)."""
     x = t * f_c
@@ -299,17 +290,6 @@ class TrajectoryProfile:
     @property
     def feasible(self) -> bool:
         return self.feasibility.feasible
-
-    family = Family.TRAJECTORY
-    f1_hz = None
-    """A trajectory has no design frequency."""
-    t_a_s = t_c_s = t_d_s = math.nan
-    """A trajectory has no trapezoid durations (NaN: records show none)."""
-
-    @property
-    def params(self) -> TrajectoryParams:
-        return TrajectoryParams(n_samples=float(self.samples.n_samples),
-                                t_end_s=self.samples.t_end_s, theta_end_rad=self.theta_end_rad)
 
     @property
     def omega_max_radps(self) -> float:
@@ -350,6 +330,13 @@ class TrajectoryProfile:
         out = np.zeros_like(t)
         out[inside] = cells[k[inside].astype(np.int64)]
         return out
+
+
+def trajectory_params(profile: TrajectoryProfile) -> dict[str, float]:
+    """What a trial's record shows of a trajectory as its parameters (floats, SI): its
+    sample count, last time and final angle."""
+    return {"n_samples": float(profile.samples.n_samples), "t_end_s": profile.samples.t_end_s,
+            "theta_end_rad": profile.theta_end_rad}
 
 
 def cell_averages(theta: BPoly, *, t_end_s: float, t_m_s: float,
