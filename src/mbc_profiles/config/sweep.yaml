@@ -27,7 +27,7 @@ sweep:
     observe_domain: -1      # -1: private graph; N: public on ROS domain N (README "Safety")
     cluster: ""             # tcp://host:8786: on a Dask cluster's workers (README, several machines)
     # Grid overrides for every arm (arrays of numbers), e.g. m1_r_z: [1, 2]; unset = paper's
-    # (TRAP: trap_accel_fraction, trap_decel_fraction, default [0.1, 0.2, 0.3, 0.4, 0.5]).
+    # (TRAP: trap_t_a_s, trap_t_c_s, trap_t_d_s in s, default [0.25, 0.5], [0, 0.5], [0.25, 0.5]).
 server:
   ros__parameters:
     window: 200
