@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,10 @@ import pytest
 
 from mbc_daq.bag import check_bag
 from mbc_daq.core.results import load_summary
+from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.paper_design import paper_grid
+from mbc_profiles.sweep.batch import run_batch_sweep
+from mbc_profiles.sweep.request import SweepRequest
 from tests.graph._support import REPO, node_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -46,6 +50,26 @@ def test_sweep_writes_bags_summary_and_headline(graph_domain_id: int, tmp_path: 
     assert "best M2" in done.stdout and str(out / "summary.json") in done.stdout
     assert "2/2" in done.stderr  # the progress bar
     assert summary.to_json() == (out / "summary.json").read_text()  # the file's own bytes
+
+
+def test_m2_alone_runs_the_reference_and_equals_the_batch_engine(graph_domain_id: int,
+                                                                   tmp_path: Path) -> None:
+    """families:=M2 (issue 11 item 6): the graph runs the added reference candidates too, and
+    every record (reductions against them included) is the batch engine's."""
+    out = tmp_path / "m2"
+    done = _sweep(graph_domain_id, "arms:=L363", "families:=M2", "m2_r_n:=[1.0]",
+                  "m1_r_c:=[2.0]", "t_r_s:=0.3", f"output_dir:={out}", "report:=false")
+    assert done.returncode == 0, done.stderr
+    graph = load_summary(out / "summary.json")
+    grid = dataclasses.replace(paper_grid("L363"), m2_r_n=(1.0,), m1_r_c=(2.0,))
+    batch = run_batch_sweep(SweepRequest(arms=("L363",), families=("M2",),
+                                         grids=(("L363", grid),),
+                                         settings=SweepSettings(t_r_s=0.3)), sweep_id="b")
+    assert [t.trial_id for t in graph.trials] == ["L363-M1-rz1-z0.1-rc2", "L363-M2-rn1"]
+    assert graph.arms[0].reference_trial_id == "L363-M1-rz1-z0.1-rc2"
+    for g, b in zip(graph.trials, batch.trials, strict=True):
+        assert dataclasses.replace(g, bag=None) == b
+    assert graph.trials[1].reduction_pct is not None
 
 
 def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) -> None:
