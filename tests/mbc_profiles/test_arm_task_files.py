@@ -77,7 +77,10 @@ def test_a_custom_arm_runs_in_batch_with_its_own_task(tmp_path: Path) -> None:
     assert request.design_f1("L420") == pytest.approx(
         request.settings.build_plant(arm).modes.frequencies_hz[0], rel=1e-12)
     summary = run_batch_sweep(request, sweep_id="custom")
-    assert [t.trial_id for t in summary.trials] == ["L420-M2-rn0", "L420-M2-rn1"]
+    # the task runs M2 only: the reference candidates are run too (issue 11 item 6)
+    assert [t.trial_id for t in summary.trials] == [
+        "L420-M1-rz1-z0.1-rc0", "L420-M1-rz1-z0.1-rc2", "L420-M2-rn0", "L420-M2-rn1"]
+    assert all(t.reduction_pct is not None for t in summary.trials)
     assert all(t.status == "ok" and t.length_mm == 420 for t in summary.trials)
     assert summary.settings["t_r_s"] == 1.0
     # no calibration target in the file: the plant runs first-principles
