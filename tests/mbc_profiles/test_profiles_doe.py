@@ -9,9 +9,11 @@ from mbc_profiles.core.doe import (
     DoeGrid,
     Trial,
     format_number,
+    grid_trials,
     reference_candidate_ids,
     trial_id,
 )
+from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.profiles import (
     Family,
     M1Params,
@@ -22,6 +24,8 @@ from mbc_profiles.core.profiles import (
 )
 from mbc_profiles.paper_design import arm_trials, paper_doe, paper_grid
 from tests.paper import ARMS
+
+THETA_M = 1.0471975511965976  # 60°
 
 # Written out as text, independently of the code's number formatting.
 ZETAS = ["0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9"]
@@ -53,9 +57,10 @@ def _by_family(trials: list[Trial]) -> dict[Family, int]:
 def test_counts_per_arm() -> None:
     l363 = list(arm_trials("L363"))
     l500 = list(arm_trials("L500"))
-    assert _by_family(l363) == {Family.M1: 54, Family.M2: 7, Family.M3: 27, Family.TRAPEZOID: 0}
+    assert _by_family(l363) == {Family.M1: 54, Family.M2: 7, Family.M3: 27, Family.TRAPEZOID: 0,
+                                Family.TRAJECTORY: 0}
     assert _by_family(l500) == {Family.M1: 54, Family.M2: 21, Family.M3: 27,
-                                Family.TRAPEZOID: 0}
+                                Family.TRAPEZOID: 0, Family.TRAJECTORY: 0}
     assert len(l363) == 88 and len(l500) == 102
     assert paper_grid("L363").counts == (54, 7, 27) and paper_grid("L500").counts == (54, 21, 27)
     assert len(list(paper_doe())) == 190
@@ -185,3 +190,26 @@ def test_sweep_option_validation() -> None:
         list(paper_doe(arms=["L363", "L363"]))
     with pytest.raises(DoeError, match="empty"):
         list(paper_doe(arms=[]))
+
+
+def test_trap_grid_is_the_product_of_its_durations() -> None:
+    """TRAP (issue 11 item 4) over t_a × t_c × t_d (s): its own t_m is their sum, area θ_m;
+    a zero t_c is a triangle; TRAP is not in the paper's tasks."""
+    grid = DoeGrid(trap_t_a_s=(0.3, 0.5), trap_t_c_s=(0.0, 0.4), trap_t_d_s=(0.2,))
+    task = MoveTask(theta_m_rad=THETA_M, t_m_s=1.0, design_f1_hz=6.839)
+    trials = list(grid_trials("L363", task=task, grid=grid, families=("TRAP",)))
+    assert [t.trial_id for t in trials] == [
+        "L363-TRAP-ta0.3-tc0-td0.2", "L363-TRAP-ta0.3-tc0.4-td0.2",
+        "L363-TRAP-ta0.5-tc0-td0.2", "L363-TRAP-ta0.5-tc0.4-td0.2"]
+    for t in trials:
+        d = t.profile
+        assert isinstance(d, ProfileDesign) and d.feasible and d.family is Family.TRAPEZOID
+        assert d.t_m_s == pytest.approx(t.params["t_a_s"] + t.params["t_c_s"]
+                                        + t.params["t_d_s"], abs=1e-15)
+        assert d.omega_max_radps * (0.5 * (d.t_a_s + d.t_d_s) + d.t_c_s) == pytest.approx(
+            THETA_M, rel=1e-15)
+    assert trials[0].profile.omega_max_radps == pytest.approx(THETA_M / 0.25, rel=1e-15)
+    with pytest.raises(DoeError, match=r"trap_t_a_s value 0\.0 is outside the allowed range "
+                                       r"\(0\.0, 60\.0\]"):
+        DoeGrid(trap_t_a_s=(0.0,))
+    assert all(t.family != "TRAP" for t in arm_trials("L363"))

@@ -30,19 +30,25 @@ from mbc_profiles.sweep.console import headline, trial_progress
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, update_latest_link
 from mbc_profiles.sweep.report import batch_histories, write_sweep_report
 from mbc_profiles.sweep.request import (
-    SWEEP_FAMILIES,
+    KNOWN_FAMILIES,
+    REFERENCE_AUTO,
+    REFERENCE_NONE,
     SweepRequest,
+    SweepRequestError,
     parse_list,
     request_from_files,
 )
+from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sweep_batch", description=__doc__.splitlines()[0],
         epilog="Exit status: 0 done; 1 the report could not be written (summary.json is "
-               "complete); 2 a bad option or an output directory that cannot be created "
-               "(checked before any trial runs).")
+               "complete); 2 a bad option, a trajectory that cannot be read or run, or an "
+               "output directory that cannot be created (checked before any trial runs, "
+               "nothing written). Example: sweep_batch --arms L363 --families M2,trajectory "
+               "--trajectory move.csv")
     p.add_argument("--arm-file", action="append", default=[], dest="arm_files",
                    metavar="FILE",
                    help="an arm file (docs/ARM_AND_TASK_FILES.md; repeatable); default: the "
@@ -54,8 +60,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arms", default="",
                    help="comma-separated arms to run, by name (default: every arm)")
     p.add_argument("--families", default="",
-                   help=f"comma-separated families, of {','.join(SWEEP_FAMILIES)} (default: "
-                        "each task's)")
+                   help=f"comma-separated families, of {','.join(KNOWN_FAMILIES)} (default: "
+                        "each task's; TRAP: the plain trapezoid over the grid's t_a x t_c x "
+                        "t_d; trajectory: the --trajectory file)")
+    p.add_argument("--reference", default=REFERENCE_AUTO,
+                   help=f"the reference of the reductions: {REFERENCE_AUTO} (Modification-1 "
+                        "r_z = 1, ζ = 0.1, the larger RMS over r_c; run even when --families "
+                        f"or the grids leave it out), {REFERENCE_NONE} (no reductions; the "
+                        "tables rank by RMS) or comma-separated trial ids of the design, one "
+                        f"per arm (default {REFERENCE_AUTO})")
+    p.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
+                   help="the trajectory family's file: a CSV (t_s,theta_rad or t_s,omega_radps "
+                        "…), a YAML list of samples or JointTrajectory, or a rosbag2 bag "
+                        "directory with a JointTrajectory topic (docs/TRAJECTORIES.md); "
+                        "with --families …,trajectory")
+    p.add_argument("--joint", default=None,
+                   help="the joint of a JointTrajectory with several")
+    p.add_argument("--topic", default=None,
+                   help="the bag topic of the JointTrajectory (default: the bag's only one)")
     p.add_argument("--design-f1", default="", dest="design_f1_hz",
                    help="profile design frequency in Hz, comma-separated, one per arm run "
                         "(default: the task's design_f1_hz, else the arm model's own mode 1)")
@@ -88,12 +110,24 @@ def request_from_args(args: argparse.Namespace) -> SweepRequest:
                         noise_rms_mg=args.noise_mg, seed=args.seed)
     settings = SweepSettings(rig=rig, glink=glink, calibrate_plant=not args.uncalibrated,
                              t_r_s=DEFAULT_RESIDUAL_TIME_S)
-    return request_from_files(
+    trajectory = None
+    if args.trajectory is not None:
+        trajectory = load_trajectory(TrajectorySource(path=args.trajectory, joint=args.joint,
+                                                      topic=args.topic))
+    elif args.joint is not None or args.topic is not None:
+        raise SweepRequestError("--joint and --topic choose inside a --trajectory file; give "
+                                "--trajectory")
+    request = request_from_files(
         arm_files=args.arm_files, task_files=args.task_files,
         arms=parse_list("arms", args.arms) if args.arms else (),
         families=parse_list("families", args.families) if args.families else (),
         design_f1_hz=_numbers("--design-f1", args.design_f1_hz),
-        plant_f1_hz=_numbers("--plant-f1", args.plant_f1_hz), t_r_s=args.t_r_s, base=settings)
+        plant_f1_hz=_numbers("--plant-f1", args.plant_f1_hz), t_r_s=args.t_r_s, base=settings,
+        reference=parse_list("reference", args.reference), trajectory=trajectory)
+    if trajectory is not None:  # the rig limits need each arm's plant (its inertia)
+        request.check_rig_limits({key: request.settings.build_plant(request.arm(key))
+                                  for key in request.arms})
+    return request
 
 
 def _numbers(name: str, text: str) -> tuple[float, ...]:

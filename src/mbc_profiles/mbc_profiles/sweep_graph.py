@@ -75,7 +75,13 @@ from mbc_profiles.sweep.output import (
     software_versions,
     update_latest_link,
 )
-from mbc_profiles.sweep.request import SWEEP_FAMILIES, SweepRequest, request_from_files
+from mbc_profiles.sweep.request import (
+    KNOWN_FAMILIES,
+    REFERENCE_AUTO,
+    TRAJECTORY_FAMILY,
+    SweepRequest,
+    request_from_files,
+)
 from mbc_profiles.sweep.resume import (
     SUMMARY_NAME,
     OutputDirError,
@@ -97,8 +103,16 @@ ARMS_PARAM = ParamSpec(
     name="arms", default=(), kind=ParamKind.NAMES,
     description="The arms to run, by name; empty = every arm of the arm files.")
 FAMILIES = ParamSpec(
-    name="families", default=(), kind=ParamKind.NAMES, choices=SWEEP_FAMILIES,
-    description="The profile families to run (Modification-1/2/3); empty = each task's.")
+    name="families", default=(), kind=ParamKind.NAMES, choices=KNOWN_FAMILIES,
+    description="The profile families to run (Modification-1/2/3; TRAP: the plain trapezoid "
+                "over the grids trap_t_a_s x trap_t_c_s x trap_t_d_s; trajectory: sweep_batch "
+                "only, for now); empty = each task's.")
+REFERENCE = ParamSpec(
+    name="reference", default=(REFERENCE_AUTO,), kind=ParamKind.NAMES,
+    description="The reference of the reductions: auto = Modification-1 r_z = 1, zeta = 0.1 "
+                "(the larger RMS over r_c), run even when families or grids leave it out; "
+                "none = no reference (tables rank by RMS); or trial ids of the design, one "
+                "per arm.")
 DESIGN_F1_HZ = ParamSpec(
     name="design_f1_hz", default=None, kind=ParamKind.DOUBLES,
     constraints="one value > 0 per arm run, in order",
@@ -146,7 +160,7 @@ GRIDS: tuple[ParamSpec, ...] = tuple(
 """DoeGrid fields settable as double arrays; unset = the paper's grid of each arm."""
 
 SWEEP_PARAMETERS: tuple[ParamSpec, ...] = (
-    ARM_FILE, TASK_FILE, ARMS_PARAM, FAMILIES, DESIGN_F1_HZ, PLANT_F1_HZ, SWEEP_T_R_S,
+    ARM_FILE, TASK_FILE, ARMS_PARAM, FAMILIES, REFERENCE, DESIGN_F1_HZ, PLANT_F1_HZ, SWEEP_T_R_S,
     CONTROL_RATE_HZ, DAQ_RATE_HZ, NOISE_RMS_MG, NOISE_SEED,
     CALIBRATE_PLANT, OUTPUT_DIR, REPORT, *OPTION_PARAMETERS, *GRIDS)
 """The sweep node's parameters: the design, where the results go, and how the graph runs
@@ -210,6 +224,11 @@ class SweepNode(Node):
             raise refuse(f"parameter daq_rate_hz = {daq_rate_hz!r} is not a G-Link rate whose "
                          "Nyquist frequency is above the 30 Hz post-processing cut-off; "
                          f"allowed: {', '.join(f'{r:g}' for r in SWEEP_SAMPLE_RATES_HZ)}")
+        if TRAJECTORY_FAMILY in values[FAMILIES.name]:
+            raise refuse(f"parameter families names {TRAJECTORY_FAMILY}: trajectories run in the "
+                         "batch engine for now (ros2 run mbc_profiles sweep_batch --families "
+                         f"{TRAJECTORY_FAMILY} --trajectory FILE), until the trial descriptor "
+                         "carries them (issue 11 item 2)")
         grids = {spec.name: values[spec.name] for spec in GRIDS
                  if values[spec.name] is not None}
         try:
@@ -225,7 +244,7 @@ class SweepNode(Node):
                 arms=values[ARMS_PARAM.name], families=values[FAMILIES.name],
                 grid_overrides=grids, design_f1_hz=values[DESIGN_F1_HZ.name] or (),
                 plant_f1_hz=values[PLANT_F1_HZ.name] or (), t_r_s=t_r_s or None,
-                base=settings)
+                base=settings, reference=values[REFERENCE.name])
         except ValueError as err:
             raise refuse(str(err)) from None
         try:

@@ -3,9 +3,11 @@
 Per arm (its task's θ_m, t_m and design f1), family by family in the order given (the
 paper's: M1, M2, M3), each over the product of its parameters' grids in the family's
 parameter order, the first outermost: Modification-1 over r_z × ζ × r_c (r_c innermost),
-Modification-2 over r_n, Modification-3 over r_z × ζ. Infeasible designs are yielded too,
-carrying their reason, so that every row is reported. The paper's arms and tasks are files
-(mbc_profiles.paper_design reads them); this module reads none.
+Modification-2 over r_n, Modification-3 over r_z × ζ, and (not in the paper's tasks) TRAP,
+the plain trapezoid, over t_a × t_c × t_d in s (its own t_m = t_a + t_c + t_d: give
+durations summing to the task's t_m to compare on the task's move). Infeasible designs are
+yielded too, carrying their reason, so that every row is reported. The paper's arms and
+tasks are files (mbc_profiles.paper_design reads them); this module reads none.
 
 Trial ids read ``<arm>-<family>-<params>``, e.g. ``L363-M1-rz2-z0.3-rc0``,
 ``L363-M2-rn1.5``, ``L500-M3-rz1-z0.1``. Numbers are printed with at most 10
@@ -68,9 +70,13 @@ class GridBounds:
 _R_Z_BOUNDS = GridBounds(low=0.0, low_inclusive=False)
 _ZETA_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=1.0, high_inclusive=False)
 _NONNEG_BOUNDS = GridBounds(low=0.0, low_inclusive=True)
+_DURATION_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=60.0)
+_CRUISE_BOUNDS = GridBounds(low=0.0, low_inclusive=True, high=60.0)
 GRID_BOUNDS: dict[str, GridBounds] = {
     "m1_r_z": _R_Z_BOUNDS, "m1_zeta": _ZETA_BOUNDS, "m1_r_c": _NONNEG_BOUNDS,
     "m2_r_n": _NONNEG_BOUNDS, "m3_r_z": _R_Z_BOUNDS, "m3_zeta": _ZETA_BOUNDS,
+    "trap_t_a_s": _DURATION_BOUNDS, "trap_t_c_s": _CRUISE_BOUNDS,
+    "trap_t_d_s": _DURATION_BOUNDS,
 }
 """Every DoeGrid field and the values it allows."""
 
@@ -93,6 +99,10 @@ def _grid(name: str, values: Iterable[float]) -> tuple[float, ...]:
 _PAPER_R_Z: tuple[float, ...] = (1.0, 2.0, 3.0)
 _PAPER_ZETA: tuple[float, ...] = tuple(i / 10 for i in range(1, 10))
 _PAPER_R_C: tuple[float, ...] = (0.0, 2.0)
+TRAP_T_A_S: tuple[float, ...] = (0.25, 0.5)
+TRAP_T_C_S: tuple[float, ...] = (0.0, 0.5)
+TRAP_T_D_S: tuple[float, ...] = (0.25, 0.5)
+"""Default TRAP grid (s): 8 trapezoids and triangles of t_m 0.5 … 1.5 s."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +119,9 @@ class DoeGrid:
     m2_r_n: tuple[float, ...] = field(default_factory=lambda: paper_r_n(3.0))
     m3_r_z: tuple[float, ...] = _PAPER_R_Z
     m3_zeta: tuple[float, ...] = _PAPER_ZETA
+    trap_t_a_s: tuple[float, ...] = TRAP_T_A_S
+    trap_t_c_s: tuple[float, ...] = TRAP_T_C_S
+    trap_t_d_s: tuple[float, ...] = TRAP_T_D_S
 
     def __post_init__(self) -> None:
         for name in GRID_BOUNDS:
@@ -136,7 +149,8 @@ def grid_field(family: str, param: str) -> str:
     return f"{family.lower()}_{param}"
 
 
-GRID_FAMILIES: tuple[str, ...] = (Family.M1.value, Family.M2.value, Family.M3.value)
+GRID_FAMILIES: tuple[str, ...] = (Family.M1.value, Family.M2.value, Family.M3.value,
+                                  Family.TRAPEZOID.value)
 """The families a DoeGrid holds grids for."""
 
 

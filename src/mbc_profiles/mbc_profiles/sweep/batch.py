@@ -95,6 +95,8 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
     return summarise([records[i] for i in range(len(trials))], settings=settings, plants=plants,
                      arms={a: request.arm(a) for a in request.arms},
                      tasks={a: request.move_task(a) for a in request.arms},
-                     sweep_id=sweep_id, engine="batch", software=software_versions())
+                     sweep_id=sweep_id, engine="batch", software=software_versions(),
+                     reference=request.reference_rule(),
+                     added_reference_ids=request.added_reference_ids())
 
 __all__ = ["run_batch_sweep"]

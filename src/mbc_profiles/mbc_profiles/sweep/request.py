@@ -14,18 +14,38 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+from mbc_daq.core.analysis import ReferenceRule, TrialMeasurement
 from mbc_plant.arm_files import load_arm_file, paper_arms
 from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.definition_io import differences
+from mbc_plant.core.plant import PlantModel
 from mbc_plant.core.table2 import in_plane_f1_hz
-from mbc_profiles.core.doe import DoeGrid, Trial, grid_trials
+from mbc_profiles.core.doe import (
+    GRID_FAMILIES,
+    DoeGrid,
+    Trial,
+    grid_trials,
+    reference_candidate_ids,
+)
 from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.profiles import Family
 from mbc_profiles.core.task import TaskDefinition
-from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.core.trajectory import TrajectorySamples, trajectory_params, trajectory_profile
+from mbc_profiles.core.trial import SweepSettings, check_trial
 from mbc_profiles.task_files import load_task_file, paper_tasks
 
 SWEEP_FAMILIES = (Family.M1.value, Family.M2.value, Family.M3.value)
+"""The paper's families (its tasks run these)."""
+TRAJECTORY_FAMILY = Family.TRAJECTORY.value
+EXTRA_FAMILIES = (Family.TRAPEZOID.value, TRAJECTORY_FAMILY)
+"""Families a sweep runs when asked for even where a task does not list them (TRAP over the
+grid's TRAP durations, default or the task's; trajectory: the request's trajectory)."""
+KNOWN_FAMILIES = (*SWEEP_FAMILIES, *EXTRA_FAMILIES)
+REFERENCE_AUTO = "auto"
+"""The paper's reference (M1, r_z = 1, ζ = 0.1, the larger RMS over r_c), run even when the
+request's families or grids leave it out."""
+REFERENCE_NONE = "none"
+"""No reference: no reductions; the tables rank the trials by RMS."""
 
 
 class SweepRequestError(ValueError):
@@ -55,6 +75,11 @@ class SweepRequest:
     settings: SweepSettings = field(default_factory=SweepSettings)
     arm_models: tuple[ArmModel, ...] = field(default_factory=_paper_arms)
     tasks: tuple[TaskDefinition, ...] = field(default_factory=_paper_tasks)
+    reference: tuple[str, ...] = (REFERENCE_AUTO,)
+    """``auto``, ``none``, or trial ids of the sweep, at most one per arm (the other arms
+    keep the paper's rule, without adding its trials)."""
+    trajectory: TrajectorySamples | None = None
+    """The samples of the ``trajectory`` family (given exactly when it is in families)."""
 
     def __post_init__(self) -> None:
         known = {a.key: a for a in self.arm_models}
@@ -78,9 +103,9 @@ class SweepRequest:
             object.__setattr__(self, "families", tuple(dict.fromkeys(
                 f for key in self.arms for f in task_of[key].families)))
         for fam in self.families:
-            if fam not in SWEEP_FAMILIES:
+            if fam not in KNOWN_FAMILIES:
                 raise SweepRequestError(f"families: unknown family {fam!r}; known: "
-                                        f"{', '.join(SWEEP_FAMILIES)}")
+                                        f"{', '.join(KNOWN_FAMILIES)}")
         if len(set(self.families)) != len(self.families):
             raise SweepRequestError(f"families {self.families!r} lists a family twice")
         for key, f1 in self.design_f1_hz:
@@ -100,9 +125,82 @@ class SweepRequest:
         if not self.trials_families_nonempty():
             raise SweepRequestError(
                 f"families {', '.join(self.families)}: no selected task runs any of them")
+        self._check_trajectory()
+        self._check_reference()
 
     def trials_families_nonempty(self) -> bool:
-        return any(self.arm_families(key) for key in self.arms)
+        return any(self.arm_families(key) for key in self.arms) or (
+            TRAJECTORY_FAMILY in self.families)
+
+    def _check_trajectory(self) -> None:
+        wanted = TRAJECTORY_FAMILY in self.families
+        if wanted and self.trajectory is None:
+            raise SweepRequestError("families names trajectory but no trajectory is given; "
+                                    "give the trajectory file (sweep_batch --trajectory FILE)")
+        if not wanted and self.trajectory is not None:
+            raise SweepRequestError(f"a trajectory ({self.trajectory.source}) is given but "
+                                    "families does not name trajectory; add it to families")
+        reasons = [f"{t.arm_key}: {r}" for t in self._trajectory_trials()
+                   for r in t.profile.feasibility.reasons]
+        if reasons:
+            raise SweepRequestError("the trajectory cannot run: " + "; ".join(reasons))
+
+    def _trajectory_trials(self) -> list[Trial]:
+        """One trial per arm: the trajectory as that arm's move (its task's θ_m, t_m)."""
+        if self.trajectory is None:
+            return []
+        out = []
+        for key in self.arms:
+            task = self.move_task(key)
+            profile = trajectory_profile(self.trajectory, theta_m_rad=task.theta_m_rad,
+                                         t_m_s=task.t_m_s,
+                                         control_rate_hz=self.settings.rig.control_rate_hz)
+            out.append(Trial(trial_id=trajectory_trial_id(key, self.trajectory), arm_key=key,
+                             family=TRAJECTORY_FAMILY, params=trajectory_params(profile),
+                             task=task, profile=profile))
+        return out
+
+    def check_rig_limits(self, plants: Mapping[str, PlantModel]) -> None:
+        """Refuse (SweepRequestError, every reason) a trajectory the rig cannot follow: the
+        command range and the torque limits of each arm's plant. A family's grid points are
+        reported infeasible, never refused; the one given file is refused."""
+        reasons: list[str] = []
+        for trial in self._trajectory_trials():
+            check = check_trial(trial, plant=plants[trial.arm_key], settings=self.settings)
+            reasons.extend(f"{trial.arm_key}: {r}" for r in check.feasibility.reasons)
+        if reasons and self.trajectory is not None:
+            raise SweepRequestError(f"the trajectory {self.trajectory.source} cannot run on "
+                                    "the rig: " + "; ".join(reasons))
+
+    def _check_reference(self) -> None:
+        ref = self.reference
+        if not ref:
+            raise SweepRequestError("reference is empty; give auto, none or trial ids")
+        if ref in ((REFERENCE_AUTO,), (REFERENCE_NONE,)):
+            return
+        if REFERENCE_AUTO in ref or REFERENCE_NONE in ref:
+            raise SweepRequestError(f"reference {', '.join(ref)}: auto and none stand alone; "
+                                    "give one of them, or trial ids")
+        trials = {t.trial_id: t.arm_key for t in self._requested_trials()}
+        seen: dict[str, str] = {}
+        for trial_id in ref:
+            if trial_id not in trials:
+                raise SweepRequestError(
+                    f"reference {trial_id!r} is not a trial of this sweep; name one of its "
+                    "trials (e.g. " + ", ".join(list(trials)[:3]) + "), auto or none")
+            arm = trials[trial_id]
+            if arm in seen:
+                raise SweepRequestError(f"reference names two trials of arm {arm}: "
+                                        f"{seen[arm]}, {trial_id}; give one per arm")
+            seen[arm] = trial_id
+
+    def reference_rule(self) -> ReferenceRule:
+        """The rule the analysis picks each arm's reference by."""
+        if self.reference == (REFERENCE_NONE,):
+            return ReferenceRule(enabled=False)
+        if self.reference == (REFERENCE_AUTO,):
+            return ReferenceRule()
+        return ReferenceRule(named=self.reference)
 
     def arm(self, key: str) -> ArmModel:
         return next(a for a in self.arm_models if a.key == key)
@@ -111,8 +209,12 @@ class SweepRequest:
         return next(t for t in self.tasks if t.arm == key)
 
     def arm_families(self, key: str) -> tuple[str, ...]:
-        """The families the arm runs: its task's, in its order, those asked for."""
-        return tuple(f for f in self.task(key).families if f in self.families)
+        """The grid families the arm runs: its task's, in its order, those asked for; then
+        TRAP when asked for and the task does not list it."""
+        listed = self.task(key).families
+        return (tuple(f for f in listed if f in self.families)
+                + tuple(f for f in self.families
+                        if f in EXTRA_FAMILIES and f in GRID_FAMILIES and f not in listed))
 
     def design_f1(self, arm_key: str) -> float:
         """The design f1: an override, else the task's, else the arm model's own mode 1."""
@@ -134,11 +236,59 @@ class SweepRequest:
     def grid(self, arm_key: str) -> DoeGrid:
         return dict(self.grids).get(arm_key, self.task(arm_key).grid)
 
-    def trials(self) -> list[Trial]:
-        """The trials in the sweep's deterministic order (arm, then its task's families)."""
+    def _requested_trials(self) -> list[Trial]:
+        trajectories = {t.arm_key: t for t in self._trajectory_trials()}
         return [t for key in self.arms
-                for t in grid_trials(key, task=self.move_task(key), grid=self.grid(key),
-                                     families=self.arm_families(key))]
+                for t in [*grid_trials(key, task=self.move_task(key), grid=self.grid(key),
+                                       families=self.arm_families(key)),
+                          *([trajectories[key]] if key in trajectories else [])]]
+
+    def _reference_trials(self, key: str) -> list[Trial]:
+        """The arm's reference candidates (its task's rule: M1 at r_z, ζ) for every r_c of
+        its M1 grid; the analysis takes the larger RMS."""
+        task = self.task(key)
+        grid = dataclasses.replace(self.grid(key), m1_r_z=(task.reference_r_z,),
+                                   m1_zeta=(task.reference_zeta,))
+        ids = set(reference_candidate_ids(key, grid=grid, r_z=task.reference_r_z,
+                                          zeta=task.reference_zeta))
+        return [t for t in grid_trials(key, task=self.move_task(key), grid=grid,
+                                       families=(Family.M1.value,)) if t.trial_id in ids]
+
+    def added_reference_ids(self) -> tuple[str, ...]:
+        """Ids of the reference candidates run although the request leaves them out
+        (``reference`` auto, for each arm with none of them among its trials)."""
+        if self.reference != (REFERENCE_AUTO,):
+            return ()
+        rule = ReferenceRule()
+        requested = self._requested_trials()
+        added: list[str] = []
+        for key in self.arms:
+            if not any(t.arm_key == key and rule.matches(_measured(t)) for t in requested):
+                added.extend(t.trial_id for t in self._reference_trials(key))
+        return tuple(added)
+
+    def trials(self) -> list[Trial]:
+        """The trials in the sweep's deterministic order: per arm, its added reference
+        candidates (:meth:`added_reference_ids`), its task's families, then its trajectory."""
+        requested = self._requested_trials()
+        added = set(self.added_reference_ids())
+        out: list[Trial] = []
+        for key in self.arms:
+            out.extend(t for t in self._reference_trials(key) if t.trial_id in added)
+            out.extend(t for t in requested if t.arm_key == key)
+        return out
+
+
+def trajectory_trial_id(arm_key: str, samples: TrajectorySamples) -> str:
+    """``<arm>-trajectory-<first 10 hex digits of the samples' SHA-256>``: a changed file is
+    another trial (resume runs it again)."""
+    return f"{arm_key}-{TRAJECTORY_FAMILY}-{samples.digest[:10]}"
+
+
+def _measured(trial: Trial) -> TrialMeasurement:
+    """A trial as the analysis sees it (family and parameters), to test the reference rule."""
+    return TrialMeasurement(trial_id=trial.trial_id, arm=trial.arm_key, family=trial.family,
+                            params=trial.params)
 
 
 def drive_differences(arm: ArmModel, settings: SweepSettings) -> list[str]:
@@ -187,14 +337,17 @@ def request_from_files(*, arm_files: Sequence[str] = (), task_files: Sequence[st
                        grid_overrides: Mapping[str, tuple[float, ...]] | None = None,
                        design_f1_hz: Sequence[float] = (), plant_f1_hz: Sequence[float] = (),
                        t_r_s: float | None = None,
-                       base: SweepSettings | None = None) -> SweepRequest:
+                       base: SweepSettings | None = None,
+                       reference: Sequence[str] = (REFERENCE_AUTO,),
+                       trajectory: TrajectorySamples | None = None) -> SweepRequest:
     """The request of the sweeps' options (both engines), validated once.
 
     arm_files: the arms (default: the paper's shipped ones); task_files: their tasks (a
     shipped arm without one keeps its shipped task); arms: which to run (default: all);
     design_f1_hz / plant_f1_hz: one value per arm run (default: the task's design f1, the arm
     file's calibration target); t_r_s: the sweep's t_r (default: the tasks' own, else 3 s);
-    base: every other setting (its t_r_s is the fallback).
+    base: every other setting (its t_r_s is the fallback); reference: auto, none or trial
+    ids; trajectory: the trajectory family's samples.
     """
     settings0 = base if base is not None else SweepSettings()
     models = ([load_arm_file(p) for p in arm_files] if arm_files
@@ -213,7 +366,8 @@ def request_from_files(*, arm_files: Sequence[str] = (), task_files: Sequence[st
         settings0, t_r_s=t_r, plant_f1_hz=per_arm("plant_f1_hz", plant_f1_hz, chosen)))
     request = SweepRequest(arms=chosen, families=tuple(families), settings=settings,
                            design_f1_hz=per_arm("design_f1_hz", design_f1_hz, chosen),
-                           arm_models=tuple(models), tasks=tuple(tasks))
+                           arm_models=tuple(models), tasks=tuple(tasks),
+                           reference=tuple(reference), trajectory=trajectory)
     if grid_overrides:
         request = dataclasses.replace(request, grids=tuple(
             (key, dataclasses.replace(request.grid(key), **grid_overrides)) for key in chosen))

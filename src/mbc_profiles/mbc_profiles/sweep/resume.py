@@ -38,9 +38,10 @@ from mbc_daq.offline.descriptor import LIVE_RMS_KEY, custom_data_descriptor
 from mbc_daq.offline.errors import OfflineAnalysisError
 from mbc_plant.core.arm_model import arm_to_mapping
 from mbc_plant.core.definition_io import differences
+from mbc_profiles.core.profiles import Family
 from mbc_profiles.core.records import settings_dict
 from mbc_profiles.core.task import task_to_mapping
-from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep.request import REFERENCE_AUTO, SweepRequest
 
 SUMMARY_NAME = "summary.json"
 OUR_PACKAGES = ("mbc_profiles", "mbc_plant", "mbc_daq")
@@ -65,14 +66,21 @@ class OutputDirError(OSError):
 
 def request_identity(request: SweepRequest) -> dict[str, Any]:
     """What makes two runs the same sweep (plain JSON values), kept in summary.extra."""
-    trials_grids = {arm: {k: list(v) for k, v in dataclasses.asdict(request.grid(arm)).items()}
+    trap = Family.TRAPEZOID.value in request.families  # TRAP grids only when TRAP runs:
+    trials_grids = {arm: {k: list(v) for k, v in dataclasses.asdict(request.grid(arm)).items()
+                          if trap or not k.startswith("trap_")}  # earlier summaries resume
                     for arm in request.arms}
-    return {"arms": list(request.arms), "families": list(request.families),
-            "grids": trials_grids,
-            "design_f1_hz": {arm: request.design_f1(arm) for arm in request.arms},
-            "arm_definitions": {arm: arm_to_mapping(request.arm(arm)) for arm in request.arms},
-            "task_definitions": {arm: task_to_mapping(request.task(arm))
-                                 for arm in request.arms}}
+    identity: dict[str, Any] = {
+        "arms": list(request.arms), "families": list(request.families),
+        "grids": trials_grids,
+        "design_f1_hz": {arm: request.design_f1(arm) for arm in request.arms},
+        "arm_definitions": {arm: arm_to_mapping(request.arm(arm)) for arm in request.arms},
+        "task_definitions": {arm: task_to_mapping(request.task(arm)) for arm in request.arms}}
+    if request.reference != (REFERENCE_AUTO,):  # absent when auto: earlier summaries resume
+        identity["reference"] = list(request.reference)
+    if request.trajectory is not None:
+        identity["trajectory_sha256"] = request.trajectory.digest
+    return identity
 
 
 @dataclass(frozen=True)
