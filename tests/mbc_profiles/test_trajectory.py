@@ -8,7 +8,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from mbc_plant.core.rig import Rig
@@ -105,7 +105,11 @@ def test_command_area_is_the_trajectorys_angle(data: st.DataObject) -> None:
 @given(st.data())
 def test_rig_command_of_a_move_to_theta_m_has_area_theta_m(data: st.DataObject) -> None:
     samples = _smooth_samples(data)
-    scale = THETA_M / float(angle_interpolant(samples)(samples.t_end_s) or 1.0)
+    end = float(angle_interpolant(samples)(samples.t_end_s))
+    # Scaling a move of almost no angle up to θ_m overflows the floats (a draw of 4e-181 rad
+    # did); such a move is no test of the command's area.
+    assume(abs(end) >= 1e-3)
+    scale = THETA_M / end
     scaled = TrajectorySamples(kind=samples.kind, t_s=samples.t_s, values=tuple(
         tuple(x * scale for x in row) for row in samples.values))
     profile = trajectory_profile(scaled, control_rate_hz=F_C, theta_m_rad=THETA_M,
