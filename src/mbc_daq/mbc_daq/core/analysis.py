@@ -100,6 +100,41 @@ def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s
         raise AnalysisError("t_s must be finite and strictly increasing")
     if not np.all(np.isfinite(a)):
         raise AnalysisError("accel_bending_mps2 has non-finite values")
+    t_win, yw, n_record = _filtered_window(t, a, t_m_s=t_m_s, sample_rate_hz=sample_rate_hz,
+                                           t_r_s=t_r_s, cutoff_hz=cutoff_hz, order=order,
+                                           padtype=padtype, padlen=padlen)
+    return ResidualRms(
+        rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=t_m_s, t_r_s=t_r_s,
+        n_record=n_record, n_window=int(yw.shape[0]),
+        window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]),
+        metrics=residual_metrics(t_win, yw, t_m_s=t_m_s, sample_rate_hz=float(sample_rate_hz)))
+
+
+def residual_window(t_s: npt.ArrayLike, accel_mps2: npt.ArrayLike, *, t_m_s: float,
+                    sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
+                    cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
+                    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(t, y) of the residual window: steps 1–3 of the module docstring, whose RMS
+    :func:`residual_rms` takes. ``accel_mps2`` may be (n,) or (n, k): k records on the same
+    time stamps, filtered column by column (every step is linear in the record, so the
+    window of a sum of records is the sum of their windows)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    a = np.asarray(accel_mps2, dtype=np.float64)
+    if t.ndim != 1 or a.ndim not in (1, 2) or a.shape[0] != t.shape[0]:
+        raise AnalysisError(
+            f"t_s (shape {t.shape}) must be 1-D and accel_mps2 (shape {a.shape}) (n,) or "
+            "(n, k) with n = len(t_s)")
+    t_win, y, _ = _filtered_window(t, a, t_m_s=t_m_s, sample_rate_hz=sample_rate_hz,
+                                   t_r_s=t_r_s, cutoff_hz=cutoff_hz, order=order,
+                                   padtype="odd", padlen=None)
+    return t_win, y
+
+
+def _filtered_window(t: npt.NDArray[np.float64], a: npt.NDArray[np.float64], *, t_m_s: float,
+                     sample_rate_hz: float, t_r_s: float, cutoff_hz: float, order: int,
+                     padtype: PadType, padlen: int | None
+                     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], int]:
+    """Cut to the record, filter zero-phase, keep the window: (t, y, samples in the record)."""
     t_ns = _ns(t)
     m_ns = int(_ns(t_m_s))
     end_ns = int(_ns(t_m_s + t_r_s))
@@ -115,13 +150,7 @@ def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s
     if n_window == 0:
         raise AnalysisError(
             f"no samples in the residual window {t_m_s:g} ≤ t < {t_m_s + t_r_s:g} s")
-    yw = y[in_window]
-    t_win = t[in_record][in_window]
-    return ResidualRms(
-        rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=t_m_s, t_r_s=t_r_s,
-        n_record=int(y.shape[0]), n_window=n_window,
-        window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]),
-        metrics=residual_metrics(t_win, yw, t_m_s=t_m_s, sample_rate_hz=float(sample_rate_hz)))
+    return t[in_record][in_window], y[in_window], int(y.shape[0])
 
 
 @functools.lru_cache(maxsize=32)

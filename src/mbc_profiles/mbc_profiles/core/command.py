@@ -187,6 +187,29 @@ def check_rig_limits(design: MotionProfile, *, j_load_kgm2: float, rig: Rig | No
         feasibility=design.feasibility.plus(*reasons))
 
 
+def max_joint_speed_radps(*, rig: Rig | None = None) -> float:
+    """The largest |ω| check_rig_limits accepts: the command range (output range and servo
+    full scale) and the motor's maximum speed, whichever is lower."""
+    r = rig if rig is not None else Rig()
+    v_high = min(r.output.v_max_v, r.servo.vc_full_scale_v)
+    v_low = max(r.output.v_min_v, -r.servo.vc_full_scale_v)
+    by_volts = min(v_high, -v_low) * r.servo.rad_per_s_per_volt / r.gearbox.ratio
+    by_motor = r.servo.max_speed_rpm * RPM_TO_RAD_PER_S / r.gearbox.ratio
+    return min(by_volts, by_motor)
+
+
+def max_joint_alpha_radps2(*, j_load_kgm2: float, rig: Rig | None = None,
+                           dynamic_load_factor: float = 1.0) -> float:
+    """The largest |α| check_rig_limits accepts: the motor's and the gearbox's torque limits
+    through the same rigid-body formulas, inverted."""
+    r = rig if rig is not None else Rig()
+    n = r.gearbox.ratio
+    j_load = dynamic_load_factor * j_load_kgm2
+    by_motor = r.servo.max_torque_nm / (r.servo.rotor_inertia_kgm2 * n + j_load / n)
+    by_gear = r.gearbox.max_output_torque_nm / j_load if j_load > 0.0 else math.inf
+    return min(by_motor, by_gear)
+
+
 @dataclass(frozen=True)
 class CommandBlock:
     """Ticks k0…k1−1 of a trial's command: times, ideal reference and output."""
