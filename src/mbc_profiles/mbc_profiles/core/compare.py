@@ -36,8 +36,10 @@ from mbc_profiles.core.smooth_profiles import CycloidalProfile, PolynomialProfil
 from mbc_profiles.core.trial import SweepSettings
 
 BASE_CRUISE_FRACTIONS: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6)
-DEFAULT_N_INTERIOR = 12
-BAND_POINTS = 5
+DEFAULT_N_INTERIOR = 20
+BAND_STEP = 0.025
+"""Largest spacing of the minimax band's plants (f1 offsets): the residual between two
+sampled plants rose to 96 % at ±20 % with 10 % spacing (5 points), not with 2.5 %."""
 
 
 class CompareError(ValueError):
@@ -137,9 +139,14 @@ def cycloidal_candidates(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
                       CycloidalProfile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s))]
 
 
+def band_points(half_width: float) -> int:
+    """Points over ±half_width spaced at most BAND_STEP apart, the ends and 0 included."""
+    return 2 * math.ceil(half_width / BAND_STEP - 1e-9) + 1
+
+
 def optimised_design(task: ArmTask, ctx: CompareContext, half_width: float) -> MotionProfile:
     """The optimised family's design (nominal for half_width 0, else minimax over ±hw)."""
-    band = PlantBand.symmetric(half_width, n_points=BAND_POINTS)
+    band = PlantBand.symmetric(half_width, n_points=band_points(half_width))
     return design_optimised(task, settings=ctx.settings, n_interior=ctx.n_interior, band=band,
                             omega_cap_radps=ctx.omega_cap_radps).profile
 

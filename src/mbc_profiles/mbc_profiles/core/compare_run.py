@@ -13,12 +13,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from mbc_profiles.core.compare import (
+    DEFAULT_N_INTERIOR,
+    FAMILY_BUILDERS,
+    Candidate,
     CompareContext,
     CompareError,
+    design_plant_zeta,
     family_candidates,
     optimised_design,
     peak_command_v,
@@ -34,9 +38,13 @@ from mbc_profiles.core.evaluate import (
     plant_reference_rms,
     reduction_percent,
 )
-from mbc_profiles.core.compare import FAMILY_BUILDERS, Candidate, design_plant_zeta
 from mbc_profiles.core.motion import MotionProfile
-from mbc_profiles.core.robustness import DEFAULT_F1_SCALES, Band, SensitivityCurve, sensitivity_curve
+from mbc_profiles.core.robustness import (
+    DEFAULT_F1_SCALES,
+    Band,
+    SensitivityCurve,
+    sensitivity_curve,
+)
 from mbc_profiles.core.sensor_floor import SensorFloor, sensor_floor
 from mbc_profiles.core.shortest import ResidualBound, ShortestMove, shortest_move
 from mbc_profiles.core.trial import SweepSettings
@@ -101,7 +109,7 @@ def family_result(name: str, *, task: ArmTask, ctx: CompareContext, reference: f
         candidates = family_candidates(name, task, ctx)
     except CompareError:
         raise
-    except ValueError as exc:
+    except ValueError as exc:  # a family that cannot be designed for this task: a reason
         return FamilyResult(name, 0, None, None, None, None, (), (), (str(exc),), False)
     best, ev, reasons = _best(candidates, task=task, settings=ctx.settings)
     if best is None or ev is None or best.profile is None or ev.rms_mps2 is None:
@@ -116,10 +124,17 @@ def family_result(name: str, *, task: ArmTask, ctx: CompareContext, reference: f
                         curve, worst, bands, reasons, floor.within_noise(ev.rms_mps2))
 
 
-def shortest_design(name: str, ctx: CompareContext, zeta: float):  # noqa: ANN201
-    """The family's best design per t_m for the shortest-move search."""
+NOMINAL_DESIGN_HALF_WIDTH = 0.02
+"""The optimised shortest move for a nominal bound is designed minimax over design f1 ± 2 %:
+the nominal optimum is tuned to the design f1 alone, and the plant's f1 differs from it
+(0.16 % / 0.34 % on the paper's arms), where that optimum already loses ~0.5 %."""
+
+
+def shortest_design(name: str, ctx: CompareContext, zeta: float, half_width: float
+                    ) -> Callable[[ArmTask], MotionProfile]:
+    """The family's best design per t_m for the shortest-move search (a bound over ±hw)."""
     def optimised(task: ArmTask) -> MotionProfile:
-        return optimised_design(task, ctx, 0.10)
+        return optimised_design(task, ctx, max(half_width, NOMINAL_DESIGN_HALF_WIDTH))
 
     def zvd(task: ArmTask) -> MotionProfile:
         plant = plant_for(task.arm_key, settings=ctx.settings, f1_hz=task.design_f1_hz)
@@ -137,7 +152,7 @@ def shortest_design(name: str, ctx: CompareContext, zeta: float):  # noqa: ANN20
 
 
 def compare_arm(arm_key: str, *, settings: SweepSettings, families: Sequence[str] | None = None,
-                f1_scales: Sequence[float] = F1_SCALES, n_interior: int = 12,
+                f1_scales: Sequence[float] = F1_SCALES, n_interior: int = DEFAULT_N_INTERIOR,
                 shortest: bool = True, floor_seeds: Sequence[int] = (0, 1, 2, 3, 4)
                 ) -> ArmComparison:
     names = tuple(FAMILY_BUILDERS) if families is None else tuple(families)
@@ -167,7 +182,7 @@ def compare_arm(arm_key: str, *, settings: SweepSettings, families: Sequence[str
                 continue
             for tag, hw in SHORTEST_BOUNDS:
                 moves.append(shortest_move(
-                    shortest_design(name, free, zeta), label=f"{arm_key}-{name}-short-{tag}",
+                    shortest_design(name, free, zeta, hw), label=f"{arm_key}-{name}-short-{tag}",
                     task=task, bound=ResidualBound.worst_over(SHORTEST_REDUCTION_PERCENT, hw),
                     settings=settings, t_low_s=0.3 * task.t_m_s, t_high_s=task.t_m_s))
     return ArmComparison(task=task, reference_mps2=reference, floor=floor,
