@@ -19,6 +19,7 @@ from mbc_daq.core.analysis import (
     reduction_pct,
     reduction_table,
     residual_rms,
+    residual_window,
     select_reference,
 )
 from mbc_daq.core.glink import GLinkConfig, glink_batch
@@ -239,3 +240,20 @@ def test_reduction_formula(ref: float, frac: float) -> None:
 def test_reduction_formula_errors(rms: float, ref: float, name: str) -> None:
     with pytest.raises(AnalysisError, match=name):
         reduction_pct(rms_mps2=rms, rms_ref_mps2=ref)
+
+
+def test_residual_window_is_linear_and_is_what_residual_rms_takes() -> None:
+    """Two records filtered as two columns are each record's own window, and the window of
+    their sum is the sum of the windows; its RMS is residual_rms's."""
+    rate = 617.0
+    t = np.arange(int(4.0 * rate)) / rate
+    a = np.sin(2 * np.pi * 6.85 * t) * np.exp(-0.3 * t)
+    b = np.cos(2 * np.pi * 12.0 * t)
+    kwargs = {"t_m_s": 1.0, "sample_rate_hz": rate, "t_r_s": 3.0}
+    t_w, both = residual_window(t, np.column_stack([a, b]), **kwargs)
+    _, only_a = residual_window(t, a, **kwargs)
+    _, summed = residual_window(t, 2.0 * a - b, **kwargs)
+    np.testing.assert_allclose(both[:, 0], only_a, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(summed, 2.0 * both[:, 0] - both[:, 1], rtol=0, atol=1e-12)
+    assert t_w[0] >= 1.0 and t_w[-1] < 4.0
+    assert float(np.sqrt(np.mean(only_a**2))) == residual_rms(t, a, **kwargs).rms_mps2

@@ -76,7 +76,7 @@ def test_area_rest_and_peaks(inner: list[float], t_m: float) -> None:
     assert p.peak_abs_alpha_radps2 <= alpha_grid * (1.0 + 1e-3)
 
 
-def _task(t_m: float = 1.0):  # noqa: ANN202
+def _task(t_m: float = 1.0):
     return arm_task("L363", settings=SHORT).with_t_m(t_m)
 
 
