@@ -249,11 +249,11 @@ def test_residual_window_is_linear_and_is_what_residual_rms_takes() -> None:
     t = np.arange(int(4.0 * rate)) / rate
     a = np.sin(2 * np.pi * 6.85 * t) * np.exp(-0.3 * t)
     b = np.cos(2 * np.pi * 12.0 * t)
-    kwargs = {"t_m_s": 1.0, "sample_rate_hz": rate, "t_r_s": 3.0}
-    t_w, both = residual_window(t, np.column_stack([a, b]), **kwargs)
-    _, only_a = residual_window(t, a, **kwargs)
-    _, summed = residual_window(t, 2.0 * a - b, **kwargs)
+    t_w, both = residual_window(t, np.column_stack([a, b]), t_m_s=1.0, sample_rate_hz=rate)
+    _, only_a = residual_window(t, a, t_m_s=1.0, sample_rate_hz=rate)
+    _, summed = residual_window(t, 2.0 * a - b, t_m_s=1.0, sample_rate_hz=rate)
     np.testing.assert_allclose(both[:, 0], only_a, rtol=0, atol=1e-13)
     np.testing.assert_allclose(summed, 2.0 * both[:, 0] - both[:, 1], rtol=0, atol=1e-12)
     assert t_w[0] >= 1.0 and t_w[-1] < 4.0
-    assert float(np.sqrt(np.mean(only_a**2))) == residual_rms(t, a, **kwargs).rms_mps2
+    rms = residual_rms(t, a, t_m_s=1.0, sample_rate_hz=rate).rms_mps2
+    assert float(np.sqrt(np.mean(only_a**2))) == rms

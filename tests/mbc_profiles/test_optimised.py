@@ -6,6 +6,7 @@ the derived tolerance on the rig's; the optimiser's constraints and its minimax.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -17,7 +18,13 @@ from scipy import integrate
 from mbc_daq.core.glink import GLinkConfig
 from mbc_plant.core.rig import AnalogOutput, Rig
 from mbc_profiles.core.command import command_batch, command_volts, max_joint_speed_radps
-from mbc_profiles.core.evaluate import arm_task, evaluate_motion, plant_for, plant_reference_rms
+from mbc_profiles.core.evaluate import (
+    ArmTask,
+    arm_task,
+    evaluate_motion,
+    plant_for,
+    plant_reference_rms,
+)
 from mbc_profiles.core.linear_response import (
     linear_residual,
     prediction_tolerance_mps2,
@@ -60,7 +67,7 @@ def test_area_rest_and_peaks(inner: list[float], t_m: float) -> None:
     p = _profile(inner, t_m)
     pieces = np.unique(np.asarray(p.knots))
     area = math.fsum(integrate.fixed_quad(p.omega_radps, a, b, n=4)[0]
-                     for a, b in zip(pieces[:-1], pieces[1:], strict=True))
+                     for a, b in itertools.pairwise(pieces))
     assert area == pytest.approx(THETA_M, rel=1e-12)  # Gauss 4-point: exact for cubics
     eps = 1e-9 * t_m
     for t in (0.0, eps, t_m - eps):
@@ -76,7 +83,7 @@ def test_area_rest_and_peaks(inner: list[float], t_m: float) -> None:
     assert p.peak_abs_alpha_radps2 <= alpha_grid * (1.0 + 1e-3)
 
 
-def _task(t_m: float = 1.0):
+def _task(t_m: float = 1.0) -> ArmTask:
     return arm_task("L363", settings=SHORT).with_t_m(t_m)
 
 

@@ -67,7 +67,8 @@ def test_sensitivity_curve_runs_each_plant_against_its_own_reference() -> None:
                               f1_scales=(0.9, 1.0, 1.1))
     for p in curve.points:
         plant = plant_for("L363", settings=SHORT, f1_hz=task.plant_f1_hz * p.f1_scale)
-        assert plant.modes.frequencies_hz[0] == pytest.approx(p.plant_f1_hz, rel=1e-6)  # calibration solve
+        # rel 1e-6: the calibration's own solve
+        assert plant.modes.frequencies_hz[0] == pytest.approx(p.plant_f1_hz, rel=1e-6)
         assert p.reference_mps2 == reference_rms(task, plant=plant, settings=SHORT)
     nominal, low, high = curve.nominal(), curve.points[0], curve.points[2]
     assert nominal.reduction_percent is not None and nominal.reduction_percent > 99.5

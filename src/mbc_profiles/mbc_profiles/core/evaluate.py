@@ -28,7 +28,7 @@ import functools
 import math
 from dataclasses import dataclass
 
-from mbc_daq.core.analysis import ResidualRms, residual_rms
+from mbc_daq.core.analysis import ResidualRms, reduction_pct, residual_rms
 from mbc_daq.core.glink import glink_batch
 from mbc_plant.core.plant import PlantModel, simulate
 from mbc_plant.core.rig import arm_case
@@ -162,8 +162,8 @@ def reference_rms(task: ArmTask, *, plant: PlantModel, settings: SweepSettings,
 
 
 def reduction_percent(rms_mps2: float, reference_mps2: float) -> float:
-    """(RMS_ref − RMS) / RMS_ref × 100 % (SPEC §3)."""
-    return (reference_mps2 - rms_mps2) / reference_mps2 * 100.0
+    """(RMS_ref − RMS) / RMS_ref × 100 % (SPEC §3; mbc_daq.core.analysis.reduction_pct)."""
+    return reduction_pct(rms_mps2=rms_mps2, rms_ref_mps2=reference_mps2)
 
 
 @functools.lru_cache(maxsize=512)
