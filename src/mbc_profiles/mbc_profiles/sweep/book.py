@@ -37,9 +37,9 @@ class SweepBook:
         self.records[index] = record
         if record.status != STATUS_FAILED and record.bag is not None:
             settings = self.request.settings
-            self.ticks += trial_tick_count(t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
+            self.ticks += trial_tick_count(t_m_s=trial.profile.t_m_s, t_r_s=settings.t_r_s,
                                            control_rate_hz=settings.rig.control_rate_hz)
-            self.simulated_s += trial.design.t_m_s + settings.t_r_s
+            self.simulated_s += trial.profile.t_m_s + settings.t_r_s
 
     def record(self, index: int) -> TrialRecord | None:
         return self.records.get(index, self.kept.get(self.trials[index].trial_id))
@@ -54,7 +54,8 @@ class SweepBook:
         missing = [t.trial_id for i, t in enumerate(self.trials) if self.record(i) is None]
         request = self.request
         summary = summarise(rows, settings=request.settings, plants=self.plants,
-                            design_f1_hz={a: request.design_f1(a) for a in request.arms},
+                            arms={a: request.arm(a) for a in request.arms},
+                            tasks={a: request.move_task(a) for a in request.arms},
                             sweep_id=self.sweep_id, engine="graph", software=software_versions(),
                             missing_trials=missing)
         return dataclasses.replace(summary, extra={"request": request_identity(request)})

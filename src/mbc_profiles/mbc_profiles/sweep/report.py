@@ -32,7 +32,8 @@ class BatchHistories:
 
     def _plant(self, arm_key: str) -> PlantModel:
         if arm_key not in self._plants:
-            self._plants[arm_key] = self._request.settings.build_plant(arm_key)
+            self._plants[arm_key] = self._request.settings.build_plant(
+                self._request.arm(arm_key))
         return self._plants[arm_key]
 
     def __call__(self, trial_id: str) -> TrialHistory:
@@ -46,7 +47,7 @@ class BatchHistories:
                              "): it has no time history")
         config = trial_glink_config(settings, trial_id)
         return TrialHistory(
-            trial_id=trial_id, t_m_s=trial.design.t_m_s, t_r_s=settings.t_r_s,
+            trial_id=trial_id, t_m_s=trial.profile.t_m_s, t_r_s=settings.t_r_s,
             accel_t_s=run.samples.t_true_s, accel_mps2=run.samples.accel_mps2[:, 0],
             sample_rate_hz=config.sample_rate_hz, command_t_s=run.command.t_s,
             command_v=run.command.volts_v, reference_t_s=run.command.t_s,
