@@ -40,6 +40,7 @@ setup(
             "server = mbc_profiles.server_standalone:main",
             "sweep = mbc_profiles.sweep_graph:main",
             "sweep_batch = mbc_profiles.sweep_batch:main",
+            "compare = mbc_profiles.comparison.cli:main",
         ],
     },
 )

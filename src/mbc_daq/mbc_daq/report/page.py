@@ -92,8 +92,9 @@ def anchor(text: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in text)
 
 
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]], *, numeric: Sequence[int] = (),
-           row_classes: Sequence[str] | None = None, css_class: str = "") -> str:
+def table_html(header: Sequence[str], rows: Sequence[Sequence[str]], *,
+               numeric: Sequence[int] = (), row_classes: Sequence[str] | None = None,
+               css_class: str = "") -> str:
     cls = f' class="{_e(css_class)}"' if css_class else ""
     out = [f"<table{cls}>", "<thead><tr>" + "".join(f"<th>{_e(h)}</th>" for h in header)
            + "</tr></thead>", "<tbody>"]
@@ -217,7 +218,7 @@ def family_table_html(table: FamilyTable) -> str:
             cls.append(t.status)
         classes.append(" ".join(cls))
     numeric = list(range(1, n_params + 3 + len(METRIC_HEADERS)))
-    return _table(header, rows, numeric=numeric, row_classes=classes,
+    return table_html(header, rows, numeric=numeric, row_classes=classes,
                   css_class=f"family family-{table.family}")
 
 
@@ -232,7 +233,7 @@ def modal_section(comparisons: Sequence[tuple[str, str, Sequence[Sequence[str]]]
     for arm, caption, rows in comparisons:
         out.append(f'<h3 id="modal-{_e(anchor(arm))}">{_e(arm)}</h3>')
         out.append(f'<p class="note">{_e(caption)}</p>')
-        out.append(_table(MODAL_HEADER, rows, numeric=[2, 3, 5, 6, 7], css_class="modal"))
+        out.append(table_html(MODAL_HEADER, rows, numeric=[2, 3, 5, 6, 7], css_class="modal"))
     out.append("</section>")
     return "\n".join(out)
 
@@ -251,7 +252,7 @@ def arm_section_html(section: ArmSection) -> str:
     out = [f'<section class="arm" id="arm-{_e(anchor(arm))}">',
            f"<h2>{_e(arm)}" + (f" (L = {ov.arm.length_mm} mm)" if ov.arm.length_mm else "")
            + "</h2>", f"<p>{_e(reference_text(ov))}</p>",
-           _table(OVERVIEW_HEADER, overview_rows(ov), numeric=[1, 2, 3, 5, 6, 8, 9],
+           table_html(OVERVIEW_HEADER, overview_rows(ov), numeric=[1, 2, 3, 5, 6, 8, 9],
                   css_class="overview"),
            f"<p>{_e(overview_sentence(ov))}</p>", _links(section.table_links.get("overview"))]
     if section.history_figures:
@@ -323,13 +324,13 @@ def page_html(data: SweepSummary, *, provenance: Provenance, sections: Sequence[
         '<section id="settings"><h2>Settings</h2>',
         f"<p>Engine <b>{_e(data.engine or 'unknown')}</b>, {len(data.trials)} trials, "
         f"{_e(complete)}; report built from <b>{_e(provenance.source)}</b>. {_e(generated)}</p>",
-        _table(("setting", "value", "unit"), settings_rows(data.settings), numeric=[1],
+        table_html(("setting", "value", "unit"), settings_rows(data.settings), numeric=[1],
                css_class="settings"),
         "<h3>Arms: design frequency vs plant</h3>",
-        _table(ARM_HEADER, arm_rows(data.arms), numeric=[1, 2, 3, 4, 5, 6, 7, 8, 10],
+        table_html(ARM_HEADER, arm_rows(data.arms), numeric=[1, 2, 3, 4, 5, 6, 7, 8, 10],
                css_class="arms"),
         "<h3>Software</h3>",
-        _table(("package", "version"), sorted([k, v] for k, v in data.software.items())
+        table_html(("package", "version"), sorted([k, v] for k, v in data.software.items())
                or [["not recorded", ""]], css_class="software"),
     ]
     settings += [f'<p class="note">{_e(n)}</p>' for n in provenance.notes]
@@ -345,11 +346,16 @@ def page_html(data: SweepSummary, *, provenance: Provenance, sections: Sequence[
     body = [f"<h1>{_e(title)}</h1>", "\n".join(nav), "\n".join(settings),
             *(arm_section_html(s) for s in sections), modal_section(modal),
             bags_section(data, bag_links), warn]
+    return html_document(title, body)
+
+
+def html_document(title: str, body: Sequence[str]) -> str:
+    """A self-contained page: the report's CSS inline, the non-empty body parts in order."""
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
             f"<title>{_e(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
             + "\n".join(b for b in body if b) + "\n</body>\n</html>\n")
 
 
-__all__ = ["ArmSection", "anchor", "figure_html", "href", "page_html", "setting_text",
-           "settings_rows"]
+__all__ = ["ArmSection", "anchor", "figure_html", "href", "html_document", "page_html",
+           "setting_text", "settings_rows", "table_html"]

@@ -1,45 +1,52 @@
-"""The comparison of issue 12: every family's best design for one arm and task, side by side.
+"""The comparison of issue 12: every family's candidate designs for one arm and task.
 
-Families and their candidates (each a MotionProfile for the task's θ_m and t_m; designed for
-the task's design f1 and, for the shapers, the design plant's mode-1 damping ratio ζ1):
+The profiles are the registered families (mbc_profiles.core.families: the one registry;
+every candidate is a :class:`~mbc_profiles.core.doe.Trial` made by
+:func:`~mbc_profiles.core.doe.make_trial`, so its id, record and descriptor are a sweep's).
+What this module adds is *which* parameters each family is tried with, per task
+(:data:`CANDIDATES`, family tag → its candidates), designed for the task's design f1 and, for
+the shapers, the design plant's mode-1 damping ratio ζ1:
 
-* M1, M2, M3: the paper's grid (mbc_profiles.core.doe.arm_trials, the same trial ids and so
+* M1, M2, M3: the task's grid (mbc_profiles.core.doe.grid_trials, the same trial ids and so
   the same noise seeds as a sweep);
-* ZV, ZVD, MZV, EI, EI2, EI3: the shaper ∗ a symmetric trapezoid of t_m − shaper duration,
-  its cruise a fraction :data:`BASE_CRUISE_FRACTIONS` of that (0 = triangle);
-* SCURVE: the 7-segment S-curve with jerk time 1/f1 (its window's gain is zero at f1),
-  symmetric, cruise fractions as the shapers';
+* ZV, ZVD, MZV, EI (V = 5 %), EI2, EI3: the shaper ∗ a symmetric trapezoid of t_m − the
+  shaper's duration, its cruise a fraction :data:`BASE_CRUISE_FRACTIONS` of that (0 = triangle);
+* SCURVE: jerk time 1/f1 and 2/f1 (the window's gain is zero at f1), symmetric, cruise
+  fractions as the shapers';
 * POLY (4-5-6-7) and CYCLOIDAL: one design each;
 * OPT: the optimised B-spline, nominal; OPT10 / OPT20: minimax over plant f1 ± 10 % / ± 20 %
-  (mbc_profiles.core.optimised), their peak speed capped at M3's best cell's (issue 12's
-  "at a peak command no higher than Modification-3's best cell").
+  (mbc_profiles.core.optimised), their peak speed capped at M3's best cell's when the context
+  says so (issue 12's "at a peak command no higher than Modification-3's best cell"). A
+  solver that does not converge is a candidate without a trial, with SLSQP's message and
+  status as its reason.
 
-A family's **best design** is its candidate of lowest residual RMS on the nominal plant (full
-chain); an infeasible candidate is kept with its reason, a family with no feasible candidate
-reports why. The registry :data:`FAMILY_BUILDERS` maps a family name to its candidates.
+A candidate that cannot be designed is kept with its reason (an infeasible trial, or no
+trial when not even its parameters exist), never raised.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from mbc_profiles.core.command import command_volts
-from mbc_profiles.core.doe import DoeGrid, arm_trials, format_number, paper_grid
+from mbc_profiles.core.doe import Trial, grid_trials, make_trial
 from mbc_profiles.core.evaluate import ArmTask, plant_for
+from mbc_profiles.core.families import OPT_WEIGHTS, weight_names
 from mbc_profiles.core.motion import MotionProfile
-from mbc_profiles.core.optimised import PlantBand, design_optimised
-from mbc_profiles.core.profiles import Family, ProfileDesign, trapezoid
-from mbc_profiles.core.shapers import SHAPERS, ShapedProfile, ShaperArgumentError
-from mbc_profiles.core.smooth_profiles import CycloidalProfile, PolynomialProfile, s_curve
+from mbc_profiles.core.optimised import OptimisedDesign, PlantBand, design_optimised
+from mbc_profiles.core.profiles import Family
+from mbc_profiles.core.shapers import DEFAULT_EI_TOLERANCE, SHAPERS
 from mbc_profiles.core.trial import SweepSettings
 
 BASE_CRUISE_FRACTIONS: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6)
-DEFAULT_N_INTERIOR = 20
+SCURVE_JERK_PERIODS: tuple[float, ...] = (1.0, 2.0)
 BAND_STEP = 0.025
 """Largest spacing of the minimax band's plants (f1 offsets): the residual between two
 sampled plants rose to 96 % at ±20 % with 10 % spacing (5 points), not with 2.5 %."""
+OPT_HALF_WIDTHS: dict[str, float] = {"OPT": 0.0, "OPT10": 0.10, "OPT20": 0.20}
+"""The band each OPT family is optimised over (plant f1 / design f1 − 1)."""
 
 
 class CompareError(ValueError):
@@ -49,94 +56,55 @@ class CompareError(ValueError):
 @dataclass(frozen=True)
 class Candidate:
     family: str
-    label: str
-    """Unique within the comparison: also the trial id, so the noise seed."""
-    profile: MotionProfile | None
+    trial: Trial | None
     reason: str = ""
-    """Why there is no profile (a design error turned into a reason)."""
+    """Why there is no trial (a design that could not be made)."""
+    note: str = ""
+    """How it was made (the optimiser's iterations), for the report."""
+
+    @property
+    def label(self) -> str:
+        return self.trial.trial_id if self.trial is not None else f"{self.family} (none)"
 
 
 @dataclass(frozen=True)
 class CompareContext:
-    """What the builders need beyond the task."""
+    """What the candidate makers need beyond the task."""
 
     settings: SweepSettings
     omega_cap_radps: float | None = None
     """Peak-speed cap of the optimised families (None: the rig's)."""
-    n_interior: int = DEFAULT_N_INTERIOR
-    grid: DoeGrid | None = None
 
 
 def design_plant_zeta(task: ArmTask, settings: SweepSettings) -> float:
     """ζ1 of the plant the designs are made for (mode 1 at the design f1)."""
-    plant = plant_for(task.arm_key, settings=settings, f1_hz=task.design_f1_hz)
+    plant = plant_for(task.arm, settings=settings, f1_hz=task.design_f1_hz)
     return float(plant.modes.damping_ratios[0])
 
 
-def paper_candidates(family: Family) -> Callable[[ArmTask, CompareContext], list[Candidate]]:
+def _trial(task: ArmTask, family: str, params: Mapping[str, float]) -> Candidate:
+    return Candidate(family, make_trial(task.arm_key, family, params, task=task.move))
+
+
+def paper_candidates(family: Family) -> CandidateMaker:
     def build(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
-        grid = ctx.grid if ctx.grid is not None else paper_grid(task.arm_key)
-        return [Candidate(family.value, t.trial_id, t.design)
-                for t in arm_trials(task.arm_key, grid=grid, f1_hz=task.design_f1_hz)
-                if t.family is family]
+        return [Candidate(family.value, t) for t in grid_trials(
+            task.arm_key, task=task.move, grid=task.definition.grid, families=(family.value,))]
     return build
 
 
-def symmetric_trapezoid(theta_m_rad: float, t_m_s: float,
-                        cruise_fraction: float) -> ProfileDesign:
-    t_c = cruise_fraction * t_m_s
-    ramp = 0.5 * (t_m_s - t_c)
-    return trapezoid(theta_m_rad=theta_m_rad, t_a_s=ramp, t_c_s=t_c, t_d_s=ramp)
-
-
-def shaped_design(name: str, task: ArmTask, *, zeta: float,
-                  cruise_fraction: float) -> ShapedProfile:
-    """The shaper (design f1, ζ) ∗ a symmetric trapezoid filling the rest of t_m."""
-    shaper = SHAPERS[name](task.design_f1_hz, zeta)
-    base_t = task.t_m_s - shaper.duration_s
-    if base_t <= 0.0:
-        raise ShaperArgumentError(f"{name}: the shaper lasts {shaper.duration_s:.4g} s, not "
-                                  f"less than t_m = {task.t_m_s:.4g} s; lengthen t_m")
-    return ShapedProfile(base=symmetric_trapezoid(task.theta_m_rad, base_t, cruise_fraction),
-                         shaper=shaper)
-
-
-def shaper_candidates(name: str) -> Callable[[ArmTask, CompareContext], list[Candidate]]:
+def shaper_candidates(name: str) -> CandidateMaker:
     def build(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
         zeta = design_plant_zeta(task, ctx.settings)
-        out: list[Candidate] = []
-        for frac in BASE_CRUISE_FRACTIONS:
-            label = f"{task.arm_key}-{name}-c{format_number(frac)}"
-            try:
-                out.append(Candidate(name, label, shaped_design(name, task, zeta=zeta,
-                                                                cruise_fraction=frac)))
-            except ValueError as exc:
-                out.append(Candidate(name, label, None, str(exc)))
-        return out
+        extra = {"tolerance": DEFAULT_EI_TOLERANCE} if name == "EI" else {}
+        return [_trial(task, name, {"zeta": zeta, **extra, "cruise_fraction": frac})
+                for frac in BASE_CRUISE_FRACTIONS]
     return build
 
 
 def scurve_candidates(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
-    out: list[Candidate] = []
-    for frac in BASE_CRUISE_FRACTIONS:
-        label = f"{task.arm_key}-SCURVE-c{format_number(frac)}"
-        try:
-            out.append(Candidate("SCURVE", label, s_curve(
-                theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s, t_j_s=1.0 / task.design_f1_hz,
-                accel_fraction=0.5, cruise_fraction=frac)))
-        except ValueError as exc:
-            out.append(Candidate("SCURVE", label, None, str(exc)))
-    return out
-
-
-def smooth_candidates(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
-    return [Candidate("POLY", f"{task.arm_key}-POLY",
-                      PolynomialProfile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s))]
-
-
-def cycloidal_candidates(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
-    return [Candidate("CYCLOIDAL", f"{task.arm_key}-CYCLOIDAL",
-                      CycloidalProfile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s))]
+    return [_trial(task, "SCURVE", {"jerk_periods": k, "cruise_fraction": frac})
+            for k in SCURVE_JERK_PERIODS for frac in BASE_CRUISE_FRACTIONS]
 
 
 def band_points(half_width: float) -> int:
@@ -144,46 +112,67 @@ def band_points(half_width: float) -> int:
     return 2 * math.ceil(half_width / BAND_STEP - 1e-9) + 1
 
 
-def optimised_design(task: ArmTask, ctx: CompareContext, half_width: float) -> MotionProfile:
-    """The optimised family's design (nominal for half_width 0, else minimax over ±hw)."""
+def optimised_design(task: ArmTask, ctx: CompareContext, half_width: float, *,
+                     initial_weights: tuple[float, ...] | None = None) -> OptimisedDesign:
+    """The optimiser's result for the OPT families (nominal for half_width 0, else minimax
+    over design f1 × (1 ± hw)), :data:`OPT_WEIGHTS` weights."""
     band = PlantBand.symmetric(half_width, n_points=band_points(half_width))
-    return design_optimised(task, settings=ctx.settings, n_interior=ctx.n_interior, band=band,
-                            omega_cap_radps=ctx.omega_cap_radps).profile
+    return design_optimised(task, settings=ctx.settings, n_interior=OPT_WEIGHTS, band=band,
+                            omega_cap_radps=ctx.omega_cap_radps,
+                            initial_weights=initial_weights)
 
 
-def optimised_candidates(name: str, half_width: float
-                         ) -> Callable[[ArmTask, CompareContext], list[Candidate]]:
+def optimised_candidate(name: str, design: OptimisedDesign, task: ArmTask) -> Candidate:
+    """The OPT family's trial of a design's weights; a non-converged design is a reason."""
+    if not design.usable:
+        return Candidate(name, None, design.profile.feasibility.reason)
+    params = dict(zip(weight_names(OPT_WEIGHTS), design.weights, strict=True))
+    made = _trial(task, name, params)
+    worst = design.predicted_worst_reduction_percent
+    how = "converged" if design.success else f"stopped ({design.message}, status " \
+        f"{design.status}; constraints met to {design.constraint_violation:.1g})"
+    return Candidate(name, made.trial, note=f"SLSQP {how} after {design.iterations} "
+                                            f"iterations, predicted worst {worst:.3f} %")
+
+
+def optimised_candidates(name: str) -> CandidateMaker:
     def build(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
-        label = f"{task.arm_key}-{name}-n{ctx.n_interior}"
         try:
-            return [Candidate(name, label, optimised_design(task, ctx, half_width))]
-        except ValueError as exc:
-            return [Candidate(name, label, None, str(exc))]
+            design = optimised_design(task, ctx, OPT_HALF_WIDTHS[name])
+        except ValueError as exc:  # a band the arm cannot be designed for, …: a reason
+            return [Candidate(name, None, str(exc))]
+        return [optimised_candidate(name, design, task)]
     return build
 
 
-FAMILY_BUILDERS: dict[str, Callable[[ArmTask, CompareContext], list[Candidate]]] = {
-    "M1": paper_candidates(Family.M1),
-    "M2": paper_candidates(Family.M2),
-    "M3": paper_candidates(Family.M3),
+CandidateMaker = Callable[[ArmTask, CompareContext], list[Candidate]]
+
+CANDIDATES: dict[str, CandidateMaker] = {
+    Family.M1.value: paper_candidates(Family.M1),
+    Family.M2.value: paper_candidates(Family.M2),
+    Family.M3.value: paper_candidates(Family.M3),
     **{name: shaper_candidates(name) for name in SHAPERS},
     "SCURVE": scurve_candidates,
-    "POLY": smooth_candidates,
-    "CYCLOIDAL": cycloidal_candidates,
-    "OPT": optimised_candidates("OPT", 0.0),
-    "OPT10": optimised_candidates("OPT10", 0.10),
-    "OPT20": optimised_candidates("OPT20", 0.20),
+    "POLY": lambda task, ctx: [_trial(task, "POLY", {})],
+    "CYCLOIDAL": lambda task, ctx: [_trial(task, "CYCLOIDAL", {})],
+    **{name: optimised_candidates(name) for name in OPT_HALF_WIDTHS},
 }
-"""Family name → its candidates for a task (module docstring)."""
+"""Registered family tag → its candidates for a task (module docstring); every key is a
+family of mbc_profiles.core.families.FAMILIES (tests/mbc_profiles/test_compare.py)."""
+
+
+def check_families(names: tuple[str, ...]) -> tuple[str, ...]:
+    """The names if each is a compared family; the error lists the known ones."""
+    unknown = [n for n in names if n not in CANDIDATES]
+    if unknown or not names:
+        raise CompareError(f"unknown families {', '.join(unknown) or '(none given)'}; known: "
+                           f"{', '.join(CANDIDATES)}")
+    return names
 
 
 def family_candidates(name: str, task: ArmTask, ctx: CompareContext) -> list[Candidate]:
-    try:
-        builder = FAMILY_BUILDERS[name]
-    except KeyError:
-        raise CompareError(f"unknown family {name!r}; known: "
-                           f"{', '.join(FAMILY_BUILDERS)}") from None
-    return builder(task, ctx)
+    check_families((name,))
+    return CANDIDATES[name](task, ctx)
 
 
 def peak_command_v(profile: MotionProfile, settings: SweepSettings) -> float:

@@ -1,12 +1,22 @@
 """Running the comparison of one arm (issue 12 item 5): best designs, robustness, shortest moves.
 
-Order of work, per arm: the reference and the sensor floor on the nominal plant; M3 first
-(its best cell's peak command caps the optimised families, mbc_profiles.core.compare); then
-every family's candidates on the nominal plant (full batch chain, lowest RMS = the family's
-best); for each best design the sensitivity curve over plant f1 × :data:`F1_SCALES`
-(mbc_profiles.core.robustness), its worst cases over ±10 % and ±20 % and its band widths at
-98 % and 99.5 %; then the shortest moves (mbc_profiles.core.shortest) of the families in
-:data:`SHORTEST_FAMILIES` for a 98 % bound, nominal and worst over ±10 %.
+Order of work, per arm (docs/COMPARE.md has the definitions):
+
+1. the reference and the sensor floor on the nominal plant (the arm's calibrated plant);
+2. M3's candidates first: its best cell's peak command caps the OPT families' peak speed
+   (mbc_profiles.core.compare);
+3. every family's candidates, all run side by side on the nominal plant and on plant f1 ×
+   (1 ± :data:`RECOMMEND_HALF_WIDTH`) (full batch chain, run_trials): a family's **best**
+   design is its candidate of lowest nominal RMS, its **recommended** design the candidate of
+   highest worst-case reduction over those three plants (the one to run when the arm's f1 is
+   known to ±10 %; often the best one too);
+4. the sensitivity curve of each best and recommended design over plant f1 ×
+   :data:`F1_SCALES` (mbc_profiles.core.robustness), its worst cases over ±10 % and ±20 %
+   and its band widths at 98 % and 99.5 %;
+5. the shortest moves (mbc_profiles.core.shortest) of the families in
+   :data:`SHORTEST_FAMILIES` for a 98 % bound, nominal and worst over ±10 %.
+
+Nothing here raises for a design: infeasible candidates and failed optimisations are reasons.
 """
 
 from __future__ import annotations
@@ -16,67 +26,94 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from mbc_plant.core.arm_model import ArmModel
 from mbc_profiles.core.compare import (
-    DEFAULT_N_INTERIOR,
-    FAMILY_BUILDERS,
+    CANDIDATES,
     Candidate,
     CompareContext,
-    CompareError,
+    check_families,
     design_plant_zeta,
     family_candidates,
+    optimised_candidate,
     optimised_design,
     peak_command_v,
-    shaped_design,
     volts_to_joint_speed,
 )
+from mbc_profiles.core.doe import Trial, make_trial
 from mbc_profiles.core.evaluate import (
     ArmTask,
-    Evaluation,
     arm_task,
-    evaluate_motion,
+    compare_settings,
     plant_for,
     plant_reference_rms,
+    reason_of,
     reduction_percent,
+    rms_of,
+    run_trials,
 )
-from mbc_profiles.core.motion import MotionProfile
+from mbc_profiles.core.families import family_spec, shaped_design
 from mbc_profiles.core.robustness import (
-    DEFAULT_F1_SCALES,
     Band,
     SensitivityCurve,
-    sensitivity_curve,
+    sensitivity_curves,
 )
-from mbc_profiles.core.sensor_floor import SensorFloor, sensor_floor
+from mbc_profiles.core.sensor_floor import DEFAULT_FLOOR_SEEDS, SensorFloor, sensor_floor
+from mbc_profiles.core.shapers import zvd
 from mbc_profiles.core.shortest import ResidualBound, ShortestMove, shortest_move
-from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.core.task import TaskDefinition
+from mbc_profiles.core.trial import SweepSettings, TrialRun
 
-F1_SCALES = DEFAULT_F1_SCALES
+F1_SCALES: tuple[float, ...] = tuple(round(0.8 + 0.02 * i, 10) for i in range(21))
+"""Plant f1 / nominal plant f1 of the comparison's curves: 0.80 … 1.20 in 2 % steps (the
+worst cases are read on these points, the band edges interpolated between them)."""
+RECOMMEND_HALF_WIDTH = 0.10
 WORST_CASE_HALF_WIDTHS: tuple[float, ...] = (0.10, 0.20)
 BAND_THRESHOLDS_PERCENT: tuple[float, ...] = (98.0, 99.5)
 SHORTEST_FAMILIES: tuple[str, ...] = ("OPT10", "ZVD")
 SHORTEST_BOUNDS: tuple[tuple[str, float], ...] = (("nominal", 0.0), ("worst10", 0.10))
 SHORTEST_REDUCTION_PERCENT = 98.0
+NOMINAL_DESIGN_HALF_WIDTH = 0.02
+"""The optimised shortest move for a nominal bound is designed minimax over design f1 ± 2 %:
+the nominal optimum is tuned to the design f1 alone, and the plant's f1 differs from it
+(0.16 % / 0.34 % on the paper's arms), where that optimum already loses ~0.5 %."""
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """One design (a family's best or recommended) and what it does."""
+
+    trial: Trial
+    run: TrialRun
+    reduction_percent: float
+    worst_recommend_percent: float
+    """Worst reduction over the nominal plant and plant f1 × (1 ± RECOMMEND_HALF_WIDTH)."""
+    curve: SensitivityCurve
+    within_noise: bool
+    note: str = ""
+
+    def worst_case_percent(self, half_width: float) -> float | None:
+        return self.curve.worst_case(half_width).reduction_percent
+
+    def band(self, threshold_percent: float) -> Band | None:
+        return self.curve.band(threshold_percent)
 
 
 @dataclass(frozen=True)
 class FamilyResult:
     family: str
+    title: str
     candidates: int
-    best: Candidate | None
-    evaluation: Evaluation | None
-    reduction_percent: float | None
-    curve: SensitivityCurve | None
-    worst_cases: tuple[tuple[float, float | None], ...]
-    """(half width, worst reduction over it)."""
-    bands: tuple[tuple[float, Band | None], ...]
-    """(threshold %, band)."""
+    feasible: int
+    best: DesignResult | None
+    recommended: DesignResult | None
     reasons: tuple[str, ...]
     """Why candidates were infeasible (the distinct reasons), or why the family has none."""
-    within_noise: bool
 
 
 @dataclass(frozen=True)
 class ArmComparison:
     task: ArmTask
+    settings: SweepSettings
     reference_mps2: float
     floor: SensorFloor
     m3_peak_command_v: float | None
@@ -84,95 +121,102 @@ class ArmComparison:
     shortest: tuple[ShortestMove, ...]
 
 
-def _best(candidates: Sequence[Candidate], *, task: ArmTask, settings: SweepSettings
-          ) -> tuple[Candidate | None, Evaluation | None, tuple[str, ...]]:
-    plant = plant_for(task.arm_key, settings=settings, f1_hz=task.plant_f1_hz)
-    best: tuple[Candidate, Evaluation] | None = None
-    reasons: list[str] = []
-    for cand in candidates:
-        if cand.profile is None:
-            reasons.append(cand.reason)
+@dataclass
+class _Scored:
+    candidate: Candidate
+    trial: Trial
+    run: TrialRun
+    rms: float
+    worst: float
+
+
+def _score(candidates: Sequence[Candidate], *, task: ArmTask, settings: SweepSettings
+           ) -> tuple[list[_Scored], list[str]]:
+    """Every candidate on the nominal plant and at plant f1 × (1 ± RECOMMEND_HALF_WIDTH)."""
+    trials = [c.trial for c in candidates if c.trial is not None]
+    reasons = [c.reason for c in candidates if c.trial is None]
+    per_plant: list[tuple[list[TrialRun], float]] = []
+    for scale in (1.0, 1.0 - RECOMMEND_HALF_WIDTH, 1.0 + RECOMMEND_HALF_WIDTH):
+        f1 = task.plant_f1_hz * scale
+        runs = run_trials(trials, plant=plant_for(task.arm, settings=settings, f1_hz=f1),
+                          settings=settings)
+        per_plant.append((runs, plant_reference_rms(task, settings=settings, f1_hz=f1)))
+    scored: list[_Scored] = []
+    with_trial = [c for c in candidates if c.trial is not None]
+    for i, (cand, trial) in enumerate(zip(with_trial, trials, strict=True)):
+        nominal = per_plant[0][0][i]
+        rms = rms_of(nominal)
+        if rms is None:
+            reasons.append(reason_of(nominal))
             continue
-        ev = evaluate_motion(cand.profile, trial_id=cand.label, plant=plant, settings=settings)
-        if ev.rms_mps2 is None:
-            reasons.append(ev.reason)
-            continue
-        if best is None or ev.rms_mps2 < (best[1].rms_mps2 or math.inf):
-            best = (cand, ev)
-    distinct = tuple(dict.fromkeys(reasons))
-    return (None, None, distinct) if best is None else (best[0], best[1], distinct)
+        worst = math.inf
+        for runs, ref in per_plant:
+            r = rms_of(runs[i])
+            worst = min(worst, -math.inf if r is None else reduction_percent(r, ref))
+        scored.append(_Scored(cand, trial, nominal, rms, worst))
+    return scored, reasons
 
 
-def family_result(name: str, *, task: ArmTask, ctx: CompareContext, reference: float,
-                  floor: SensorFloor, f1_scales: Sequence[float]) -> FamilyResult:
-    try:
-        candidates = family_candidates(name, task, ctx)
-    except CompareError:
-        raise
-    except ValueError as exc:  # a family that cannot be designed for this task: a reason
-        return FamilyResult(name, 0, None, None, None, None, (), (), (str(exc),), False)
-    best, ev, reasons = _best(candidates, task=task, settings=ctx.settings)
-    if best is None or ev is None or best.profile is None or ev.rms_mps2 is None:
-        return FamilyResult(name, len(candidates), None, None, None, None, (), (),
-                            reasons or ("no candidate",), False)
-    curve = sensitivity_curve(best.profile, label=best.label, task=task,
-                              settings=ctx.settings, f1_scales=f1_scales)
-    worst = tuple((hw, curve.worst_case(hw).reduction_percent)
-                  for hw in WORST_CASE_HALF_WIDTHS)
-    bands = tuple((thr, curve.band(thr)) for thr in BAND_THRESHOLDS_PERCENT)
-    return FamilyResult(name, len(candidates), best, ev, reduction_percent(ev.rms_mps2, reference),
-                        curve, worst, bands, reasons, floor.within_noise(ev.rms_mps2))
+def _chosen(family: str, candidates: Sequence[Candidate], *, task: ArmTask,
+            settings: SweepSettings) -> tuple[_Scored | None, _Scored | None, int, list[str]]:
+    scored, reasons = _score(candidates, task=task, settings=settings)
+    if not scored:
+        return None, None, 0, reasons
+    best = min(scored, key=lambda s: s.rms)
+    recommended = max(scored, key=lambda s: s.worst)
+    return best, recommended, len(scored), reasons
 
 
-NOMINAL_DESIGN_HALF_WIDTH = 0.02
-"""The optimised shortest move for a nominal bound is designed minimax over design f1 ± 2 %:
-the nominal optimum is tuned to the design f1 alone, and the plant's f1 differs from it
-(0.16 % / 0.34 % on the paper's arms), where that optimum already loses ~0.5 %."""
-
-
-def shortest_design(name: str, ctx: CompareContext, zeta: float, half_width: float
-                    ) -> Callable[[ArmTask], MotionProfile]:
-    """The family's best design per t_m for the shortest-move search (a bound over ±hw)."""
-    def optimised(task: ArmTask) -> MotionProfile:
-        return optimised_design(task, ctx, max(half_width, NOMINAL_DESIGN_HALF_WIDTH))
-
-    def zvd(task: ArmTask) -> MotionProfile:
-        plant = plant_for(task.arm_key, settings=ctx.settings, f1_hz=task.design_f1_hz)
-        best: tuple[float, MotionProfile] | None = None
-        for frac in (0.0, 0.2, 0.4):
-            profile = shaped_design("ZVD", task, zeta=zeta, cruise_fraction=frac)
-            ev = evaluate_motion(profile, trial_id="ZVD-pick", plant=plant, settings=ctx.settings)
-            if ev.rms_mps2 is not None and (best is None or ev.rms_mps2 < best[0]):
-                best = (ev.rms_mps2, profile)
-        if best is None:
-            return shaped_design("ZVD", task, zeta=zeta, cruise_fraction=0.4)
-        return best[1]
-
-    return {"OPT10": optimised, "ZVD": zvd}[name]
-
-
-def compare_arm(arm_key: str, *, settings: SweepSettings, families: Sequence[str] | None = None,
-                f1_scales: Sequence[float] = F1_SCALES, n_interior: int = DEFAULT_N_INTERIOR,
-                shortest: bool = True, floor_seeds: Sequence[int] = (0, 1, 2, 3, 4)
-                ) -> ArmComparison:
-    names = tuple(FAMILY_BUILDERS) if families is None else tuple(families)
-    unknown = [n for n in names if n not in FAMILY_BUILDERS]
-    if unknown:
-        raise CompareError(f"unknown families {', '.join(unknown)}; known: "
-                           f"{', '.join(FAMILY_BUILDERS)}")
-    task = arm_task(arm_key, settings=settings)
+def compare_arm(arm: ArmModel, task_definition: TaskDefinition, *, settings: SweepSettings,
+                families: Sequence[str] | None = None,
+                f1_scales: Sequence[float] = F1_SCALES, shortest: bool = True,
+                floor_seeds: Sequence[int] = DEFAULT_FLOOR_SEEDS,
+                progress: Callable[[str], None] | None = None) -> ArmComparison:
+    """The comparison of one arm and task (module docstring)."""
+    names = check_families(tuple(CANDIDATES) if families is None else tuple(families))
+    say = progress if progress is not None else (lambda _text: None)
+    settings = compare_settings(arm, task_definition, settings)
+    task = arm_task(arm, task_definition, settings=settings)
     reference = plant_reference_rms(task, settings=settings, f1_hz=task.plant_f1_hz)
     floor = sensor_floor(task, settings=settings, seeds=floor_seeds)
-    ctx = CompareContext(settings=settings, n_interior=n_interior)
-    m3 = family_result("M3", task=task, ctx=ctx, reference=reference, floor=floor,
-                       f1_scales=f1_scales)
-    m3_peak = (None if m3.best is None or m3.best.profile is None
-               else peak_command_v(m3.best.profile, settings))
-    if m3_peak is not None:
-        ctx = dataclasses.replace(ctx, omega_cap_radps=volts_to_joint_speed(m3_peak, settings))
-    results = [m3 if n == "M3" else family_result(n, task=task, ctx=ctx, reference=reference,
-                                                  floor=floor, f1_scales=f1_scales)
-               for n in names]
+    ctx = CompareContext(settings=settings)
+    m3_peak: float | None = None
+    if "M3" in CANDIDATES:
+        m3_best, _, _, _ = _chosen("M3", family_candidates("M3", task, ctx), task=task,
+                                   settings=settings)
+        if m3_best is not None:
+            m3_peak = peak_command_v(m3_best.trial.profile, settings)
+            ctx = dataclasses.replace(ctx, omega_cap_radps=volts_to_joint_speed(m3_peak,
+                                                                                settings))
+    chosen: list[tuple[str, int, _Scored | None, _Scored | None, int, list[str]]] = []
+    for name in names:
+        say(f"{arm.key}: {name} candidates")
+        cands = family_candidates(name, task, ctx)
+        best, rec, feasible, reasons = _chosen(name, cands, task=task, settings=settings)
+        chosen.append((name, len(cands), best, rec, feasible, reasons))
+    designs: dict[str, _Scored] = {}
+    for _, _, best, rec, _, _ in chosen:
+        for s in (best, rec):
+            if s is not None:
+                designs[s.trial.trial_id] = s
+    say(f"{arm.key}: robustness curves of {len(designs)} designs")
+    curves = dict(zip(designs, sensitivity_curves([s.trial for s in designs.values()],
+                                                  task=task, settings=settings,
+                                                  f1_scales=f1_scales), strict=True))
+
+    def result(s: _Scored | None) -> DesignResult | None:
+        if s is None:
+            return None
+        return DesignResult(trial=s.trial, run=s.run,
+                            reduction_percent=reduction_percent(s.rms, reference),
+                            worst_recommend_percent=s.worst, curve=curves[s.trial.trial_id],
+                            within_noise=floor.within_noise(s.rms), note=s.candidate.note)
+
+    results = tuple(FamilyResult(
+        family=name, title=family_spec(name).title, candidates=n_cands, feasible=feasible,
+        best=result(best), recommended=result(rec),
+        reasons=tuple(dict.fromkeys(reasons)) or (() if best else ("no candidate",)))
+        for name, n_cands, best, rec, feasible, reasons in chosen)
     moves: list[ShortestMove] = []
     if shortest:
         free = dataclasses.replace(ctx, omega_cap_radps=None)
@@ -181,10 +225,49 @@ def compare_arm(arm_key: str, *, settings: SweepSettings, families: Sequence[str
             if name not in names:
                 continue
             for tag, hw in SHORTEST_BOUNDS:
+                say(f"{arm.key}: shortest {name} move, {tag}")
                 moves.append(shortest_move(
-                    shortest_design(name, free, zeta, hw), label=f"{arm_key}-{name}-short-{tag}",
+                    shortest_design(name, free, zeta, hw), label=f"{arm.key}-{name}-{tag}",
                     task=task, bound=ResidualBound.worst_over(SHORTEST_REDUCTION_PERCENT, hw),
                     settings=settings, t_low_s=0.3 * task.t_m_s, t_high_s=task.t_m_s))
-    return ArmComparison(task=task, reference_mps2=reference, floor=floor,
-                         m3_peak_command_v=m3_peak, families=tuple(results),
-                         shortest=tuple(moves))
+    return ArmComparison(task=task, settings=settings, reference_mps2=reference, floor=floor,
+                         m3_peak_command_v=m3_peak, families=results, shortest=tuple(moves))
+
+
+def shortest_design(name: str, ctx: CompareContext, zeta: float, half_width: float
+                    ) -> Callable[[ArmTask], Trial]:
+    """The family's design per t_m for the shortest-move search (a bound over ±hw)."""
+    solved: dict[float, tuple[float, ...]] = {}
+
+    def optimised(task: ArmTask) -> Trial:
+        """From the flat profile; if that does not give a usable design, again from the
+        usable weights of the nearest t_m solved so far (a warm start: the weights are the
+        shape, independent of t_m)."""
+        hw = max(half_width, NOMINAL_DESIGN_HALF_WIDTH)
+        design = optimised_design(task, ctx, hw)
+        if not design.usable and solved:
+            nearest = min(solved, key=lambda t: abs(t - task.t_m_s))
+            warm = optimised_design(task, ctx, hw, initial_weights=solved[nearest])
+            if warm.usable:
+                design = warm
+        cand = optimised_candidate(name, design, task)
+        if cand.trial is None:
+            raise ValueError(cand.reason)
+        solved[task.t_m_s] = design.weights
+        return cand.trial
+
+    def zvd_best(task: ArmTask) -> Trial:
+        shaper = zvd(task.design_f1_hz, zeta)
+        trials = [make_trial(task.arm_key, "ZVD", {"zeta": zeta, "cruise_fraction": frac},
+                             task=task.move) for frac in (0.0, 0.2, 0.4)]
+        runs = run_trials(trials, plant=plant_for(task.arm, settings=ctx.settings,
+                                                  f1_hz=task.design_f1_hz),
+                          settings=ctx.settings)
+        ok = [(rms, t) for t, r in zip(trials, runs, strict=True)
+              if (rms := rms_of(r)) is not None]
+        if not ok:
+            reason = shaped_design(shaper, task.move, cruise_fraction=0.0).feasibility.reason
+            raise ValueError(reason or reason_of(runs[0]))
+        return min(ok, key=lambda x: x[0])[1]
+
+    return {"OPT10": optimised, "ZVD": zvd_best}[name]

@@ -11,23 +11,52 @@ The paper's families (SPEC §3) are registered here: M1 (r_z, ζ, r_c), M2 (r_n)
 and TRAP (t_a, t_c, t_d, the plain trapezoid/triangle). A family's parameters are given in
 its spec's order, which is also the order of the trial id's fields (``L363-M1-rz2-z0.3-rc0``)
 and of the record's ``params``.
+
+Beyond the paper (SPEC §7, issue 12), each for the task's θ_m and t_m and its design f1:
+
+* ZV, ZVD, MZV, EI, EI2, EI3 (mbc_profiles.core.shapers): the shaper for (f1, ζ = ``zeta``)
+  convolved with a symmetric trapezoid filling the rest of t_m, its cruise
+  ``cruise_fraction`` of that (0: a triangle); EI also takes its ``tolerance`` V;
+* SCURVE: the 7-segment S-curve (mbc_profiles.core.smooth_profiles.s_curve) with jerk time
+  t_j = ``jerk_periods`` / f1 (1: the window's gain is zero at f1), symmetric, cruise
+  ``cruise_fraction`` of t_m − t_j;
+* POLY (4-5-6-7) and CYCLOIDAL: no parameters;
+* OPT, OPT10, OPT20: the B-spline of :data:`OPT_WEIGHTS` inner weights ``w1`` … ``wN``
+  (mbc_profiles.core.bspline.weights_profile: the shape, scaled to area θ_m). The three tags
+  are the three designs of the comparison (nominal, minimax over plant f1 ± 10 %, ± 20 %;
+  mbc_profiles.core.optimised finds the weights); the weights, not the optimisation's inputs,
+  are the parameters, so any node rebuilds the very profile from the descriptor in
+  microseconds, independent of the solver, its version and the plants it was run on.
+
+A design that cannot be made (a shaper longer than t_m, ζ outside a formula's range, a jerk
+time longer than the move) is returned infeasible with its reason, as the Modifications'.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
+from mbc_profiles.core.bspline import BSplineProfile, weights_profile
 from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.profiles import (
     Family,
+    Feasibility,
     ProfileDesign,
     modification_1,
     modification_2,
     modification_3,
     trapezoid,
+)
+from mbc_profiles.core.shapers import SHAPERS, ShapedProfile, Shaper, ei
+from mbc_profiles.core.smooth_profiles import (
+    CycloidalProfile,
+    PolynomialProfile,
+    SCurveProfile,
+    s_curve,
 )
 
 
@@ -206,3 +235,114 @@ for _spec in (
                    params=(FamilyParam("t_a_s", "ta"), FamilyParam("t_c_s", "tc"),
                            FamilyParam("t_d_s", "td")))):
     register_family(_spec)
+
+
+def symmetric_trapezoid(theta_m_rad: float, t_m_s: float,
+                        cruise_fraction: float) -> ProfileDesign:
+    """t_c = cruise_fraction · t_m, the rest split evenly into t_a = t_d (0: a triangle)."""
+    t_c = cruise_fraction * t_m_s
+    ramp = 0.5 * (t_m_s - t_c)
+    return trapezoid(theta_m_rad=theta_m_rad, t_a_s=ramp, t_c_s=t_c, t_d_s=ramp)
+
+
+IDENTITY_SHAPER = Shaper(name="none", amplitudes=(1.0,), times_s=(0.0,), f_hz=math.inf,
+                         zeta=0.0)
+
+
+def infeasible_shaped(task: MoveTask, reason: str) -> ShapedProfile:
+    """A shaped design that cannot be made: the task's t_m and θ_m, infeasible for reason."""
+    base = symmetric_trapezoid(task.theta_m_rad, task.t_m_s, 0.0)
+    return ShapedProfile(base=dataclasses.replace(base, feasibility=Feasibility((reason,))),
+                         shaper=IDENTITY_SHAPER)
+
+
+def shaped_design(shaper: Shaper, task: MoveTask, *, cruise_fraction: float) -> ShapedProfile:
+    """The shaper ∗ a symmetric trapezoid of t_m − the shaper's duration (the shaped move
+    lasts t_m); infeasible with its reason when the shaper leaves no time."""
+    if not 0.0 <= cruise_fraction < 1.0:
+        return infeasible_shaped(task, f"cruise_fraction = {cruise_fraction!r} is outside "
+                                       "[0, 1)")
+    base_t = task.t_m_s - shaper.duration_s
+    if base_t <= 0.0:
+        return infeasible_shaped(task, f"{shaper.name}: the shaper lasts "
+                                       f"{shaper.duration_s:.4g} s, not less than t_m = "
+                                       f"{task.t_m_s:.4g} s; lengthen t_m")
+    return ShapedProfile(base=symmetric_trapezoid(task.theta_m_rad, base_t, cruise_fraction),
+                         shaper=shaper)
+
+
+def _shaper_builder(name: str) -> FamilyBuilder:
+    formula = SHAPERS[name]
+
+    def build(p: Mapping[str, float], task: MoveTask) -> ShapedProfile:
+        try:
+            shaper = (ei(_f1(task), p["zeta"], tolerance=p["tolerance"]) if name == "EI"
+                      else formula(_f1(task), p["zeta"]))
+        except ValueError as exc:  # ζ, f1 or V outside the formula's range: a reason
+            return infeasible_shaped(task, str(exc))
+        return shaped_design(shaper, task, cruise_fraction=p["cruise_fraction"])
+    return build
+
+
+def _scurve(p: Mapping[str, float], task: MoveTask) -> SCurveProfile | ShapedProfile:
+    try:
+        return s_curve(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s,
+                       t_j_s=p["jerk_periods"] / _f1(task), accel_fraction=0.5,
+                       cruise_fraction=p["cruise_fraction"])
+    except ValueError as exc:  # a jerk time or cruise outside the move: a reason
+        return infeasible_shaped(task, f"SCURVE: {exc}")
+
+
+def _poly(p: Mapping[str, float], task: MoveTask) -> PolynomialProfile:
+    return PolynomialProfile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s)
+
+
+def _cycloidal(p: Mapping[str, float], task: MoveTask) -> CycloidalProfile:
+    return CycloidalProfile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s)
+
+
+OPT_WEIGHTS = 16
+"""Inner weights (= interior knots) of the registered OPT families (docs/COMPARE.md: the
+reduction against the knot count, measured)."""
+OPT_FAMILIES: tuple[str, ...] = ("OPT", "OPT10", "OPT20")
+
+
+def weight_names(n: int) -> tuple[str, ...]:
+    """'w1' … 'wN'."""
+    return tuple(f"w{i}" for i in range(1, n + 1))
+
+
+def weights_of(params: Mapping[str, float]) -> tuple[float, ...]:
+    """The weights w1 … wN of an OPT family's parameters, in order."""
+    return tuple(params[n] for n in weight_names(len(params)))
+
+
+def _optimised(p: Mapping[str, float], task: MoveTask) -> BSplineProfile:
+    return weights_profile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s,
+                           weights=weights_of(p))
+
+
+_SHAPER_TITLES = {"ZV": "ZV shaper", "ZVD": "ZVD shaper", "MZV": "MZV shaper",
+                  "EI": "EI shaper", "EI2": "2-hump EI shaper", "EI3": "3-hump EI shaper"}
+_OPT_TITLES = {"OPT": "optimised B-spline (nominal)",
+               "OPT10": "optimised B-spline (minimax, plant f1 ±10 %)",
+               "OPT20": "optimised B-spline (minimax, plant f1 ±20 %)"}
+
+for _name in SHAPERS:
+    register_family(FamilySpec(
+        tag=_name, title=f"{_SHAPER_TITLES[_name]} ∗ trapezoid", build=_shaper_builder(_name),
+        params=(FamilyParam("zeta", "z"),
+                *((FamilyParam("tolerance", "v"),) if _name == "EI" else ()),
+                FamilyParam("cruise_fraction", "c"))))
+register_family(FamilySpec(tag="SCURVE", title="7-segment S-curve", build=_scurve,
+                           params=(FamilyParam("jerk_periods", "k"),
+                                   FamilyParam("cruise_fraction", "c"))))
+register_family(FamilySpec(tag="POLY", title="4-5-6-7 polynomial", build=_poly, params=(),
+                           needs_design_f1=False))
+register_family(FamilySpec(tag="CYCLOIDAL", title="cycloidal", build=_cycloidal, params=(),
+                           needs_design_f1=False))
+for _name in OPT_FAMILIES:
+    register_family(FamilySpec(tag=_name, title=_OPT_TITLES[_name], build=_optimised,
+                               needs_design_f1=False,
+                               params=tuple(FamilyParam(n, f"{n}_")
+                                            for n in weight_names(OPT_WEIGHTS))))

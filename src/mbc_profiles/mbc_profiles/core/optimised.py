@@ -1,12 +1,8 @@
 """Optimised profiles (SPEC §7): a cubic B-spline in ω whose weights minimise the residual.
 
-**The parametrisation.** ω(t) = Σ c_i B_i(t) on [0, t_m], cubic B-splines (de Boor's basis,
-scipy.interpolate.BSpline) on the clamped knot vector 0,0,0,0, t_m/(N+1), …, N t_m/(N+1),
-t_m,t_m,t_m,t_m: N uniform interior knots, N + 4 coefficients, ω ∈ C² inside. With clamped
-knots ω(0) = c_0 and α(0) = 3 (c_1 − c_0) / h (h the knot spacing), likewise at t_m, so
-**rest at both ends** (ω = α = 0 at 0 and t_m) is c_0 = c_1 = c_{N+2} = c_{N+3} = 0: those
-four are fixed and the N inner ones are the design's weights. The **area** is linear in them,
-∫ω = Σ c_i (t_{i+4} − t_i) / 4 = θ_m.
+**The parametrisation** is mbc_profiles.core.bspline's: ω(t) = Σ c_i B_i(t), cubic, N
+uniform interior knots, rest at both ends by construction, the N inner coefficients the
+weights, the area linear in them.
 
 **The problem.** With the plant's linear part (mbc_profiles.core.linear_response) the
 residual window of the weights c is Y c, so RMS² = cᵀ Q c on each plant considered:
@@ -32,17 +28,27 @@ objective is of order 1e-6…1; SLSQP's ftol is set accordingly (:data:`SLSQP_FT
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
-from scipy.interpolate import BSpline, PPoly
 from scipy.optimize import OptimizeResult, minimize
 
+from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.plant import PlantModel
 from mbc_plant.core.rig import Rig
+from mbc_profiles.core.bspline import (
+    BSplineProfile,
+    OptimisedProfileError,
+    basis_areas,
+    basis_matrix,
+    clamped_knots,
+    free_slice,
+    weights_profile,
+)
 from mbc_profiles.core.command import (
     command_volts,
     max_joint_alpha_radps2,
@@ -51,136 +57,13 @@ from mbc_profiles.core.command import (
 )
 from mbc_profiles.core.evaluate import ArmTask, plant_for, plant_reference_rms
 from mbc_profiles.core.linear_response import FloatArray, LinearResidual, linear_residual
-from mbc_profiles.core.profiles import FEASIBLE, Feasibility, ProfileArgumentError
+from mbc_profiles.core.profiles import Feasibility
 from mbc_profiles.core.trial import SweepSettings
 
-DEGREE = 3
 CONSTRAINT_GRID_POINTS = 400
 SLSQP_FTOL = 1e-14
 SLSQP_MAX_ITER = 500
 SLSQP_LINE_SEARCH_STALL = 8
-MIN_INTERIOR_KNOTS = 1
-MAX_INTERIOR_KNOTS = 60
-
-
-class OptimisedProfileError(ProfileArgumentError):
-    """An argument of the optimised profile is outside its range."""
-
-
-def clamped_knots(t_m_s: float, n_interior: int) -> FloatArray:
-    """0 ×4, N uniform interior knots, t_m ×4."""
-    if not (math.isfinite(t_m_s) and t_m_s > 0.0):
-        raise OptimisedProfileError(f"t_m_s = {t_m_s!r}; give a motion time > 0 s")
-    if isinstance(n_interior, bool) or not (MIN_INTERIOR_KNOTS <= n_interior
-                                            <= MAX_INTERIOR_KNOTS):
-        raise OptimisedProfileError(f"n_interior = {n_interior!r} is outside "
-                                    f"[{MIN_INTERIOR_KNOTS}, {MAX_INTERIOR_KNOTS}]")
-    inner = np.linspace(0.0, t_m_s, n_interior + 2)[1:-1]
-    return np.concatenate([np.zeros(DEGREE + 1), inner, np.full(DEGREE + 1, t_m_s)])
-
-
-def basis_areas(knots: FloatArray) -> FloatArray:
-    """∫ B_i = (t_{i+4} − t_i) / 4 for every coefficient i."""
-    n = knots.size - DEGREE - 1
-    return np.asarray((knots[DEGREE + 1: DEGREE + 1 + n] - knots[:n]) / (DEGREE + 1),
-                      dtype=np.float64)
-
-
-def free_slice(knots: FloatArray) -> slice:
-    """The inner coefficients (two at each end are fixed at 0: rest at both ends)."""
-    return slice(2, knots.size - DEGREE - 1 - 2)
-
-
-def full_coefficients(knots: FloatArray, inner: ArrayLike) -> FloatArray:
-    c = np.zeros(knots.size - DEGREE - 1)
-    c[free_slice(knots)] = np.asarray(inner, dtype=np.float64)
-    return c
-
-
-def basis_matrix(knots: FloatArray, t_s: ArrayLike, *, nu: int = 0) -> FloatArray:
-    """(len(t), N): the inner basis functions' nu-th derivative at t, 0 outside [0, t_m)."""
-    t = np.asarray(t_s, dtype=np.float64)
-    t_m = float(knots[-1])
-    inside = (t >= 0.0) & (t < t_m)
-    out = np.zeros((t.size, knots.size - DEGREE - 1 - 4))
-    if inside.any():
-        design = BSpline.design_matrix(t[inside], knots, DEGREE).toarray()
-        if nu:
-            n = knots.size - DEGREE - 1
-            design = np.column_stack([
-                BSpline(knots, np.eye(n)[i], DEGREE).derivative(nu)(t[inside])
-                for i in range(n)])
-        out[inside] = design[:, free_slice(knots)]
-    return out
-
-
-@dataclass(frozen=True)
-class BSplineProfile:
-    """ω(t) = Σ c_i B_i(t) on [0, t_m), rest outside: a MotionProfile."""
-
-    theta_m_rad: float
-    knots: tuple[float, ...]
-    coefficients: tuple[float, ...]
-    feasibility: Feasibility = FEASIBLE
-
-    @property
-    def t_m_s(self) -> float:
-        return self.knots[-1]
-
-    @property
-    def feasible(self) -> bool:
-        return self.feasibility.feasible
-
-    @property
-    def n_interior(self) -> int:
-        return len(self.knots) - 2 * (DEGREE + 1)
-
-    def _spline(self) -> BSpline:
-        return BSpline(np.asarray(self.knots), np.asarray(self.coefficients), DEGREE,
-                       extrapolate=False)
-
-    def _evaluate(self, spline: BSpline, t_s: ArrayLike) -> FloatArray:
-        t = np.asarray(t_s, dtype=np.float64)
-        if np.isnan(t).any():
-            raise OptimisedProfileError("t_s contains NaN; give finite times (±inf allowed)")
-        inside = (t >= 0.0) & (t < self.t_m_s)
-        out = np.zeros_like(t)
-        out[inside] = spline(t[inside])
-        return out
-
-    def omega_radps(self, t_s: ArrayLike) -> FloatArray:
-        return self._evaluate(self._spline(), t_s)
-
-    def alpha_radps2(self, t_s: ArrayLike) -> FloatArray:
-        return self._evaluate(self._spline().derivative(), t_s)
-
-    def theta_rad(self, t_s: ArrayLike) -> FloatArray:
-        """∫₀ᵗ ω; θ_m from t_m on (the area is θ_m by construction, to rounding)."""
-        t = np.asarray(t_s, dtype=np.float64)
-        theta = self._evaluate(self._spline().antiderivative(), t)
-        return np.asarray(np.where(t >= self.t_m_s, self.theta_m_rad, theta),
-                          dtype=np.float64)
-
-    def _extremes(self, nu: int) -> float:
-        """Largest |d^nu ω / dt^nu| over [0, t_m]: at the knots or where its derivative
-        vanishes (roots of a piecewise polynomial, exact)."""
-        spline = self._spline()
-        f = spline.derivative(nu) if nu else spline
-        roots = PPoly.from_spline(f.derivative()).roots(extrapolate=False)
-        t = np.concatenate([np.asarray(self.knots), roots[np.isfinite(roots)]])
-        t = np.clip(t, 0.0, self.t_m_s)
-        values = np.nan_to_num(f(t))
-        return float(values[np.argmax(np.abs(values))])
-
-    @property
-    def omega_max_radps(self) -> float:
-        return self._extremes(0)
-
-    @property
-    def peak_abs_alpha_radps2(self) -> float:
-        return abs(self._extremes(1))
-
-
 @dataclass(frozen=True)
 class RigBounds:
     """The bounds the optimiser enforces: peak speed and peak |α|."""
@@ -196,9 +79,23 @@ class OptimisedDesign:
     profile: BSplineProfile
     predicted_ratio: tuple[float, ...]
     """RMS / RMS_ref of the linear model on each plant of the objective."""
+    weights: tuple[float, ...]
+    """The inner weights in units of the mean speed θ_m / t_m (the OPT families' w1 … wN)."""
     success: bool
+    """SLSQP converged (status 0)."""
+    usable: bool
+    """Converged, or stopped by a line-search stall (status 8) at a point that meets every
+    constraint to :data:`STALL_CONSTRAINT_TOL`: a design to judge on the full chain like any
+    other (docs/COMPARE.md, the L500 shortest move). Otherwise the profile is infeasible
+    with the solver's message as its reason."""
     message: str
+    status: int
+    """SLSQP's exit mode (0: converged; 8: positive directional derivative in the line
+    search; scipy.optimize's table for the others)."""
     iterations: int
+    constraint_violation: float
+    """Largest violation of the area (relative) and of the speed/|α| rows (in units of the
+    mean speed θ_m / t_m and its rate) at the returned weights."""
 
     @property
     def predicted_worst_reduction_percent(self) -> float:
@@ -232,14 +129,28 @@ def _slsqp(fun: Callable[[FloatArray], float], x0: FloatArray,
     return result
 
 
+STALL_CONSTRAINT_TOL = 1e-9
+
+
+def constraint_violation(x: FloatArray, *, areas: FloatArray, t_m_s: float, rows: FloatArray,
+                         rhs: FloatArray) -> float:
+    """max(|area / θ_m − 1|, the linear rows' worst excess) at the weights x (units of the
+    mean speed): 0 when every constraint holds."""
+    area = abs(float(areas @ x) / t_m_s - 1.0)
+    excess = float(np.max(-(rhs + rows @ x), initial=0.0))
+    return max(area, excess)
+
+
 def optimise_bspline(*, theta_m_rad: float, t_m_s: float, n_interior: int,
                      models: Sequence[LinearResidual], reference_rms_mps2: Sequence[float],
-                     bounds: RigBounds) -> OptimisedDesign:
+                     bounds: RigBounds, initial_weights: Sequence[float] | None = None
+                     ) -> OptimisedDesign:
     """Minimise the worst RMS / RMS_ref over ``models`` (one model: the nominal problem).
 
     Each model must be :func:`~mbc_profiles.core.linear_response.linear_residual` of
     :func:`basis_volts` for these knots; the weights are solved in units of the mean speed
-    θ_m / t_m (so the flat profile is all ones)."""
+    θ_m / t_m (so the flat profile is all ones), started from ``initial_weights`` (default:
+    the flat profile) scaled to the area."""
     if not models or len(models) != len(reference_rms_mps2):
         raise OptimisedProfileError("give one reference RMS per linear model, at least one")
     if not (math.isfinite(theta_m_rad) and theta_m_rad > 0.0):
@@ -274,6 +185,13 @@ def optimise_bspline(*, theta_m_rad: float, t_m_s: float, n_interior: int,
          "jac": lambda z: pad(linear_rows)},
     ]
     x0 = _initial(areas, t_m_s)
+    if initial_weights is not None:
+        start = np.asarray(initial_weights, dtype=np.float64)
+        if start.shape != x0.shape or not np.all(np.isfinite(start)) or \
+                not float(areas @ start) > 0.0:
+            raise OptimisedProfileError(f"initial_weights: give {n} finite weights of positive "
+                                        "area")
+        x0 = start * (t_m_s / float(areas @ start))
     if nominal:
         q = grams[0]
         result = _slsqp(lambda x: float(x @ q @ x), x0, lambda x: 2.0 * q @ x, constraints)
@@ -297,17 +215,24 @@ def optimise_bspline(*, theta_m_rad: float, t_m_s: float, n_interior: int,
                         constraints)
         x = result.x[:n]
     ratios = tuple(float(math.sqrt(max(float(x @ g @ x), 0.0))) for g in grams)
+    violation = constraint_violation(x, areas=areas, t_m_s=t_m_s, rows=linear_rows,
+                                     rhs=linear_rhs)
+    usable = bool(result.success) or (result.status == SLSQP_LINE_SEARCH_STALL
+                                      and violation <= STALL_CONSTRAINT_TOL)
     reasons: tuple[str, ...] = ()
-    if not result.success:
+    if not usable:
         reasons = (f"optimiser did not converge: {result.message} "
-                   f"(SLSQP status {result.status} after {result.nit} iterations); try "
-                   "fewer interior knots, a looser peak-speed cap or a longer t_m",)
-    coefficients = full_coefficients(knots, x * w_mean)
-    profile = BSplineProfile(theta_m_rad=theta_m_rad, knots=tuple(float(k) for k in knots),
-                             coefficients=tuple(float(c) for c in coefficients),
-                             feasibility=Feasibility(reasons))
-    return OptimisedDesign(profile=profile, predicted_ratio=ratios, success=bool(result.success),
-                           message=str(result.message), iterations=int(result.nit))
+                   f"(SLSQP status {result.status} after {result.nit} iterations, constraint "
+                   f"violation {violation:.2g}); try fewer interior knots, a looser peak-speed "
+                   "cap or a longer t_m",)
+    weights = tuple(float(v) for v in x)
+    profile = weights_profile(theta_m_rad=theta_m_rad, t_m_s=t_m_s, weights=weights)
+    if reasons:
+        profile = dataclasses.replace(profile, feasibility=Feasibility(reasons))
+    return OptimisedDesign(profile=profile, predicted_ratio=ratios, weights=weights,
+                           success=bool(result.success), usable=usable,
+                           message=str(result.message), status=int(result.status),
+                           iterations=int(result.nit), constraint_violation=violation)
 
 
 RIG_MARGIN = 1e-3
@@ -364,31 +289,39 @@ def rig_bounds(*, plant: PlantModel, rig: Rig, omega_cap_radps: float | None = N
                      alpha_max_radps2=alpha * (1.0 - RIG_MARGIN))
 
 
+@functools.lru_cache(maxsize=256)
+def basis_model(arm: ArmModel, *, settings: SweepSettings, t_m_s: float, n_interior: int,
+                f1_hz: float, damping_scale: float = 1.0) -> LinearResidual:
+    """The linear residual model of the N basis commands on one plant (cached: the plants of
+    a band are shared by every design over it)."""
+    knots = clamped_knots(t_m_s, n_interior)
+    n_ticks = trial_tick_count(t_m_s=t_m_s, t_r_s=settings.t_r_s,
+                               control_rate_hz=settings.rig.control_rate_hz)
+    volts = basis_volts(knots, n_ticks=n_ticks, rig=settings.rig)
+    plant = plant_for(arm, settings=settings, f1_hz=f1_hz, damping_scale=damping_scale)
+    return linear_residual(volts, t_m_s=t_m_s, plant=plant, settings=settings)
+
+
 def design_optimised(task: ArmTask, *, settings: SweepSettings, n_interior: int = 12,
-                     band: PlantBand | None = None, omega_cap_radps: float | None = None
-                     ) -> OptimisedDesign:
+                     band: PlantBand | None = None, omega_cap_radps: float | None = None,
+                     initial_weights: Sequence[float] | None = None) -> OptimisedDesign:
     """The task's optimised B-spline: nominal (band None: the plant at the design f1) or
     minimax over the band around the design f1. Each band plant's reference is the arm's
     reference run on that plant (so the objective is the worst reduction)."""
     plants_band = band if band is not None else PlantBand()
-    knots = clamped_knots(task.t_m_s, n_interior)
-    n_ticks = trial_tick_count(t_m_s=task.t_m_s, t_r_s=settings.t_r_s,
-                               control_rate_hz=settings.rig.control_rate_hz)
-    volts = basis_volts(knots, n_ticks=n_ticks, rig=settings.rig)
     models: list[LinearResidual] = []
     references: list[float] = []
     for offset in plants_band.f1_offsets:
         for damping in plants_band.damping_scales:
-            plant = plant_for(task.arm_key, settings=settings,
-                              f1_hz=task.design_f1_hz * (1.0 + offset), damping_scale=damping)
-            models.append(linear_residual(volts, t_m_s=task.t_m_s, plant=plant,
-                                          settings=settings))
-            references.append(plant_reference_rms(
-                task, settings=settings, f1_hz=task.design_f1_hz * (1.0 + offset),
-                damping_scale=damping))
-    nominal_plant = plant_for(task.arm_key, settings=settings, f1_hz=task.design_f1_hz)
+            f1 = task.design_f1_hz * (1.0 + offset)
+            models.append(basis_model(task.arm, settings=settings, t_m_s=task.t_m_s,
+                                      n_interior=n_interior, f1_hz=f1, damping_scale=damping))
+            references.append(plant_reference_rms(task, settings=settings, f1_hz=f1,
+                                                  damping_scale=damping))
+    nominal_plant = plant_for(task.arm, settings=settings, f1_hz=task.design_f1_hz)
     return optimise_bspline(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s,
                             n_interior=n_interior, models=models,
                             reference_rms_mps2=references,
                             bounds=rig_bounds(plant=nominal_plant, rig=settings.rig,
-                                              omega_cap_radps=omega_cap_radps))
+                                              omega_cap_radps=omega_cap_radps),
+                            initial_weights=initial_weights)

@@ -1,6 +1,6 @@
 """Robustness of a fixed design to a wrong plant (SPEC §7): sensitivity curve, worst case, band.
 
-The design is held fixed and run (full batch chain, mbc_profiles.core.evaluate) on plants
+The design (a trial) is held fixed and run (full batch chain, mbc_profiles.core.evaluate) on plants
 whose mode 1 is the nominal plant's f1 × scale (the calibration target, which scales the
 bending stiffness), optionally with the damping scaled too. At each scale the reduction is
 taken against the arm's reference *run on the same plant* (SPEC §3's reduction, per plant:
@@ -25,15 +25,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mbc_profiles.core.doe import format_number
+from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.evaluate import (
     ArmTask,
-    evaluate_motion,
     plant_for,
     plant_reference_rms,
+    reason_of,
     reduction_percent,
+    rms_of,
+    run_trials,
 )
-from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.trial import SweepSettings
 
 DEFAULT_F1_SCALES: tuple[float, ...] = tuple(round(0.8 + 0.01 * i, 10) for i in range(41))
@@ -130,24 +131,32 @@ def _crossing(scales: np.ndarray, red: np.ndarray, inside: int, outside: int,
     return float(scales[inside] + frac * (scales[outside] - scales[inside]))
 
 
-def sensitivity_curve(profile: MotionProfile, *, label: str, task: ArmTask,
-                      settings: SweepSettings, f1_scales: Sequence[float] = DEFAULT_F1_SCALES,
-                      damping_scale: float = 1.0) -> SensitivityCurve:
-    """The design on plants of mode 1 = task.plant_f1_hz × scale (see the module docstring)."""
+def sensitivity_curves(trials: Sequence[Trial], *, task: ArmTask, settings: SweepSettings,
+                       f1_scales: Sequence[float] = DEFAULT_F1_SCALES,
+                       damping_scale: float = 1.0) -> list[SensitivityCurve]:
+    """Each trial on plants of mode 1 = task.plant_f1_hz × scale (module docstring), the
+    trials of one plant run side by side (run_trials)."""
     if not f1_scales or sorted(f1_scales) != list(f1_scales):
         raise RobustnessError("f1_scales must be a non-empty increasing sequence")
-    points: list[SensitivityPoint] = []
     for scale in f1_scales:
         if not (math.isfinite(scale) and 0.5 <= scale <= 2.0):
             raise RobustnessError(f"f1 scale {scale!r} is outside [0.5, 2]")
+    points: list[list[SensitivityPoint]] = [[] for _ in trials]
+    for scale in f1_scales:
         f1 = task.plant_f1_hz * scale
-        plant = plant_for(task.arm_key, settings=settings, f1_hz=f1, damping_scale=damping_scale)
+        plant = plant_for(task.arm, settings=settings, f1_hz=f1, damping_scale=damping_scale)
         ref = plant_reference_rms(task, settings=settings, f1_hz=f1, damping_scale=damping_scale)
-        ev = evaluate_motion(profile, plant=plant, settings=settings,
-                             trial_id=f"{label}-f{format_number(scale)}"
-                                      f"-d{format_number(damping_scale)}")
-        points.append(SensitivityPoint(f1_scale=float(scale), damping_scale=damping_scale,
-                                       plant_f1_hz=f1, rms_mps2=ev.rms_mps2,
-                                       reference_mps2=ref, reason=ev.reason))
-    return SensitivityCurve(label=label, points=tuple(points))
+        for i, run in enumerate(run_trials(trials, plant=plant, settings=settings)):
+            points[i].append(SensitivityPoint(
+                f1_scale=float(scale), damping_scale=damping_scale, plant_f1_hz=f1,
+                rms_mps2=rms_of(run), reference_mps2=ref, reason=reason_of(run)))
+    return [SensitivityCurve(label=t.trial_id, points=tuple(p))
+            for t, p in zip(trials, points, strict=True)]
 
+
+def sensitivity_curve(trial: Trial, *, task: ArmTask, settings: SweepSettings,
+                      f1_scales: Sequence[float] = DEFAULT_F1_SCALES,
+                      damping_scale: float = 1.0) -> SensitivityCurve:
+    """:func:`sensitivity_curves` of one trial."""
+    return sensitivity_curves([trial], task=task, settings=settings, f1_scales=f1_scales,
+                              damping_scale=damping_scale)[0]

@@ -20,8 +20,9 @@ import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mbc_profiles.core.evaluate import ArmTask, evaluate_motion, plant_for
-from mbc_profiles.core.smooth_profiles import CycloidalProfile
+from mbc_profiles.core.doe import Trial, make_trial
+from mbc_profiles.core.evaluate import ArmTask, plant_for, rms_of, run_trials
+from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.trial import SweepSettings
 
 WITHIN_NOISE_FACTOR = 2.0
@@ -57,9 +58,11 @@ class SensorFloor:
             rms_mps2 < self.noise_limit_mps2
 
 
-def rest_profile(task: ArmTask) -> CycloidalProfile:
-    """The no-motion 'move': θ_m = 0 over the task's t_m (ω ≡ 0, the command 0 V)."""
-    return CycloidalProfile(theta_m_rad=0.0, t_m_s=task.t_m_s)
+def rest_trial(task: ArmTask) -> Trial:
+    """The no-motion 'move': the CYCLOIDAL family with θ_m = 0 over the task's t_m (ω ≡ 0,
+    the command 0 V); its id is the arm's cycloidal trial's, so its noise too."""
+    return make_trial(task.arm_key, "CYCLOIDAL", {},
+                      task=MoveTask(theta_m_rad=0.0, t_m_s=task.t_m_s, design_f1_hz=None))
 
 
 def sensor_floor(task: ArmTask, *, settings: SweepSettings,
@@ -67,14 +70,13 @@ def sensor_floor(task: ArmTask, *, settings: SweepSettings,
     """The no-motion trial's residual RMS for each sweep seed."""
     if not seeds:
         raise SensorFloorError("give at least one noise seed for the sensor floor")
-    plant = plant_for(task.arm_key, settings=settings, f1_hz=task.plant_f1_hz)
+    plant = plant_for(task.arm, settings=settings, f1_hz=task.plant_f1_hz)
     values: list[float] = []
     for seed in seeds:
         seeded = dataclasses.replace(settings,
                                      glink=dataclasses.replace(settings.glink, seed=int(seed)))
-        ev = evaluate_motion(rest_profile(task), trial_id=f"{task.arm_key}-FLOOR",
-                             plant=plant, settings=seeded)
-        assert ev.rms_mps2 is not None  # a rest profile is always feasible
-        values.append(ev.rms_mps2)
+        rms = rms_of(run_trials([rest_trial(task)], plant=plant, settings=seeded)[0])
+        assert rms is not None  # a rest move is always feasible
+        values.append(rms)
     return SensorFloor(arm_key=task.arm_key, seeds=tuple(int(s) for s in seeds),
                        rms_mps2=tuple(values))

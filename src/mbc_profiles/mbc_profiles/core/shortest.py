@@ -26,22 +26,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mbc_profiles.core.doe import format_number
+from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.evaluate import (
     ArmTask,
-    evaluate_motion,
     plant_for,
     plant_reference_rms,
+    reason_of,
     reduction_percent,
+    rms_of,
+    run_trials,
 )
-from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.trial import SweepSettings
 
 SCAN_POINTS = 6
 DEFAULT_TOL_S = 0.005
 
-FamilyDesign = Callable[[ArmTask], MotionProfile]
-"""A family's best design for a task (its t_m): what the search varies."""
+FamilyDesign = Callable[[ArmTask], Trial]
+"""A family's best design for a task (its t_m) as a trial: what the search varies. A design
+that cannot be made raises ValueError (its message is the check's reason)."""
 
 
 class ShortestMoveError(ValueError):
@@ -84,35 +86,34 @@ class ShortestMove:
     bound: ResidualBound
     t_m_s: float | None
     """The shortest t_m found (None: not met even at t_high)."""
-    design: MotionProfile | None
+    design: Trial | None
     checks: tuple[MoveCheck, ...]
     non_monotone_s: tuple[float, ...] = field(default=())
     tol_s: float = DEFAULT_TOL_S
 
 
-def check_move(design_for: FamilyDesign, *, label: str, task: ArmTask, t_m_s: float,
+def check_move(design_for: FamilyDesign, *, task: ArmTask, t_m_s: float,
                bound: ResidualBound, settings: SweepSettings
-               ) -> tuple[MoveCheck, MotionProfile | None]:
+               ) -> tuple[MoveCheck, Trial | None]:
     """Does the family's design at t_m meet the bound (module docstring)?"""
     try:
-        profile = design_for(task.with_t_m(t_m_s))
+        trial = design_for(task.with_t_m(t_m_s))
     except ValueError as exc:  # an argument the family refuses at this t_m: a reason
         return MoveCheck(t_m_s, False, None, str(exc)), None
     worst: float | None = None
     for offset in bound.f1_offsets:
         f1 = task.plant_f1_hz * (1.0 + offset)
-        ev = evaluate_motion(profile, plant=plant_for(task.arm_key, settings=settings, f1_hz=f1),
-                             settings=settings,
-                             trial_id=f"{label}-tm{format_number(t_m_s)}-f{format_number(offset)}")
-        if ev.rms_mps2 is None:
-            return MoveCheck(t_m_s, False, None, ev.reason), profile
-        red = reduction_percent(ev.rms_mps2, plant_reference_rms(task, settings=settings,
-                                                                 f1_hz=f1))
+        run = run_trials([trial], plant=plant_for(task.arm, settings=settings, f1_hz=f1),
+                         settings=settings)[0]
+        rms = rms_of(run)
+        if rms is None:
+            return MoveCheck(t_m_s, False, None, reason_of(run)), trial
+        red = reduction_percent(rms, plant_reference_rms(task, settings=settings, f1_hz=f1))
         worst = red if worst is None else min(worst, red)
     assert worst is not None
     meets = worst >= bound.reduction_percent
     reason = "" if meets else (f"worst reduction {worst:.3f} % < {bound.reduction_percent:g} %")
-    return MoveCheck(t_m_s, meets, worst, reason), profile
+    return MoveCheck(t_m_s, meets, worst, reason), trial
 
 
 def shortest_move(design_for: FamilyDesign, *, label: str, task: ArmTask, bound: ResidualBound,
@@ -124,10 +125,10 @@ def shortest_move(design_for: FamilyDesign, *, label: str, task: ArmTask, bound:
     if not (math.isfinite(tol_s) and tol_s > 0.0):
         raise ShortestMoveError(f"tol_s = {tol_s!r} must be > 0 s")
     checks: list[MoveCheck] = []
-    designs: dict[float, MotionProfile | None] = {}
+    designs: dict[float, Trial | None] = {}
 
     def run(t: float) -> MoveCheck:
-        check, profile = check_move(design_for, label=label, task=task, t_m_s=t, bound=bound,
+        check, profile = check_move(design_for, task=task, t_m_s=t, bound=bound,
                                     settings=settings)
         checks.append(check)
         designs[t] = profile
