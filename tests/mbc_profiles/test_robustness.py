@@ -10,8 +10,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mbc_profiles.core.compare import shaped_design
-from mbc_profiles.core.evaluate import arm_task, plant_for, plant_reference_rms, reference_rms
+from mbc_plant.arm_files import paper_arm
+from mbc_profiles.core.doe import Trial, make_trial
+from mbc_profiles.core.evaluate import (
+    ArmTask,
+    arm_task,
+    plant_for,
+    plant_reference_rms,
+    reference_rms,
+)
 from mbc_profiles.core.linear_response import filter_noise_gain, sensor_error_rms_mps2
 from mbc_profiles.core.robustness import SensitivityCurve, SensitivityPoint, sensitivity_curve
 from mbc_profiles.core.sensor_floor import WITHIN_NOISE_FACTOR, sensor_floor
@@ -22,8 +29,19 @@ from mbc_profiles.core.shortest import (
     shortest_move,
 )
 from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.paper_design import paper_task
 
 SHORT = SweepSettings(t_r_s=1.0)
+L363 = paper_arm("L363")
+
+
+def _task() -> ArmTask:
+    return arm_task(L363, paper_task("L363"), settings=SHORT)
+
+
+def _zvd(task: ArmTask, cruise_fraction: float) -> Trial:
+    return make_trial("L363", "ZVD", {"zeta": 0.01, "cruise_fraction": cruise_fraction},
+                      task=task.move)
 
 
 def _curve(scales: list[float], reductions: list[float | None]) -> SensitivityCurve:
@@ -61,12 +79,11 @@ def test_band_open_missing_and_worst_case() -> None:
 
 
 def test_sensitivity_curve_runs_each_plant_against_its_own_reference() -> None:
-    task = arm_task("L363", settings=SHORT)
-    design = shaped_design("ZVD", task, zeta=0.01, cruise_fraction=0.2)
-    curve = sensitivity_curve(design, label="zvd", task=task, settings=SHORT,
+    task = _task()
+    curve = sensitivity_curve(_zvd(task, 0.2), task=task, settings=SHORT,
                               f1_scales=(0.9, 1.0, 1.1))
     for p in curve.points:
-        plant = plant_for("L363", settings=SHORT, f1_hz=task.plant_f1_hz * p.f1_scale)
+        plant = plant_for(L363, settings=SHORT, f1_hz=task.plant_f1_hz * p.f1_scale)
         # rel 1e-6: the calibration's own solve
         assert plant.modes.frequencies_hz[0] == pytest.approx(p.plant_f1_hz, rel=1e-6)
         assert p.reference_mps2 == reference_rms(task, plant=plant, settings=SHORT)
@@ -80,7 +97,7 @@ def test_sensitivity_curve_runs_each_plant_against_its_own_reference() -> None:
 def test_sensor_floor_matches_the_noise_model_and_flags_rankings() -> None:
     """The floor's RMS is of the order of the filtered noise + rounding (the rounding of a
     zero signal is below uniform: between ½ and 1 of the model), and varies with the seed."""
-    floor = sensor_floor(arm_task("L363", settings=SHORT), settings=SHORT, seeds=(0, 1, 2))
+    floor = sensor_floor(_task(), settings=SHORT, seeds=(0, 1, 2))
     model = sensor_error_rms_mps2(SHORT) * filter_noise_gain(SHORT)
     assert 0.5 * model < floor.mean_mps2 < model
     assert len(set(floor.rms_mps2)) == 3 and floor.spread_mps2 > 0.0
@@ -99,19 +116,18 @@ def test_filter_noise_gain_closed_form() -> None:
 
 def test_shortest_move_is_the_edge_of_the_bound() -> None:
     """ZVD ∗ triangle, 98 % nominal: the answer meets the bound and t − tol does not."""
-    task = arm_task("L363", settings=SHORT)
+    task = _task()
 
-    def zvd(t: object) -> object:
-        return shaped_design("ZVD", t, zeta=0.01, cruise_fraction=0.0)  # type: ignore[arg-type]
+    def zvd(t: ArmTask) -> Trial:
+        return _zvd(t, 0.0)
 
     bound = ResidualBound(reduction_percent=98.0)
-    result = shortest_move(zvd, label="zvd", task=task, bound=bound, settings=SHORT,  # type: ignore[arg-type]
+    result = shortest_move(zvd, label="zvd", task=task, bound=bound, settings=SHORT,
                            t_low_s=0.3, t_high_s=1.0, tol_s=0.01)
     assert result.t_m_s is not None and 0.3 < result.t_m_s < 1.0
-    met, _ = check_move(zvd, label="zvd", task=task, t_m_s=result.t_m_s, bound=bound,  # type: ignore[arg-type]
-                        settings=SHORT)
-    below, _ = check_move(zvd, label="zvd", task=task, t_m_s=result.t_m_s - 0.01,  # type: ignore[arg-type]
-                          bound=bound, settings=SHORT)
+    met, _ = check_move(zvd, task=task, t_m_s=result.t_m_s, bound=bound, settings=SHORT)
+    below, _ = check_move(zvd, task=task, t_m_s=result.t_m_s - 0.01, bound=bound,
+                          settings=SHORT)
     assert met.meets and not below.meets
     assert below.reason  # why it fails: a rig limit or the reduction
     assert np.all(np.diff([c.t_m_s for c in result.checks[:6]]) > 0)
@@ -121,7 +137,6 @@ def test_shortest_move_arguments() -> None:
     with pytest.raises(ShortestMoveError, match="reduction_percent"):
         ResidualBound(reduction_percent=100.0)
     with pytest.raises(ShortestMoveError, match="t_low_s"):
-        shortest_move(lambda t: t, label="x", task=arm_task("L363"), bound=ResidualBound(),  # type: ignore[arg-type, return-value]
-                      settings=SHORT, t_low_s=1.0, t_high_s=0.5)
-    assert plant_reference_rms(arm_task("L363", settings=SHORT), settings=SHORT,
-                               f1_hz=6.85) > 1.0
+        shortest_move(lambda t: _zvd(t, 0.0), label="x", task=_task(),
+                      bound=ResidualBound(), settings=SHORT, t_low_s=1.0, t_high_s=0.5)
+    assert plant_reference_rms(_task(), settings=SHORT, f1_hz=6.85) > 1.0

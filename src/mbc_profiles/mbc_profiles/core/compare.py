@@ -15,8 +15,8 @@ the shapers, the design plant's mode-1 damping ratio ζ1:
   fractions as the shapers';
 * POLY (4-5-6-7) and CYCLOIDAL: one design each;
 * OPT: the optimised B-spline, nominal; OPT10 / OPT20: minimax over plant f1 ± 10 % / ± 20 %
-  (mbc_profiles.core.optimised), their peak speed capped at M3's best cell's when the context
-  says so (issue 12's "at a peak command no higher than Modification-3's best cell"). A
+  (mbc_profiles.core.optimised), OPT10's peak speed capped at M3's best cell's when the
+  context says so (:data:`CAPPED_FAMILIES`), the others within the rig's limits. A
   solver that does not converge is a candidate without a trial, with SLSQP's message and
   status as its reason.
 
@@ -47,6 +47,10 @@ BAND_STEP = 0.025
 sampled plants rose to 96 % at ±20 % with 10 % spacing (5 points), not with 2.5 %."""
 OPT_HALF_WIDTHS: dict[str, float] = {"OPT": 0.0, "OPT10": 0.10, "OPT20": 0.20}
 """The band each OPT family is optimised over (plant f1 / design f1 − 1)."""
+CAPPED_FAMILIES: tuple[str, ...] = ("OPT10",)
+"""The OPT families held to the context's peak-speed cap (M3's best cell's peak: issue 12's
+"at a peak command no higher than Modification-3's best cell"); the others to the rig's
+limits only (OPT20 is the issue's robust design, "within the rig's limits")."""
 
 
 class CompareError(ValueError):
@@ -113,12 +117,14 @@ def band_points(half_width: float) -> int:
 
 
 def optimised_design(task: ArmTask, ctx: CompareContext, half_width: float, *,
-                     initial_weights: tuple[float, ...] | None = None) -> OptimisedDesign:
+                     initial_weights: tuple[float, ...] | None = None,
+                     capped: bool = True) -> OptimisedDesign:
     """The optimiser's result for the OPT families (nominal for half_width 0, else minimax
-    over design f1 × (1 ± hw)), :data:`OPT_WEIGHTS` weights."""
+    over design f1 × (1 ± hw)), :data:`OPT_WEIGHTS` weights, under the context's cap if
+    ``capped``."""
     band = PlantBand.symmetric(half_width, n_points=band_points(half_width))
     return design_optimised(task, settings=ctx.settings, n_interior=OPT_WEIGHTS, band=band,
-                            omega_cap_radps=ctx.omega_cap_radps,
+                            omega_cap_radps=ctx.omega_cap_radps if capped else None,
                             initial_weights=initial_weights)
 
 
@@ -138,7 +144,8 @@ def optimised_candidate(name: str, design: OptimisedDesign, task: ArmTask) -> Ca
 def optimised_candidates(name: str) -> CandidateMaker:
     def build(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
         try:
-            design = optimised_design(task, ctx, OPT_HALF_WIDTHS[name])
+            design = optimised_design(task, ctx, OPT_HALF_WIDTHS[name],
+                                      capped=name in CAPPED_FAMILIES)
         except ValueError as exc:  # a band the arm cannot be designed for, …: a reason
             return [Candidate(name, None, str(exc))]
         return [optimised_candidate(name, design, task)]

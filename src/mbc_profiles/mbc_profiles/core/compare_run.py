@@ -3,8 +3,8 @@
 Order of work, per arm (docs/COMPARE.md has the definitions):
 
 1. the reference and the sensor floor on the nominal plant (the arm's calibrated plant);
-2. M3's candidates first: its best cell's peak command caps the OPT families' peak speed
-   (mbc_profiles.core.compare);
+2. when OPT10 is compared, M3's candidates first: its best cell's peak command caps OPT10's
+   peak speed (mbc_profiles.core.compare.CAPPED_FAMILIES);
 3. every family's candidates, all run side by side on the nominal plant and on plant f1 ×
    (1 ± :data:`RECOMMEND_HALF_WIDTH`) (full batch chain, run_trials): a family's **best**
    design is its candidate of lowest nominal RMS, its **recommended** design the candidate of
@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from mbc_plant.core.arm_model import ArmModel
 from mbc_profiles.core.compare import (
     CANDIDATES,
+    CAPPED_FAMILIES,
     Candidate,
     CompareContext,
     check_families,
@@ -181,7 +182,7 @@ def compare_arm(arm: ArmModel, task_definition: TaskDefinition, *, settings: Swe
     floor = sensor_floor(task, settings=settings, seeds=floor_seeds)
     ctx = CompareContext(settings=settings)
     m3_peak: float | None = None
-    if "M3" in CANDIDATES:
+    if any(n in CAPPED_FAMILIES for n in names):
         m3_best, _, _, _ = _chosen("M3", family_candidates("M3", task, ctx), task=task,
                                    settings=settings)
         if m3_best is not None:

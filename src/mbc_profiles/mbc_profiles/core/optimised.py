@@ -240,6 +240,11 @@ RIG_MARGIN = 1e-3
 constraints can be exceeded between grid points by far less than this."""
 
 
+OFFSET_DIGITS = 12
+"""A band's offsets are rounded to this many decimals, so that the same plant of two bands
+(−0.1 of ±0.1 and of ±0.2) is the same cached plant and basis model, not two 1e-17 apart."""
+
+
 @dataclass(frozen=True)
 class PlantBand:
     """The plants a design is optimised over: mode 1 at centre × (1 + offset), damping
@@ -266,8 +271,8 @@ class PlantBand:
             return cls(damping_scales=damping_scales)
         if n_points < 2:
             raise OptimisedProfileError(f"n_points = {n_points!r}: a band needs ≥ 2 points")
-        return cls(f1_offsets=tuple(float(x) for x in np.linspace(-half_width, half_width,
-                                                                  n_points)),
+        return cls(f1_offsets=tuple(round(float(x), OFFSET_DIGITS)
+                                    for x in np.linspace(-half_width, half_width, n_points)),
                    damping_scales=damping_scales)
 
     @property
