@@ -93,7 +93,8 @@ def test_compare_cli_writes_its_outputs(tmp_path: Path) -> None:
     task_file.write_text(TINY_TASK, encoding="utf-8")
     out = tmp_path / "out"
     assert main(["--arm", "L363", "--task-file", str(task_file), "--families", "ZVD,POLY",
-                 "--no-shortest", "--floor-seeds", "2", "--output-dir", str(out)]) == 0
+                 "--no-shortest", "--floor-seeds", "2", "--f1-scales", "0.8,0.9,1,1.1",
+                 "--output-dir", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     arm = summary["arms"][0]
     assert arm["arm"] == "L363" and arm["t_r_s"] == 0.5
@@ -122,6 +123,7 @@ def test_compare_cli_writes_its_outputs(tmp_path: Path) -> None:
     (["--families", "ZVD,BOGUS"], "--families"),
     (["--arm", "L999"], "--arm"),
     (["--floor-seeds", "0"], "--floor-seeds"),
+    (["--f1-scales", "0.9,1.1"], "--f1-scales"),
 ])
 def test_compare_cli_bad_input_exits_2_naming_the_flag(
         args: list[str], flag: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", default="batch", choices=ENGINES,
                    help="batch (the only engine of compare so far)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--f1-scales", default="", metavar="LIST",
+                   help="plant f1 / nominal f1 of the robustness curves, comma-separated, "
+                        "increasing, within [0.5, 2], 1 included (default 0.80 … 1.20 in 2 %% "
+                        "steps)")
     p.add_argument("--no-shortest", action="store_true",
                    help="skip the shortest-move searches (the longest part of a run)")
     p.add_argument("--floor-seeds", type=int, default=5, metavar="N",
@@ -103,6 +107,20 @@ def _families(text: str) -> tuple[str, ...] | None:
         raise ValueError(f"--families {text!r}: {error}") from None
 
 
+def _scales(text: str) -> tuple[float, ...]:
+    if not text:
+        return F1_SCALES
+    try:
+        scales = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--f1-scales {text!r}: give comma-separated numbers") from None
+    if (list(scales) != sorted(set(scales)) or 1.0 not in scales
+            or not all(0.5 <= s <= 2.0 for s in scales)):
+        raise ValueError(f"--f1-scales {text!r}: give increasing scales within [0.5, 2] "
+                         "including 1")
+    return scales
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -110,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         families = _families(args.families)
         if args.floor_seeds < 1:
             raise ValueError(f"--floor-seeds {args.floor_seeds}: give at least 1")
+        f1_scales = _scales(args.f1_scales)
     except ValueError as error:
         print(f"compare: {error}", file=sys.stderr)
         return EXIT_USAGE
@@ -128,11 +147,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.monotonic()
         comparisons.append(compare_arm(
             arm, task, settings=settings, families=families, shortest=not args.no_shortest,
+            f1_scales=f1_scales,
             floor_seeds=tuple(range(args.seed, args.seed + args.floor_seeds)),
             progress=lambda text: print(f"  {text}", flush=True)))
         print(f"{arm.key}: compared in {time.monotonic() - t0:.1f} s", flush=True)
     summary = comparison_to_json(comparisons, engine=args.engine, settings=settings,
-                                 f1_scales=F1_SCALES, wall_time_s=time.monotonic() - start,
+                                 f1_scales=f1_scales, wall_time_s=time.monotonic() - start,
                                  software=software_versions())
     summary_path = out_dir / "summary.json"
     write_json_atomic(summary_path, json.dumps(summary, indent=1, allow_nan=False))
