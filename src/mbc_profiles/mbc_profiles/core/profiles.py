@@ -266,6 +266,31 @@ class ProfileDesign:
         return np.asarray(out, dtype=np.float64)
 
 
+@dataclass(frozen=True)
+class TrapezoidDerived:
+    """A move made from one trapezoid (shaped, jerk-filtered): its angle and feasibility are
+    the base's, and its segments start where the base's do, shifted."""
+
+    base: ProfileDesign
+
+    @property
+    def theta_m_rad(self) -> float:
+        return self.base.theta_m_rad
+
+    @property
+    def feasibility(self) -> Feasibility:
+        return self.base.feasibility
+
+    @property
+    def feasible(self) -> bool:
+        return self.base.feasible
+
+    def _base_breakpoints(self) -> FloatArray:
+        """Where a segment of the base's ω starts: 0, t_a, t_a + t_c, t_m."""
+        b = self.base
+        return np.array([0.0, b.t_a_s, b.t_a_s + b.t_c_s, b.t_m_s])
+
+
 def _omega_max(theta_m_rad: float, t_a_s: float, t_c_s: float, t_d_s: float) -> float:
     """ω_max = θ_m / (0.5 (t_a + t_d) + t_c); NaN when that denominator is not positive."""
     denominator = 0.5 * (t_a_s + t_d_s) + t_c_s

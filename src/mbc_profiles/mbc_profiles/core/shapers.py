@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mbc_profiles.core.profiles import Feasibility, FloatArray, ProfileDesign
+from mbc_profiles.core.profiles import FloatArray, TrapezoidDerived
 
 DEFAULT_EI_TOLERANCE = 0.05
 EI_TOLERANCE_RANGE = (0.0, 0.2)
@@ -227,36 +227,22 @@ def residual_vibration(shaper: Shaper, *, f_hz: float, zeta: float) -> float:
 
 
 @dataclass(frozen=True)
-class ShapedProfile:
+class ShapedProfile(TrapezoidDerived):
     """A base profile convolved with a shaper: ω(t) = Σ A_i ω_base(t − t_i).
 
     The base profile's own t_m is the task's t_m minus the shaper's duration, so the shaped
     profile ends at the task's t_m; its area is the base's θ_m because Σ A_i = 1.
     """
 
-    base: ProfileDesign
     shaper: Shaper
 
     @property
     def t_m_s(self) -> float:
         return self.base.t_m_s + self.shaper.duration_s
 
-    @property
-    def theta_m_rad(self) -> float:
-        return self.base.theta_m_rad
-
-    @property
-    def feasibility(self) -> Feasibility:
-        return self.base.feasibility
-
-    @property
-    def feasible(self) -> bool:
-        return self.base.feasible
-
     def _breakpoints(self) -> FloatArray:
         """Where a segment of ω starts: the base trapezoid's breakpoints after each impulse."""
-        b = self.base
-        own = np.array([0.0, b.t_a_s, b.t_a_s + b.t_c_s, b.t_m_s])
+        own = self._base_breakpoints()
         return np.asarray((own[None, :] + np.asarray(self.shaper.times_s)[:, None]).ravel(),
                           dtype=np.float64)
 

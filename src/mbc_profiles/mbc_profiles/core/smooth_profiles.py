@@ -34,6 +34,7 @@ from mbc_profiles.core.profiles import (
     FloatArray,
     ProfileArgumentError,
     ProfileDesign,
+    TrapezoidDerived,
     trapezoid,
 )
 
@@ -159,7 +160,7 @@ def _trapezoid_angle_integral(base: ProfileDesign, t_s: FloatArray) -> FloatArra
 
 
 @dataclass(frozen=True)
-class SCurveProfile:
+class SCurveProfile(TrapezoidDerived):
     """Jerk-limited S-curve: a trapezoid of duration t_m − t_j averaged over a window t_j.
 
     With t_j ≤ min(t_a, t_d) of the base the profile has seven segments: jerk
@@ -168,29 +169,15 @@ class SCurveProfile:
     Build it with :func:`s_curve`.
     """
 
-    base: ProfileDesign
     t_j_s: float
-
-    @property
-    def theta_m_rad(self) -> float:
-        return self.base.theta_m_rad
 
     @property
     def t_m_s(self) -> float:
         return self.base.t_m_s + self.t_j_s
 
-    @property
-    def feasibility(self) -> Feasibility:
-        return self.base.feasibility
-
-    @property
-    def feasible(self) -> bool:
-        return self.base.feasible
-
     def _breakpoints(self) -> FloatArray:
         """Where a segment of ω starts: the base's breakpoints and the same t_j later."""
-        b = self.base
-        own = np.array([0.0, b.t_a_s, b.t_a_s + b.t_c_s, b.t_m_s])
+        own = self._base_breakpoints()
         return np.concatenate([own, own + self.t_j_s])
 
     @property
