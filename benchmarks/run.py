@@ -4,7 +4,8 @@ Figures: batch (benchmarks.batch); graph (benchmarks.graph: jobs=1, EventsExecut
 per-tick cost compared with the floor) with its peak memory; graph_jobs (the same trials with
 jobs=2 worker processes: wall time, µs per tick, real-time factor, peak RSS summed over the
 parent and its workers; the 60 s target is judged on it); analyze (benchmarks.analyze:
-`analyze` and `analyze --report` of the bags graph_jobs wrote); bag_writer
+`analyze` and `analyze --report` of the bags graph_jobs wrote); identify (benchmarks.identify:
+`identify` of the same bags); bag_writer
 (benchmarks.bag_writer: the first of those bags written again by the rig's encoders and writer
 and by the mcap package's mcap_ros2 / mcap writers, µs per message and the ratios);
 graph_executors (the first EXECUTOR_TRIALS trials through the same graph on the EventsExecutor
@@ -37,7 +38,7 @@ figures run a smaller subset."""
 JOBS = 2
 """graph_jobs: one worker per core of the 2-core development machine."""
 TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_jobs", "analyze",
-            "bag_writer", "graph_executors", "floor", "realtime", "ratios", "targets")
+            "identify", "bag_writer", "graph_executors", "floor", "realtime", "ratios", "targets")
 
 
 def _module(name: str, *args: str, timeout_s: float) -> dict[str, Any]:
@@ -82,6 +83,8 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
                                     str(JOBS), "--keep-bags", sweep_dir, *d, timeout_s=3600)
         print("analyze (the graph_jobs sweep's bags) ...", file=sys.stderr, flush=True)
         out["analyze"] = _module("analyze", "--sweep-dir", sweep_dir, timeout_s=3600)
+        print("identify (the same bags) ...", file=sys.stderr, flush=True)
+        out["identify"] = _module("identify", "--sweep-dir", sweep_dir, timeout_s=3600)
         print("bag writer (the first of those bags, both ways) ...", file=sys.stderr, flush=True)
         out["bag_writer"] = _module("bag_writer", "--bag", sweep_dir, "--repetitions",
                                     str(args.bag_writer_repetitions), "--messages",
@@ -138,6 +141,8 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         "analyze_full_le_20s": (out["analyze"]["wall_s"] <= 20.0) if full_graph else None,
         "analyze_report_full_le_40s": (out["analyze"]["report_wall_s"] <= 40.0)
         if full_graph else None,
+        # issue 13: identify of the full design's bags (180) in ≤ 20 s
+        "identify_full_le_20s": (out["identify"]["wall_s"] <= 20.0) if full_graph else None,
     }
     return out
 
@@ -177,6 +182,11 @@ def render(res: dict[str, Any]) -> str:
                  f"{a['jobs1_wall_s']:.1f} s (CPU {a['jobs1_cpu_s']:.1f} s, "
                  f"{a['ms_per_bag_jobs1']:.0f} ms per bag) with --jobs 1; --report "
                  f"{a['report_wall_s']:.1f} s (CPU {a['report_cpu_s']:.1f} s)")
+    i = res["identify"]
+    lines.append(f"identify {i['bags']} bags of the graph_jobs sweep{subset}: "
+                 f"{i['wall_s']:.1f} s wall (CPU {i['cpu_s']:.1f} s) with --jobs {i['jobs']}, "
+                 f"{i['jobs1_wall_s']:.1f} s (CPU {i['jobs1_cpu_s']:.1f} s, "
+                 f"{i['ms_per_bag_jobs1']:.0f} ms per bag) with --jobs 1")
     w = res["bag_writer"]
     us = {way: w[way]["us_per_message"] for way in
           ("rig_encode_write", "mcap_ros2_encode_write", "rig_write", "mcap_write")}

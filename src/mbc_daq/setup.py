@@ -40,6 +40,7 @@ setup(
             "analyze = mbc_daq.analyze:main",
             "analyzer = mbc_daq.analyzer_node:main",
             "glink = mbc_daq.glink_node:main",
+            "identify = mbc_daq.identify:main",
         ],
     },
 )

@@ -65,6 +65,10 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     for key in ("wall_s", "cpu_s", "jobs1_wall_s", "jobs1_cpu_s", "report_wall_s",
                 "report_cpu_s"):
         assert analyze[key] > 0.0, key
+    identify = latest["identify"]  # the same bag, identified with default and one job
+    assert identify["bags"] == 1 and identify["jobs"] >= 1
+    for key in ("wall_s", "cpu_s", "jobs1_wall_s", "jobs1_cpu_s"):
+        assert identify[key] > 0.0, key
     bags = latest["bag_writer"]  # the first 300 messages of the bag graph_jobs recorded
     assert (bags["messages"], bags["repetitions"], bags["same_messages"]) == (300, 1, True)
     assert latest["ratios"]["mcap_ros2_over_rig_encode_write"] == bags["encode_write_ratio"] \
@@ -76,7 +80,8 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     assert latest["targets"]["graph_full_le_60s"] is None
     assert latest["targets"]["analyze_full_le_20s"] is None
     assert latest["targets"]["analyze_report_full_le_40s"] is None
-    for line in ("batch ", "graph ", "jobs 2", "analyze 1 bags", "bag     300 messages",
+    assert latest["targets"]["identify_full_le_20s"] is None
+    for line in ("batch ", "graph ", "jobs 2", "analyze 1 bags", "identify 1 bags", "bag     300 messages",
                  "executor single",
                  "floor   events",
                  "floor   single", "typed messages", "rt 1kHz events", "ratios ", "SUBSET"):

@@ -49,6 +49,9 @@ LAZY_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {
     ("mbc_daq.analyze", "mbc_daq.report"):
         "the report's matplotlib, only with --report: importing it adds 30 MB of RSS and "
         "0.9 s to `ros2 run mbc_daq analyze` (127 -> 157 MB, 2.8 -> 3.7 s, measured)",
+    ("mbc_daq.identify", "mbc_daq.identify_figure"):
+        "the figure's matplotlib, only with --figure: the same cost as analyze's report "
+        "(≈ 0.9 s and 30 MB for every identify otherwise)",
     ("mbc_daq.report.histories", "mbc_daq.bag"):
         "mbc_daq.bag imports rclpy (message classes, serialisation); a summary-only report "
         "(mbc_daq.report imported by the sweep's process or by analyze) must not load it",

@@ -34,7 +34,7 @@ from mbc_daq.core.modal_synthetic import (
 )
 from mbc_daq.core.modal_window import ModalIdError
 from mbc_daq.report.histories import TrialHistory
-from mbc_plant.core.plant import PlantModel, matrices_of
+from mbc_plant.core.plant import PlantModel, coupled_mode_1
 from mbc_plant.core.rig import arm_case
 from mbc_profiles.core.doe import arm_trials
 from mbc_profiles.core.trial import SweepSettings, run_trial
@@ -233,16 +233,6 @@ TWIN_TRIALS = ("L363-M2-rn3", "L363-M1-rz2-z0.4-rc0", "L363-M3-rz2-z0.3", "L363-
 """Residual peaks from ≈ 0.5 to ≈ 20 m/s² (SNR 44–80 dB)."""
 
 
-def _coupled_mode_1(plant: PlantModel) -> tuple[float, float]:
-    """(f_n, ζ) of the plant's mode-1 pole: the eigenvalue of the one-tick map nearest the
-    arm's clamped mode, s = ln λ · f_c."""
-    m = matrices_of(plant)
-    poles = np.log(np.linalg.eigvals(m.tick[: m.dim_z, : m.dim_z]).astype(complex))
-    poles = poles * plant.rig.control_rate_hz
-    s = poles[np.argmin(np.abs(poles.imag - plant.modes.omega_rad_s[0]))]
-    return abs(s) / (2.0 * math.pi), -s.real / abs(s)
-
-
 def _twin_plants() -> dict[str, tuple[SweepSettings, PlantModel]]:
     base = SweepSettings()
     f1 = arm_case("L363").plant_f1_hz
@@ -281,7 +271,7 @@ def test_the_twin_is_identified_at_its_plants_coupled_mode() -> None:
     cannot be asserted."""
     covered, total = 0, 0
     for name, (settings_, plant) in _twin_plants().items():
-        f_true, zeta_true = _coupled_mode_1(plant)
+        f_true, zeta_true = coupled_mode_1(plant)
         windows = {}
         for tid in TWIN_TRIALS:
             t, y = _residual_window(tid, settings_=settings_, plant=plant)

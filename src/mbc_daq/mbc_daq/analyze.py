@@ -28,6 +28,7 @@ from typing import Any, TextIO
 
 from mbc_daq.bag import is_bag_dir
 from mbc_daq.bag.errors import BagError
+from mbc_daq.bag_cli import add_jobs_arguments, add_recording_arguments, options_from_args
 from mbc_daq.console import ProgressBar
 from mbc_daq.core.analysis import ReductionReport
 from mbc_daq.core.glink import GLinkConfig
@@ -35,7 +36,6 @@ from mbc_daq.core.recording import RATE_SNAP_TOLERANCE
 from mbc_daq.offline.bag_analysis import BagAnalysis, OfflineOptions
 from mbc_daq.offline.descriptor import DESCRIPTOR_KEY, LIVE_RMS_KEY
 from mbc_daq.offline.errors import DuplicateTrialError, OfflineAnalysisError
-from mbc_daq.offline.imu import AXES
 from mbc_daq.offline.sweep_analysis import (
     SweepAnalysis,
     analyze_sweep,
@@ -43,8 +43,7 @@ from mbc_daq.offline.sweep_analysis import (
     find_bags,
 )
 from mbc_plant import rig_topics as rt
-from mbc_plant.cli_args import finite_number, integer
-from mbc_plant.sim_time import SimTimeError, decimal_seconds_to_ns
+from mbc_plant.sim_time import SimTimeError
 
 OUTPUT_VERSION = 1
 """Version of the --json document."""
@@ -55,40 +54,12 @@ EXIT_USAGE = 2
 EXIT_LIVE_MISMATCH = 3
 
 
-def _t_start(text: str) -> str:
-    if text != "first":
-        try:
-            decimal_seconds_to_ns(text, name="t_start")
-        except SimTimeError as err:
-            raise argparse.ArgumentTypeError(f"{err}, or 'first'") from None
-    return text
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="analyze", description=(__doc__ or "").splitlines()[0],
         epilog="Without a trial descriptor in the bag (/mbc/trial or custom_data), give --t-m.")
     p.add_argument("target", type=Path, help="a bag directory, or a directory of bags (sweep)")
-    p.add_argument("--topic", default=None,
-                   help=f"sensor_msgs/Imu topic (default {rt.GLINK_IMU}, else the bag's "
-                        "only Imu topic)")
-    p.add_argument("--axis", choices=sorted(AXES), default="x",
-                   help="linear_acceleration component to analyse (default x, bending)")
-    p.add_argument("--t-m", dest="t_m_s", default=None,
-                   type=finite_number("t_m", low=0.0, inclusive=True, unit="s"),
-                   help="motion time t_m in s (default: the trial descriptor's)")
-    p.add_argument("--t-r", dest="t_r_s", default=None,
-                   type=finite_number("t_r", low=0.0, inclusive=False, unit="s"),
-                   help="residual time t_r in s (default: the descriptor's, else 3)")
-    p.add_argument("--cutoff", dest="cutoff_hz", default=None,
-                   type=finite_number("cutoff", low=0.0, inclusive=False, unit="Hz"),
-                   help="Butterworth cut-off in Hz (default: the descriptor's, else 30)")
-    p.add_argument("--order", dest="filter_order", default=None,
-                   type=integer("order", low=1, high=8),
-                   help="Butterworth order 1…8 (default: the descriptor's, else 2)")
-    p.add_argument("--t-start", default=None, type=_t_start,
-                   help="stamp (s) of the motion start, or 'first' (the first sample); "
-                        "default 0, the simulated time of the emulator's bags")
+    add_recording_arguments(p)
     p.add_argument("--json", dest="json_path", default=None,
                    help="also write machine-readable results to this file ('-' = stdout, "
                         "instead of the text)")
@@ -97,26 +68,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "docs/REPORTS.md) from the bags alone")
     p.add_argument("--report-dir", type=Path, default=None,
                    help="with --report: write it here instead of into the sweep directory")
-    p.add_argument("--jobs", type=integer("jobs", low=1, meaning="1: in this process"),
-                   default=None,
-                   help="worker processes that analyse a sweep's bags (default: one per CPU, "
-                        f"here {default_jobs()}; 1: in this process)")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress bar (it is drawn only when stderr is a terminal)")
+    add_jobs_arguments(p)
     p.add_argument("--check-live", action="store_true",
                    help=f"exit {EXIT_LIVE_MISMATCH} unless every bag's recomputed RMS equals "
                         f"the live one in its custom_data[{LIVE_RMS_KEY}] exactly")
     return p
-
-
-def options_from_args(args: argparse.Namespace) -> OfflineOptions:
-    t_start = args.t_start
-    return OfflineOptions(
-        topic=args.topic, axis=args.axis, t_m_s=args.t_m_s, t_r_s=args.t_r_s,
-        cutoff_hz=args.cutoff_hz, filter_order=args.filter_order,
-        t_start_ns=(None if t_start in (None, "first")
-                    else decimal_seconds_to_ns(t_start, name="t_start")),
-        start_at_first=t_start == "first")
 
 
 # -- output ----------------------------------------------------------------------------------

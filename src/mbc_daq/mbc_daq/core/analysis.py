@@ -81,11 +81,26 @@ def _ns(t_s: npt.NDArray[np.float64] | float) -> npt.NDArray[np.int64]:
     return np.asarray(np.rint(np.asarray(t_s, dtype=np.float64) * 1e9), dtype=np.int64)
 
 
-def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
-                 sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
-                 cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
-                 padtype: PadType = "odd", padlen: int | None = None) -> ResidualRms:
-    """RMS of the zero-phase filtered bending acceleration over [t_m, t_m + t_r)."""
+@dataclass(frozen=True, eq=False)
+class ResidualWindow:
+    """The residual of one trial: the zero-phase filtered bending acceleration y in the
+    window t_m ≤ t < t_m + t_r (what the RMS, the residual metrics and the modal
+    identification are all computed over)."""
+
+    t_s: npt.NDArray[np.float64]
+    y: npt.NDArray[np.float64]
+    t_m_s: float
+    t_r_s: float
+    sample_rate_hz: float
+    n_record: int
+    """Samples in the filtered record 0 ≤ t < t_m + t_r."""
+
+
+def residual_window(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
+                    sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
+                    cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
+                    padtype: PadType = "odd", padlen: int | None = None) -> ResidualWindow:
+    """Steps 1–3 of the module doc: the filtered bending acceleration over [t_m, t_m + t_r)."""
     t = np.asarray(t_s, dtype=np.float64)
     a = np.asarray(accel_bending_mps2, dtype=np.float64)
     if t.ndim != 1 or a.shape != t.shape:
@@ -111,17 +126,36 @@ def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s
     y = zero_phase_lowpass(a[in_record], design=design, padtype=padtype, padlen=padlen)
     t_rec = t_ns[in_record]
     in_window = t_rec >= m_ns
-    n_window = int(np.count_nonzero(in_window))
-    if n_window == 0:
+    if not in_window.any():
         raise AnalysisError(
             f"no samples in the residual window {t_m_s:g} ≤ t < {t_m_s + t_r_s:g} s")
-    yw = y[in_window]
-    t_win = t[in_record][in_window]
+    return ResidualWindow(t_s=t[in_record][in_window], y=y[in_window], t_m_s=t_m_s,
+                          t_r_s=t_r_s, sample_rate_hz=float(sample_rate_hz),
+                          n_record=int(y.shape[0]))
+
+
+def window_rms(window: ResidualWindow, *, metrics: bool = True) -> ResidualRms:
+    """Step 4 of the module doc (and, unless ``metrics`` is False, the residual metrics of
+    the same window)."""
+    yw, t_win = window.y, window.t_s
     return ResidualRms(
-        rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=t_m_s, t_r_s=t_r_s,
-        n_record=int(y.shape[0]), n_window=n_window,
+        rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=window.t_m_s, t_r_s=window.t_r_s,
+        n_record=window.n_record, n_window=int(yw.shape[0]),
         window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]),
-        metrics=residual_metrics(t_win, yw, t_m_s=t_m_s, sample_rate_hz=float(sample_rate_hz)))
+        metrics=residual_metrics(t_win, yw, t_m_s=window.t_m_s,
+                                 sample_rate_hz=window.sample_rate_hz) if metrics else None)
+
+
+def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
+                 sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
+                 cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
+                 padtype: PadType = "odd", padlen: int | None = None,
+                 metrics: bool = True) -> ResidualRms:
+    """RMS of the zero-phase filtered bending acceleration over [t_m, t_m + t_r)."""
+    return window_rms(residual_window(t_s, accel_bending_mps2, t_m_s=t_m_s,
+                                      sample_rate_hz=sample_rate_hz, t_r_s=t_r_s,
+                                      cutoff_hz=cutoff_hz, order=order, padtype=padtype,
+                                      padlen=padlen), metrics=metrics)
 
 
 @functools.lru_cache(maxsize=32)

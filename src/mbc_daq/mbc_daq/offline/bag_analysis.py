@@ -5,14 +5,15 @@ simulated time starts at the motion start), see :mod:`mbc_daq.offline.imu`. The 
 filter come from the trial descriptor unless the caller overrides them (a bag without a
 descriptor needs t_m from the caller); the sample rate is the descriptor's, else estimated
 from the stamps (mbc_daq.core.recording). The RMS itself is
-:func:`mbc_daq.core.analysis.residual_rms`: nothing here re-implements a figure of merit.
+:func:`mbc_daq.core.analysis.residual_rms` (its window, ``residual_window``, then its RMS,
+``window_rms``): nothing here re-implements a figure of merit.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +24,10 @@ from mbc_daq.core.analysis import (
     DEFAULT_RESIDUAL_TIME_S,
     AnalysisError,
     ResidualRms,
+    ResidualWindow,
     TrialMeasurement,
-    residual_rms,
+    residual_window,
+    window_rms,
 )
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER, FilterConfigError
 from mbc_daq.core.recording import (
@@ -101,6 +104,8 @@ class BagAnalysis:
     rail_count: int
     live_rms_mps2: float | None
     live_saturation_count: int | None
+    window: ResidualWindow | None = field(default=None, compare=False, repr=False)
+    """The residual window's samples (kept when analyze_bag is asked to keep them)."""
 
     @property
     def trial_id(self) -> str:
@@ -170,10 +175,11 @@ def _pick(option: Any, from_descriptor: Any, default: Any) -> tuple[Any, str]:
 
 def analyze_bag(bag_dir: str | os.PathLike[str], *,
                 options: OfflineOptions | None = None,
-                metadata: BagMetadata | None = None) -> BagAnalysis:
+                metadata: BagMetadata | None = None, keep_window: bool = False) -> BagAnalysis:
     """Recompute one bag's residual RMS (raises OfflineAnalysisError/BagError, actionable).
 
-    ``metadata``: the bag's parsed metadata.yaml when the caller has read it."""
+    ``metadata``: the bag's parsed metadata.yaml when the caller has read it;
+    ``keep_window``: keep the residual window's samples in the result (``window``)."""
     opts = options if options is not None else OfflineOptions()
     bag = str(bag_dir)
     metadata = _complete_bag_metadata(bag_dir, metadata)
@@ -216,8 +222,8 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
     t_s = series.times_s(t_start_ns=t_start_ns)
     column = series.accel_mps2[:, AXES[opts.axis]]
     try:
-        residual = residual_rms(t_s, column, t_m_s=t_m_s, sample_rate_hz=rate_hz,
-                                t_r_s=t_r_s, cutoff_hz=cutoff_hz, order=order)
+        window = residual_window(t_s, column, t_m_s=t_m_s, sample_rate_hz=rate_hz,
+                                 t_r_s=t_r_s, cutoff_hz=cutoff_hz, order=order)
     except (AnalysisError, FilterConfigError) as err:
         raise OfflineAnalysisError(f"{bag}: {err}") from None
 
@@ -228,9 +234,10 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
         sample_rate_estimate_hz=None if estimate is None else estimate.estimate_hz,
         t_start_ns=t_start_ns, t_m_s=float(t_m_s), t_m_source=t_m_source,
         t_r_s=float(t_r_s), t_r_source=t_r_source, cutoff_hz=float(cutoff_hz),
-        filter_order=int(order), residual=residual, rail_count=rail_count(column),
+        filter_order=int(order), residual=window_rms(window), rail_count=rail_count(column),
         live_rms_mps2=live_rms(metadata, bag=bag),
-        live_saturation_count=live_saturation_count(metadata, bag=bag))
+        live_saturation_count=live_saturation_count(metadata, bag=bag),
+        window=window if keep_window else None)
 
 
 def _complete_bag_metadata(bag_dir: str | os.PathLike[str],

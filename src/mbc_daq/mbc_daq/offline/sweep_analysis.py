@@ -10,6 +10,7 @@ order).
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -17,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from mbc_daq.bag import BagMetadata, is_bag_dir, read_bag_metadata
 from mbc_daq.bag.errors import BagError
@@ -26,6 +28,7 @@ from mbc_daq.offline.bag_analysis import BagAnalysis, OfflineOptions, analyze_ba
 from mbc_daq.offline.descriptor import metadata_trial_id
 from mbc_daq.offline.errors import DuplicateTrialError, OfflineAnalysisError
 
+T = TypeVar("T")
 ProgressCallback = Callable[[int, int, str], None]
 """``progress(done, total, current)`` after each analysed bag (current: its directory name)."""
 
@@ -128,26 +131,31 @@ def check_unique_trial_ids(metadata: Mapping[Path, BagMetadata]) -> None:
     _refuse_duplicates(bags_by_id)
 
 
-def _analyze_or_problem(path: Path, options: OfflineOptions | None,
-                        metadata: BagMetadata | None) -> BagAnalysis | BagProblem:
+BagWork = Callable[[Path, BagMetadata | None], T]
+"""``work(bag, metadata)``: what is done with one bag (a module-level function or a
+functools.partial of one, so worker processes can receive it)."""
+
+
+def _work_or_problem(work: BagWork[T], path: Path,
+                     metadata: BagMetadata | None) -> T | BagProblem:
     try:
-        return analyze_bag(path, options=options, metadata=metadata)
+        return work(path, metadata)
     except (OfflineAnalysisError, BagError) as err:
         return BagProblem(bag=str(path), reason=str(err))
     except Exception as err:  # one unreadable bag must not hide the others' results
         return BagProblem(bag=str(path), reason=f"{path}: {type(err).__name__}: {err}")
 
 
-def _analyze_all(paths: Sequence[Path], metadata: Mapping[Path, BagMetadata],
-                 options: OfflineOptions | None, *, jobs: int,
-                 progress: ProgressCallback | None) -> list[BagAnalysis | BagProblem]:
-    """analyze_bag of every path, in this process or in `jobs` worker processes (forked:
-    they start with this process's modules loaded); results in the order of `paths`."""
+def map_bags(paths: Sequence[Path], metadata: Mapping[Path, BagMetadata], work: BagWork[T],
+             *, jobs: int, progress: ProgressCallback | None) -> list[T | BagProblem]:
+    """``work`` of every path (a bag it raises on becomes a BagProblem), in this process or in
+    ``jobs`` worker processes (forked: they start with this process's modules loaded);
+    results in the order of ``paths``."""
     total = len(paths)
-    results: dict[int, BagAnalysis | BagProblem] = {}
+    results: dict[int, T | BagProblem] = {}
     if jobs <= 1 or total <= 1:
         for i, path in enumerate(paths):
-            results[i] = _analyze_or_problem(path, options, metadata.get(path))
+            results[i] = _work_or_problem(work, path, metadata.get(path))
             if progress is not None:
                 progress(i + 1, total, path.name)
         return [results[i] for i in range(total)]
@@ -155,7 +163,7 @@ def _analyze_all(paths: Sequence[Path], metadata: Mapping[Path, BagMetadata],
     context = multiprocessing.get_context("fork" if "fork" in methods else None)
     try:
         with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=context) as pool:
-            futures = {pool.submit(_analyze_or_problem, path, options, metadata.get(path)): i
+            futures = {pool.submit(_work_or_problem, work, path, metadata.get(path)): i
                        for i, path in enumerate(paths)}
             for done, future in enumerate(as_completed(futures), start=1):
                 i = futures[future]
@@ -167,6 +175,11 @@ def _analyze_all(paths: Sequence[Path], metadata: Mapping[Path, BagMetadata],
             f"an analysis worker process died ({err}); analyse in this process with "
             "--jobs 1") from None
     return [results[i] for i in range(total)]
+
+
+def _analyze(options: OfflineOptions | None, path: Path,
+             metadata: BagMetadata | None) -> BagAnalysis:
+    return analyze_bag(path, options=options, metadata=metadata)
 
 
 def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | None = None,
@@ -181,7 +194,8 @@ def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | Non
     check_unique_trial_ids(metadata)
     analyses: list[BagAnalysis] = []
     problems: list[BagProblem] = []
-    for result in _analyze_all(paths, metadata, options, jobs=jobs, progress=progress):
+    for result in map_bags(paths, metadata, functools.partial(_analyze, options), jobs=jobs,
+                           progress=progress):
         if isinstance(result, BagProblem):
             problems.append(result)
         else:
@@ -197,5 +211,6 @@ def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | Non
                          report=reduction_table(measurements))
 
 
-__all__ = ["BagProblem", "ProgressCallback", "SweepAnalysis", "analyze_sweep",
-           "check_unique_trial_ids", "default_jobs", "find_bags", "read_sweep_metadata"]
+__all__ = ["BagProblem", "BagWork", "ProgressCallback", "SweepAnalysis", "analyze_sweep",
+           "check_unique_trial_ids", "default_jobs", "find_bags", "map_bags",
+           "read_sweep_metadata"]

@@ -145,6 +145,18 @@ def matrices_of(model: PlantModel) -> PlantMatrices:
     return matrices
 
 
+def coupled_mode_1(model: PlantModel) -> tuple[float, float]:
+    """(f_n in Hz, ζ) of the plant's coupled mode-1 pole: the eigenvalue λ of the one-tick map
+    (drive and speed loop included) nearest the arm's clamped mode 1, s = ln λ · f_c, f_n =
+    |s| / 2π, ζ = −Re s / |s|. The residual vibration rings at this pole (SPEC §8), which the
+    servo-controlled joint moves ≈ 0.1 % from the clamped mode."""
+    m = matrices_of(model)
+    poles = np.log(np.linalg.eigvals(m.tick[: m.dim_z, : m.dim_z]).astype(complex))
+    poles = poles * model.rig.control_rate_hz
+    s = poles[np.argmin(np.abs(poles.imag - model.modes.omega_rad_s[0]))]
+    return float(abs(s) / (2.0 * np.pi)), float(-s.real / abs(s))
+
+
 @dataclass
 class DrivePlant:
     """Streaming plant: `step(command_v)` advances one control tick per input value."""
