@@ -36,6 +36,7 @@ setup(
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
+            "calibrate = mbc_profiles.calibrate:main",
             "server = mbc_profiles.server_standalone:main",
             "sweep = mbc_profiles.sweep_graph:main",
             "sweep_batch = mbc_profiles.sweep_batch:main",

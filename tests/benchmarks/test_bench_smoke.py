@@ -81,7 +81,8 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     assert latest["targets"]["analyze_full_le_20s"] is None
     assert latest["targets"]["analyze_report_full_le_40s"] is None
     assert latest["targets"]["identify_full_le_20s"] is None
-    for line in ("batch ", "graph ", "jobs 2", "analyze 1 bags", "identify 1 bags", "bag     300 messages",
+    for line in ("batch ", "graph ", "jobs 2", "analyze 1 bags", "identify 1 bags",
+                 "bag     300 messages",
                  "executor single",
                  "floor   events",
                  "floor   single", "typed messages", "rt 1kHz events", "ratios ", "SUBSET"):

@@ -100,13 +100,16 @@ def residual_window(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_
                     sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
                     cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
                     padtype: PadType = "odd", padlen: int | None = None) -> ResidualWindow:
-    """Steps 1–3 of the module doc: the filtered bending acceleration over [t_m, t_m + t_r)."""
+    """Steps 1–3 of the module doc: the filtered bending acceleration over [t_m, t_m + t_r).
+
+    ``accel_bending_mps2`` may also be (n, k): k records sampled at the same instants t_s,
+    filtered column by column (y is then (n_window, k))."""
     t = np.asarray(t_s, dtype=np.float64)
     a = np.asarray(accel_bending_mps2, dtype=np.float64)
-    if t.ndim != 1 or a.shape != t.shape:
+    if t.ndim != 1 or a.ndim not in (1, 2) or a.shape[0] != t.shape[0]:
         raise AnalysisError(
             f"t_s (shape {t.shape}) and accel_bending_mps2 (shape {a.shape}) must be 1-D "
-            "and of equal length")
+            "(or n × k) and of equal length")
     if not (math.isfinite(t_m_s) and t_m_s >= 0.0):
         raise AnalysisError(f"t_m_s = {t_m_s!r} must be finite and ≥ 0 s")
     if not (math.isfinite(t_r_s) and t_r_s > 0.0):
@@ -134,28 +137,32 @@ def residual_window(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_
                           n_record=int(y.shape[0]))
 
 
-def window_rms(window: ResidualWindow, *, metrics: bool = True) -> ResidualRms:
-    """Step 4 of the module doc (and, unless ``metrics`` is False, the residual metrics of
-    the same window)."""
+def window_rms(window: ResidualWindow) -> ResidualRms:
+    """Step 4 of the module doc, and the residual metrics of the same window."""
     yw, t_win = window.y, window.t_s
     return ResidualRms(
         rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=window.t_m_s, t_r_s=window.t_r_s,
         n_record=window.n_record, n_window=int(yw.shape[0]),
         window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]),
         metrics=residual_metrics(t_win, yw, t_m_s=window.t_m_s,
-                                 sample_rate_hz=window.sample_rate_hz) if metrics else None)
+                                 sample_rate_hz=window.sample_rate_hz))
+
+
+def window_rms_columns(window: ResidualWindow) -> npt.NDArray[np.float64]:
+    """Step 4 for each column of an (n_window, k) window: k residual RMS values."""
+    y = window.y
+    return np.asarray(np.sqrt(np.mean(y * y, axis=0)), dtype=np.float64)
 
 
 def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
                  sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
                  cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
-                 padtype: PadType = "odd", padlen: int | None = None,
-                 metrics: bool = True) -> ResidualRms:
+                 padtype: PadType = "odd", padlen: int | None = None) -> ResidualRms:
     """RMS of the zero-phase filtered bending acceleration over [t_m, t_m + t_r)."""
     return window_rms(residual_window(t_s, accel_bending_mps2, t_m_s=t_m_s,
                                       sample_rate_hz=sample_rate_hz, t_r_s=t_r_s,
                                       cutoff_hz=cutoff_hz, order=order, padtype=padtype,
-                                      padlen=padlen), metrics=metrics)
+                                      padlen=padlen))
 
 
 @functools.lru_cache(maxsize=32)

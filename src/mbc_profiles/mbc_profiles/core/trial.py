@@ -10,11 +10,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
-from mbc_daq.core.analysis import DEFAULT_RESIDUAL_TIME_S, ResidualRms, residual_rms
+from mbc_daq.core.analysis import (
+    DEFAULT_RESIDUAL_TIME_S,
+    ResidualRms,
+    ResidualWindow,
+    residual_window,
+    window_rms,
+    window_rms_columns,
+)
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER
 from mbc_daq.core.glink import GLINK_SAMPLE_RATES_HZ, GLinkConfig, GLinkSamples, glink_batch
 from mbc_plant.core.modal import DEFAULT_N_ELEMENTS, DEFAULT_N_MODES
@@ -22,6 +31,8 @@ from mbc_plant.core.plant import PlantModel, PlantOutputs, simulate
 from mbc_plant.core.rig import Rig, arm_case
 from mbc_profiles.core.command import CommandBlock, RigCheck, check_rig_limits, command_batch
 from mbc_profiles.core.doe import Trial
+
+FloatArray = npt.NDArray[np.float64]
 
 
 class SweepSettingsError(ValueError):
@@ -160,14 +171,46 @@ def finish_trial(plan: TrialPlan, outputs: PlantOutputs | None, *,
     if len(outputs) != len(command):
         raise TrialPlanError(f"trial {plan.trial.trial_id}: {len(outputs)} ticks of plant "
                              f"outputs for a command of {len(command)} ticks")
-    config = trial_glink_config(settings, plan.trial.trial_id)
-    samples = glink_batch(outputs.sensor_specific_force_mps2, config=config)
-    residual = residual_rms(samples.t_true_s, samples.accel_mps2[:, 0],
-                            t_m_s=plan.trial.design.t_m_s, sample_rate_hz=config.sample_rate_hz,
-                            t_r_s=settings.t_r_s, cutoff_hz=settings.cutoff_hz,
-                            order=settings.filter_order)
+    samples, residual = measure_residual(plan.trial.trial_id,
+                                         outputs.sensor_specific_force_mps2,
+                                         t_m_s=plan.trial.design.t_m_s, settings=settings)
     return TrialRun(trial=plan.trial, rig_check=plan.rig_check, command=command, plant=outputs,
                     samples=samples, residual=residual)
+
+
+def _window(t_s: npt.ArrayLike, accel_x: npt.ArrayLike, *, t_m_s: float,
+            settings: SweepSettings) -> ResidualWindow:
+    return residual_window(t_s, accel_x, t_m_s=t_m_s, sample_rate_hz=settings.glink.sample_rate_hz,
+                           t_r_s=settings.t_r_s, cutoff_hz=settings.cutoff_hz,
+                           order=settings.filter_order)
+
+
+def measure_residual(trial_id: str, specific_force_mps2: npt.ArrayLike, *, t_m_s: float,
+                     settings: SweepSettings) -> tuple[GLinkSamples, ResidualRms]:
+    """The trial's G-Link samples of the sensor's specific force (n_ticks × 3, from tick 0)
+    and their residual RMS over [t_m, t_m + t_r): what a trial's plant outputs become."""
+    samples = glink_batch(specific_force_mps2, config=trial_glink_config(settings, trial_id))
+    window = _window(samples.t_true_s, samples.accel_mps2[:, 0], t_m_s=t_m_s, settings=settings)
+    return samples, window_rms(window)
+
+
+def residual_rms_of_trials(trial_ids: Sequence[str], specific_force_x_mps2: FloatArray, *,
+                           t_m_s: float, settings: SweepSettings) -> FloatArray:
+    """measure_residual's RMS for k trials of one length at once: their bending specific
+    force (k × n_ticks; the other axes do not enter the bending reading), each through its
+    own G-Link, then all filtered and windowed together (the same numbers)."""
+    force = np.zeros((specific_force_x_mps2.shape[1], 3))
+    readings = []
+    t_s = None
+    for trial_id, fx in zip(trial_ids, specific_force_x_mps2, strict=True):
+        force[:, 0] = fx
+        samples = glink_batch(force, config=trial_glink_config(settings, trial_id))
+        readings.append(samples.accel_mps2[:, 0])
+        t_s = samples.t_true_s
+    if t_s is None:
+        return np.zeros(0)
+    return window_rms_columns(_window(t_s, np.column_stack(readings), t_m_s=t_m_s,
+                                      settings=settings))
 
 
 def run_trial(trial: Trial, *, plant: PlantModel, settings: SweepSettings) -> TrialRun:

@@ -1,0 +1,226 @@
+"""`ros2 run mbc_profiles calibrate --results FILE.csv --arm L363`: the twin fitted to results.
+
+Reads a table of measured per-trial results (columns trial_id and reduction_pct or rms_mps2;
+any subset of the arm's trials, ids as the sweep writes them) and fits the twin's plant f1
+(--fit plant-f1, the default) or the time base of the executed motion (--fit time-scale) that
+best explains it: least squares over a scan then a local fit, with a profile-likelihood
+interval; the agreement before (the twin as it is) and after (Spearman ρ, mean absolute
+error); and the trials no value explains, with the model's linear bound. Objective and JSON
+fields: docs/IDENTIFY.md. Recordings are identified by `ros2 run mbc_daq identify`.
+
+This executable lives in mbc_profiles because its model is the twin's batch engine (profiles,
+commands, plant, G-Link, analysis), which only this package sees whole
+(mbc_plant < mbc_daq < mbc_profiles).
+
+Exit status: 0 done; 2 bad arguments or a table that cannot be used (the row and column named).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from mbc_plant.cli_args import EXIT_USAGE, finite_number, integer
+from mbc_plant.core.rig import ARMS
+from mbc_profiles.core.calibration import (
+    CONFIDENCE,
+    DEFAULT_SCAN_POINTS,
+    PARAMETERS,
+    Calibration,
+    CalibrationError,
+    CalibrationTarget,
+    FitOptions,
+    calibrate,
+    paper_target,
+    residuals,
+)
+from mbc_profiles.core.results_table import (
+    QUANTITIES,
+    ResultsTable,
+    ResultsTableError,
+    read_results_table,
+)
+
+OUTPUT_VERSION = 1
+"""Version of the --json document (docs/IDENTIFY.md)."""
+TOOL = "mbc_profiles.calibrate"
+EXIT_OK = 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="calibrate", description=(__doc__ or "").splitlines()[0],
+        epilog="Example: calibrate --results measured.csv --arm L363 --json /tmp/cal.json")
+    p.add_argument("--results", type=Path, required=True,
+                   help=f"CSV table: trial_id and {' or '.join(QUANTITIES)} (other columns "
+                        "ignored; an empty value = not measured)")
+    p.add_argument("--arm", choices=sorted(ARMS), required=True,
+                   help="the arm (and its task and design) the table was measured on")
+    p.add_argument("--fit", choices=sorted(PARAMETERS), default="plant-f1",
+                   help="the parameter fitted: plant-f1 (Hz, default) or time-scale (the "
+                        "executed motion's time base, 1 = as designed)")
+    p.add_argument("--low", type=finite_number("low", low=0.0, inclusive=False, unit=""),
+                   default=None,
+                   help="lower end of the scan (default: 0.75 × the arm's plant f1, or 0.85)")
+    p.add_argument("--high", type=finite_number("high", low=0.0, inclusive=False, unit=""),
+                   default=None,
+                   help="upper end of the scan (default: 1.25 × the arm's plant f1, or 1.15)")
+    p.add_argument("--scan-points", type=integer("scan_points", low=5, high=1000),
+                   default=DEFAULT_SCAN_POINTS,
+                   help=f"values scanned before the local fit, 5…1000 (default "
+                        f"{DEFAULT_SCAN_POINTS})")
+    p.add_argument("--sigma-floor", type=finite_number("sigma_floor", low=0.0, inclusive=False,
+                                                       unit=""), default=None,
+                   help="least residual scale of the interval (points, or %% of the RMS; "
+                        "default 0.1)")
+    p.add_argument("--tolerance", type=finite_number("tolerance", low=0.0, inclusive=False,
+                                                     unit=""), default=None,
+                   help="least residual called unexplained (default 2 points, or 10 %% of "
+                        "the RMS)")
+    p.add_argument("--confidence", type=finite_number("confidence", low=0.0, inclusive=False,
+                                                      unit=""), default=CONFIDENCE,
+                   help=f"level of the interval, in (0, 1) (default {CONFIDENCE:g})")
+    p.add_argument("--no-engine-check", action="store_true",
+                   help="skip re-running the fitted trials through the batch engine at the "
+                        "best value")
+    p.add_argument("--json", dest="json_path", default=None,
+                   help="also write machine-readable results to this file ('-' = stdout, "
+                        "instead of the text)")
+    return p
+
+
+def calibration_target(args: argparse.Namespace) -> CalibrationTarget:
+    """The arm, task and design the table is compared with (the one place they come from)."""
+    return paper_target(args.arm)
+
+
+# -- output ------------------------------------------------------------------------------------
+
+def _bound(v: float | None, unit: str) -> str:
+    return "beyond the scan" if v is None else f"{v:.5g}{unit}"
+
+
+def format_calibration(c: Calibration, table: ResultsTable) -> str:
+    unit = f" {c.unit}" if c.unit else ""
+    res = c.residual_unit
+    lo, hi = c.interval
+    lines = [
+        f"calibrate: {table.source}: {len(c.trial_ids)} rows ({c.quantity}) of {c.arm_key}; "
+        f"fitted {c.parameter} ({PARAMETERS[c.parameter].doc})",
+        f"  best {c.parameter} = {c.best:.5g}{unit}; {c.confidence:.0%} profile-likelihood "
+        f"interval [{_bound(lo, unit)}, {_bound(hi, unit)}] (σ̂ = {c.sigma:.3g} {res}; "
+        f"{c.evaluations} model evaluations)",
+        f"  {'agreement':<18s} {c.parameter:>12s} {'Spearman ρ':>11s} {'MAE':>9s}",
+        f"  {'before (nominal)':<18s} {c.before.value:12.5g} {c.before.spearman_rho:11.3f} "
+        f"{c.before.mean_abs_error:9.3f}",
+        f"  {'after (best)':<18s} {c.after.value:12.5g} {c.after.spearman_rho:11.3f} "
+        f"{c.after.mean_abs_error:9.3f}   (MAE in {res})",
+    ]
+    if c.engine_check_max_diff is not None:
+        lines.append(f"  batch-engine check at the best value: max |model − engine| = "
+                     f"{c.engine_check_max_diff:.2g} {res}")
+    lines.append(f"  {'trial':<26s} {'measured':>10s} {'before':>10s} {'after':>10s} "
+                 f"{'residual':>9s}")
+    measured = {r.trial_id: r.value for r in table.rows}
+    for tid in c.trial_ids:
+        m_after = c.after.model[tid]
+        lines.append(f"  {tid:<26s} {measured[tid]:10.4g} {c.before.model[tid]:10.4g} "
+                     f"{m_after:10.4g} {_residual(measured[tid], m_after, c):9.3f}")
+    if c.unexplained:
+        lines.append(f"  unexplained at the best value (|residual| > {c.threshold:.3g} {res}):")
+        for u in c.unexplained:
+            where = ("outside it: no value in the scan explains it" if u.outside_bound
+                     else "inside it")
+            lines.append(f"    {u.trial_id}: measured {u.measured:.4g}, model {u.model:.4g}; "
+                         f"the model's linear bound over the scan [{u.bound[0]:.4g}, "
+                         f"{u.bound[1]:.4g}], {where}")
+    else:
+        lines.append(f"  unexplained at the best value (|residual| > {c.threshold:.3g} {res}): "
+                     "none")
+    if c.also_compatible:
+        lines.append("  also compatible with the table (outside the interval): "
+                     + ", ".join(f"{v:.5g}" for v in c.also_compatible))
+    for tid, why in c.unused:
+        lines.append(f"  not used: {tid}: {why}")
+    return "\n".join(lines)
+
+
+def _residual(measured: float, model: float, c: Calibration) -> float:
+    return float(residuals(measured, model, c.quantity))
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def calibration_document(c: Calibration, table: ResultsTable, *,
+                         options: FitOptions) -> dict[str, Any]:
+    """The --json document (version OUTPUT_VERSION; docs/IDENTIFY.md)."""
+    measured = {r.trial_id: r.value for r in table.rows}
+
+    def agreement(a: Any) -> dict[str, Any]:
+        return {"value": a.value, "spearman_rho": _finite(a.spearman_rho),
+                "mean_abs_error": a.mean_abs_error, "objective": a.objective}
+
+    return {
+        "version": OUTPUT_VERSION, "tool": TOOL, "results": table.source, "arm": c.arm_key,
+        "quantity": c.quantity, "residual_unit": c.residual_unit, "parameter": c.parameter,
+        "unit": c.unit, "best": c.best, "interval": list(c.interval),
+        "confidence": c.confidence, "sigma": c.sigma,
+        "options": {"low": options.low, "high": options.high,
+                    "scan_points": options.scan_points, "sigma_floor": options.sigma_floor,
+                    "tolerance": options.tolerance, "engine_check": options.engine_check},
+        "scan": [{"value": th, "objective": j} for th, j in c.scan],
+        "also_compatible": list(c.also_compatible),
+        "before": agreement(c.before), "after": agreement(c.after),
+        "trials": [{"trial_id": tid, "measured": measured[tid],
+                    "model_before": c.before.model[tid], "model_after": c.after.model[tid],
+                    "residual_after": _residual(measured[tid], c.after.model[tid], c)}
+                   for tid in c.trial_ids],
+        "threshold": c.threshold,
+        "unexplained": [{"trial_id": u.trial_id, "measured": u.measured, "model": u.model,
+                         "residual": u.residual, "bound": list(u.bound),
+                         "outside_bound": u.outside_bound} for u in c.unexplained],
+        "unused": [{"trial_id": tid, "reason": why} for tid, why in c.unused],
+        "engine_check_max_diff": c.engine_check_max_diff, "evaluations": c.evaluations,
+    }
+
+
+def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
+         stderr: TextIO | None = None) -> int:
+    out = stdout if stdout is not None else sys.stdout
+    err = stderr if stderr is not None else sys.stderr
+    args = build_parser().parse_args(None if argv is None else list(argv))
+    try:
+        options = FitOptions(parameter=args.fit, low=args.low, high=args.high,
+                             scan_points=args.scan_points, sigma_floor=args.sigma_floor,
+                             tolerance=args.tolerance, confidence=args.confidence,
+                             engine_check=not args.no_engine_check)
+        target = calibration_target(args)
+        table = read_results_table(args.results,
+                                   known_ids=[t.trial_id for t in target.trials])
+        result = calibrate(table, target, options=options)
+    except (CalibrationError, ResultsTableError) as error:
+        print(f"calibrate: {error}", file=err)
+        return EXIT_USAGE
+    if args.json_path != "-":
+        print(format_calibration(result, table), file=out)
+    if args.json_path is not None:
+        text = json.dumps(calibration_document(result, table, options=options), indent=2,
+                          allow_nan=False) + "\n"
+        if args.json_path == "-":
+            out.write(text)
+        else:
+            path = Path(args.json_path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
