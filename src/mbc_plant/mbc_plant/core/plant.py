@@ -98,13 +98,19 @@ class PlantModel:
     @classmethod
     def build(cls, geometry: ArmGeometry, *, rig: Rig | None = None,
               calibrate_f1_hz: float | None = None, n_modes: int = DEFAULT_N_MODES,
-              n_elements: int = DEFAULT_N_ELEMENTS) -> PlantModel:
+              n_elements: int = DEFAULT_N_ELEMENTS,
+              stiffness_scale: float | None = None) -> PlantModel:
         """Plant of one arm; with calibrate_f1_hz the bending stiffness is scaled so
-        in-plane mode 1 (on the joint spring, output held) sits at that frequency."""
+        in-plane mode 1 (on the joint spring, output held) sits at that frequency; with
+        stiffness_scale it is scaled by that factor (the two exclude each other)."""
         rig = rig if rig is not None else Rig()
         k_m = rig.gearbox.stiffness_nm_per_rad
         scale = 1.0
-        if calibrate_f1_hz is not None:
+        if stiffness_scale is not None:
+            if calibrate_f1_hz is not None:
+                raise PlantInputError("give calibrate_f1_hz or stiffness_scale, not both")
+            scale = stiffness_scale
+        elif calibrate_f1_hz is not None:
             scale = calibrate_stiffness_scale(geometry, target_f1_hz=calibrate_f1_hz,
                                               joint_stiffness_nm_per_rad=k_m,
                                               n_elements=n_elements)

@@ -43,7 +43,6 @@ and whether the measurement lies outside it (then no value of θ in the range ex
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -54,6 +53,7 @@ from scipy.optimize import brentq, minimize_scalar
 from scipy.stats import chi2, spearmanr
 
 from mbc_daq.core.analysis import ReferenceRule, TrialMeasurement, reduction_table
+from mbc_plant.core.modal import calibrate_stiffness_scale, in_plane_modes
 from mbc_plant.core.plant import PlantModel, simulate
 from mbc_plant.core.rig import ArmGeometry, arm_case
 from mbc_profiles.core.doe import Trial, arm_trials
@@ -102,9 +102,27 @@ class CalibrationTarget:
                                    "plant-f1 fit needs a mode-1 calibration target")
         return target
 
-    def build_plant(self, f1_hz: float) -> PlantModel:
+    @property
+    def joint_stiffness_nm_per_rad(self) -> float:
+        return self.settings.rig.gearbox.stiffness_nm_per_rad
+
+    def stiffness_scale(self, f1_hz: float) -> float:
+        """The bending-stiffness factor that puts the plant's mode 1 at f1_hz (what a plant
+        calibrated to f1_hz is built with)."""
+        return calibrate_stiffness_scale(self.geometry, target_f1_hz=f1_hz,
+                                         joint_stiffness_nm_per_rad=self.joint_stiffness_nm_per_rad,
+                                         n_elements=self.settings.n_elements)
+
+    def mode_1_hz(self, stiffness_scale: float) -> float:
+        """Mode 1 (on the joint spring, output held: the calibration's f1) at that factor."""
+        modes = in_plane_modes(self.geometry, n_modes=1, n_elements=self.settings.n_elements,
+                               joint_stiffness_nm_per_rad=self.joint_stiffness_nm_per_rad,
+                               stiffness_scale=stiffness_scale)
+        return float(modes.frequencies_hz[0])
+
+    def build_plant(self, stiffness_scale: float) -> PlantModel:
         s = self.settings
-        return PlantModel.build(self.geometry, rig=s.rig, calibrate_f1_hz=f1_hz,
+        return PlantModel.build(self.geometry, rig=s.rig, stiffness_scale=stiffness_scale,
                                 n_modes=s.n_modes, n_elements=s.n_elements)
 
 
@@ -187,14 +205,16 @@ class LinearTwin:
         if missing:
             raise CalibrationError(f"trials not in {target.arm_key}'s design: "
                                    f"{', '.join(missing)}")
-        plant = target.build_plant(target.settings.plant_target_hz(target.arm_key)
-                                   or arm_case(target.arm_key).plant_f1_hz)
+        plant = PlantModel.build(target.geometry, rig=target.settings.rig,
+                                 n_modes=target.settings.n_modes,
+                                 n_elements=target.settings.n_elements)  # only its inertia
         self.plans: dict[str, TrialPlan] = {
             tid: plan_trial(by_id[tid], plant=plant, settings=target.settings)
             for tid in dict.fromkeys(trial_ids)}
         feasible = [tid for tid, p in self.plans.items() if p.command is not None]
         self.infeasible: dict[str, str] = {
-            tid: p.rig_check.feasibility.reason for tid, p in self.plans.items() if p.command is None}
+            tid: p.rig_check.feasibility.reason
+            for tid, p in self.plans.items() if p.command is None}
         self.ids = tuple(feasible)
         lengths = {len(self.plans[tid].command.volts_v) for tid in feasible}  # type: ignore[union-attr]
         t_ms = {self.plans[tid].trial.design.t_m_s for tid in feasible}
@@ -207,15 +227,16 @@ class LinearTwin:
         self._h: dict[float, FloatArray] = {}
         self.evaluations = 0
 
-    def _response(self, f1_hz: float, n_ticks: int) -> FloatArray:
-        h = self._h.get(f1_hz)
+    def _response(self, stiffness_scale: float, n_ticks: int) -> FloatArray:
+        h = self._h.get(stiffness_scale)
         if h is None or h.size < n_ticks:
-            h = impulse_response(self.target.build_plant(f1_hz), n_ticks)
-            self._h[f1_hz] = h
+            h = impulse_response(self.target.build_plant(stiffness_scale), n_ticks)
+            self._h[stiffness_scale] = h
         return h[:n_ticks]
 
-    def rms(self, *, f1_hz: float, time_scale: float = 1.0) -> dict[str, float]:
-        """Residual RMS (m/s²) of every feasible trial at this plant f1 and time scale."""
+    def rms(self, *, stiffness_scale: float, time_scale: float = 1.0) -> dict[str, float]:
+        """Residual RMS (m/s²) of every feasible trial for the plant with this bending-stiffness
+        factor and the motion run at this time scale."""
         if not self.ids:
             return {}
         self.evaluations += 1
@@ -225,7 +246,7 @@ class LinearTwin:
         n = round((t_m + settings.t_r_s) * rate) + 1
         volts = self._volts if time_scale == 1.0 else np.vstack(
             [time_scaled_command(v, scale=time_scale, n_ticks=n) for v in self._volts])
-        force = _convolve(volts, self._response(f1_hz, volts.shape[1]))
+        force = _convolve(volts, self._response(stiffness_scale, volts.shape[1]))
         rms = residual_rms_of_trials(self.ids, force, t_m_s=t_m, settings=settings)
         return {tid: float(v) for tid, v in zip(self.ids, rms, strict=True)}
 
@@ -368,14 +389,25 @@ def calibrate(table: ResultsTable, target: CalibrationTarget, *,
     low = opts.low if opts.low is not None else low
     high = opts.high if opts.high is not None else high
 
+    kappa_nominal = target.stiffness_scale(target.nominal_f1_hz)
+    f1_nominal = target.nominal_f1_hz
+
+    def kappa(theta: float) -> float:
+        """plant-f1's θ is f1 ≈ f1_nominal · √(κ / κ_nominal) (f1 ∝ √κ while the joint
+        spring is far stiffer than the link): one eigen-solve per value, no root finding;
+        the exact f1 of κ (target.mode_1_hz) is what is reported."""
+        return kappa_nominal * (theta / f1_nominal) ** 2 if opts.parameter == "plant-f1" \
+            else kappa_nominal
+
     def model_at(theta: float) -> FloatArray:
-        kw = ({"f1_hz": theta} if opts.parameter == "plant-f1"
-              else {"f1_hz": nominal_f1, "time_scale": theta})
-        values = model_values(twin.rms(**kw), target=target, quantity=quantity, ids=ids)
+        rms = twin.rms(stiffness_scale=kappa(theta),
+                       time_scale=theta if opts.parameter == "time-scale" else 1.0)
+        values = model_values(rms, target=target, quantity=quantity, ids=ids)
         return np.array([values[tid] for tid in ids])
 
-    nominal_f1 = target.settings.plant_target_hz(target.arm_key) or arm_case(
-        target.arm_key).plant_f1_hz
+    def report(theta: float) -> float:
+        return target.mode_1_hz(kappa(theta)) if opts.parameter == "plant-f1" else theta
+
     cache: dict[float, FloatArray] = {}
 
     def model_cached(theta: float) -> FloatArray:
@@ -423,7 +455,8 @@ def calibrate(table: ResultsTable, target: CalibrationTarget, *,
         m = model_cached(theta)
         r = residuals(y, m, quantity)
         rho = float(spearmanr(y, m).statistic) if np.ptp(y) > 0 and np.ptp(m) > 0 else math.nan
-        return Agreement(value=theta, spearman_rho=rho, mean_abs_error=float(np.mean(np.abs(r))),
+        return Agreement(value=report(theta), spearman_rho=rho,
+                         mean_abs_error=float(np.mean(np.abs(r))),
                          objective=float(np.sum(r**2)),
                          model={tid: float(v) for tid, v in zip(ids, m, strict=True)})
 
@@ -440,15 +473,19 @@ def calibrate(table: ResultsTable, target: CalibrationTarget, *,
                     bound=(float(models[:, i].min()), float(models[:, i].max())),
                     outside_bound=bool(y[i] < models[:, i].min() or y[i] > models[:, i].max()))
         for i, tid in enumerate(ids) if abs(r_best[i]) > threshold)
-    check = (_engine_check(twin, target, ids=ids, quantity=quantity, f1_hz=best,
-                           model=model_cached(best))
+    check = (_engine_check(twin, target, ids=ids, quantity=quantity,
+                           stiffness_scale=kappa(best), model=model_cached(best))
              if opts.engine_check and opts.parameter == "plant-f1" else None)
     return Calibration(
         arm_key=target.arm_key, parameter=param.name, unit=param.unit, quantity=quantity,
         residual_unit="% of the RMS (100 ln ratio)" if quantity == RMS else "points",
-        trial_ids=tuple(ids), unused=tuple(unused), best=best, interval=interval,
-        confidence=opts.confidence, sigma=math.sqrt(sigma2), scan=tuple(scan),
-        also_compatible=also, before=before, after=after, unexplained=unexplained,
+        trial_ids=tuple(ids), unused=tuple(unused), best=report(best),
+        interval=(None if interval[0] is None else report(interval[0]),
+                  None if interval[1] is None else report(interval[1])),
+        confidence=opts.confidence, sigma=math.sqrt(sigma2),
+        scan=tuple((report(th), j) for th, j in scan),
+        also_compatible=tuple(report(th) for th in also), before=before, after=after,
+        unexplained=unexplained,
         threshold=threshold, engine_check_max_diff=check, evaluations=twin.evaluations)
 
 
@@ -459,14 +496,13 @@ def _like(trial: Trial, target: CalibrationTarget) -> TrialMeasurement:
 
 
 def _engine_check(twin: LinearTwin, target: CalibrationTarget, *, ids: Sequence[str],
-                  quantity: str, f1_hz: float, model: FloatArray) -> float:
-    """Max |linear model − batch engine| over the fitted trials at plant f1 = f1_hz."""
-    settings = dataclasses.replace(target.settings,
-                                   plant_f1_hz=((target.arm_key, f1_hz),))
-    plant = target.build_plant(f1_hz)
+                  quantity: str, stiffness_scale: float, model: FloatArray) -> float:
+    """Max |linear model − batch engine| over the fitted trials, the engine stepping the plant
+    of this bending-stiffness factor tick by tick (mbc_profiles.core.trial.run_trial)."""
+    plant = target.build_plant(stiffness_scale)
     rms = {}
     for tid in twin.ids:
-        run = run_trial(twin.plans[tid].trial, plant=plant, settings=settings)
+        run = run_trial(twin.plans[tid].trial, plant=plant, settings=target.settings)
         assert run.residual is not None
         rms[tid] = run.residual.rms_mps2
     engine = model_values(rms, target=target, quantity=quantity, ids=ids)
