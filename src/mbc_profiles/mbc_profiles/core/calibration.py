@@ -435,12 +435,22 @@ def calibrate(table: ResultsTable, target: CalibrationTarget, *,
         return (objective(theta) - j_min) / sigma2 - crit
 
     def end(direction: int) -> float | None:
+        """The interval's end on one side: bracketed by steps from the best value that
+        double from 16 × the tolerance (intervals are narrow; the nearest excluded scan
+        value bounds the search), then Brent's root of excess."""
         outside = [th for th, j in scan if (th - best) * direction > 0
                    and (j - j_min) / sigma2 > crit]
         if not outside:
             return None
         nearest = min(outside, key=lambda th: abs(th - best))
-        a, b = sorted((best, nearest))
+        inner, step = best, 16.0 * XTOL * abs(best)
+        while abs(step) < abs(nearest - best):
+            probe = best + direction * step
+            if excess(probe) > 0.0:
+                nearest = probe
+                break
+            inner, step = probe, 2.0 * step
+        a, b = sorted((inner, nearest))
         return float(brentq(excess, a, b, xtol=XTOL * abs(best)))
 
     interval = (end(-1), end(+1))

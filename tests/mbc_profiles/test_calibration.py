@@ -1,0 +1,222 @@
+"""The twin calibrated to tables of measured results (mbc_profiles.core.calibration,
+mbc_profiles.core.results_table, `ros2 run mbc_profiles calibrate`).
+
+The tables are the batch engine's (mbc_profiles.sweep.batch.run_batch_sweep: the plant stepped
+tick by tick, torque limits and all) at a hidden plant f1; the fit's model reaches the plant
+through its impulse response, so recovering the hidden value is not the model agreeing with
+itself. Scans are short (9 values over 5–8 Hz) to keep the tests fast; the CLI's default is 25.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mbc_profiles.calibrate import main
+from mbc_profiles.core.calibration import (
+    CalibrationError,
+    FitOptions,
+    LinearTwin,
+    calibrate,
+    paper_target,
+    time_scaled_command,
+)
+from mbc_profiles.core.doe import DoeGrid, paper_r_n
+from mbc_profiles.core.results_table import (
+    RMS,
+    ResultsTableError,
+    parse_results_table,
+    table_csv,
+)
+from mbc_profiles.core.trial import SweepSettings, run_trial
+from mbc_profiles.sweep.batch import run_batch_sweep
+from mbc_profiles.sweep.request import SweepRequest
+
+TARGET = paper_target("L363")
+IDS = [t.trial_id for t in TARGET.trials]
+FAST = FitOptions(low=5.0, high=8.0, scan_points=9)
+"""Hidden values lie in 5.5–7.5 Hz; 0.375 Hz between scan values (the objective's features
+are ≈ 1 / t_m = 1 Hz wide)."""
+
+
+def engine_table(hidden_f1_hz: float, grid: DoeGrid, *, families: tuple[str, ...]
+                 ) -> dict[str, Any]:
+    request = SweepRequest(arms=("L363",), families=families, grids=(("L363", grid),),
+                           settings=SweepSettings(plant_f1_hz=(("L363", hidden_f1_hz),)))
+    summary = run_batch_sweep(request, sweep_id="calibration-test")
+    return {r.trial_id: r for r in summary.trials}
+
+
+M2_GRID = DoeGrid(m1_r_z=(1.0,), m1_zeta=(0.1,), m1_r_c=(0.0, 2.0), m2_r_n=paper_r_n(3.0),
+                  m3_r_z=(2.0,), m3_zeta=(0.3,))
+"""Every Modification-2 trial of L363, the two reference candidates, one M3 trial."""
+
+
+@pytest.fixture(scope="module")
+def at_5_8() -> dict[str, Any]:
+    return engine_table(5.8, M2_GRID, families=("M1", "M2", "M3"))
+
+
+def _fit(rows: dict[str, float], *, quantity: str = "reduction_pct",
+         options: FitOptions = FAST) -> Any:
+    table = parse_results_table(table_csv(rows, quantity=quantity), source="table.csv",
+                                known_ids=IDS)
+    return calibrate(table, TARGET, options=options)
+
+
+def test_the_linear_model_is_the_batch_engine() -> None:
+    """Residual RMS by the impulse response equals the engine's stepped plant (3 families)."""
+    ids = ["L363-M1-rz2-z0.3-rc2", "L363-M2-rn1.5", "L363-M3-rz3-z0.5"]
+    twin = LinearTwin(TARGET, ids)
+    kappa = TARGET.stiffness_scale(6.2)
+    rms = twin.rms(stiffness_scale=kappa)
+    plant = TARGET.build_plant(kappa)
+    by_id = {t.trial_id: t for t in TARGET.trials}
+    for tid in ids:
+        run = run_trial(by_id[tid], plant=plant, settings=TARGET.settings)
+        assert run.residual is not None
+        assert rms[tid] == pytest.approx(run.residual.rms_mps2, rel=1e-9), tid
+    assert TARGET.mode_1_hz(kappa) == pytest.approx(6.2, rel=1e-9)  # the calibration root
+
+
+@settings(max_examples=25, deadline=None)
+@given(scale=st.floats(0.8, 1.25), seed=st.integers(0, 2**16))
+def test_a_time_scaled_command_moves_the_same_angle_over_s_times_the_time(
+        scale: float, seed: int) -> None:
+    """Cell averages of ω(t/s)/s: the same area (angle), zero after tick ⌈s·n_motion⌉, the
+    command itself at s = 1, and a constant command stays constant (÷ s) where it runs."""
+    rng = np.random.default_rng(seed)
+    n_motion, n = 300, 500
+    v = np.zeros(n)
+    v[:n_motion] = rng.uniform(0.0, 5.0, n_motion)
+    out = time_scaled_command(v, scale=scale, n_ticks=n + 200)
+    assert out.sum() == pytest.approx(v.sum(), rel=1e-12)
+    assert np.all(out[math.ceil(scale * n_motion) + 1:] == 0.0)
+    np.testing.assert_allclose(time_scaled_command(v, scale=1.0, n_ticks=n), v, rtol=0.0,
+                               atol=1e-11)  # the running sum's rounding
+    flat = time_scaled_command(np.full(n, 2.0), scale=scale, n_ticks=n)
+    np.testing.assert_allclose(flat[: int(n * min(scale, 1.0)) - 1], 2.0 / scale, rtol=1e-12)
+
+
+def test_a_hidden_f1_is_recovered_from_the_modification_2_rows_alone(
+        at_5_8: dict[str, Any]) -> None:
+    rows = {tid: r.reduction_pct for tid, r in at_5_8.items() if "-M2-" in tid}
+    assert len(rows) == 7
+    c = _fit(rows, options=FitOptions(low=5.0, high=8.0, scan_points=9, engine_check=True))
+    assert c.best == pytest.approx(5.8, rel=0.01)
+    assert c.interval[0] is not None and c.interval[1] is not None
+    assert c.interval[0] <= 5.8 <= c.interval[1], c.interval
+    assert c.after.spearman_rho == pytest.approx(1.0) and c.after.mean_abs_error < 0.1
+    assert c.before.value == pytest.approx(6.85, rel=1e-9)
+    assert c.before.spearman_rho < 0.0  # 15 % off: the ranking of r_n is inverted
+    assert c.before.mean_abs_error > 5.0 and not c.unexplained
+    assert c.engine_check_max_diff is not None and c.engine_check_max_diff < 1e-6
+
+
+def test_a_hidden_f1_is_recovered_from_the_modification_1_rows_alone() -> None:
+    """The 27 M1 rows with r_c = 0 (every r_z and ζ; the r_c = 2 reference candidate is run
+    by the model too, as the sweep's reference rule needs it)."""
+    table = engine_table(7.3, DoeGrid(m1_r_c=(0.0, 2.0), m2_r_n=(0.0,), m3_r_z=(1.0,),
+                                      m3_zeta=(0.1,)), families=("M1",))
+    rows = {tid: r.reduction_pct for tid, r in table.items()
+            if r.reduction_pct is not None and tid.endswith("-rc0")}
+    assert len(rows) == 27
+    c = _fit(rows, options=FitOptions(low=5.0, high=8.0, scan_points=9, engine_check=False))
+    assert c.best == pytest.approx(7.3, rel=0.01)
+    assert c.interval[0] is not None and c.interval[1] is not None
+    assert c.interval[0] <= 7.3 <= c.interval[1], c.interval
+    assert c.after.mean_abs_error < c.before.mean_abs_error / 10.0
+
+
+def test_rms_tables_and_the_time_scale_option(at_5_8: dict[str, Any]) -> None:
+    """A table of RMS values (no reference needed) gives the same f1; the time-scale fit of
+    the reduction table finds the motion's f1 · t_m shift: s ≈ 5.8 / 6.85 (the servo's
+    dynamics do not scale, so only to 1 %)."""
+    rms = {tid: r.rms_mps2 for tid, r in at_5_8.items() if "-M2-" in tid}
+    c = _fit(rms, quantity=RMS, options=FitOptions(low=5.0, high=8.0, scan_points=9,
+                                                   engine_check=False))
+    assert c.best == pytest.approx(5.8, rel=0.01) and c.residual_unit.startswith("%")
+    reductions = {tid: r.reduction_pct for tid, r in at_5_8.items() if "-M2-" in tid}
+    s = _fit(reductions, options=FitOptions(parameter="time-scale", low=0.75, high=1.1,
+                                            scan_points=9))
+    assert s.best == pytest.approx(5.8 / 6.85, rel=0.01)
+    assert s.engine_check_max_diff is None and s.before.value == 1.0
+
+
+def _cli(*args: str | Path) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    code = main([str(a) for a in args], stdout=out, stderr=err)
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_the_cli_lists_what_no_value_explains(at_5_8: dict[str, Any], tmp_path: Path) -> None:
+    """The M2 rows plus an M3 row whose value no plant f1 gives (−40 %), a row without a value
+    and an extra column: the M3 row is unexplained, outside the model's bound, and listed."""
+    lines = ["trial_id,family,reduction_pct"]
+    lines += [f"{tid},M2,{r.reduction_pct!r}" for tid, r in at_5_8.items() if "-M2-" in tid]
+    lines += ["L363-M3-rz2-z0.3,M3,-40", "L363-M1-rz3-z0.9-rc2,M1,"]
+    csv_path = tmp_path / "measured.csv"
+    csv_path.write_text("\n".join(lines) + "\n")
+    json_path = tmp_path / "cal.json"
+    code, out, err = _cli("--results", csv_path, "--arm", "L363", "--low", "5", "--high", "8",
+                          "--scan-points", "9", "--no-engine-check", "--json", json_path)
+    assert code == 0, err
+    doc = json.loads(json_path.read_text())
+    assert doc["version"] == 1 and doc["tool"] == "mbc_profiles.calibrate"
+    assert doc["parameter"] == "plant-f1" and doc["unit"] == "Hz"
+    assert doc["quantity"] == "reduction_pct" and len(doc["trials"]) == 8
+    (bad,) = doc["unexplained"]
+    assert bad["trial_id"] == "L363-M3-rz2-z0.3" and bad["outside_bound"]
+    assert bad["bound"][0] > -40.0 and bad["bound"][0] <= bad["model"] <= bad["bound"][1]
+    assert doc["unused"] == [{"trial_id": "L363-M1-rz3-z0.9-rc2",
+                              "reason": "line 10: no reduction_pct value"}]
+    assert len(doc["scan"]) == 9 and doc["evaluations"] >= 9
+    assert "L363-M3-rz2-z0.3: measured -40, model" in out and "outside it" in out
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("trial_id,rms\nL363-M2-rn0,1\n", "no column 'reduction_pct' or 'rms_mps2'"),
+    ("id,reduction_pct\nL363-M2-rn0,1\n", "line 1: no column 'trial_id'"),
+    ("trial_id,reduction_pct\nL363-M2-rn0,1\nL363-M9-rn1,2\nL500-M2-rn0,3\n",
+     "2 trial id(s) not in the design: 'L363-M9-rn1' (line 3), 'L500-M2-rn0' (line 4)"),
+    ("trial_id,reduction_pct\nL363-M2-rn0,1\nL363-M2-rn0,2\n",
+     "line 3: trial_id 'L363-M2-rn0' repeats line 2"),
+    ("trial_id,reduction_pct\nL363-M2-rn0,1\nL363-M2-rn1,ninety\n",
+     "line 3, column reduction_pct: 'ninety' is not a finite number"),
+    ("trial_id,rms_mps2\nL363-M2-rn0,nan\n", "line 2, column rms_mps2: 'nan' is not a finite"),
+    ("trial_id,reduction_pct\nL363-M2-rn0,1\nL363-M2-rn1,2\nL363-M2-rn2,\nL363-M2-rn3,4\n",
+     "3 usable row(s) with a reduction_pct value; at least 4 are needed"),
+    ("trial_id,family,reduction_pct\nL363-M2-rn0,M2\n", "line 2: 2 cells; column "
+     "'reduction_pct' is missing"),
+    ("", "the file is empty"),
+])
+def test_an_unusable_table_is_refused_naming_the_row_and_column(
+        text: str, message: str, tmp_path: Path) -> None:
+    with pytest.raises(ResultsTableError, match=None) as exc:
+        parse_results_table(text, source="t.csv", known_ids=IDS)
+    assert message in str(exc.value) and str(exc.value).startswith("t.csv: ")
+    path = tmp_path / "t.csv"
+    path.write_text(text)
+    code, out, err = _cli("--results", path, "--arm", "L363")
+    assert code == 2 and message in err and not out
+
+
+def test_bad_options_exit_2() -> None:
+    with pytest.raises(CalibrationError, match="low = 7.0 must be < high = 6.0"):
+        FitOptions(low=7.0, high=6.0)
+    with pytest.raises(CalibrationError, match="known: plant-f1, time-scale"):
+        FitOptions(parameter="stiffness")
+    for bad in (["--arm", "L999"], ["--scan-points", "2"], ["--fit", "zeta"]):
+        with pytest.raises(SystemExit) as exc:
+            _cli("--results", "x.csv", *(["--arm", "L363"] if bad[0] != "--arm" else []), *bad)
+        assert exc.value.code == 2
+    code, _, err = _cli("--results", "/nonexistent.csv", "--arm", "L363")
+    assert code == 2 and "/nonexistent.csv: cannot be read" in err
