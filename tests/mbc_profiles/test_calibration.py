@@ -200,7 +200,7 @@ def test_the_cli_lists_what_no_value_explains(at_5_8: dict[str, Any], tmp_path: 
 ])
 def test_an_unusable_table_is_refused_naming_the_row_and_column(
         text: str, message: str, tmp_path: Path) -> None:
-    with pytest.raises(ResultsTableError, match=None) as exc:
+    with pytest.raises(ResultsTableError) as exc:
         parse_results_table(text, source="t.csv", known_ids=IDS)
     assert message in str(exc.value) and str(exc.value).startswith("t.csv: ")
     path = tmp_path / "t.csv"
@@ -210,7 +210,7 @@ def test_an_unusable_table_is_refused_naming_the_row_and_column(
 
 
 def test_bad_options_exit_2() -> None:
-    with pytest.raises(CalibrationError, match="low = 7.0 must be < high = 6.0"):
+    with pytest.raises(CalibrationError, match=r"low = 7\.0 must be < high = 6\.0"):
         FitOptions(low=7.0, high=6.0)
     with pytest.raises(CalibrationError, match="known: plant-f1, time-scale"):
         FitOptions(parameter="stiffness")
