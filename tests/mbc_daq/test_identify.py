@@ -152,6 +152,7 @@ def test_the_text_table_lists_every_trial_and_the_combination(off_twins: GraphRu
     for trial in ("L363-M1-rz1-z0.1-rc0", "L363-M3-rz2-z0.3", "L500-M1-rz1-z0.1-rc0"):
         assert f"  {trial} " in out
     assert out.count("mode 1 time-fit: f = ") == 2 and out.count("mode 1      psd: f = ") == 2
+    assert " ± " in out
     assert "L363: design f1 6.839 Hz; plant f1 6.165 Hz (descriptor)" in out
 
 

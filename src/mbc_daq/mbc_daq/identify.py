@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -186,25 +187,32 @@ def identify_target(target: Path, *, options: OfflineOptions, how: IdentifyOptio
 
 # -- text ------------------------------------------------------------------------------------
 
-def _ci(lo_hi: tuple[float, float], fmt: str) -> str:
-    return f"[{lo_hi[0]:{fmt}}, {lo_hi[1]:{fmt}}]"
+def pm(value: float, ci: tuple[float, float]) -> str:
+    """'value ± half-width', to the half-width's second significant digit."""
+    half = 0.5 * (ci[1] - ci[0])
+    if not (math.isfinite(half) and half > 0.0):
+        return f"{value:.6g}"
+    digits = max(0, 1 - math.floor(math.log10(half)))
+    return f"{value:.{digits}f} ± {half:.{digits}f}"
 
 
 def _hz_list(values: tuple[float, ...]) -> str:
     return ", ".join(f"{v:.4g} Hz" for v in values) if values else "not recorded"
 
 
+CELL = 20
+
+
 def _est_cells(est: ModeEstimate | None) -> str:
     if est is None:
-        return f"{'—':>9s} {'':>17s} {'—':>7s} {'':>17s}"
-    return (f"{est.f_hz:9.4f} {_ci(est.f_ci_hz, '.4f'):>17s} {est.zeta:7.4f} "
-            f"{_ci(est.zeta_ci, '.4f'):>17s}")
+        return f"{'—':>{CELL}s} {'—':>{CELL}s}"
+    return f"{pm(est.f_hz, est.f_ci_hz):>{CELL}s} {pm(est.zeta, est.zeta_ci):>{CELL}s}"
 
 
 def _combined_text(c: CombinedMode) -> str:
     f, z = c.f_hz, c.zeta
-    return (f"  mode {c.mode} {c.estimator:>8s}: f = {f.value:.4f} Hz {_ci(f.ci, '.4f')}, "
-            f"ζ = {z.value:.4f} {_ci(z.ci, '.4f')} over {len(c.trial_ids)} trials "
+    return (f"  mode {c.mode} {c.estimator:>8s}: f = {pm(f.value, f.ci)} Hz, "
+            f"ζ = {pm(z.value, z.ci)} over {len(c.trial_ids)} trials "
             f"(Birge ratio {f.birge_ratio:.2f} / {z.birge_ratio:.2f}"
             f"{', intervals widened' if f.inflated or z.inflated else ''})"
             + (f"; {len(c.left_out)} left out" if c.left_out else ""))
@@ -213,12 +221,13 @@ def _combined_text(c: CombinedMode) -> str:
 def format_result(r: IdentifyResult, *, confidence: float) -> str:
     n_ok = sum(len(a.trials) for a in r.arms)
     lines = [f"identify: {r.root}: {n_ok + len(r.problems)} bags, {n_ok} identified, "
-             f"{len(r.problems)} with problems; intervals {confidence:.0%}"]
+             f"{len(r.problems)} with problems; ± half-width of the {confidence:.0%} "
+             "intervals"]
     for a in r.arms:
         lines.append(f"{a.arm}: design f1 {_hz_list(a.design_f1_hz)}; plant f1 "
                      f"{_hz_list(a.plant_f1_hz)} (descriptor)")
-        lines.append(f"  {'trial':<26s} {'psd f1 (Hz)':>9s} {'':>17s} {'ζ':>7s} {'':>17s}  "
-                     f"{'time-fit f1':>9s} {'':>17s} {'ζ':>7s} {'':>17s} {'SNR dB':>6s}  "
+        lines.append(f"  {'trial':<26s} {'psd: f1 (Hz)':>{CELL}s} {'ζ':>{CELL}s}  "
+                     f"{'time-fit: f1 (Hz)':>{CELL}s} {'ζ':>{CELL}s} {'SNR dB':>6s}  "
                      "next mode (Hz)")
         for t in a.trials:
             w = t.identification
