@@ -69,7 +69,7 @@ IDS = [f"{c.package}.{c.name}" for c in SCRIPTS]
 def test_the_table_holds_every_executable() -> None:
     names = {c.name for c in SCRIPTS}
     assert names == {"sweep", "sweep_batch", "server", "plant", "modal_table", "glink",
-                     "analyzer", "analyze"}
+                     "analyzer", "analyze", "identify", "calibrate"}
     assert {c.name for c in NODE_SCRIPTS} == {"sweep", "server", "plant", "glink", "analyzer"}
     for console in NODE_SCRIPTS:
         exe = console.executable
@@ -170,7 +170,8 @@ def test_control_a_node_cannot_start_on_a_bad_domain_id(project_venv: Path) -> N
 def test_an_unknown_flag_exits_2_naming_it(console: Console, no_ros: list[str],
                                            capsys: pytest.CaptureFixture[str],
                                            tmp_path: Path) -> None:
-    extra = [str(tmp_path)] if console.name == "analyze" else []  # its required target
+    extra = {"analyze": [str(tmp_path)], "identify": [str(tmp_path)],  # required arguments
+             "calibrate": ["--results", "t.csv", "--arm", "L363"]}.get(console.name, [])
     status = _status(console.main(), _argv(console, *extra, "--no-such-flag"))
     assert status == 2
     assert "--no-such-flag" in capsys.readouterr().err
