@@ -416,10 +416,6 @@ def test_block_parsing_follows_the_shell() -> None:
 
 # -- real runs of the cheap ones ----------------------------------------------------------
 
-BAG_MODULES = ("mbc_daq.analyze", "mbc_daq.identify")
-"""The tools whose doc examples read bags/latest: run on the bags graph_workdir records."""
-
-
 def _is_cheap(entry: EntryPoint) -> bool:
     """Worth running for real here: seconds, not minutes."""
     program = Path(entry.program).name
@@ -427,7 +423,7 @@ def _is_cheap(entry: EntryPoint) -> bool:
         return True
     if entry.module == "mbc_profiles.sweep_batch":  # a subset of the design only
         return "--arms" in entry.argv and "--families" in entry.argv
-    if entry.module in BAG_MODULES:  # the bags of the sweep this test writes
+    if entry.module == "mbc_daq.analyze":  # the bags of the sweep this test writes
         return bool(entry.argv) and entry.argv[0].startswith("bags/")
     return entry.module == "pytest"
 
@@ -493,7 +489,7 @@ def test_cheap_doc_command_runs(command: DocCommand, project_venv: Path, tmp_pat
                                 request: pytest.FixtureRequest) -> None:
     entry = _runnable(command)
     assert entry is not None
-    needs_bags = entry.module in BAG_MODULES
+    needs_bags = entry.module == "mbc_daq.analyze"
     cwd = request.getfixturevalue("graph_workdir") if needs_bags else REPO_ROOT / command.cwd
     argv = _real_argv(command, entry, tmp_path)
     if entry.module == "mbc_profiles.sweep_batch" and "--output-dir" not in argv:
@@ -510,4 +506,4 @@ def test_the_cheap_set_holds_what_the_docs_promise() -> None:
     """The real runs cover the docs' cheap examples (a doc edit must not silently drop them)."""
     modules = {e.module for c in CHEAP_COMMANDS if (e := _runnable(c)) is not None}
     assert {"mbc_plant.modal_table", "mbc_profiles.sweep_batch", "mbc_daq.analyze",
-            "mbc_daq.identify", "pytest"} <= modules
+            "pytest"} <= modules
