@@ -21,9 +21,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mbc_plant.core.constants import STANDARD_GRAVITY_MPS2
-from mbc_plant.core.modal import DEFAULT_N_MODES, in_plane_fe
-from mbc_plant.core.plant import DrivePlant, PlantInputError, PlantModel, PlantOutputs, simulate
-from mbc_plant.core.rig import ARMS, Rig, ServoDrive
+from mbc_plant.core.modal import DEFAULT_N_MODES, calibrate_stiffness_scale, in_plane_fe
+from mbc_plant.core.plant import (
+    DrivePlant,
+    PlantInputError,
+    PlantModel,
+    PlantOutputs,
+    coupled_mode_1,
+    simulate,
+)
+from mbc_plant.core.rig import ARMS, Rig, ServoDrive, arm_case
 from mbc_profiles.core.doe import paper_doe
 from mbc_profiles.core.trial import SweepSettings, run_trial
 
@@ -452,3 +459,20 @@ def test_residual_rms_converges_with_the_number_of_modes(trial_id: str) -> None:
     assert abs(rms[1] / ref - 1.0) < 3e-3
     for n in (2, 3, 4):
         assert abs(rms[n] / ref - 1.0) < 3e-4, (n, rms)
+
+
+def test_a_plant_built_from_a_stiffness_scale_is_the_calibrated_one() -> None:
+    """The calibration's own factor gives the calibrated plant's modes; the two ways of
+    setting the stiffness exclude each other; coupled_mode_1 lies within 0.5 % of the
+    calibration target (the drive moves it, SPEC §8)."""
+    geometry, rig = arm_case("L363").geometry, Rig()
+    calibrated = PlantModel.build(geometry, rig=rig, calibrate_f1_hz=6.3)
+    scale = calibrate_stiffness_scale(geometry, target_f1_hz=6.3,
+                                      joint_stiffness_nm_per_rad=rig.gearbox.stiffness_nm_per_rad)
+    scaled = PlantModel.build(geometry, rig=rig, stiffness_scale=scale)
+    np.testing.assert_array_equal(scaled.modes.frequencies_hz, calibrated.modes.frequencies_hz)
+    assert scaled.modes.stiffness_scale == scale and scaled.calibrated_to_f1_hz is None
+    with pytest.raises(PlantInputError, match="not both"):
+        PlantModel.build(geometry, rig=rig, calibrate_f1_hz=6.3, stiffness_scale=scale)
+    f_n, zeta = coupled_mode_1(calibrated)
+    assert f_n == pytest.approx(6.3, rel=0.005) and 0.0 < zeta < 0.1

@@ -182,6 +182,20 @@ def test_the_cli_lists_what_no_value_explains(at_5_8: dict[str, Any], tmp_path: 
     assert "L363-M3-rz2-z0.3: measured -40, model" in out and "outside it" in out
 
 
+@settings(max_examples=30, deadline=None)
+@given(rows=st.dictionaries(st.sampled_from(IDS), st.floats(-1e6, 1e6, allow_nan=False),
+                            min_size=4, max_size=30),
+       quantity=st.sampled_from(["reduction_pct", RMS]))
+def test_a_table_reads_back_what_was_written(rows: dict[str, float], quantity: str) -> None:
+    if quantity == RMS:
+        rows = {tid: abs(v) for tid, v in rows.items()}
+    table = parse_results_table(table_csv(rows, quantity=quantity), source="t.csv",
+                                known_ids=IDS)
+    assert table.quantity == quantity and not table.skipped
+    assert {r.trial_id: r.value for r in table.rows} == rows
+    assert [r.line for r in table.rows] == list(range(2, len(rows) + 2))
+
+
 @pytest.mark.parametrize(("text", "message"), [
     ("trial_id,rms\nL363-M2-rn0,1\n", "no column 'reduction_pct' or 'rms_mps2'"),
     ("id,reduction_pct\nL363-M2-rn0,1\n", "line 1: no column 'trial_id'"),

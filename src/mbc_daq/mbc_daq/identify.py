@@ -48,6 +48,7 @@ from mbc_daq.offline.bag_identify import BagIdentification, IdentifyOptions, ide
 from mbc_daq.offline.errors import DuplicateTrialError, OfflineAnalysisError
 from mbc_daq.offline.sweep_analysis import (
     BagProblem,
+    ProgressCallback,
     check_unique_trial_ids,
     default_jobs,
     find_bags,
@@ -168,14 +169,18 @@ def combine_arm(arm: str, trials: Sequence[BagIdentification], *, max_modes: int
 
 def identify_target(target: Path, *, options: OfflineOptions, how: IdentifyOptions,
                     bags: Sequence[Path], jobs: int, keep_windows: bool,
-                    progress: Any = None) -> IdentifyResult:
+                    progress: ProgressCallback | None = None) -> IdentifyResult:
+    """Every bag identified (in ``jobs`` worker processes), grouped by arm and combined."""
     metadata = read_sweep_metadata(bags)
     check_unique_trial_ids(metadata)
     work = functools.partial(_identify, options, how, keep_windows)
     found: list[BagIdentification] = []
     problems: list[BagProblem] = []
     for item in map_bags(bags, metadata, work, jobs=jobs, progress=progress):
-        (problems if isinstance(item, BagProblem) else found).append(item)  # type: ignore[arg-type]
+        if isinstance(item, BagProblem):
+            problems.append(item)
+        else:
+            found.append(item)
     found.sort(key=_order)
     by_arm: dict[str, list[BagIdentification]] = {}
     for b in found:
