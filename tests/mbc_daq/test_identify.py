@@ -5,9 +5,11 @@ Two short graph sweeps, once per session: twins whose plant f1 is off (L363 at 6
 L500 at its 4.2 Hz + 7 %, through SweepSettings.plant_f1_hz), and L363 at its own plant with
 10 × the G-Link's noise. The truth is each plant's coupled mode-1 pole
 (mbc_plant.core.plant.coupled_mode_1, the eigenvalue of its one-tick map), which the
-estimators never see. Doubled damping is tested at the core level (test_modal_id: a plant
-built from an ArmGeometry with twice the Rayleigh α and β); its graph-bag version waits for
-arm files (issue #11), through which a sweep can be given such an arm.
+estimators never see. Doubled damping (an ArmGeometry with twice the Rayleigh α and β) cannot
+be given to a graph sweep yet (arm files, issue #11): its trials run through the batch engine
+(the same G-Link samples the graph records, tests/graph/test_graph_vs_batch.py) and are written
+into bags with the graph's descriptor codec (tests/mbc_daq/_offline.py), then identified by the
+same command; test_modal_id checks the same plant at the core level.
 """
 
 from __future__ import annotations
@@ -27,12 +29,12 @@ from mbc_daq.core.glink import GLinkConfig
 from mbc_daq.identify import EXIT_BAG_PROBLEM, EXIT_OK, EXIT_USAGE, main
 from mbc_daq.offline.imu import read_imu_series
 from mbc_plant import rig_topics as rt
-from mbc_plant.core.plant import coupled_mode_1
+from mbc_plant.core.plant import PlantModel, coupled_mode_1
 from mbc_plant.core.rig import arm_case
-from mbc_profiles.core.doe import DoeGrid
-from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.core.doe import DoeGrid, arm_trials
+from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.sweep.request import SweepRequest
-from tests.mbc_daq._offline import EPOCH_NS, Signal, write_bag
+from tests.mbc_daq._offline import EPOCH_NS, Signal, descriptor, write_bag
 
 OFF = {"L363": 0.90, "L500": 1.07}
 """Plant f1 of each arm's twin relative to the arm's calibrated 6.85 / 4.2 Hz."""
@@ -198,3 +200,31 @@ def test_bad_input_exits_2_with_what_to_change(off_twins: GraphRun, tmp_path: Pa
     assert code == EXIT_USAGE and "L363-M3-rz2-z0.3" in err and "more than one bag" in err
     code, _, err = run_cli(tmp_path / "nothing-here")
     assert code == EXIT_BAG_PROBLEM and "does not exist" in err
+
+
+def test_doubled_damping_is_identified(tmp_path: Path) -> None:
+    """Twice the arm's Rayleigh α and β (ζ1 0.0187 → ≈ 0.037): within 0.5 % / 15 %, the
+    plant's coupled pole inside both combined intervals."""
+    settings = SweepSettings()
+    geometry = arm_case("L363").geometry
+    damped = dataclasses.replace(geometry, rayleigh_alpha_per_s=2 * geometry.rayleigh_alpha_per_s,
+                                 rayleigh_beta_s=2 * geometry.rayleigh_beta_s)
+    plant = PlantModel.build(damped, rig=settings.rig,
+                             calibrate_f1_hz=settings.plant_target_hz("L363"),
+                             n_modes=settings.n_modes, n_elements=settings.n_elements)
+    f_true, zeta_true = coupled_mode_1(plant)
+    trials = {t.trial_id: t for t in arm_trials("L363")}
+    for index, tid in enumerate(("L363-M1-rz1-z0.1-rc0", "L363-M3-rz2-z0.3")):
+        run = run_trial(trials[tid], plant=plant, settings=settings)
+        assert run.samples is not None
+        write_bag(tmp_path / "sweep" / tid, Signal(t_s=run.samples.t_true_s,
+                                                    accel=run.samples.accel_mps2),
+                  desc=descriptor(tid, index=index), where="both")
+    code, doc = run_json(tmp_path, tmp_path / "sweep", "--jobs", "1")
+    assert code == EXIT_OK
+    (arm,) = doc["arms"]
+    for c in (c for c in arm["combined"] if c["mode"] == 1):
+        assert c["f_hz"]["value"] == pytest.approx(f_true, rel=0.005), c
+        assert c["zeta"]["value"] == pytest.approx(zeta_true, rel=0.15), c
+        assert _inside(f_true, c["f_hz"]["ci"]) and _inside(zeta_true, c["zeta"]["ci"]), c
+    assert zeta_true > 1.8 * coupled_mode_1(settings.build_plant("L363"))[1]
