@@ -56,6 +56,7 @@ from mbc_daq.core.analysis import ReferenceRule, TrialMeasurement, reduction_tab
 from mbc_plant.core.modal import calibrate_stiffness_scale, in_plane_modes
 from mbc_plant.core.plant import PlantModel, simulate
 from mbc_plant.core.rig import ArmGeometry, arm_case
+from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.doe import Trial, arm_trials
 from mbc_profiles.core.records import profile_params
 from mbc_profiles.core.results_table import REDUCTION, RMS, ResultsTable
@@ -243,7 +244,7 @@ class LinearTwin:
         settings = self.target.settings
         rate = settings.rig.control_rate_hz
         t_m = self.t_m_s * time_scale
-        n = round((t_m + settings.t_r_s) * rate) + 1
+        n = trial_tick_count(t_m_s=t_m, t_r_s=settings.t_r_s, control_rate_hz=rate)
         volts = self._volts if time_scale == 1.0 else np.vstack(
             [time_scaled_command(v, scale=time_scale, n_ticks=n) for v in self._volts])
         force = _convolve(volts, self._response(stiffness_scale, volts.shape[1]))
