@@ -5,20 +5,23 @@ from a rig's own trial results, not only from a modal test. Given measured value
 some trials (a :class:`~mbc_profiles.core.results_table.ResultsTable`: reductions in % or
 residual RMS in m/s²), one parameter θ of the twin is fitted:
 
-- ``plant-f1``: the plant's mode-1 calibration target f1 (Hz; the plant is rebuilt for each
-  value, mbc_plant.core.plant.PlantModel.build), or
+- ``plant-f1``: the plant's mode-1 calibration target f1 (Hz). The plant is rebuilt for each
+  value through its bending-stiffness factor κ (f1 ≈ f1_nominal √(κ / κ_nominal): one
+  eigen-solve per value instead of the calibration's root search); the exact f1 of κ
+  (CalibrationTarget.mode_1_hz) is what is reported; or
 - ``time-scale``: a factor s on the time base of the executed motion (the motion is the
   designed one run s times slower, θ_exec(t) = θ(t / s), the residual window starting at
   s · t_m), at the arm's own plant.
 
-**The model** is the twin's batch chain, one trial at a time: the trial's myRIO command
+**The model** is the twin's batch chain: each trial's myRIO command
 (mbc_profiles.core.trial.plan_trial), the plant, the G-Link with the trial's own noise seed,
-the residual RMS (mbc_profiles.core.trial.measure_residual), and reductions vs the arm's
+the residual RMS (mbc_profiles.core.trial.residual_rms_of_trials), and reductions vs the arm's
 reference by mbc_daq.core.analysis.reduction_table. The plant is linear in the command while
 no torque saturates, so its sensor specific force is the command convolved with the plant's
 impulse response (one plant run per θ instead of one per trial and θ; equal to the stepped
 plant to ≈ 1e-13 relative). The fit's trials are then run through the batch engine itself at
-the best value (``engine_check``) to confirm it.
+the best value (``engine_check``, plant-f1 only) to confirm it. The time-scaled command is
+not re-quantised to the 12-bit DAC (its values lie between codes).
 
 **The objective** is least squares, J(θ) = Σ r_i(θ)², with r_i = y_i − m_i(θ) in points for
 reductions and r_i = 100 · ln(y_i / m_i(θ)) (≈ % of the RMS) for RMS. It is minimised by a
