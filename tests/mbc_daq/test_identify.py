@@ -127,6 +127,7 @@ def _check_recovery(doc: dict[str, Any], run: GraphRun, *, f_rel: float, zeta_re
             assert len(c["trial_ids"]) == 2
 
 
+@pytest.mark.ros  # the fixtures run graph sweeps (private ROS contexts)
 def test_twins_with_plant_f1_off_are_identified_at_their_poles(off_twins: GraphRun,
                                                                tmp_path: Path) -> None:
     """−10 % (L363) and +7 % (L500): within 0.5 % (f1) and 15 % (ζ), truth inside every
@@ -141,12 +142,14 @@ def test_twins_with_plant_f1_off_are_identified_at_their_poles(off_twins: GraphR
     assert again == doc
 
 
+@pytest.mark.ros  # the fixtures run graph sweeps (private ROS contexts)
 def test_ten_times_the_noise_is_still_identified(noisy_twin: GraphRun, tmp_path: Path) -> None:
     code, doc = run_json(tmp_path, noisy_twin.root, "--jobs", "1")
     assert code == EXIT_OK
     _check_recovery(doc, noisy_twin, f_rel=0.02, zeta_rel=0.40)
 
 
+@pytest.mark.ros  # the fixtures run graph sweeps (private ROS contexts)
 def test_the_text_table_lists_every_trial_and_the_combination(off_twins: GraphRun) -> None:
     code, out, _ = run_cli(off_twins.root, "--jobs", "1")
     assert code == EXIT_OK
@@ -158,6 +161,7 @@ def test_the_text_table_lists_every_trial_and_the_combination(off_twins: GraphRu
     assert "L363: design f1 6.839 Hz; plant f1 6.165 Hz (descriptor)" in out
 
 
+@pytest.mark.ros  # the fixtures run graph sweeps (private ROS contexts)
 def test_a_foreign_bag_is_identified_as_analyze_reads_it(off_twins: GraphRun,
                                                          tmp_path: Path) -> None:
     """The graph bag's G-Link samples rewritten as another tool records them: wall-clock
@@ -184,6 +188,7 @@ def test_a_foreign_bag_is_identified_as_analyze_reads_it(off_twins: GraphRun,
     assert code == EXIT_BAG_PROBLEM and "give it with --t-m" in err
 
 
+@pytest.mark.ros  # the fixtures run graph sweeps (private ROS contexts)
 def test_bad_input_exits_2_with_what_to_change(off_twins: GraphRun, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run_cli(off_twins.root, "--figure", tmp_path / "id.jpg")
