@@ -29,12 +29,14 @@ from mbc_daq.core.glink import GLinkConfig
 from mbc_daq.identify import EXIT_BAG_PROBLEM, EXIT_OK, EXIT_USAGE, main
 from mbc_daq.offline.imu import read_imu_series
 from mbc_plant import rig_topics as rt
+from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.plant import PlantModel, coupled_mode_1
-from mbc_plant.core.rig import arm_case
-from mbc_profiles.core.doe import DoeGrid, arm_trials
+from mbc_profiles.core.doe import DoeGrid
 from mbc_profiles.core.trial import SweepSettings, run_trial
+from mbc_profiles.paper_design import arm_trials
 from mbc_profiles.sweep.request import SweepRequest
 from tests.mbc_daq._offline import EPOCH_NS, Signal, descriptor, write_bag
+from tests.paper import arm_case
 
 OFF = {"L363": 0.90, "L500": 1.07}
 """Plant f1 of each arm's twin relative to the arm's calibrated 6.85 / 4.2 Hz."""
@@ -104,9 +106,9 @@ def _check_recovery(doc: dict[str, Any], run: GraphRun, *, f_rel: float, zeta_re
     by_arm = {a["arm"]: a for a in doc["arms"]}
     assert sorted(by_arm) == sorted(run.arms)
     for arm in run.arms:
-        f_true, zeta_true = coupled_mode_1(run.settings.build_plant(arm))
+        f_true, zeta_true = coupled_mode_1(run.settings.build_plant(paper_arm(arm)))
         entry = by_arm[arm]
-        assert entry["plant_f1_hz"] == [run.settings.plant_target_hz(arm)]
+        assert entry["plant_f1_hz"] == [run.settings.plant_target_hz(paper_arm(arm))]
         assert entry["design_f1_hz"] == [arm_case(arm).design_f1_hz]
         assert len(entry["trials"]) == 2
         for trial in entry["trials"]:
@@ -215,7 +217,7 @@ def test_doubled_damping_is_identified(tmp_path: Path) -> None:
     damped = dataclasses.replace(geometry, rayleigh_alpha_per_s=2 * geometry.rayleigh_alpha_per_s,
                                  rayleigh_beta_s=2 * geometry.rayleigh_beta_s)
     plant = PlantModel.build(damped, rig=settings.rig,
-                             calibrate_f1_hz=settings.plant_target_hz("L363"),
+                             calibrate_f1_hz=settings.plant_target_hz(paper_arm("L363")),
                              n_modes=settings.n_modes, n_elements=settings.n_elements)
     f_true, zeta_true = coupled_mode_1(plant)
     trials = {t.trial_id: t for t in arm_trials("L363")}
@@ -232,4 +234,4 @@ def test_doubled_damping_is_identified(tmp_path: Path) -> None:
         assert c["f_hz"]["value"] == pytest.approx(f_true, rel=0.005), c
         assert c["zeta"]["value"] == pytest.approx(zeta_true, rel=0.15), c
         assert _inside(f_true, c["f_hz"]["ci"]) and _inside(zeta_true, c["zeta"]["ci"]), c
-    assert zeta_true > 1.8 * coupled_mode_1(settings.build_plant("L363"))[1]
+    assert zeta_true > 1.8 * coupled_mode_1(settings.build_plant(paper_arm("L363")))[1]

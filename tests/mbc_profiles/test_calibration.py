@@ -20,13 +20,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mbc_profiles.calibrate import main
+from mbc_profiles.calibrate import calibration_target, main
 from mbc_profiles.core.calibration import (
     CalibrationError,
     FitOptions,
     LinearTwin,
     calibrate,
-    paper_target,
     time_scaled_command,
 )
 from mbc_profiles.core.doe import DoeGrid, paper_r_n
@@ -40,7 +39,7 @@ from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.request import SweepRequest
 
-TARGET = paper_target("L363")
+TARGET = calibration_target(arm="L363")
 IDS = [t.trial_id for t in TARGET.trials]
 FAST = FitOptions(low=5.0, high=8.0, scan_points=9)
 """Hidden values lie in 5.5–7.5 Hz; 0.375 Hz between scan values (the objective's features
@@ -228,9 +227,13 @@ def test_bad_options_exit_2() -> None:
         FitOptions(low=7.0, high=6.0)
     with pytest.raises(CalibrationError, match="known: plant-f1, time-scale"):
         FitOptions(parameter="stiffness")
-    for bad in (["--arm", "L999"], ["--scan-points", "2"], ["--fit", "zeta"]):
+    for bad in (["--scan-points", "2"], ["--fit", "zeta"]):
         with pytest.raises(SystemExit) as exc:
-            _cli("--results", "x.csv", *(["--arm", "L363"] if bad[0] != "--arm" else []), *bad)
+            _cli("--results", "x.csv", "--arm", "L363", *bad)
         assert exc.value.code == 2
+    code, _, err = _cli("--results", "x.csv", "--arm", "L999")
+    assert code == 2 and "unknown arm 'L999'; known: L363, L500" in err
+    code, _, err = _cli("--results", "x.csv")
+    assert code == 2 and "give --arm (a shipped arm) or --arm-file" in err
     code, _, err = _cli("--results", "/nonexistent.csv", "--arm", "L363")
     assert code == 2 and "/nonexistent.csv: cannot be read" in err

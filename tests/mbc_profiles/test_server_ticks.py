@@ -13,7 +13,7 @@ from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
 from mbc_plant.sim_time import tick_stamps
 from mbc_profiles.core.command import CommandBlock, CommandStream
-from mbc_profiles.core.doe import paper_doe
+from mbc_profiles.paper_design import paper_doe
 from mbc_profiles.server_ticks import TickPublisher
 from tests.ros_harness import RosTestGraph
 
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.ros
 
 def _block_of_a_trial(n: int) -> tuple[CommandStream, CommandBlock]:
     trial = next(t for t in paper_doe(arms=["L363"]))
-    stream = CommandStream(trial.design, rig=Rig(), t_r_s=0.5)
+    stream = CommandStream(trial.profile, rig=Rig(), t_r_s=0.5)
     stream.step(3)  # a block that does not start at tick 0
     return stream, stream.step(n)
 

@@ -25,8 +25,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+from mbc_plant.arm_files import paper_arms
 from mbc_plant.cli_args import EXIT_USAGE, finite_number, integer
-from mbc_plant.core.rig import ARMS
+from mbc_plant.core.definition_io import DefinitionError
 from mbc_profiles.core.calibration import (
     CONFIDENCE,
     DEFAULT_SCAN_POINTS,
@@ -36,7 +37,6 @@ from mbc_profiles.core.calibration import (
     CalibrationTarget,
     FitOptions,
     calibrate,
-    paper_target,
     residuals,
 )
 from mbc_profiles.core.results_table import (
@@ -45,6 +45,8 @@ from mbc_profiles.core.results_table import (
     ResultsTableError,
     read_results_table,
 )
+from mbc_profiles.core.trial import SweepSettings
+from mbc_profiles.sweep.request import SweepRequestError, request_from_files
 
 OUTPUT_VERSION = 1
 """Version of the --json document (docs/IDENTIFY.md)."""
@@ -59,8 +61,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--results", type=Path, required=True,
                    help=f"CSV table: trial_id and {' or '.join(QUANTITIES)} (other columns "
                         "ignored; an empty value = not measured)")
-    p.add_argument("--arm", choices=sorted(ARMS), required=True,
-                   help="the arm (and its task and design) the table was measured on")
+    p.add_argument("--arm", default=None,
+                   help=f"the arm the table was measured on: a shipped arm "
+                        f"({', '.join(paper_arms())}) or the name in --arm-file")
+    p.add_argument("--arm-file", type=Path, default=None,
+                   help="the arm's file (docs/ARM_AND_TASK_FILES.md; default: the shipped "
+                        "arm named by --arm)")
+    p.add_argument("--task-file", type=Path, default=None,
+                   help="the task the table's trials ran (default: the shipped task of the "
+                        "arm's name)")
     p.add_argument("--fit", choices=sorted(PARAMETERS), default="plant-f1",
                    help="the parameter fitted: plant-f1 (Hz, default) or time-scale (the "
                         "executed motion's time base, 1 = as designed)")
@@ -94,9 +103,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def calibration_target(args: argparse.Namespace) -> CalibrationTarget:
-    """The arm, task and design the table is compared with (the one place they come from)."""
-    return paper_target(args.arm)
+def calibration_target(*, arm: str | None = None, arm_file: Path | None = None,
+                       task_file: Path | None = None,
+                       settings: SweepSettings | None = None) -> CalibrationTarget:
+    """The arm, task and design the table is compared with: the one place the CLI's arm and
+    task input becomes the model (the sweep's own reading of arm and task files, so the
+    trial ids and settings are the sweep's). ``arm`` names a shipped arm, or must be the
+    arm file's name; ``settings``: the sweep's (default: sweep_batch's defaults)."""
+    if arm is None and arm_file is None:
+        raise CalibrationError("give --arm (a shipped arm) or --arm-file")
+    request = request_from_files(arm_files=[str(arm_file)] if arm_file is not None else (),
+                                 task_files=[str(task_file)] if task_file is not None else (),
+                                 arms=() if arm is None else (arm,), base=settings)
+    (key,) = request.arms if arm is None else (arm,)
+    return CalibrationTarget(arm=request.arm(key), settings=request.settings,
+                             trials=tuple(request.trials()),
+                             reference=request.task(key).reference_rule)
 
 
 # -- output ------------------------------------------------------------------------------------
@@ -201,11 +223,12 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
                              scan_points=args.scan_points, sigma_floor=args.sigma_floor,
                              tolerance=args.tolerance, confidence=args.confidence,
                              engine_check=not args.no_engine_check)
-        target = calibration_target(args)
+        target = calibration_target(arm=args.arm, arm_file=args.arm_file,
+                                    task_file=args.task_file)
         table = read_results_table(args.results,
                                    known_ids=[t.trial_id for t in target.trials])
         result = calibrate(table, target, options=options)
-    except (CalibrationError, ResultsTableError) as error:
+    except (CalibrationError, ResultsTableError, SweepRequestError, DefinitionError) as error:
         print(f"calibrate: {error}", file=err)
         return EXIT_USAGE
     if args.json_path != "-":

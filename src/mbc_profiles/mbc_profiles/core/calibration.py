@@ -56,12 +56,12 @@ from scipy.optimize import brentq, minimize_scalar
 from scipy.stats import chi2, spearmanr
 
 from mbc_daq.core.analysis import ReferenceRule, TrialMeasurement, reduction_table
+from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.modal import calibrate_stiffness_scale, in_plane_modes
 from mbc_plant.core.plant import PlantModel, simulate
-from mbc_plant.core.rig import ArmGeometry, arm_case
+from mbc_plant.core.rig import ArmGeometry
 from mbc_profiles.core.command import trial_tick_count
-from mbc_profiles.core.doe import Trial, arm_trials
-from mbc_profiles.core.records import profile_params
+from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.results_table import REDUCTION, RMS, ResultsTable
 from mbc_profiles.core.trial import (
     SweepSettings,
@@ -90,21 +90,35 @@ class CalibrationError(ValueError):
 
 @dataclass(frozen=True)
 class CalibrationTarget:
-    """An arm, its task's trials (ids as the sweep writes them) and the sweep settings."""
+    """An arm, its task's trials (ids as the sweep writes them), the sweep settings the table
+    was measured with and the task's reference rule (mbc_profiles.calibrate builds it from
+    the arm and task files)."""
 
-    arm_key: str
-    geometry: ArmGeometry
+    arm: ArmModel
     settings: SweepSettings
     trials: tuple[Trial, ...]
     reference: ReferenceRule = field(default_factory=ReferenceRule)
 
     @property
+    def arm_key(self) -> str:
+        return self.arm.key
+
+    @property
+    def geometry(self) -> ArmGeometry:
+        return self.arm.geometry
+
+    @property
+    def nominal_stiffness_scale(self) -> float:
+        """The twin's own bending-stiffness factor: its calibration's, or 1 (first
+        principles) for an arm without a mode-1 target."""
+        target = self.settings.plant_target_hz(self.arm)
+        return 1.0 if target is None else self.stiffness_scale(target)
+
+    @property
     def nominal_f1_hz(self) -> float:
-        target = self.settings.plant_target_hz(self.arm_key)
-        if target is None:
-            raise CalibrationError("the sweep settings leave the plant uncalibrated; a "
-                                   "plant-f1 fit needs a mode-1 calibration target")
-        return target
+        """The twin's own plant f1: its calibration target, or its first-principles mode 1."""
+        target = self.settings.plant_target_hz(self.arm)
+        return self.mode_1_hz(1.0) if target is None else target
 
     @property
     def joint_stiffness_nm_per_rad(self) -> float:
@@ -128,18 +142,6 @@ class CalibrationTarget:
         s = self.settings
         return PlantModel.build(self.geometry, rig=s.rig, stiffness_scale=stiffness_scale,
                                 n_modes=s.n_modes, n_elements=s.n_elements)
-
-
-def paper_target(arm_key: str, *, settings: SweepSettings | None = None) -> CalibrationTarget:
-    """One of the paper's arms with its task and design of experiments (the one place the
-    arm and task come from: arm and task files, issue #11, will replace it)."""
-    try:
-        case = arm_case(arm_key)
-    except (KeyError, ValueError) as err:
-        raise CalibrationError(str(err)) from None
-    return CalibrationTarget(arm_key=arm_key, geometry=case.geometry,
-                             settings=settings if settings is not None else SweepSettings(),
-                             trials=tuple(arm_trials(arm_key)))
 
 
 # -- the fitted parameters ---------------------------------------------------------------------
@@ -221,7 +223,7 @@ class LinearTwin:
             for tid, p in self.plans.items() if p.command is None}
         self.ids = tuple(feasible)
         lengths = {len(self.plans[tid].command.volts_v) for tid in feasible}  # type: ignore[union-attr]
-        t_ms = {self.plans[tid].trial.design.t_m_s for tid in feasible}
+        t_ms = {self.plans[tid].trial.profile.t_m_s for tid in feasible}
         if len(lengths) > 1 or len(t_ms) > 1:
             raise CalibrationError("the trials' motions differ in length (t_m): one arm's "
                                    "task has one t_m")
@@ -263,8 +265,7 @@ def model_values(rms: Mapping[str, float], *, target: CalibrationTarget, quantit
     by_id = {t.trial_id: t for t in target.trials}
     report = reduction_table(
         [TrialMeasurement(trial_id=tid, arm=target.arm_key,
-                          family=by_id[tid].family.value,
-                          params=profile_params(by_id[tid].design.params),
+                          family=by_id[tid].family, params=dict(by_id[tid].params),
                           rms_mps2=value) for tid, value in rms.items()],
         rule=target.reference)
     rows = {r.trial_id: r.reduction_pct for r in report.rows}
@@ -393,7 +394,7 @@ def calibrate(table: ResultsTable, target: CalibrationTarget, *,
     low = opts.low if opts.low is not None else low
     high = opts.high if opts.high is not None else high
 
-    kappa_nominal = target.stiffness_scale(target.nominal_f1_hz)
+    kappa_nominal = target.nominal_stiffness_scale
     f1_nominal = target.nominal_f1_hz
 
     def kappa(theta: float) -> float:
@@ -505,8 +506,7 @@ def calibrate(table: ResultsTable, target: CalibrationTarget, *,
 
 def _like(trial: Trial, target: CalibrationTarget) -> TrialMeasurement:
     return TrialMeasurement(trial_id=trial.trial_id, arm=target.arm_key,
-                            family=trial.family.value,
-                            params=profile_params(trial.design.params))
+                            family=trial.family, params=dict(trial.params))
 
 
 def _engine_check(twin: LinearTwin, target: CalibrationTarget, *, ids: Sequence[str],
@@ -525,5 +525,5 @@ def _engine_check(twin: LinearTwin, target: CalibrationTarget, *, ids: Sequence[
 
 __all__ = ["PARAMETERS", "Agreement", "Calibration", "CalibrationError", "CalibrationTarget",
            "FitOptions", "LinearTwin", "Parameter", "Unexplained", "calibrate",
-           "impulse_response", "model_values", "paper_target", "residuals",
+           "impulse_response", "model_values", "residuals",
            "time_scaled_command"]

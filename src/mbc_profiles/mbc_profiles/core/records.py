@@ -2,7 +2,7 @@
 
 The schema itself, its codec and summary.json's I/O live in mbc_daq (the lower package, which
 the report shares); what only the profile package knows stays here: a design's parameters
-under the report's names (:func:`profile_params`), a record of a :class:`TrialRun`
+(:func:`trapezoid_durations`), a record of a :class:`TrialRun`
 (:func:`record_from_run`), the sweep settings as plain values (:func:`settings_dict`) and the
 per-arm facts and reductions of a whole sweep (:func:`summarise`, through the one analysis
 implementation, mbc_daq.core.analysis).
@@ -23,10 +23,12 @@ from mbc_daq.core.results import (
     SweepSummary,
     TrialRecord,
 )
-from mbc_plant.core.modal import in_plane_modes
+from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.plant import PlantModel
-from mbc_plant.core.rig import arm_case
-from mbc_profiles.core.profiles import M1Params, M2Params, M3Params, TrapezoidParams
+from mbc_plant.core.table2 import in_plane_f1_hz
+from mbc_profiles.core.families import MoveTask
+from mbc_profiles.core.motion import MotionProfile
+from mbc_profiles.core.profiles import ProfileDesign
 from mbc_profiles.core.trial import SweepSettings, TrialRun
 
 
@@ -34,30 +36,35 @@ def _finite_or_none(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def profile_params(params: M1Params | M2Params | M3Params | TrapezoidParams) -> dict[str, float]:
-    """A design's parameters under the names the analysis and reports use."""
-    return {k: float(v) for k, v in dataclasses.asdict(params).items()}
+def trapezoid_durations(profile: MotionProfile) -> tuple[float, float, float] | None:
+    """(t_a, t_c, t_d) of a trapezoidal design (the paper's families and TRAP); None for a
+    move that has no such durations."""
+    if isinstance(profile, ProfileDesign):
+        return profile.t_a_s, profile.t_c_s, profile.t_d_s
+    return None
 
 
-def record_from_run(run: TrialRun, *, bag: str | None = None) -> TrialRecord:
+def record_from_run(run: TrialRun, *, length_mm: int, bag: str | None = None) -> TrialRecord:
     """The record of a trial as the batch engine ran it (the graph adds its live figures)."""
-    design = run.trial.design
+    trial = run.trial
+    profile = trial.profile
     check = run.rig_check
     plant = run.plant
-    durations_ok = design.feasible
+    t_a, t_c, t_d = trapezoid_durations(profile) or (None, None, None)
     return TrialRecord(
-        trial_id=run.trial.trial_id,
-        arm=run.trial.arm_key,
-        length_mm=arm_case(run.trial.arm_key).length_mm,
-        family=design.family.value,
-        params=profile_params(design.params),
+        trial_id=trial.trial_id,
+        arm=trial.arm_key,
+        length_mm=length_mm,
+        family=trial.family,
+        params=dict(trial.params),
         status=STATUS_OK if run.feasible else STATUS_INFEASIBLE,
         feasible=run.feasible,
         reason=check.feasibility.reason,
-        t_a_s=design.t_a_s,
-        t_c_s=design.t_c_s,
-        t_d_s=design.t_d_s,
-        omega_max_radps=_finite_or_none(design.omega_max_radps) if durations_ok else None,
+        t_a_s=t_a,
+        t_c_s=t_c,
+        t_d_s=t_d,
+        omega_max_radps=(_finite_or_none(profile.omega_max_radps) if profile.feasible
+                         else None),
         peak_command_v=_finite_or_none(check.peak_command_v),
         rms_mps2=None if run.residual is None else run.residual.rms_mps2,
         saturation_count=run.saturation_count,
@@ -101,7 +108,8 @@ def settings_dict(settings: SweepSettings) -> dict[str, Any]:
 
 
 def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
-              plants: Mapping[str, PlantModel], design_f1_hz: Mapping[str, float],
+              plants: Mapping[str, PlantModel], arms: Mapping[str, ArmModel],
+              tasks: Mapping[str, MoveTask],
               sweep_id: str, engine: str, software: Mapping[str, str],
               missing_trials: Iterable[str] = ()) -> SweepSummary:
     """Attach references and reduction ratios (per arm) and the per-arm facts."""
@@ -112,18 +120,17 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
                                      is_reference=by_id[r.trial_id].is_reference,
                                      note=by_id[r.trial_id].note)
                  for r in records)
-    arms = []
+    summaries = []
     for arm_key, plant in plants.items():
-        arm = arm_case(arm_key)
+        arm, task = arms[arm_key], tasks[arm_key]
         ref = report.reference(arm_key) if any(r.arm == arm_key for r in records) else None
-        uncalibrated = in_plane_modes(arm.geometry,
-                                      joint_stiffness_nm_per_rad=plant.modes.joint_stiffness_nm_per_rad,
-                                      n_modes=1, n_elements=plant.n_elements)
-        arms.append(ArmSummary(
-            arm=arm_key, length_mm=arm.length_mm, theta_m_deg=math.degrees(arm.theta_m_rad),
-            t_m_s=arm.t_m_s, design_f1_hz=design_f1_hz[arm_key],
+        uncalibrated_hz = in_plane_f1_hz(arm, k_m=plant.modes.joint_stiffness_nm_per_rad,
+                                         n_elements=plant.n_elements)
+        summaries.append(ArmSummary(
+            arm=arm_key, length_mm=arm.length_mm, theta_m_deg=math.degrees(task.theta_m_rad),
+            t_m_s=task.t_m_s, design_f1_hz=task.design_f1_hz,
             plant_f1_hz=float(plant.modes.frequencies_hz[0]),
-            plant_f1_uncalibrated_hz=float(uncalibrated.frequencies_hz[0]),
+            plant_f1_uncalibrated_hz=uncalibrated_hz,
             plant_f1_calibrated_hz=(float(plant.modes.frequencies_hz[0])
                                     if plant.calibrated_to_f1_hz is not None else None),
             stiffness_scale=plant.modes.stiffness_scale,
@@ -133,5 +140,5 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
             reference_note="" if ref is None else ref.note))
     missing = tuple(missing_trials)
     return SweepSummary(sweep_id=sweep_id, engine=engine, software=dict(software),
-                        settings=settings_dict(settings), arms=tuple(arms), trials=rows,
+                        settings=settings_dict(settings), arms=tuple(summaries), trials=rows,
                         complete=not missing, missing_trials=missing)
