@@ -11,11 +11,14 @@ descriptor, wall-clock stamps, only an Imu topic) is read as `analyze` reads it:
 --topic, --t-m and --t-start first.
 
 Output: a table on stdout; --json FILE (fields in docs/IDENTIFY.md), --figure FILE.png (each
-arm's residual spectrum with the estimates, the design f1 and the plant f1 marked).
+arm's residual spectrum with the estimates, the design f1 and the plant f1 marked);
+--write-arm FILE.yaml: the arm file (base: --arm-file, else the bags' own arm definition)
+with the identified mode 1 as its calibration target and damping (mbc_daq.identify_arm),
+which sweeps take as it is.
 
 Exit status: 0 done; 1 a bag is missing, incomplete or cannot be identified (the reason is
 printed; the other bags are still reported), or no bag has a visible mode; 2 bad arguments,
-or bags that repeat a trial id.
+bags that repeat a trial id, or an arm that cannot be written as asked (nothing written).
 """
 
 from __future__ import annotations
@@ -43,6 +46,12 @@ from mbc_daq.core.modal_id import (
 )
 from mbc_daq.core.modal_psd import MAX_MODES, MIN_SNR_DB
 from mbc_daq.core.modal_window import CONFIDENCE, ModalIdError, ModeEstimate
+from mbc_daq.identify_arm import (
+    IdentifiedArm,
+    WriteArmError,
+    identified_arm,
+    identified_arm_document,
+)
 from mbc_daq.offline.bag_analysis import OfflineOptions
 from mbc_daq.offline.bag_identify import BagIdentification, IdentifyOptions, identify_bag
 from mbc_daq.offline.errors import DuplicateTrialError, OfflineAnalysisError
@@ -55,11 +64,14 @@ from mbc_daq.offline.sweep_analysis import (
     map_bags,
     read_sweep_metadata,
 )
+from mbc_plant.arm_files import load_arm_file
 from mbc_plant.cli_args import finite_number, integer
+from mbc_plant.core.arm_update import ArmUpdateError
+from mbc_plant.core.definition_io import DefinitionError
 from mbc_plant.sim_time import SimTimeError
 
-OUTPUT_VERSION = 1
-"""Version of the --json document (docs/IDENTIFY.md)."""
+OUTPUT_VERSION = 2
+"""Version of the --json document (docs/IDENTIFY.md; 2: arm_written)."""
 TOOL = "mbc_daq.identify"
 NO_ARM = "(no descriptor)"
 """The group of bags without a trial descriptor (a foreign recording belongs to no arm)."""
@@ -102,8 +114,50 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figure", dest="figure_path", type=Path, default=None,
                    help="also draw each arm's residual spectrum with the estimates, the "
                         "design f1 and the plant f1 into this PNG file")
+    p.add_argument("--write-arm", type=Path, default=None,
+                   help="write the identified arm file here (.yaml): the base arm with the "
+                        "identified mode 1 as calibration.mode1_target_hz and its damping")
+    p.add_argument("--arm-file", type=Path, default=None,
+                   help="base of --write-arm (default: the arm definition in the bags' "
+                        "descriptors)")
+    p.add_argument("--arm", default=None,
+                   help="the arm whose bags --write-arm uses, when the target holds several")
     add_jobs_arguments(p)
     return p
+
+
+def check_write_arm(args: argparse.Namespace) -> None:
+    """--write-arm's options, checked before any bag is read."""
+    if args.write_arm is None:
+        for flag, value in (("--arm-file", args.arm_file), ("--arm", args.arm)):
+            if value is not None:
+                raise WriteArmError(f"{flag} chooses the base of --write-arm; give --write-arm")
+        return
+    if args.write_arm.suffix.lower() not in (".yaml", ".yml"):
+        raise WriteArmError(f"--write-arm {args.write_arm}: an arm file is YAML; give a name "
+                            "ending in .yaml")
+    if args.arm_file is not None:
+        load_arm_file(args.arm_file)
+
+
+def arm_to_write(r: IdentifyResult, args: argparse.Namespace) -> IdentifiedArm:
+    """The identified arm of the chosen group (--arm, or the only one)."""
+    groups = {a.arm: a for a in r.arms}
+    names = ", ".join(groups)
+    if args.arm is not None:
+        if args.arm not in groups:
+            raise WriteArmError(f"--arm {args.arm}: no bags of that arm under {r.root} "
+                                f"(arms: {names or 'none'})")
+        group = groups[args.arm]
+    elif len(groups) == 1:
+        (group,) = groups.values()
+    else:
+        raise WriteArmError(f"--write-arm: {r.root} holds bags of {len(groups)} arms "
+                            f"({names}); choose one with --arm")
+    descriptors = [t.analysis.descriptor for t in group.trials
+                   if t.analysis.descriptor is not None]
+    return identified_arm(group=group.arm, modes=group.combined, descriptors=descriptors,
+                          arm_file=args.arm_file, source=r.root)
 
 
 @dataclass(frozen=True)
@@ -284,8 +338,8 @@ def _trial_doc(t: BagIdentification) -> dict[str, Any]:
             "estimates": [_estimate_doc(e) for e in w.estimates]}
 
 
-def result_document(r: IdentifyResult, *, options: OfflineOptions,
-                    how: IdentifyOptions) -> dict[str, Any]:
+def result_document(r: IdentifyResult, *, options: OfflineOptions, how: IdentifyOptions,
+                    arm_written: dict[str, Any] | None = None) -> dict[str, Any]:
     """The --json document (version OUTPUT_VERSION; docs/IDENTIFY.md)."""
     return {
         "version": OUTPUT_VERSION, "tool": TOOL, "target": r.root,
@@ -306,6 +360,7 @@ def result_document(r: IdentifyResult, *, options: OfflineOptions,
             "trials": [_trial_doc(t) for t in a.trials],
         } for a in r.arms],
         "problems": [{"bag": p.bag, "reason": p.reason} for p in r.problems],
+        "arm_written": arm_written,
     }
 
 
@@ -328,7 +383,8 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
         options = options_from_args(args)
         how = IdentifyOptions(min_snr_db=args.min_snr_db, max_modes=args.max_modes,
                               confidence=args.confidence)
-    except (OfflineAnalysisError, SimTimeError) as error:
+        check_write_arm(args)
+    except (OfflineAnalysisError, SimTimeError, WriteArmError, DefinitionError) as error:
         print(f"identify: {error}", file=err)
         return EXIT_USAGE
     if args.figure_path is not None and args.figure_path.suffix.lower() != ".png":
@@ -352,10 +408,26 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
     except (OfflineAnalysisError, BagError) as error:
         print(f"identify: {error}", file=err)
         return EXIT_BAG_PROBLEM
+    written: dict[str, Any] | None = None
+    if args.write_arm is not None:
+        try:
+            arm = arm_to_write(result, args)
+            args.write_arm.parent.mkdir(parents=True, exist_ok=True)
+            args.write_arm.write_text(arm.text, encoding="utf-8")
+        except (WriteArmError, DefinitionError, ArmUpdateError, OSError) as error:
+            print(f"identify: {error}", file=err)
+            return EXIT_USAGE
+        written = identified_arm_document(arm, path=args.write_arm)
     if args.json_path != "-":
         print(format_result(result, confidence=how.confidence), file=out)
+        if written is not None:
+            print(f"identified arm file: {args.write_arm} ({written['arm']}: mode-1 target "
+                  f"{written['mode1_target_hz']:.6g} Hz, damping × "
+                  f"{written['damping_factor']:.4g}, from the {written['estimator']} "
+                  "combination)", file=out)
     if args.json_path is not None:
-        _write_json(args.json_path, result_document(result, options=options, how=how), out)
+        _write_json(args.json_path, result_document(result, options=options, how=how,
+                                                    arm_written=written), out)
     if args.figure_path is not None and result.arms:
         # imported here: matplotlib adds ~0.9 s and ~30 MB to every identify; only --figure
         # needs it (tests/foundation/test_layering.py)

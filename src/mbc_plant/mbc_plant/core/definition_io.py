@@ -4,7 +4,8 @@ One reader for both file kinds, so every message has the same form: the field's 
 its value, the unit and the allowed range (``plies[2].thickness_m = -0.001 m must be > 0``),
 a missing field by its path and unit, and unknown keys refused with the allowed ones listed.
 YAML is read with ``yaml.safe_load``; a text that is not YAML, or not a mapping, is refused
-with the parser's line and column. :func:`differences` lists the field paths two plain
+with the parser's line and column; :func:`definition_yaml` writes one (a calibrated arm).
+:func:`differences` lists the field paths two plain
 definitions (nested dicts and lists) differ at, for resume's refusal.
 """
 
@@ -35,6 +36,16 @@ def load_yaml_mapping(text: str, *, source: str) -> dict[str, Any]:
         raise DefinitionError(f"{source}: not a YAML mapping of fields (got "
                               f"{type(data).__name__}); see docs/ARM_AND_TASK_FILES.md")
     return data
+
+
+def definition_yaml(mapping: Mapping[str, Any], *, header: Sequence[str] = ()) -> str:
+    """A definition's text: ``header`` as comment lines, then the mapping as YAML (keys in
+    their order, floats as repr with an exponent's sign, so :func:`load_yaml_mapping` reads
+    back the very values; the strict readers then take it as any hand-written file)."""
+    body = yaml.safe_dump(dict(mapping), sort_keys=False, default_flow_style=None,
+                          allow_unicode=True, width=96)
+    comments = "".join(f"# {line}\n" if line else "#\n" for line in header)
+    return comments + body
 
 
 def _fmt(x: float) -> str:

@@ -46,9 +46,11 @@ and whether the measurement lies outside it (then no value of θ in the range ex
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -57,12 +59,14 @@ from scipy.stats import chi2, spearmanr
 
 from mbc_daq.core.analysis import ReferenceRule, TrialMeasurement, reduction_table
 from mbc_plant.core.arm_model import ArmModel
+from mbc_plant.core.definition_io import DefinitionError
 from mbc_plant.core.modal import calibrate_stiffness_scale, in_plane_modes
 from mbc_plant.core.plant import PlantModel, simulate
 from mbc_plant.core.rig import ArmGeometry
 from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.results_table import REDUCTION, RMS, ResultsTable
+from mbc_profiles.core.task import TaskDefinition, task_from_mapping
 from mbc_profiles.core.trial import (
     SweepSettings,
     TrialPlan,
@@ -184,6 +188,24 @@ def time_scaled_command(volts_v: FloatArray, *, scale: float, n_ticks: int) -> F
     return np.asarray(np.diff(theta), dtype=np.float64)
 
 
+def time_scaled_task(base: Mapping[str, Any], *, scale: float, design_f1_hz: float,
+                     source: str = "calibrated task") -> tuple[dict[str, Any], TaskDefinition]:
+    """A task file's mapping whose designs are the base task's motions run ``scale`` times
+    slower: t_m · s against the design f1 / s (every family's durations are t_m or 1 / f1
+    times its parameters, so each trial moves θ(t / s): time_scaled_command's motion, then
+    quantised by the sweep's DAC), and the strict reader's TaskDefinition of it.
+    ``design_f1_hz``: the base task's design f1 as the sweep resolved it."""
+    if not (math.isfinite(scale) and scale > 0.0):
+        raise CalibrationError(f"scale = {scale!r} must be finite and > 0")
+    out = copy.deepcopy(dict(base))
+    out["t_m_s"] = float(base["t_m_s"]) * scale
+    out["design_f1_hz"] = design_f1_hz / scale
+    try:
+        return out, task_from_mapping(out, source=source)
+    except DefinitionError as err:
+        raise CalibrationError(str(err)) from None
+
+
 def impulse_response(plant: PlantModel, n_ticks: int) -> FloatArray:
     """The sensor's bending specific force (m/s² per V) after a one-tick unit command."""
     command = np.zeros(n_ticks)
@@ -255,6 +277,28 @@ class LinearTwin:
         force = _convolve(volts, self._response(stiffness_scale, volts.shape[1]))
         rms = residual_rms_of_trials(self.ids, force, t_m_s=t_m, settings=settings)
         return {tid: float(v) for tid, v in zip(self.ids, rms, strict=True)}
+
+
+    def floor_rms(self, trial_id: str, *, time_scale: float = 1.0) -> float:
+        """The residual RMS of this trial's G-Link reading a plant at rest (noise and 12-bit
+        quantisation only): the sensor floor of SPEC §7, with the trial's own noise seed."""
+        settings = self.target.settings
+        t_m = self.t_m_s * time_scale
+        n = trial_tick_count(t_m_s=t_m, t_r_s=settings.t_r_s,
+                             control_rate_hz=settings.rig.control_rate_hz)
+        rms = residual_rms_of_trials([trial_id], np.zeros((1, n)), t_m_s=t_m, settings=settings)
+        return float(rms[0])
+
+
+def twin_point(target: CalibrationTarget, parameter: str, value: float) -> tuple[float, float]:
+    """(bending-stiffness factor, time scale) of the twin at a reported parameter value: the
+    plant calibrated to that f1 (plant-f1), or the arm's own plant with the motion run at
+    that time scale (time-scale)."""
+    if parameter == "plant-f1":
+        return target.stiffness_scale(value), 1.0
+    if parameter == "time-scale":
+        return target.nominal_stiffness_scale, value
+    raise CalibrationError(f"parameter = {parameter!r}; known: {', '.join(PARAMETERS)}")
 
 
 def model_values(rms: Mapping[str, float], *, target: CalibrationTarget, quantity: str,
@@ -526,4 +570,4 @@ def _engine_check(twin: LinearTwin, target: CalibrationTarget, *, ids: Sequence[
 __all__ = ["PARAMETERS", "Agreement", "Calibration", "CalibrationError", "CalibrationTarget",
            "FitOptions", "LinearTwin", "Parameter", "Unexplained", "calibrate",
            "impulse_response", "model_values", "residuals",
-           "time_scaled_command"]
+           "time_scaled_command", "time_scaled_task", "twin_point"]
