@@ -9,6 +9,7 @@ itself. Scans are short (9 values over 5–8 Hz) to keep the tests fast; the CLI
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -20,6 +21,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mbc_plant.arm_files import load_arm_file, paper_arm
 from mbc_profiles.calibrate import calibration_target, main
 from mbc_profiles.core.calibration import (
     CalibrationError,
@@ -28,7 +30,8 @@ from mbc_profiles.core.calibration import (
     calibrate,
     time_scaled_command,
 )
-from mbc_profiles.core.doe import DoeGrid, paper_r_n
+from mbc_profiles.core.doe import DoeGrid, grid_trials, paper_r_n
+from mbc_profiles.core.recommendation import recommend
 from mbc_profiles.core.results_table import (
     RMS,
     ResultsTableError,
@@ -36,8 +39,11 @@ from mbc_profiles.core.results_table import (
     table_csv,
 )
 from mbc_profiles.core.trial import SweepSettings, run_trial
+from mbc_profiles.paper_design import move_task, paper_task
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep_batch import main as sweep_batch_main
+from mbc_profiles.task_files import load_task_file
 
 TARGET = calibration_target(arm="L363")
 IDS = [t.trial_id for t in TARGET.trials]
@@ -169,7 +175,8 @@ def test_the_cli_lists_what_no_value_explains(at_5_8: dict[str, Any], tmp_path: 
                           "--scan-points", "9", "--no-engine-check", "--json", json_path)
     assert code == 0, err
     doc = json.loads(json_path.read_text())
-    assert doc["version"] == 1 and doc["tool"] == "mbc_profiles.calibrate"
+    assert doc["version"] == 2 and doc["tool"] == "mbc_profiles.calibrate"
+    assert doc["written"] == {} and doc["recommendation"]["candidates"] == 87
     assert doc["parameter"] == "plant-f1" and doc["unit"] == "Hz"
     assert doc["quantity"] == "reduction_pct" and len(doc["trials"]) == 8
     (bad,) = doc["unexplained"]
@@ -237,3 +244,124 @@ def test_bad_options_exit_2() -> None:
     assert code == 2 and "give --arm (a shipped arm) or --arm-file" in err
     code, _, err = _cli("--results", "/nonexistent.csv", "--arm", "L363")
     assert code == 2 and "/nonexistent.csv: cannot be read" in err
+
+
+SMALL_TASK = """task_file_version: 1
+arm: L363
+theta_m_deg: 60
+t_m_s: 1.0
+t_r_s: 3.0
+design_f1_hz: 6.839
+families:
+  M1: {r_z: [1], zeta: [0.1], r_c: [0, 2]}
+  M2: {r_n: [1, 2.5]}
+"""
+"""The reference candidates of L363 and two Modification-2 designs (a small sweep)."""
+
+
+def _m2_csv(at_5_8: dict[str, Any], tmp_path: Path) -> Path:
+    path = tmp_path / "m2.csv"
+    path.write_text(table_csv({tid: r.reduction_pct for tid, r in at_5_8.items()
+                               if "-M2-" in tid}, quantity="reduction_pct"))
+    return path
+
+
+def test_the_calibrated_arm_file_reproduces_the_table_in_a_sweep(at_5_8: dict[str, Any],
+                                                                 tmp_path: Path) -> None:
+    """--write-arm: the shipped L363 file with the fitted f1 as its mode-1 target (nothing
+    else changed) loads with the strict reader; sweep_batch on it gives the hidden 5.8 Hz
+    table's reductions (the engine at the hidden f1) to 0.05 points; calibrate takes it as
+    --arm-file, and the twin as it is then agrees already (before = the written f1)."""
+    arm_path = tmp_path / "L363-calibrated.yaml"
+    json_path = tmp_path / "cal.json"
+    code, out, err = _cli("--results", _m2_csv(at_5_8, tmp_path), "--arm", "L363", "--low", "5",
+                          "--high", "8", "--scan-points", "9", "--no-engine-check",
+                          "--write-arm", arm_path, "--json", json_path)
+    assert code == 0, err
+    doc = json.loads(json_path.read_text())
+    assert doc["version"] == 2 and doc["written"] == {"arm": str(arm_path)}
+    assert f"calibrated arm file: {arm_path}" in out
+    arm = load_arm_file(arm_path)
+    assert arm.calibrate_f1_hz == doc["best"] == pytest.approx(5.8, rel=0.01)
+    assert dataclasses.replace(arm, calibrate_f1_hz=6.85) == paper_arm("L363")
+    task_path = tmp_path / "task.yaml"
+    task_path.write_text(SMALL_TASK)
+    batch = tmp_path / "batch"
+    assert sweep_batch_main(["--arm-file", str(arm_path), "--task-file", str(task_path),
+                             "--no-report", "--output-dir", str(batch)]) == 0
+    summary = json.loads((batch / "summary.json").read_text())
+    for trial in summary["trials"]:
+        assert trial["reduction_pct"] == pytest.approx(
+            at_5_8[trial["trial_id"]].reduction_pct, abs=0.05), trial["trial_id"]
+    again = calibrate(parse_results_table(_m2_csv(at_5_8, tmp_path).read_text(), source="m2",
+                                          known_ids=IDS),
+                      calibration_target(arm_file=arm_path),
+                      options=FitOptions(low=5.5, high=6.1, scan_points=5, engine_check=False))
+    assert again.before.value == pytest.approx(doc["best"], rel=1e-9)
+    assert again.before.mean_abs_error < 0.1 and again.before.spearman_rho == pytest.approx(1.0)
+
+
+def test_the_recommendation_is_the_best_worst_case_design(at_5_8: dict[str, Any]) -> None:
+    """Every design of the task run at the fit's best value and interval ends; the
+    recommended one is its family's best and has the largest worst case; the batch engine
+    (stepped plant at the fitted f1) gives its reduction; the sensor floor is ≈ 0.004 m/s²
+    (SPEC §7)."""
+    c = _fit({tid: r.reduction_pct for tid, r in at_5_8.items() if "-M2-" in tid},
+             options=dataclasses.replace(FAST, engine_check=False))
+    r = recommend(TARGET, c)
+    assert r.values == (c.interval[0], c.best, c.interval[1])
+    assert r.candidates + len(r.infeasible) == len(TARGET.trials) == 88
+    assert [s.family for s in r.best_per_family] == ["M1", "M2", "M3"]
+    rec = r.recommended
+    assert rec in r.best_per_family
+    assert rec.worst_reduction_pct == max(s.worst_reduction_pct for s in r.best_per_family)
+    assert rec.worst_reduction_pct <= rec.reduction_pct and rec.rms_mps2 <= rec.max_rms_mps2
+    plant = TARGET.build_plant(TARGET.stiffness_scale(c.best))
+    by_id = {t.trial_id: t for t in TARGET.trials}
+    rms = {tid: run_trial(by_id[tid], plant=plant, settings=TARGET.settings).residual
+           for tid in (rec.trial_id, "L363-M1-rz1-z0.1-rc0", "L363-M1-rz1-z0.1-rc2")}
+    ref = max(v.rms_mps2 for tid, v in rms.items() if v is not None and tid != rec.trial_id)
+    engine = rms[rec.trial_id]
+    assert engine is not None
+    assert 100.0 * (ref - engine.rms_mps2) / ref == pytest.approx(rec.reduction_pct, abs=1e-6)
+    assert 0.003 < r.floor_rms_mps2 < 0.006
+
+
+def test_a_time_scale_fit_writes_the_task_the_rig_executed(at_5_8: dict[str, Any],
+                                                           tmp_path: Path) -> None:
+    """--fit time-scale --write-task: t_m · s against f1 / s; every design of the written task
+    is the shipped one's motion run s times slower, ω'(s t) = ω(t) / s (same trial ids)."""
+    task_path = tmp_path / "L363-task.yaml"
+    json_path = tmp_path / "cal.json"
+    code, _, err = _cli("--results", _m2_csv(at_5_8, tmp_path), "--arm", "L363", "--fit",
+                        "time-scale", "--low", "0.75", "--high", "1.1", "--scan-points", "9",
+                        "--write-task", task_path, "--json", json_path)
+    assert code == 0, err
+    s = json.loads(json_path.read_text())["best"]
+    task = load_task_file(task_path)
+    shipped = paper_task("L363")
+    assert task.t_m_s == pytest.approx(s * shipped.t_m_s, rel=1e-12)
+    assert task.design_f1_hz == pytest.approx(6.839 / s, rel=1e-12)
+    assert task.grid == shipped.grid and task.theta_m_deg == shipped.theta_m_deg
+    old = {t.trial_id: t for t in TARGET.trials}
+    new = {t.trial_id: t for t in grid_trials("L363", task=move_task(task), grid=task.grid,
+                                              families=task.families)}
+    assert new.keys() == old.keys()
+    t = np.linspace(0.0, shipped.t_m_s, 401)
+    for tid in ("L363-M1-rz2-z0.3-rc2", "L363-M2-rn1.5", "L363-M3-rz1-z0.5"):
+        np.testing.assert_allclose(new[tid].profile.omega_radps(s * t),
+                                   old[tid].profile.omega_radps(t) / s, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--write-task", "t.yaml"], "--write-task: a plant-f1 fit changes the arm, not the task; "
+                                 "give --write-arm"),
+    (["--fit", "time-scale", "--write-arm", "a.yaml"],
+     "--write-arm: a time-scale fit changes the task, not the arm; give --write-task"),
+    (["--write-arm", "a.txt"], "--write-arm a.txt: an arm or task file is YAML"),
+])
+def test_a_file_the_fit_does_not_change_is_refused(args: list[str], message: str,
+                                                   tmp_path: Path) -> None:
+    code, out, err = _cli("--results", tmp_path / "never-read.csv", "--arm", "L363", *args)
+    assert code == 2 and message in err and not out
+    assert not any(tmp_path.iterdir())
