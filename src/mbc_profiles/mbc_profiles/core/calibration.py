@@ -42,6 +42,12 @@ mean absolute residual. **Unexplained trials**: those whose residual at the best
 exceeds max(3 × its robust scale (1.4826 × MAD), ``tolerance``), each with the model's
 *linear bound*: the range of values the model takes for that trial over the whole scan,
 and whether the measurement lies outside it (then no value of θ in the range explains it).
+
+**What a fit changes.** A plant-f1 fit changes the arm (its calibration target: the CLI
+writes the arm file); a time-scale fit changes the task: :func:`time_scaled_task` is the task
+whose designs are the executed motions (t_m · s against the design f1 / s).
+:func:`twin_point` puts the twin at a reported value (mbc_profiles.core.recommendation runs
+every design there); :meth:`LinearTwin.floor_rms` is the sensor floor of a trial.
 """
 
 from __future__ import annotations
