@@ -84,17 +84,35 @@ def _ns(t_s: npt.NDArray[np.float64] | float) -> npt.NDArray[np.int64]:
     return np.asarray(np.rint(np.asarray(t_s, dtype=np.float64) * 1e9), dtype=np.int64)
 
 
-def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
-                 sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
-                 cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
-                 padtype: PadType = "odd", padlen: int | None = None) -> ResidualRms:
-    """RMS of the zero-phase filtered bending acceleration over [t_m, t_m + t_r)."""
+@dataclass(frozen=True, eq=False)
+class ResidualWindow:
+    """The residual of one trial: the zero-phase filtered bending acceleration y in the
+    window t_m ≤ t < t_m + t_r (what the RMS, the residual metrics and the modal
+    identification are all computed over)."""
+
+    t_s: npt.NDArray[np.float64]
+    y: npt.NDArray[np.float64]
+    t_m_s: float
+    t_r_s: float
+    sample_rate_hz: float
+    n_record: int
+    """Samples in the filtered record 0 ≤ t < t_m + t_r."""
+
+
+def residual_window(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
+                    sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
+                    cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
+                    padtype: PadType = "odd", padlen: int | None = None) -> ResidualWindow:
+    """Steps 1–3 of the module doc: the filtered bending acceleration over [t_m, t_m + t_r).
+
+    ``accel_bending_mps2`` may also be (n, k): k records sampled at the same instants t_s,
+    filtered column by column (y is then (n_window, k))."""
     t = np.asarray(t_s, dtype=np.float64)
     a = np.asarray(accel_bending_mps2, dtype=np.float64)
-    if t.ndim != 1 or a.shape != t.shape:
+    if t.ndim != 1 or a.ndim not in (1, 2) or a.shape[0] != t.shape[0]:
         raise AnalysisError(
             f"t_s (shape {t.shape}) and accel_bending_mps2 (shape {a.shape}) must be 1-D "
-            "and of equal length")
+            "(or n × k) and of equal length")
     if not (math.isfinite(t_m_s) and t_m_s >= 0.0):
         raise AnalysisError(f"t_m_s = {t_m_s!r} must be finite and ≥ 0 s")
     if not (math.isfinite(t_r_s) and t_r_s > 0.0):
@@ -103,41 +121,6 @@ def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s
         raise AnalysisError("t_s must be finite and strictly increasing")
     if not np.all(np.isfinite(a)):
         raise AnalysisError("accel_bending_mps2 has non-finite values")
-    t_win, yw, n_record = _filtered_window(t, a, t_m_s=t_m_s, sample_rate_hz=sample_rate_hz,
-                                           t_r_s=t_r_s, cutoff_hz=cutoff_hz, order=order,
-                                           padtype=padtype, padlen=padlen)
-    return ResidualRms(
-        rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=t_m_s, t_r_s=t_r_s,
-        n_record=n_record, n_window=int(yw.shape[0]),
-        window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]),
-        metrics=residual_metrics(t_win, yw, t_m_s=t_m_s, sample_rate_hz=float(sample_rate_hz)))
-
-
-def residual_window(t_s: npt.ArrayLike, accel_mps2: npt.ArrayLike, *, t_m_s: float,
-                    sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
-                    cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
-                    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """(t, y) of the residual window: steps 1–3 of the module docstring, whose RMS
-    :func:`residual_rms` takes. ``accel_mps2`` may be (n,) or (n, k): k records on the same
-    time stamps, filtered column by column (every step is linear in the record, so the
-    window of a sum of records is the sum of their windows)."""
-    t = np.asarray(t_s, dtype=np.float64)
-    a = np.asarray(accel_mps2, dtype=np.float64)
-    if t.ndim != 1 or a.ndim not in (1, 2) or a.shape[0] != t.shape[0]:
-        raise AnalysisError(
-            f"t_s (shape {t.shape}) must be 1-D and accel_mps2 (shape {a.shape}) (n,) or "
-            "(n, k) with n = len(t_s)")
-    t_win, y, _ = _filtered_window(t, a, t_m_s=t_m_s, sample_rate_hz=sample_rate_hz,
-                                   t_r_s=t_r_s, cutoff_hz=cutoff_hz, order=order,
-                                   padtype="odd", padlen=None)
-    return t_win, y
-
-
-def _filtered_window(t: npt.NDArray[np.float64], a: npt.NDArray[np.float64], *, t_m_s: float,
-                     sample_rate_hz: float, t_r_s: float, cutoff_hz: float, order: int,
-                     padtype: PadType, padlen: int | None
-                     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], int]:
-    """Cut to the record, filter zero-phase, keep the window: (t, y, samples in the record)."""
     t_ns = _ns(t)
     m_ns = int(_ns(t_m_s))
     end_ns = int(_ns(t_m_s + t_r_s))
@@ -149,11 +132,40 @@ def _filtered_window(t: npt.NDArray[np.float64], a: npt.NDArray[np.float64], *, 
     y = zero_phase_lowpass(a[in_record], design=design, padtype=padtype, padlen=padlen)
     t_rec = t_ns[in_record]
     in_window = t_rec >= m_ns
-    n_window = int(np.count_nonzero(in_window))
-    if n_window == 0:
+    if not in_window.any():
         raise AnalysisError(
             f"no samples in the residual window {t_m_s:g} ≤ t < {t_m_s + t_r_s:g} s")
-    return t[in_record][in_window], y[in_window], int(y.shape[0])
+    return ResidualWindow(t_s=t[in_record][in_window], y=y[in_window], t_m_s=t_m_s,
+                          t_r_s=t_r_s, sample_rate_hz=float(sample_rate_hz),
+                          n_record=int(y.shape[0]))
+
+
+def window_rms(window: ResidualWindow) -> ResidualRms:
+    """Step 4 of the module doc, and the residual metrics of the same window."""
+    yw, t_win = window.y, window.t_s
+    return ResidualRms(
+        rms_mps2=float(np.sqrt(np.mean(yw * yw))), t_m_s=window.t_m_s, t_r_s=window.t_r_s,
+        n_record=window.n_record, n_window=int(yw.shape[0]),
+        window_first_s=float(t_win[0]), window_last_s=float(t_win[-1]),
+        metrics=residual_metrics(t_win, yw, t_m_s=window.t_m_s,
+                                 sample_rate_hz=window.sample_rate_hz))
+
+
+def window_rms_columns(window: ResidualWindow) -> npt.NDArray[np.float64]:
+    """Step 4 for each column of an (n_window, k) window: k residual RMS values."""
+    y = window.y
+    return np.asarray(np.sqrt(np.mean(y * y, axis=0)), dtype=np.float64)
+
+
+def residual_rms(t_s: npt.ArrayLike, accel_bending_mps2: npt.ArrayLike, *, t_m_s: float,
+                 sample_rate_hz: float, t_r_s: float = DEFAULT_RESIDUAL_TIME_S,
+                 cutoff_hz: float = POSTPROCESS_CUTOFF_HZ, order: int = POSTPROCESS_ORDER,
+                 padtype: PadType = "odd", padlen: int | None = None) -> ResidualRms:
+    """RMS of the zero-phase filtered bending acceleration over [t_m, t_m + t_r)."""
+    return window_rms(residual_window(t_s, accel_bending_mps2, t_m_s=t_m_s,
+                                      sample_rate_hz=sample_rate_hz, t_r_s=t_r_s,
+                                      cutoff_hz=cutoff_hz, order=order, padtype=padtype,
+                                      padlen=padlen))
 
 
 @functools.lru_cache(maxsize=32)

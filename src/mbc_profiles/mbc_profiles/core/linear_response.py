@@ -99,9 +99,9 @@ def linear_residual(basis_volts: FloatArray, *, t_m_s: float, plant: PlantModel,
         analog.append(samples.accel_analog_mps2[:, 0])
         t_s = samples.t_true_s
     assert t_s is not None
-    _, window = residual_window(t_s, np.column_stack(analog), t_m_s=t_m_s,
-                                sample_rate_hz=config.sample_rate_hz, t_r_s=settings.t_r_s,
-                                cutoff_hz=settings.cutoff_hz, order=settings.filter_order)
+    window = residual_window(t_s, np.column_stack(analog), t_m_s=t_m_s,
+                             sample_rate_hz=config.sample_rate_hz, t_r_s=settings.t_r_s,
+                             cutoff_hz=settings.cutoff_hz, order=settings.filter_order).y
     return LinearResidual(t_m_s=t_m_s, n_ticks=n_ticks, window=window)
 
 

@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from mbc_daq.core.analysis import ReferenceRule
 from mbc_plant.core.definition_io import DefinitionError, Section, load_yaml_mapping
 from mbc_profiles.core.doe import (
     GRID_BOUNDS,
@@ -60,6 +61,12 @@ class TaskDefinition:
     @property
     def theta_m_rad(self) -> float:
         return math.radians(self.theta_m_deg)
+
+    @property
+    def reference_rule(self) -> ReferenceRule:
+        """The task's reference as the analysis selects it (M1 at r_z, ζ; SPEC §3)."""
+        return ReferenceRule(family="M1", params=(("r_z", self.reference_r_z),
+                                                  ("zeta", self.reference_zeta)))
 
 
 def _grid_values(s: Section, key: str, *, family: str) -> tuple[float, ...]:
