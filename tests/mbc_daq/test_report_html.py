@@ -39,8 +39,9 @@ NO_HISTORY = "L363-M2-rn0.5"  # its history source fails: the report must go on
 NEW_FIGURES = ("L363-M1-reduction", "L363-M2-reduction", "L363-M3-reduction", "L363-overlay",
                "L363-spectrum", "L500-M2-reduction")
 # L363: 3 families × (RMS, reduction), 3 histories (reference, best M1, best M3; best M2 has
-# none), overlay, spectrum, voltage; L500 (no reference, so no best): M2's two figures.
-EXPECTED_FIGURES = 3 * 2 + 3 + 3 + 2
+# none), overlay, spectrum, voltage; L500 (no reference, so ranked by RMS alone): M2's two
+# figures, the best M2's history, spectrum and voltage (no overlay: no reference to overlay).
+EXPECTED_FIGURES = 3 * 2 + 3 + 3 + 2 + 3
 # hover boxes: every trial in each panel of the heatmaps (M1: 4 × 2, M3: 2 × 2) and lines
 # (L363 M2: 3 × 2, L500 M2: 2 × 2)
 EXPECTED_HOTSPOTS = 8 + 4 + 6 + 4
