@@ -155,6 +155,7 @@ class AnalyzerNode(RigNode):
 
     def prepare_trial(self, descriptor: TrialDescriptor, cdr_bytes: bytes) -> None:
         self._close_recording("superseded by a new trial")
+        self._reductions.check(descriptor)  # a bad reference rule: ready ERROR, not a fault
         writer = Rosbag2McapWriter(
             Path(descriptor.bag_dir), compression=self._compression,  # type: ignore[arg-type]
             definitions=self._definitions, overwrite=self._overwrite, fsync=self._fsync)

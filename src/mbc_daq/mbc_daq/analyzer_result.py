@@ -23,9 +23,11 @@ import numpy as np
 
 from mbc_daq.core.analysis import (
     AnalysisError,
+    ReferenceRule,
     TrialMeasurement,
     reduction_table,
     residual_rms,
+    rule_from_json,
 )
 from mbc_plant.rig_reports import GLinkProgress, Metrics, PlantStatus, TrialResult
 from mbc_plant.sim_time import NS_PER_S, stamps_to_s
@@ -69,6 +71,13 @@ class LiveReductions:
     def __init__(self) -> None:
         self._sweep_id: str | None = None
         self._measurements: dict[str, TrialMeasurement] = {}
+        self._rules: dict[str, ReferenceRule] = {}
+
+    @staticmethod
+    def check(descriptor: TrialDescriptor) -> ReferenceRule:
+        """The trial's arm's reference rule (AnalysisError naming the field if it is bad)."""
+        return rule_from_json(descriptor.reference_rule,
+                              where=f"trial {descriptor.trial_id} reference_rule")
 
     def add(self, descriptor: TrialDescriptor, *, rms_mps2: float | None,
             saturation_count: int) -> tuple[float | None, str | None]:
@@ -77,10 +86,12 @@ class LiveReductions:
         if d.sweep_id != self._sweep_id:
             self._sweep_id = d.sweep_id
             self._measurements = {}
+            self._rules = {}
         self._measurements[d.trial_id] = TrialMeasurement(
             trial_id=d.trial_id, arm=d.arm, family=d.family, params=dict(d.params),
             rms_mps2=rms_mps2, saturation_count=saturation_count)
-        report = reduction_table(self._measurements.values())
+        self._rules[d.arm] = self.check(d)
+        report = reduction_table(self._measurements.values(), arm_rules=self._rules)
         row = next(r for r in report.rows if r.trial_id == d.trial_id)
         return row.reduction_pct, report.reference(d.arm).trial_id
 

@@ -28,8 +28,10 @@ from typing import Any
 from mbc_plant.core.arm_model import ArmModel, ArmModelError, arm_from_json
 from mbc_plant.core.rig import AnalogOutput, HarmonicDrive, Rig, ServoDrive
 
-DESCRIPTOR_VERSION = 2
-"""2: the arm and task definitions travel (arm_definition, task_definition; issue 11)."""
+DESCRIPTOR_VERSION = 3
+"""2: the arm and task definitions travel (arm_definition, task_definition; issue 11).
+3: the move's own definition (profile_definition: a trajectory's samples) and the arm's
+reference rule (reference_rule) travel too."""
 NONE_TEXT = "none"
 
 LEVEL_OK = 0
@@ -95,6 +97,15 @@ class TrialDescriptor:
     bag_dir: str
     rig: Rig = field(default_factory=Rig)
     """Output, servo and gearbox; its control rate is ``control_rate_hz``."""
+    profile_definition: str = "{}"
+    """A move defined by data rather than by ``params`` (the trajectory family: its samples,
+    mbc_profiles.core.trajectory.TrajectorySamples.to_dict) as JSON, floats exactly
+    (repr); '{}' for a family of parameters. mbc_profiles.trial_msg.trial_from_descriptor
+    rebuilds the trial's move from family, params, the move fields and this."""
+    reference_rule: str = "{}"
+    """The rule that picks this trial's arm's reference (mbc_daq.core.analysis.rule_to_mapping:
+    the task file's r_z, ζ, the sweep's reference:=none or named trial) as JSON; '{}' = not
+    stated (the paper's rule). Offline analysis of the bags applies it."""
 
     def __post_init__(self) -> None:
         if not self.trial_id:
@@ -125,12 +136,8 @@ class TrialDescriptor:
         if self.arm_model.key != self.arm:
             raise DescriptorError(f"arm_definition names arm {self.arm_model.key!r}, not "
                                   f"arm = {self.arm!r}")
-        try:
-            task = json.loads(self.task_definition)
-        except json.JSONDecodeError as err:
-            raise DescriptorError(f"task_definition is not JSON: {err}") from None
-        if not isinstance(task, dict):
-            raise DescriptorError("task_definition must be a JSON object")
+        for name in ("task_definition", "profile_definition", "reference_rule"):
+            json_object(self, name)
 
     @functools.cached_property
     def arm_model(self) -> ArmModel:
@@ -139,6 +146,10 @@ class TrialDescriptor:
             return arm_from_json(self.arm_definition, source="descriptor arm_definition")
         except ArmModelError as err:
             raise DescriptorError(str(err)) from None
+
+    def json_field(self, name: str) -> dict[str, Any]:
+        """A JSON-object field (task_definition, profile_definition, reference_rule) parsed."""
+        return json_object(self, name)
 
     # -- codec -------------------------------------------------------------------------------
 
@@ -235,6 +246,17 @@ class TrialDescriptor:
         if not isinstance(data, dict):
             raise DescriptorError(f"{text[:40]!r}… is not a JSON object")
         return cls.from_mapping(data)
+
+
+def json_object(descriptor: TrialDescriptor, name: str) -> dict[str, Any]:
+    """The field ``name`` of a descriptor parsed as a JSON object (DescriptorError naming it)."""
+    try:
+        value = json.loads(getattr(descriptor, name))
+    except json.JSONDecodeError as err:
+        raise DescriptorError(f"{name} is not JSON: {err}") from None
+    if not isinstance(value, dict):
+        raise DescriptorError(f"{name} must be a JSON object")
+    return value
 
 
 def _text(value: Any) -> str:

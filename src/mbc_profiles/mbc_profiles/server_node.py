@@ -77,6 +77,9 @@ from mbc_profiles.server_params import (
     STANDALONE_PARAMETERS,
     T_R_S,
     TASK_FILE,
+    TRAJECTORY,
+    TRAJECTORY_JOINT,
+    TRAJECTORY_TOPIC,
     TRIAL_ID,
     TRIAL_TIMEOUT_S,
     WINDOW,
@@ -84,6 +87,7 @@ from mbc_profiles.server_params import (
 )
 from mbc_profiles.server_ticks import TickPublisher
 from mbc_profiles.sweep.plan import TrialJob, TrialOutcome
+from mbc_profiles.trial_msg import trial_from_descriptor
 
 POLL_S = 0.01
 
@@ -122,7 +126,10 @@ class ProfileServer(ShutdownSafeNode):
             self.standalone = StandaloneJob(
                 trial_id=values[TRIAL_ID.name], arm_file=values[ARM_FILE.name],
                 task_file=values[TASK_FILE.name], output_dir=values[OUTPUT_DIR.name],
-                t_r_s=values[T_R_S.name], noise_seed=values[NOISE_SEED.name])
+                t_r_s=values[T_R_S.name], noise_seed=values[NOISE_SEED.name],
+                trajectory=values[TRAJECTORY.name],
+                trajectory_joint=values[TRAJECTORY_JOINT.name],
+                trajectory_topic=values[TRAJECTORY_TOPIC.name])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         stream, event = rt.stream_qos(), rt.event_qos()
@@ -182,7 +189,9 @@ class ProfileServer(ShutdownSafeNode):
                                   "outcome")
         self._job = job
         self._future = Future()
-        self._stream = CommandStream(job.trial.profile, rig=job.rig, t_r_s=job.t_r_s)
+        # the move the descriptor describes, rebuilt (what every node and bag can rebuild)
+        trial = trial_from_descriptor(job.descriptor)
+        self._stream = CommandStream(trial.profile, rig=job.rig, t_r_s=job.t_r_s)
         if self._stream.n_ticks != job.descriptor.n_ticks:
             raise ValueError(f"descriptor n_ticks = {job.descriptor.n_ticks} but the command "
                              f"has {self._stream.n_ticks} ticks")

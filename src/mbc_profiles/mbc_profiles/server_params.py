@@ -64,11 +64,22 @@ TASK_FILE = ParamSpec(
     name="task_file", default="",
     description="Task file of that arm (θ_m, t_m, design f1); empty = the shipped task of "
                 "the arm named by trial_id.")
+TRAJECTORY = ParamSpec(
+    name="trajectory", default="",
+    description="For a trajectory trial (trial_id <arm>-trajectory or <arm>-trajectory-<digest>): "
+                "its file, a CSV, YAML or rosbag2 bag as the sweep's (docs/TRAJECTORIES.md).")
+TRAJECTORY_JOINT = ParamSpec(
+    name="trajectory_joint", default="",
+    description="The joint of a JointTrajectory with several; empty = its only joint.")
+TRAJECTORY_TOPIC = ParamSpec(
+    name="trajectory_topic", default="",
+    description="The bag topic of the JointTrajectory; empty = the bag's only one.")
 OUTPUT_DIR = ParamSpec(
     name="output_dir", default=str(DEFAULT_OUTPUT_ROOT),
     description="Directory that receives the trial's bag, as <output_dir>/<trial_id>/.")
-STANDALONE_PARAMETERS: tuple[ParamSpec, ...] = (TRIAL_ID, ARM_FILE, TASK_FILE, OUTPUT_DIR, T_R_S,
-                                                NOISE_SEED)
+STANDALONE_PARAMETERS: tuple[ParamSpec, ...] = (TRIAL_ID, ARM_FILE, TASK_FILE, TRAJECTORY,
+                                                TRAJECTORY_JOINT, TRAJECTORY_TOPIC, OUTPUT_DIR,
+                                                T_R_S, NOISE_SEED)
 """What ``ros2 run mbc_profiles server`` declares besides SERVER_PARAMETERS."""
 
 
@@ -82,3 +93,6 @@ class StandaloneJob:
     output_dir: str
     t_r_s: float
     noise_seed: int
+    trajectory: str = ""
+    trajectory_joint: str = ""
+    trajectory_topic: str = ""

@@ -19,8 +19,8 @@ from mbc_plant import rig_topics as rt
 from mbc_plant.arm_files import load_arm_file, paper_arm
 from mbc_plant.cli_args import EXIT_USAGE
 from mbc_plant.ros_main import EXIT_INTERRUPTED, Executable, run_main
-from mbc_profiles.core.doe import Trial, make_trial
-from mbc_profiles.core.families import parse_trial_id
+from mbc_profiles.core.doe import Trial, rebuild_trial
+from mbc_profiles.core.families import family_spec, parse_trial_id
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.paper_design import paper_task
 from mbc_profiles.server_node import ProfileServer
@@ -33,6 +33,7 @@ from mbc_profiles.server_params import (
 from mbc_profiles.sweep.request import SweepRequest, settings_for_arms
 from mbc_profiles.sweep.runner import GraphRunner, graph_record
 from mbc_profiles.task_files import load_task_file
+from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
 
 EXECUTABLE = Executable(
     package="mbc_profiles", name="server", node_name=rt.SERVER, params_file="sweep.yaml",
@@ -62,11 +63,25 @@ def standalone_request(job: StandaloneJob) -> tuple[SweepRequest, Trial]:
     if arm.key != arm_key or task.arm != arm_key:
         raise ValueError(f"trial_id {job.trial_id!r} is of arm {arm_key}, but the arm file "
                          f"names {arm.key} and the task file {task.arm}")
+    defined = family_spec(family).defined is not None
+    if defined != bool(job.trajectory):
+        raise ValueError(f"trial_id {job.trial_id!r} is of family {family}, which "
+                         + ("is defined by data: give its file, -p trajectory:=FILE" if defined
+                            else "is built from its parameters: leave trajectory empty"))
+    samples = None if not defined else load_trajectory(TrajectorySource(
+        path=Path(job.trajectory), joint=job.trajectory_joint or None,
+        topic=job.trajectory_topic or None))
     base = SweepSettings(t_r_s=job.t_r_s,
                          glink=dataclasses.replace(SweepSettings().glink, seed=job.noise_seed))
-    request = SweepRequest(arms=(arm.key,), families=task.families, arm_models=(arm,),
-                           tasks=(task,), settings=settings_for_arms((arm,), base=base))
-    trial = make_trial(arm_key, family, params, task=request.move_task(arm_key))
+    request = SweepRequest(arms=(arm.key,), families=(family,) if defined else task.families,
+                           arm_models=(arm,), tasks=(task,), trajectory=samples,
+                           settings=settings_for_arms((arm,), base=base))
+    trial = rebuild_trial(arm_key, family, params, task=request.move_task(arm_key),
+                          definition=None if samples is None else samples.to_dict(),
+                          control_rate_hz=request.settings.rig.control_rate_hz)
+    if defined and job.trial_id not in (trial.trial_id, f"{arm_key}-{family}"):
+        raise ValueError(f"trial_id {job.trial_id!r} names another {family} than the file "
+                         f"{job.trajectory} (its trial is {trial.trial_id})")
     return request, trial
 
 
@@ -89,7 +104,8 @@ def run_standalone(server: ProfileServer) -> int:
                               plant=settings.build_plant(arm), settings=settings,
                               runner=runner, sweep_id="server", trial_index=0,
                               output_dir=Path(job.output_dir),
-                              progress_every=server.progress_every)
+                              progress_every=server.progress_every,
+                              reference=request.reference_rules()[trial.arm_key])
     detail = (f"RMS {record.rms_mps2!r} m/s², bag {record.bag}"
               if record.rms_mps2 is not None else record.reason)
     print(f"{record.trial_id}: {record.status}: {detail}")

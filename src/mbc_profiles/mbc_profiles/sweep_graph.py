@@ -63,6 +63,7 @@ from mbc_plant.ros_params import (
     reject_undeclared_overrides,
 )
 from mbc_profiles.core.doe import GRID_BOUNDS
+from mbc_profiles.core.trajectory import TrajectorySamples
 from mbc_profiles.core.trial import SWEEP_SAMPLE_RATES_HZ, SweepSettings
 from mbc_profiles.server_params import NOISE_SEED, T_R_S
 from mbc_profiles.sweep.console import headline, resume_command, trial_progress
@@ -78,8 +79,8 @@ from mbc_profiles.sweep.output import (
 from mbc_profiles.sweep.request import (
     KNOWN_FAMILIES,
     REFERENCE_AUTO,
-    TRAJECTORY_FAMILY,
     SweepRequest,
+    SweepRequestError,
     request_from_files,
 )
 from mbc_profiles.sweep.resume import (
@@ -90,6 +91,7 @@ from mbc_profiles.sweep.resume import (
     estimated_bag_bytes,
     load_resume_state,
 )
+from mbc_profiles.trajectory_io.load import TrajectorySource, load_trajectory
 
 ARM_FILE = ParamSpec(
     name="arm_file", default=(), kind=ParamKind.NAMES,
@@ -105,8 +107,19 @@ ARMS_PARAM = ParamSpec(
 FAMILIES = ParamSpec(
     name="families", default=(), kind=ParamKind.NAMES, choices=KNOWN_FAMILIES,
     description="The profile families to run (Modification-1/2/3; TRAP: the plain trapezoid "
-                "over the grids trap_t_a_s x trap_t_c_s x trap_t_d_s; trajectory: sweep_batch "
-                "only, for now); empty = each task's.")
+                "over the grids trap_t_a_s x trap_t_c_s x trap_t_d_s; trajectory: the file "
+                "of the trajectory parameter, once per arm); empty = each task's.")
+TRAJECTORY = ParamSpec(
+    name="trajectory", default="",
+    description="The trajectory family's file (docs/TRAJECTORIES.md): a CSV (t_s,theta_rad or "
+                "t_s,omega_radps ...), a YAML list of samples or JointTrajectory, or a rosbag2 "
+                "bag directory with a JointTrajectory topic; with families:=[...,trajectory].")
+TRAJECTORY_JOINT = ParamSpec(
+    name="trajectory_joint", default="",
+    description="The joint of a JointTrajectory with several; empty = its only joint.")
+TRAJECTORY_TOPIC = ParamSpec(
+    name="trajectory_topic", default="",
+    description="The bag topic of the JointTrajectory; empty = the bag's only one.")
 REFERENCE = ParamSpec(
     name="reference", default=(REFERENCE_AUTO,), kind=ParamKind.NAMES,
     description="The reference of the reductions: auto = Modification-1 r_z = 1, zeta = 0.1 "
@@ -160,7 +173,8 @@ GRIDS: tuple[ParamSpec, ...] = tuple(
 """DoeGrid fields settable as double arrays; unset = the paper's grid of each arm."""
 
 SWEEP_PARAMETERS: tuple[ParamSpec, ...] = (
-    ARM_FILE, TASK_FILE, ARMS_PARAM, FAMILIES, REFERENCE, DESIGN_F1_HZ, PLANT_F1_HZ, SWEEP_T_R_S,
+    ARM_FILE, TASK_FILE, ARMS_PARAM, FAMILIES, TRAJECTORY, TRAJECTORY_JOINT, TRAJECTORY_TOPIC,
+    REFERENCE, DESIGN_F1_HZ, PLANT_F1_HZ, SWEEP_T_R_S,
     CONTROL_RATE_HZ, DAQ_RATE_HZ, NOISE_RMS_MG, NOISE_SEED,
     CALIBRATE_PLANT, OUTPUT_DIR, REPORT, *OPTION_PARAMETERS, *GRIDS)
 """The sweep node's parameters: the design, where the results go, and how the graph runs
@@ -224,11 +238,6 @@ class SweepNode(Node):
             raise refuse(f"parameter daq_rate_hz = {daq_rate_hz!r} is not a G-Link rate whose "
                          "Nyquist frequency is above the 30 Hz post-processing cut-off; "
                          f"allowed: {', '.join(f'{r:g}' for r in SWEEP_SAMPLE_RATES_HZ)}")
-        if TRAJECTORY_FAMILY in values[FAMILIES.name]:
-            raise refuse(f"parameter families names {TRAJECTORY_FAMILY}: trajectories run in the "
-                         "batch engine for now (ros2 run mbc_profiles sweep_batch --families "
-                         f"{TRAJECTORY_FAMILY} --trajectory FILE), until the trial descriptor "
-                         "carries them (issue 11 item 2)")
         grids = {spec.name: values[spec.name] for spec in GRIDS
                  if values[spec.name] is not None}
         try:
@@ -239,12 +248,16 @@ class SweepNode(Node):
             settings = SweepSettings(rig=rig, glink=glink,
                                      calibrate_plant=values[CALIBRATE_PLANT.name])
             t_r_s: float = values[SWEEP_T_R_S.name]
+            trajectory = _trajectory(values)
             request = request_from_files(
                 arm_files=values[ARM_FILE.name], task_files=values[TASK_FILE.name],
                 arms=values[ARMS_PARAM.name], families=values[FAMILIES.name],
                 grid_overrides=grids, design_f1_hz=values[DESIGN_F1_HZ.name] or (),
                 plant_f1_hz=values[PLANT_F1_HZ.name] or (), t_r_s=t_r_s or None,
-                base=settings, reference=values[REFERENCE.name])
+                base=settings, reference=values[REFERENCE.name], trajectory=trajectory)
+            if trajectory is not None:  # the rig limits need each arm's plant (its inertia)
+                request.check_rig_limits({key: request.settings.build_plant(request.arm(key))
+                                          for key in request.arms})
         except ValueError as err:
             raise refuse(str(err)) from None
         try:
@@ -255,6 +268,21 @@ class SweepNode(Node):
         output_dir: str = values[OUTPUT_DIR.name]
         return SweepOptions(request=request, output_dir=Path(output_dir) if output_dir else None,
                             report=values[REPORT.name], graph=graph)
+
+
+def _trajectory(values: dict[str, Any]) -> TrajectorySamples | None:
+    """The trajectory parameter's samples (None when unset); its options need it."""
+    path: str = values[TRAJECTORY.name]
+    joint: str = values[TRAJECTORY_JOINT.name]
+    topic: str = values[TRAJECTORY_TOPIC.name]
+    if not path:
+        if joint or topic:
+            raise SweepRequestError(f"parameters {TRAJECTORY_JOINT.name} and "
+                                    f"{TRAJECTORY_TOPIC.name} choose inside the "
+                                    f"{TRAJECTORY.name} file; give -p {TRAJECTORY.name}:=FILE")
+        return None
+    return load_trajectory(TrajectorySource(path=Path(path), joint=joint or None,
+                                            topic=topic or None))
 
 
 def init_private(argv: list[str]) -> None:

@@ -3,7 +3,10 @@
 The descriptor carries exactly what the batch engine (mbc_profiles.core.trial.run_trial) uses,
 so each node rebuilds the same objects: the plant from the arm, rig and calibration target
 (SweepSettings.build_plant), the G-Link from trial_glink_config (the trial's own noise seed),
-the analysis from t_m, t_r, the DAQ rate and the filter settings.
+the analysis from t_m, t_r, the DAQ rate and the filter settings, the reductions from the
+arm's reference rule; and :func:`trial_from_descriptor` rebuilds the trial itself (its move,
+through the family registry: a family of parameters from ``params``, a trajectory from
+``profile_definition``), which is what the server commands.
 """
 
 from __future__ import annotations
@@ -11,10 +14,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mbc_daq.core.analysis import ReferenceRule, rule_to_mapping
 from mbc_plant.core.arm_model import ArmModel, arm_to_json
-from mbc_plant.trial_descriptor import TrialDescriptor
+from mbc_plant.trial_descriptor import DescriptorError, TrialDescriptor
 from mbc_profiles.core.command import trial_tick_count
-from mbc_profiles.core.doe import Trial
+from mbc_profiles.core.doe import Trial, rebuild_trial
+from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.records import trapezoid_durations
 from mbc_profiles.core.task import TaskDefinition, task_to_mapping
 from mbc_profiles.core.trial import SweepSettings, trial_glink_config
@@ -23,8 +28,10 @@ from mbc_profiles.core.trial import SweepSettings, trial_glink_config
 def build_descriptor(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None,
                      settings: SweepSettings, sweep_id: str,
                      trial_index: int, bag_dir: Path,
-                     progress_every_ticks: int) -> TrialDescriptor:
-    """The descriptor of one feasible trial (its durations must be feasible)."""
+                     progress_every_ticks: int,
+                     reference: ReferenceRule | None = None) -> TrialDescriptor:
+    """The descriptor of one feasible trial (its durations must be feasible); ``reference``:
+    its arm's reference rule (None: not stated, the paper's)."""
     profile = trial.profile
     t_a, t_c, t_d = trapezoid_durations(profile) or (None, None, None)
     config = trial_glink_config(settings, trial.trial_id)
@@ -48,6 +55,29 @@ def build_descriptor(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None
         plant_calibrate_f1_hz=settings.plant_target_hz(arm),
         plant_n_modes=settings.n_modes, plant_n_elements=settings.n_elements,
         arm_definition=arm_to_json(arm),
-        task_definition=json.dumps({} if task is None else task_to_mapping(task),
-                                   allow_nan=False, separators=(",", ":")),
-        bag_dir=str(bag_dir), rig=rig)
+        task_definition=_json({} if task is None else task_to_mapping(task)),
+        bag_dir=str(bag_dir), rig=rig,
+        profile_definition=_json({} if trial.definition is None else trial.definition),
+        reference_rule=_json({} if reference is None else rule_to_mapping(reference)))
+
+
+def _json(value: object) -> str:
+    return json.dumps(value, allow_nan=False, separators=(",", ":"))
+
+
+def trial_from_descriptor(descriptor: TrialDescriptor) -> Trial:
+    """The trial a descriptor describes, rebuilt through the registry (exactly: every float
+    travels as its repr); DescriptorError when it does not rebuild to the same trial id."""
+    d = descriptor
+    task = MoveTask(theta_m_rad=d.theta_m_rad, t_m_s=d.t_m_s, design_f1_hz=d.design_f1_hz)
+    try:
+        trial = rebuild_trial(d.arm, d.family, d.params, task=task,
+                              definition=d.json_field("profile_definition") or None,
+                              control_rate_hz=d.control_rate_hz)
+    except ValueError as err:
+        raise DescriptorError(f"trial {d.trial_id}: family {d.family} does not rebuild: "
+                              f"{err}") from None
+    if trial.trial_id != d.trial_id:
+        raise DescriptorError(f"trial {d.trial_id}: family {d.family}, params and "
+                              f"profile_definition rebuild trial {trial.trial_id}, not it")
+    return trial

@@ -22,7 +22,9 @@ with r_z = 1, ζ = 0.1; where several candidates (both r_c) have an RMS, the
 one with the larger RMS (worst case; ties: first in input order). A trial named
 as the reference (``ReferenceRule.named``) replaces the rule for its arm; with
 ``ReferenceRule.enabled`` false no arm has one, and the trials are still
-comparable (ranked) by RMS, without reductions. Reduction
+comparable (ranked) by RMS, without reductions. Each arm may have its own rule
+(a task file's r_z, ζ; ``reduction_table(…, arm_rules=…)``), and a graph trial
+carries its arm's rule (:func:`rule_to_mapping`) so its bags re-analyse alike. Reduction
 ratio = (RMS_ref − RMS) / RMS_ref × 100 %, per arm. Infeasible or failed trials
 carry no RMS (None or non-finite) and simply get no reduction. A trial whose
 acceleration saturated, or whose arm reference saturated, keeps its numbers
@@ -37,6 +39,7 @@ identify the reference are configurable in ``ReferenceRule`` (defaults: family
 from __future__ import annotations
 
 import functools
+import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -183,7 +186,12 @@ NAMED_REFERENCE_NOTE = "named by the user"
 @dataclass(frozen=True)
 class ReferenceRule:
     """Which trials are reference candidates: a family and exact parameter values; or trials
-    named by id (an arm with a named trial takes it instead of the rule); or none at all."""
+    named by id (an arm with a named trial takes it instead of the rule); or none at all.
+
+    One rule may serve every arm, or each arm has its own (``reduction_table``'s
+    ``arm_rules``: a task file's r_z, ζ; a sweep's named reference). A trial carries its
+    arm's rule (the graph's trial descriptor, as :func:`rule_to_mapping`), so a re-analysis
+    of its bags applies the sweep's rule."""
 
     family: str = "M1"
     params: tuple[tuple[str, float], ...] = (("r_z", 1.0), ("zeta", 0.1))
@@ -193,6 +201,10 @@ class ReferenceRule:
     """Trial ids named as references (at most one per arm; arms without one use the rule)."""
     enabled: bool = True
     """False: no arm has a reference (trials are still ranked by RMS)."""
+    strict_named: bool = False
+    """True (an arm's own rule that names its reference): the named trial or none, never the
+    family rule, also when the named trial is not among the trials (an infeasible trial
+    leaves no bag)."""
 
     def matches(self, trial: TrialLike) -> bool:
         if not self.enabled:
@@ -204,6 +216,57 @@ class ReferenceRule:
             if got is None or not abs(float(got) - want) <= self.abs_tol:
                 return False
         return True
+
+
+_RULE_KEYS = ("enabled", "family", "params", "named", "strict_named")
+
+
+def rule_to_mapping(rule: ReferenceRule) -> dict[str, object]:
+    """The rule as plain JSON values (its tolerance is the default's), read back exactly by
+    :func:`rule_from_mapping`."""
+    return {"enabled": rule.enabled, "family": rule.family,
+            "params": {k: float(v) for k, v in rule.params}, "named": list(rule.named),
+            "strict_named": rule.strict_named}
+
+
+def rule_from_json(text: str, *, where: str) -> ReferenceRule:
+    """:func:`rule_from_mapping` of a JSON text (a trial descriptor's reference_rule)."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise AnalysisError(f"{where}: the reference rule is not JSON: {err}") from None
+    if not isinstance(data, dict):
+        raise AnalysisError(f"{where}: the reference rule must be a JSON object")
+    return rule_from_mapping(data, where=where)
+
+
+def rule_from_mapping(data: Mapping[str, object], *, where: str) -> ReferenceRule:
+    """Parse :func:`rule_to_mapping`'s dict; an empty one is the paper's rule (a trial that
+    states none). AnalysisError names ``where`` and the key."""
+    if not data:
+        return ReferenceRule()
+    unknown = sorted(set(data) - set(_RULE_KEYS))
+    missing = [k for k in _RULE_KEYS if k not in data]
+    if unknown or missing:
+        raise AnalysisError(f"{where}: the reference rule takes keys {', '.join(_RULE_KEYS)}"
+                            + (f"; missing: {', '.join(missing)}" if missing else "")
+                            + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
+    enabled, family, params = data["enabled"], data["family"], data["params"]
+    named, strict = data["named"], data["strict_named"]
+    if not isinstance(enabled, bool) or not isinstance(strict, bool):
+        raise AnalysisError(f"{where}: reference enabled and strict_named must be true or false")
+    if not isinstance(family, str) or not family:
+        raise AnalysisError(f"{where}: reference family = {family!r} must be a family tag")
+    if not isinstance(params, Mapping) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in params.values()):
+        raise AnalysisError(f"{where}: reference params = {params!r} must map names to "
+                            "finite numbers")
+    if not isinstance(named, list) or not all(isinstance(n, str) and n for n in named):
+        raise AnalysisError(f"{where}: reference named = {named!r} must be a list of trial ids")
+    return ReferenceRule(family=family, params=tuple((str(k), float(v)) for k, v in
+                                                     params.items()),
+                         named=tuple(named), enabled=enabled, strict_named=strict)
 
 
 @dataclass(frozen=True)
@@ -228,14 +291,15 @@ def select_reference(trials: Iterable[TrialLike], *, arm: str,
                             saturated=False, note=NO_REFERENCE_NOTE)
     items = [tr for tr in trials if tr.arm == arm]
     candidates = [tr for tr in items if tr.trial_id in rule.named]
-    named = bool(candidates)
+    named = bool(candidates) or (rule.strict_named and bool(rule.named))
     if not named:
         candidates = [tr for tr in items if rule.matches(tr)]
     ids = tuple(tr.trial_id for tr in candidates)
     usable = [tr for tr in candidates if has_rms(tr)]
     if not usable:
-        why = ("no trial matches the reference rule" if not candidates
-               else f"the named reference {ids[0]} has no RMS (infeasible or failed)" if named
+        why = ("no trial matches the reference rule" if not named and not candidates
+               else f"the named reference {ids[0] if ids else ', '.join(rule.named)} has "
+                    "no RMS (infeasible or failed)" if named
                else "no reference candidate has an RMS (all infeasible or failed)")
         return ArmReference(arm=arm, trial_id=None, rms_mps2=None, candidate_ids=ids,
                             saturated=False, note=why)
@@ -308,15 +372,17 @@ class ReductionReport:
         return best
 
 
-def reduction_table(trials: Iterable[TrialLike], *,
-                    rule: ReferenceRule | None = None) -> ReductionReport:
-    """References and reduction ratios for every arm present in `trials`."""
+def reduction_table(trials: Iterable[TrialLike], *, rule: ReferenceRule | None = None,
+                    arm_rules: Mapping[str, ReferenceRule] | None = None) -> ReductionReport:
+    """References and reduction ratios for every arm present in `trials`; each arm by its
+    own rule of ``arm_rules``, else by ``rule`` (default: the paper's)."""
     items = list(trials)
     arms: list[str] = []
     for tr in items:
         if tr.arm not in arms:
             arms.append(tr.arm)
-    refs = {arm: select_reference(items, arm=arm, rule=rule) for arm in arms}
+    own = arm_rules or {}
+    refs = {arm: select_reference(items, arm=arm, rule=own.get(arm, rule)) for arm in arms}
     rows: list[TrialReduction] = []
     for tr in items:
         ref = refs[tr.arm]

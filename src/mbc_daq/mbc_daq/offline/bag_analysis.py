@@ -22,9 +22,11 @@ from mbc_daq.bag.metadata import METADATA_FILENAME
 from mbc_daq.core.analysis import (
     DEFAULT_RESIDUAL_TIME_S,
     AnalysisError,
+    ReferenceRule,
     ResidualRms,
     TrialMeasurement,
     residual_rms,
+    rule_from_json,
 )
 from mbc_daq.core.filters import POSTPROCESS_CUTOFF_HZ, POSTPROCESS_ORDER, FilterConfigError
 from mbc_daq.core.recording import (
@@ -127,6 +129,13 @@ class BagAnalysis:
         return (f"{est} (estimated from the stamps; not within "
                 f"{RATE_SNAP_TOLERANCE:.1%} of a G-Link rate, used as is)")
 
+    @property
+    def reference_rule(self) -> ReferenceRule | None:
+        """The rule of the trial's arm's reference as the descriptor carries it (the sweep's:
+        its task file's r_z, ζ, reference:=none or a named trial); None without one."""
+        return None if self.descriptor is None else descriptor_rule(self.descriptor,
+                                                                    bag=self.bag)
+
     def measurement(self) -> TrialMeasurement | None:
         """The TrialLike row for reduction_table (None without a descriptor)."""
         d = self.descriptor
@@ -160,6 +169,15 @@ class BagAnalysis:
         }
 
 
+def descriptor_rule(descriptor: TrialDescriptor, *, bag: str) -> ReferenceRule:
+    """The descriptor's reference rule (OfflineAnalysisError naming the bag if it is bad)."""
+    try:
+        return rule_from_json(descriptor.reference_rule,
+                              where=f"{bag}: trial {descriptor.trial_id} reference_rule")
+    except AnalysisError as err:
+        raise OfflineAnalysisError(str(err)) from None
+
+
 def _pick(option: Any, from_descriptor: Any, default: Any) -> tuple[Any, str]:
     if option is not None:
         return option, "option"
@@ -179,6 +197,8 @@ def analyze_bag(bag_dir: str | os.PathLike[str], *,
     metadata = _complete_bag_metadata(bag_dir, metadata)
     topic = choose_imu_topic(metadata, topic=opts.topic, bag=bag)
     descriptor, descriptor_source = read_descriptor(bag_dir, metadata)
+    if descriptor is not None:
+        descriptor_rule(descriptor, bag=bag)  # a bad rule makes the bag a problem, not the sweep
     series = read_imu_series(bag_dir, topic=topic, metadata=metadata)
     if len(series) == 0:
         raise OfflineAnalysisError(f"{bag}: topic {topic} holds no messages")

@@ -4,12 +4,15 @@ A bag that cannot be analysed becomes a :class:`BagProblem` and the others go on
 one trial id (two sweeps under one root) are refused: from their metadata.yaml before any
 MCAP file is read, and again after the analysis for ids only the /mbc/trial messages record.
 The reference and reductions are :func:`mbc_daq.core.analysis.reduction_table` of the bags'
-results. The bags can be analysed in forked worker processes (the same results, in the same
+results, each arm by the reference rule its bags' descriptors carry (the sweep's: the task
+file's r_z, ζ, ``reference:=none`` or a named trial; bags of one arm that disagree are
+refused). The bags can be analysed in forked worker processes (the same results, in the same
 order).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -21,7 +24,7 @@ from pathlib import Path
 from mbc_daq.bag import BagMetadata, is_bag_dir, read_bag_metadata
 from mbc_daq.bag.errors import BagError
 from mbc_daq.bag.metadata import METADATA_FILENAME
-from mbc_daq.core.analysis import ReductionReport, reduction_table
+from mbc_daq.core.analysis import ReductionReport, ReferenceRule, reduction_table
 from mbc_daq.offline.bag_analysis import BagAnalysis, OfflineOptions, analyze_bag
 from mbc_daq.offline.descriptor import metadata_trial_id
 from mbc_daq.offline.errors import DuplicateTrialError, OfflineAnalysisError
@@ -46,6 +49,8 @@ class SweepAnalysis:
     analyses: tuple[BagAnalysis, ...]
     problems: tuple[BagProblem, ...]
     report: ReductionReport
+    arm_rules: Mapping[str, ReferenceRule] = dataclasses.field(default_factory=dict)
+    """Each arm's reference rule, from its bags (what ``report`` applied)."""
 
     @property
     def described(self) -> tuple[BagAnalysis, ...]:
@@ -169,6 +174,23 @@ def _analyze_all(paths: Sequence[Path], metadata: Mapping[Path, BagMetadata],
     return [results[i] for i in range(total)]
 
 
+def arm_rules_of(analyses: Sequence[BagAnalysis]) -> dict[str, ReferenceRule]:
+    """Each arm's reference rule as its bags carry it; OfflineAnalysisError naming two bags of
+    one arm whose rules differ (bags of two sweeps under one directory?)."""
+    rules: dict[str, tuple[ReferenceRule, str]] = {}
+    for a in analyses:
+        rule = a.reference_rule
+        if a.descriptor is None or rule is None:
+            continue
+        arm = a.descriptor.arm
+        first = rules.setdefault(arm, (rule, a.bag))
+        if first[0] != rule:
+            raise OfflineAnalysisError(
+                f"arm {arm}: the bags state different reference rules ({first[1]}: "
+                f"{first[0]}; {a.bag}: {rule}); analyse the bags of one sweep at a time")
+    return {arm: rule for arm, (rule, _) in rules.items()}
+
+
 def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | None = None,
                   bags: Sequence[Path] | None = None, jobs: int = 1,
                   progress: ProgressCallback | None = None) -> SweepAnalysis:
@@ -193,9 +215,11 @@ def analyze_sweep(root: str | os.PathLike[str], *, options: OfflineOptions | Non
             bags_by_id.setdefault(a.trial_id, []).append(a.bag)
     _refuse_duplicates(bags_by_id)
     measurements = [m for m in (a.measurement() for a in analyses) if m is not None]
+    rules = arm_rules_of(analyses)
     return SweepAnalysis(root=str(root), analyses=tuple(analyses), problems=tuple(problems),
-                         report=reduction_table(measurements))
+                         report=reduction_table(measurements, arm_rules=rules),
+                         arm_rules=rules)
 
 
-__all__ = ["BagProblem", "ProgressCallback", "SweepAnalysis", "analyze_sweep",
+__all__ = ["BagProblem", "ProgressCallback", "SweepAnalysis", "analyze_sweep", "arm_rules_of",
            "check_unique_trial_ids", "default_jobs", "find_bags", "read_sweep_metadata"]

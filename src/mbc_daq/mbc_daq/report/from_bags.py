@@ -7,10 +7,11 @@ A report reads the results schema (mbc_daq.core.results) directly: the sweep's o
 
 From bags, every *measured* figure comes from the bags: residual RMS, saturation (the rail
 count of the recording), residual metrics, the reference and the reductions (recomputed with
-:func:`mbc_daq.core.analysis.reduction_table`), and the design's durations from the trial
-descriptor. Facts a bag does not record are taken from the sweep's ``summary.json`` when there
-is one: the rows of trials that have no bag (infeasible or failed trials are never run, so
-they leave no recording), the peak command and torques, the per-arm plant f1, the software
+:func:`mbc_daq.core.analysis.reduction_table`, each arm by the reference rule its bags'
+descriptors carry), and the design's durations from the trial descriptor. Facts a bag does
+not record are taken from the sweep's ``summary.json`` when there is one: the rows of trials
+that have no bag (infeasible or failed trials are never run, so they leave no recording),
+the peak command and torques, the per-arm plant f1, the software
 versions of the run. Without a summary.json these are "not recorded" (None).
 """
 
@@ -134,7 +135,7 @@ def summary_from_bags(analysis: SweepAnalysis, *, sweep_dir: str | os.PathLike[s
         else:
             unreduced.append(_unrun_record(prior_by_id[trial_id], analysis))
             n_unrun += 1
-    table = reduction_table([_measurement(r) for r in unreduced])
+    table = reduction_table([_measurement(r) for r in unreduced], arm_rules=analysis.arm_rules)
     reductions = {r.trial_id: r for r in table.rows}
     trials = tuple(dataclasses.replace(
         r, reduction_pct=reductions[r.trial_id].reduction_pct,

@@ -26,9 +26,11 @@ import itertools
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from mbc_profiles.core.families import (
     MoveTask,
+    build_defined,
     build_profile,
     family_params,
     family_spec,
@@ -160,7 +162,9 @@ class Trial:
 
     The move is any :class:`~mbc_profiles.core.motion.MotionProfile` (possibly infeasible);
     ``family`` and ``params`` rebuild it through the registry
-    (:func:`mbc_profiles.core.families.build_profile`) from ``task``.
+    (:func:`mbc_profiles.core.families.build_profile`) from ``task``, or, for a family
+    defined by data, ``definition`` does (:func:`rebuild_trial`; ``params`` then are the
+    figures its record shows).
     """
 
     trial_id: str
@@ -169,6 +173,8 @@ class Trial:
     params: Mapping[str, float] = field(hash=False)
     task: MoveTask
     profile: MotionProfile
+    definition: Mapping[str, Any] | None = field(default=None, hash=False)
+    """The move's data for a family defined by data (plain JSON values); None otherwise."""
 
 
 def make_trial(arm_key: str, family: str, params: Mapping[str, float], *,
@@ -177,6 +183,33 @@ def make_trial(arm_key: str, family: str, params: Mapping[str, float], *,
     values = family_params(family, params)
     return Trial(trial_id=trial_id(arm_key, family, values), arm_key=arm_key, family=family,
                  params=values, task=task, profile=build_profile(family, values, task))
+
+
+def make_defined_trial(arm_key: str, family: str, definition: Mapping[str, Any], *,
+                       task: MoveTask, control_rate_hz: float) -> Trial:
+    """The trial of a family defined by data (the registry's second path): its id
+    ``<arm>-<family>-<suffix>``, its move and its record's parameters."""
+    suffix, profile, params = build_defined(family, definition, task,
+                                            control_rate_hz=control_rate_hz)
+    return Trial(trial_id="-".join([arm_key, family, suffix]), arm_key=arm_key, family=family,
+                 params=params, task=task, profile=profile, definition=dict(definition))
+
+
+def rebuild_trial(arm_key: str, family: str, params: Mapping[str, float], *, task: MoveTask,
+                  definition: Mapping[str, Any] | None, control_rate_hz: float) -> Trial:
+    """A trial of any registered family from what a trial descriptor carries: a family of
+    parameters from ``params`` (``definition`` must be None or empty), a family defined by
+    data from ``definition`` (``params``, the record's figures, follow from it)."""
+    if family_spec(family).defined is None:
+        if definition:
+            raise DoeError(f"family {family} is built from its parameters; it takes no "
+                           "definition (profile_definition must be {})")
+        return make_trial(arm_key, family, params, task=task)
+    if not definition:
+        raise DoeError(f"family {family} is defined by data: its definition "
+                       "(profile_definition) is empty")
+    return make_defined_trial(arm_key, family, definition, task=task,
+                              control_rate_hz=control_rate_hz)
 
 
 def grid_trials(arm_key: str, *, task: MoveTask, grid: DoeGrid,

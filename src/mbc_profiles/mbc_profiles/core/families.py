@@ -11,6 +11,15 @@ The paper's families (SPEC §3) are registered here: M1 (r_z, ζ, r_c), M2 (r_n)
 and TRAP (t_a, t_c, t_d, the plain trapezoid/triangle). A family's parameters are given in
 its spec's order, which is also the order of the trial id's fields (``L363-M1-rz2-z0.3-rc0``)
 and of the record's ``params``.
+
+**Families defined by data** (the second path). A move that no tuple of floats describes —
+a joint trajectory's samples — registers a :class:`DefinedMove` instead of a builder: its
+``build`` turns the *definition* (plain JSON values, carried exactly by the trial descriptor's
+``profile_definition``) and the task into the move and the figures its record shows as
+``params``; its ``id_suffix`` names the trial (``L363-trajectory-<digest>``).
+:func:`mbc_profiles.core.doe.rebuild_trial` builds a trial of either kind, so the batch
+engine, the descriptor, the server and resume take no branch on a family's name. The
+``trajectory`` family (mbc_profiles.core.trajectory) is registered this way here.
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.profiles import (
@@ -28,6 +38,11 @@ from mbc_profiles.core.profiles import (
     modification_2,
     modification_3,
     trapezoid,
+)
+from mbc_profiles.core.trajectory import (
+    TrajectorySamples,
+    trajectory_params,
+    trajectory_profile,
 )
 
 
@@ -58,15 +73,36 @@ class FamilyParam:
     """Prefix of its value in the trial id, e.g. 'rz' in 'L363-M1-rz2-z0.3-rc0'."""
 
 
+DefinedBuilder = Callable[[Mapping[str, Any], MoveTask, float],
+                          tuple[MotionProfile, dict[str, float]]]
+"""(definition, task, control rate f_c in Hz) → (the move, its record's parameters)."""
+
+
+@dataclass(frozen=True)
+class DefinedMove:
+    """How a family defined by data builds its move (module doc: the second path)."""
+
+    build: DefinedBuilder
+    id_suffix: Callable[[Mapping[str, Any]], str]
+    """The trial id's last field from the definition (it must hold no '-')."""
+
+
 @dataclass(frozen=True)
 class FamilySpec:
-    """A profile family: its tag, its parameters in order, and how to build a move."""
+    """A profile family: its tag, its parameters in order, and how to build a move (from
+    the parameters, ``build``; or, for a family defined by data, ``defined``)."""
 
     tag: str
     title: str
     params: tuple[FamilyParam, ...]
-    build: FamilyBuilder
+    build: FamilyBuilder | None = None
     needs_design_f1: bool = True
+    defined: DefinedMove | None = None
+
+    def __post_init__(self) -> None:
+        if (self.build is None) == (self.defined is None):
+            raise FamilyError(f"family {self.tag!r}: give exactly one of build (a family of "
+                              "parameters) and defined (a family defined by data)")
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -121,10 +157,25 @@ def family_params(tag: str, params: Mapping[str, float]) -> dict[str, float]:
 def build_profile(tag: str, params: Mapping[str, float], task: MoveTask) -> MotionProfile:
     """The move of a family for these parameters and task (infeasible designs included)."""
     spec = family_spec(tag)
+    if spec.build is None:
+        raise FamilyError(f"family {tag} is defined by data, not by parameters: build its "
+                          "trials from their definition (mbc_profiles.core.doe.rebuild_trial)")
     values = family_params(tag, params)
     if spec.needs_design_f1 and task.design_f1_hz is None:
         raise FamilyError(f"family {tag} needs a design frequency f1 (design_f1_hz)")
     return spec.build(values, task)
+
+
+def build_defined(tag: str, definition: Mapping[str, Any], task: MoveTask, *,
+                  control_rate_hz: float) -> tuple[str, MotionProfile, dict[str, float]]:
+    """(id suffix, move, record parameters) of a family defined by data."""
+    spec = family_spec(tag)
+    if spec.defined is None:
+        raise FamilyError(f"family {tag} is built from its parameters "
+                          f"({', '.join(spec.param_names)}), not from a definition")
+    suffix = spec.defined.id_suffix(definition)
+    profile, params = spec.defined.build(definition, task, control_rate_hz)
+    return suffix, profile, params
 
 
 def format_number(x: float) -> str:
@@ -159,6 +210,8 @@ def parse_trial_id(text: str) -> tuple[str, str, dict[str, float]]:
     arm, tag = parts[0], parts[1]
     spec = family_spec(tag)
     rest = parts[2] if len(parts) == 3 else ""
+    if spec.defined is not None:  # its id names the definition: checked against it later
+        return arm, tag, {}
     pattern = "-".join(re.escape(p.id_tag) + _ID_NUMBER for p in spec.params)
     match = re.fullmatch(pattern, rest)
     if match is None:
@@ -193,6 +246,20 @@ def _trap(p: Mapping[str, float], task: MoveTask) -> ProfileDesign:
                      t_d_s=p["t_d_s"])
 
 
+def _trajectory(definition: Mapping[str, Any], task: MoveTask,
+                control_rate_hz: float) -> tuple[MotionProfile, dict[str, float]]:
+    """The samples as the task's move (θ_m, t_m): checked, infeasible with the reasons."""
+    samples = TrajectorySamples.from_dict(dict(definition))
+    profile = trajectory_profile(samples, theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s,
+                                 control_rate_hz=control_rate_hz)
+    return profile, trajectory_params(profile)
+
+
+def _trajectory_id(definition: Mapping[str, Any]) -> str:
+    """The first 10 hex digits of the samples' SHA-256 (a changed file is another trial)."""
+    return TrajectorySamples.from_dict(dict(definition)).digest[:10]
+
+
 for _spec in (
         FamilySpec(tag=Family.M1.value, title="Modification-1", build=_m1,
                    params=(FamilyParam("r_z", "rz"), FamilyParam("zeta", "z"),
@@ -204,5 +271,8 @@ for _spec in (
         FamilySpec(tag=Family.TRAPEZOID.value, title="trapezoid", build=_trap,
                    needs_design_f1=False,
                    params=(FamilyParam("t_a_s", "ta"), FamilyParam("t_c_s", "tc"),
-                           FamilyParam("t_d_s", "td")))):
+                           FamilyParam("t_d_s", "td"))),
+        FamilySpec(tag=Family.TRAJECTORY.value, title="trajectory", params=(),
+                   needs_design_f1=False,
+                   defined=DefinedMove(build=_trajectory, id_suffix=_trajectory_id))):
     register_family(_spec)

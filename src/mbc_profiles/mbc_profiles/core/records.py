@@ -107,12 +107,15 @@ def settings_dict(settings: SweepSettings) -> dict[str, Any]:
     }
 
 
-ADDED_REFERENCE_NOTE = ("run as a reference candidate: the requested families or grids leave "
-                        "out the reference (M1, r_z = 1, ζ = 0.1)")
+def added_reference_note(rule: ReferenceRule) -> str:
+    """The note of a reference candidate the sweep ran although its request left it out."""
+    params = ", ".join(f"{'ζ' if k == 'zeta' else k} = {v:g}" for k, v in rule.params)
+    return ("run as a reference candidate: the requested families or grids leave out the "
+            f"reference ({rule.family}, {params})")
 
 
-def _note(note: str, added: bool) -> str:
-    return "; ".join(n for n in (ADDED_REFERENCE_NOTE if added else "", note) if n)
+def _note(note: str, added: str) -> str:
+    return "; ".join(n for n in (added, note) if n)
 
 
 def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
@@ -120,18 +123,23 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
               tasks: Mapping[str, MoveTask],
               sweep_id: str, engine: str, software: Mapping[str, str],
               missing_trials: Iterable[str] = (), reference: ReferenceRule | None = None,
+              arm_rules: Mapping[str, ReferenceRule] | None = None,
               added_reference_ids: Collection[str] = ()) -> SweepSummary:
     """Attach references and reduction ratios (per arm) and the per-arm facts.
 
-    ``reference``: the rule (default: the paper's); ``added_reference_ids``: the reference
-    candidates the sweep ran although its request left them out (their note says so)."""
-    report = reduction_table(records, rule=reference)
+    ``reference``: the rule of every arm without one in ``arm_rules`` (default: the
+    paper's); ``added_reference_ids``: the reference candidates the sweep ran although its
+    request left them out (their note says so)."""
+    report = reduction_table(records, rule=reference, arm_rules=arm_rules)
+    rule_of = {r.arm: (arm_rules or {}).get(r.arm, reference or ReferenceRule())
+               for r in records}
     by_id = {row.trial_id: row for row in report.rows}
     rows = tuple(dataclasses.replace(r, reduction_pct=by_id[r.trial_id].reduction_pct,
                                      comparable=by_id[r.trial_id].comparable,
                                      is_reference=by_id[r.trial_id].is_reference,
                                      note=_note(by_id[r.trial_id].note,
-                                                r.trial_id in added_reference_ids))
+                                                added_reference_note(rule_of[r.arm])
+                                                if r.trial_id in added_reference_ids else ""))
                  for r in records)
     summaries = []
     for arm_key, plant in plants.items():

@@ -96,7 +96,7 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
                      arms={a: request.arm(a) for a in request.arms},
                      tasks={a: request.move_task(a) for a in request.arms},
                      sweep_id=sweep_id, engine="batch", software=software_versions(),
-                     reference=request.reference_rule(),
+                     arm_rules=request.reference_rules(),
                      added_reference_ids=request.added_reference_ids())
 
 __all__ = ["run_batch_sweep"]

@@ -57,7 +57,7 @@ class SweepBook:
                             arms={a: request.arm(a) for a in request.arms},
                             tasks={a: request.move_task(a) for a in request.arms},
                             sweep_id=self.sweep_id, engine="graph", software=software_versions(),
-                            missing_trials=missing, reference=request.reference_rule(),
+                            missing_trials=missing, arm_rules=request.reference_rules(),
                             added_reference_ids=request.added_reference_ids())
         return dataclasses.replace(summary, extra={"request": request_identity(request)})
 

@@ -79,6 +79,7 @@ def run_graph_sweep(request: SweepRequest, options: GraphSweepOptions = DEFAULT_
                                      for key in request.arms}
     kept = dict(resume.kept) if resume is not None else {}
     book = SweepBook(request, sweep_id=sweep_id, plants=plants, kept=kept)
+    rules = request.reference_rules()
     start = time.monotonic()
 
     def prepare(index: int, trial: Trial) -> PlannedTrial:
@@ -87,7 +88,8 @@ def run_graph_sweep(request: SweepRequest, options: GraphSweepOptions = DEFAULT_
                           task=request.task(trial.arm_key), plant=plants[trial.arm_key],
                           settings=settings,
                           sweep_id=sweep_id, trial_index=index, output_dir=output_dir,
-                          progress_every=options.progress_every)
+                          progress_every=options.progress_every,
+                          reference=rules[trial.arm_key])
 
     spec = GraphSpec.of(options, node_parameters=node_parameters)
     if options.cluster is not None:

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from mbc_daq.core.analysis import ReferenceRule
 from mbc_daq.core.results import TrialRecord, metrics_from_mapping
 from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.plant import PlantModel
@@ -85,8 +86,9 @@ class PlannedTrial:
 
 def plan_trial(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None, plant: PlantModel,
                settings: SweepSettings, sweep_id: str, trial_index: int, output_dir: Path,
-               progress_every: int) -> PlannedTrial:
-    """Check a trial's feasibility and, if feasible, build its descriptor and server job."""
+               progress_every: int, reference: ReferenceRule | None = None) -> PlannedTrial:
+    """Check a trial's feasibility and, if feasible, build its descriptor and server job
+    (``reference``: the arm's reference rule, which the descriptor carries)."""
     rig_check = check_trial(trial, plant=plant, settings=settings)
     base = record_from_run(TrialRun(trial=trial, rig_check=rig_check, command=None,
                                     plant=None, samples=None, residual=None),
@@ -98,7 +100,7 @@ def plan_trial(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None, plan
     # keeps the path as the caller gave it (relative to the sweep's working directory).
     descriptor = build_descriptor(trial, arm=arm, task=task, settings=settings, sweep_id=sweep_id,
                                   trial_index=trial_index, bag_dir=bag_dir.absolute(),
-                                  progress_every_ticks=progress_every)
+                                  progress_every_ticks=progress_every, reference=reference)
     job = TrialJob(trial=trial, rig=settings.rig, t_r_s=settings.t_r_s, descriptor=descriptor)
     return PlannedTrial(index=trial_index, trial=trial, base=base, job=job, bag_dir=bag_dir)
 

@@ -25,12 +25,13 @@ from mbc_profiles.core.doe import (
     DoeGrid,
     Trial,
     grid_trials,
+    make_defined_trial,
     reference_candidate_ids,
 )
-from mbc_profiles.core.families import MoveTask
+from mbc_profiles.core.families import MoveTask, family_spec
 from mbc_profiles.core.profiles import Family
 from mbc_profiles.core.task import TaskDefinition
-from mbc_profiles.core.trajectory import TrajectorySamples, trajectory_params, trajectory_profile
+from mbc_profiles.core.trajectory import TrajectorySamples
 from mbc_profiles.core.trial import SweepSettings, check_trial
 from mbc_profiles.task_files import load_task_file, paper_tasks
 
@@ -149,16 +150,10 @@ class SweepRequest:
         """One trial per arm: the trajectory as that arm's move (its task's θ_m, t_m)."""
         if self.trajectory is None:
             return []
-        out = []
-        for key in self.arms:
-            task = self.move_task(key)
-            profile = trajectory_profile(self.trajectory, theta_m_rad=task.theta_m_rad,
-                                         t_m_s=task.t_m_s,
-                                         control_rate_hz=self.settings.rig.control_rate_hz)
-            out.append(Trial(trial_id=trajectory_trial_id(key, self.trajectory), arm_key=key,
-                             family=TRAJECTORY_FAMILY, params=trajectory_params(profile),
-                             task=task, profile=profile))
-        return out
+        definition = self.trajectory.to_dict()
+        return [make_defined_trial(key, TRAJECTORY_FAMILY, definition, task=self.move_task(key),
+                                   control_rate_hz=self.settings.rig.control_rate_hz)
+                for key in self.arms]
 
     def check_rig_limits(self, plants: Mapping[str, PlantModel]) -> None:
         """Refuse (SweepRequestError, every reason) a trajectory the rig cannot follow: the
@@ -194,13 +189,30 @@ class SweepRequest:
                                         f"{seen[arm]}, {trial_id}; give one per arm")
             seen[arm] = trial_id
 
-    def reference_rule(self) -> ReferenceRule:
-        """The rule the analysis picks each arm's reference by."""
-        if self.reference == (REFERENCE_NONE,):
-            return ReferenceRule(enabled=False)
-        if self.reference == (REFERENCE_AUTO,):
-            return ReferenceRule()
-        return ReferenceRule(named=self.reference)
+    def task_reference_rule(self, key: str) -> ReferenceRule:
+        """The arm's task file's rule: M1 at its reference r_z, ζ (SPEC §3 by default)."""
+        task = self.task(key)
+        return ReferenceRule(family=Family.M1.value,
+                             params=(("r_z", task.reference_r_z), ("zeta", task.reference_zeta)))
+
+    def reference_rules(self) -> dict[str, ReferenceRule]:
+        """The rule each arm's reference is picked by (the analysis's ``arm_rules``, and what
+        each trial's descriptor carries): ``none`` → none; a trial named for the arm → that
+        trial alone; otherwise the arm's task file's rule."""
+        rules: dict[str, ReferenceRule] = {}
+        named = {} if self.reference in ((REFERENCE_AUTO,), (REFERENCE_NONE,)) else {
+            t.arm_key: t.trial_id for t in self._requested_trials()
+            if t.trial_id in self.reference}
+        for key in self.arms:
+            task_rule = self.task_reference_rule(key)
+            if self.reference == (REFERENCE_NONE,):
+                rules[key] = dataclasses.replace(task_rule, enabled=False)
+            elif key in named:
+                rules[key] = dataclasses.replace(task_rule, named=(named[key],),
+                                                 strict_named=True)
+            else:
+                rules[key] = task_rule
+        return rules
 
     def arm(self, key: str) -> ArmModel:
         return next(a for a in self.arm_models if a.key == key)
@@ -259,10 +271,10 @@ class SweepRequest:
         (``reference`` auto, for each arm with none of them among its trials)."""
         if self.reference != (REFERENCE_AUTO,):
             return ()
-        rule = ReferenceRule()
         requested = self._requested_trials()
         added: list[str] = []
         for key in self.arms:
+            rule = self.task_reference_rule(key)
             if not any(t.arm_key == key and rule.matches(_measured(t)) for t in requested):
                 added.extend(t.trial_id for t in self._reference_trials(key))
         return tuple(added)
@@ -281,8 +293,10 @@ class SweepRequest:
 
 def trajectory_trial_id(arm_key: str, samples: TrajectorySamples) -> str:
     """``<arm>-trajectory-<first 10 hex digits of the samples' SHA-256>``: a changed file is
-    another trial (resume runs it again)."""
-    return f"{arm_key}-{TRAJECTORY_FAMILY}-{samples.digest[:10]}"
+    another trial (resume runs it again). The registry's id (mbc_profiles.core.families)."""
+    defined = family_spec(TRAJECTORY_FAMILY).defined
+    assert defined is not None  # registered as a family defined by data
+    return f"{arm_key}-{TRAJECTORY_FAMILY}-{defined.id_suffix(samples.to_dict())}"
 
 
 def _measured(trial: Trial) -> TrialMeasurement:

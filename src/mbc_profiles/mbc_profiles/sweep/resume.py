@@ -38,10 +38,13 @@ from mbc_daq.offline.descriptor import LIVE_RMS_KEY, custom_data_descriptor
 from mbc_daq.offline.errors import OfflineAnalysisError
 from mbc_plant.core.arm_model import arm_to_mapping
 from mbc_plant.core.definition_io import differences
+from mbc_plant.trial_descriptor import DescriptorError
+from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.profiles import Family
 from mbc_profiles.core.records import settings_dict
 from mbc_profiles.core.task import task_to_mapping
 from mbc_profiles.sweep.request import REFERENCE_AUTO, SweepRequest
+from mbc_profiles.trial_msg import trial_from_descriptor
 
 SUMMARY_NAME = "summary.json"
 OUR_PACKAGES = ("mbc_profiles", "mbc_plant", "mbc_daq")
@@ -79,8 +82,25 @@ def request_identity(request: SweepRequest) -> dict[str, Any]:
     if request.reference != (REFERENCE_AUTO,):  # absent when auto: earlier summaries resume
         identity["reference"] = list(request.reference)
     if request.trajectory is not None:
-        identity["trajectory_sha256"] = request.trajectory.digest
+        identity[TRAJECTORY_KEY] = request.trajectory.digest
     return identity
+
+
+TRAJECTORY_KEY = "trajectory_sha256"
+"""request_identity's key of the trajectory family's samples (their SHA-256)."""
+
+
+def _trajectory_difference(there: object, request: SweepRequest) -> str:
+    """What changed about the trajectory, naming the file."""
+    if request.trajectory is None:
+        return (f"trajectory: the sweep ran a trajectory (samples sha256 {there}), this "
+                "request has none; add families trajectory and its file")
+    source, now = request.trajectory.source, request.trajectory.digest
+    if there is None:
+        return (f"trajectory {source}: this request adds it (the sweep ran none); remove it "
+                "from families")
+    return (f"trajectory {source} changed: its samples' sha256 is {now[:12]}… now, "
+            f"{str(there)[:12]}… when the sweep ran it; give the file the sweep ran")
 
 
 @dataclass(frozen=True)
@@ -118,7 +138,7 @@ def load_resume_state(output_dir: Path, request: SweepRequest, *,
         raise ResumeMismatchError(
             f"{path} is from a different sweep request, so output_dir cannot be resumed: "
             + "; ".join(differences) + ". Use the same parameters or another output_dir")
-    wanted = {t.trial_id for t in request.trials()}
+    wanted = {t.trial_id: t for t in request.trials()}
     kept: dict[str, TrialRecord] = {}
     redo: dict[str, str] = {}
     for row in data.get("trials", []):
@@ -126,7 +146,7 @@ def load_resume_state(output_dir: Path, request: SweepRequest, *,
         if record.trial_id not in wanted:
             raise ResumeMismatchError(f"{path}: trial {record.trial_id!r} is not in this "
                                       "request; choose another output_dir")
-        problem = verify_record(record, request=request)
+        problem = verify_record(record, request=request, trial=wanted[record.trial_id])
         if problem:
             redo[record.trial_id] = problem
         else:
@@ -146,10 +166,12 @@ def _differences(data: Mapping[str, Any], request: SweepRequest, *,
             out.append(f"settings.{key}: {theirs.get(key)!r} there, {ours.get(key)!r} now")
     identity = json.loads(json.dumps(request_identity(request)))
     recorded = data.get("extra", {}).get("request", {})
-    for key in identity:
+    for key in sorted(set(identity) | ({TRAJECTORY_KEY} & set(recorded))):
         if key.endswith("_definitions"):  # name the changed fields of an arm or task file
             out.extend(f"{key[:-1]} {d}" for d in differences(recorded.get(key, {}),
                                                                identity[key]))
+        elif key == TRAJECTORY_KEY and recorded.get(key) != identity.get(key):
+            out.append(_trajectory_difference(recorded.get(key), request))
         elif recorded.get(key) != identity[key]:
             out.append(f"{key}: {recorded.get(key)!r} there, {identity[key]!r} now")
     for name in OUR_PACKAGES:
@@ -167,8 +189,8 @@ def _record(row: Any, *, path: Path) -> TrialRecord:
         raise ResumeMismatchError(f"{err}; choose another output_dir") from None
 
 
-def verify_record(record: TrialRecord, *, request: SweepRequest) -> str:
-    """Why a recorded trial cannot be kept ('' when it can)."""
+def verify_record(record: TrialRecord, *, request: SweepRequest, trial: Trial) -> str:
+    """Why a recorded trial cannot be kept ('' when it can); ``trial``: the request's."""
     if record.status == STATUS_INFEASIBLE:
         return ""
     if record.status != STATUS_OK:
@@ -193,6 +215,12 @@ def verify_record(record: TrialRecord, *, request: SweepRequest) -> str:
              info.daq_rate_hz)
     if found != expected:
         return f"bag descriptor {found!r} differs from the record {expected!r}"
+    try:  # the move the bag's descriptor describes is this request's (a trajectory's samples)
+        rebuilt = trial_from_descriptor(info)
+    except DescriptorError as err:
+        return f"bag descriptor does not rebuild its trial: {err}"
+    if (rebuilt.definition or {}) != (trial.definition or {}):
+        return "bag descriptor's profile_definition differs from this request's move"
     try:
         live_rms = float(custom.get(LIVE_RMS_KEY, "nan"))
     except ValueError:

@@ -21,6 +21,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from mbc_daq.analyzer_node import AnalyzerNode
+from mbc_daq.core.analysis import ReferenceRule
 from mbc_daq.core.results import TrialRecord
 from mbc_daq.glink_node import GLinkNode
 from mbc_plant import rig_topics as rt
@@ -157,12 +158,14 @@ class GraphRunner:
 def graph_record(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None,
                  plant: PlantModel, settings: SweepSettings,
                  runner: GraphRunner, sweep_id: str, trial_index: int, output_dir: Path,
-                 progress_every: int) -> TrialRecord:
-    """One trial through the graph as a results row (same fields as the batch engine's)."""
+                 progress_every: int,
+                 reference: ReferenceRule | None = None) -> TrialRecord:
+    """One trial through the graph as a results row (same fields as the batch engine's);
+    ``reference``: its arm's reference rule, for the descriptor."""
     planned = plan_trial(trial, arm=arm, task=task, plant=plant, settings=settings,
                          sweep_id=sweep_id,
                          trial_index=trial_index, output_dir=output_dir,
-                         progress_every=progress_every)
+                         progress_every=progress_every, reference=reference)
     if planned.job is None:
         return planned.base
     return record_of_outcome(planned, runner.run_job(planned.job))
