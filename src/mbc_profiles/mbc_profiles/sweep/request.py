@@ -137,7 +137,8 @@ class SweepRequest:
         wanted = TRAJECTORY_FAMILY in self.families
         if wanted and self.trajectory is None:
             raise SweepRequestError("families names trajectory but no trajectory is given; "
-                                    "give the trajectory file (sweep_batch --trajectory FILE)")
+                                    "give the trajectory file (sweep_batch --trajectory FILE; "
+                                    "sweep, server: -p trajectory:=FILE)")
         if not wanted and self.trajectory is not None:
             raise SweepRequestError(f"a trajectory ({self.trajectory.source}) is given but "
                                     "families does not name trajectory; add it to families")
