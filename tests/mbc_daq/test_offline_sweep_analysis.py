@@ -5,6 +5,8 @@ the same document with any number of worker processes.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import shutil
 from collections.abc import Mapping
 from pathlib import Path
@@ -16,11 +18,25 @@ from mbc_daq.analyze import EXIT_BAG_PROBLEM, EXIT_OK, EXIT_USAGE
 from mbc_daq.bag import check_bag
 from mbc_daq.core.analysis import (
     ReductionReport,
+    ReferenceRule,
     TrialMeasurement,
     reduction_table,
     residual_rms,
+    rule_to_mapping,
 )
-from tests.mbc_daq._offline import FS, SWEEP, Signal, Sweep, descriptor, run_cli, run_json
+from mbc_daq.offline.errors import OfflineAnalysisError
+from mbc_daq.offline.sweep_analysis import analyze_sweep
+from tests.mbc_daq._offline import (
+    FS,
+    SWEEP,
+    Signal,
+    Sweep,
+    decay_signal,
+    descriptor,
+    run_cli,
+    run_json,
+    write_bag,
+)
 
 
 def expected_report(signals: Mapping[str, Signal]) -> ReductionReport:
@@ -128,3 +144,58 @@ def test_jobs_give_the_same_document(tmp_path: Path, sweep: Sweep,
         assert code == EXIT_OK, err
         assert doc == sweep_doc
 
+
+
+def _ruled_sweep(root: Path, rules: Mapping[str, ReferenceRule]) -> dict[str, float]:
+    """Four L363 bags whose descriptors carry the rule of their arm; their recomputed RMS."""
+    trials = [("L363-M1-rz1-z0.1-rc0", 1.0), ("L363-M1-rz2-z0.1-rc0", 0.4),
+              ("L363-M2-rn1", 0.2), ("L363-M2-rn2", 0.3)]
+    rms = {}
+    for index, (trial_id, amp) in enumerate(trials):
+        sig = decay_signal(amp=amp, t_m_s=1.0, duration_s=4.2, seed=index)
+        rule = rules.get(trial_id, rules["*"])
+        desc = dataclasses.replace(descriptor(trial_id, index=index),
+                                   reference_rule=json.dumps(rule_to_mapping(rule)))
+        write_bag(root / trial_id, sig, desc=desc)
+        rms[trial_id] = residual_rms(sig.t_s, sig.accel[:, 0], t_m_s=1.0,
+                                     sample_rate_hz=FS).rms_mps2
+    return rms
+
+
+@pytest.mark.parametrize(("rule", "reference"), [
+    (ReferenceRule(), "L363-M1-rz1-z0.1-rc0"),
+    (ReferenceRule(params=(("r_z", 2.0), ("zeta", 0.1))), "L363-M1-rz2-z0.1-rc0"),  # a task's
+    (ReferenceRule(named=("L363-M2-rn2",), strict_named=True), "L363-M2-rn2"),
+    (ReferenceRule(enabled=False), None)])
+def test_the_bags_rule_picks_the_reference(tmp_path: Path, rule: ReferenceRule,
+                                           reference: str | None) -> None:
+    """Whatever rule the sweep ran with, its bags carry it: the same reference and
+    reductions offline (the default rule would pick L363-M1-rz1-z0.1-rc0 every time)."""
+    rms = _ruled_sweep(tmp_path / "s", {"*": rule})
+    analysis = analyze_sweep(tmp_path / "s", jobs=1)
+    assert analysis.arm_rules == {"L363": rule}
+    assert analysis.report.reference("L363").trial_id == reference
+    for row in analysis.report.rows:
+        want = None if reference is None else (rms[reference] - rms[row.trial_id]) / rms[
+            reference] * 100.0
+        assert row.reduction_pct == (None if want is None else pytest.approx(want, rel=1e-12))
+        assert row.comparable
+
+
+def test_bags_of_one_arm_with_different_rules_are_refused(tmp_path: Path) -> None:
+    _ruled_sweep(tmp_path / "s", {"*": ReferenceRule(),
+                                  "L363-M2-rn2": ReferenceRule(enabled=False)})
+    with pytest.raises(OfflineAnalysisError, match="arm L363: the bags state different "
+                                                   "reference rules"):
+        analyze_sweep(tmp_path / "s", jobs=1)
+
+
+def test_a_bag_with_a_bad_rule_is_a_problem_the_others_go_on(tmp_path: Path) -> None:
+    sig = decay_signal(amp=1.0, t_m_s=1.0, duration_s=4.2, seed=1)
+    desc = dataclasses.replace(descriptor("L363-M2-rn1"), reference_rule='{"enabled": 1}')
+    write_bag(tmp_path / "s" / "L363-M2-rn1", sig, desc=desc)
+    write_bag(tmp_path / "s" / "L363-M2-rn2", sig, desc=descriptor("L363-M2-rn2", index=1))
+    analysis = analyze_sweep(tmp_path / "s", jobs=1)
+    assert [a.trial_id for a in analysis.analyses] == ["L363-M2-rn2"]
+    assert "L363-M2-rn1 reference_rule: the reference rule takes keys" in \
+        analysis.problems[0].reason

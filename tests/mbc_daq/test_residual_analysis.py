@@ -19,6 +19,9 @@ from mbc_daq.core.analysis import (
     reduction_pct,
     reduction_table,
     residual_rms,
+    rule_from_json,
+    rule_from_mapping,
+    rule_to_mapping,
     select_reference,
 )
 from mbc_daq.core.glink import GLinkConfig, glink_batch
@@ -235,6 +238,53 @@ def test_saturated_reference_makes_its_arm_not_comparable() -> None:
 def test_zero_reference_rms_gives_no_reductions_but_no_crash() -> None:
     report = reduction_table([m1("L363", 1, 0.1, 0, 0.0), other("L363", "M2", "rn1", 0.5)])
     assert report.rows[1].reduction_pct is None and "undefined" in report.rows[1].note
+
+
+def test_each_arm_by_its_own_rule() -> None:
+    """A task file's r_z, ζ per arm (arm_rules), the other arms by the common rule."""
+    own = {"L363": ReferenceRule(params=(("r_z", 2.0), ("zeta", 0.1)))}
+    report = reduction_table(HAND_SET, arm_rules=own)
+    assert report.reference("L363").trial_id == "L363-M1-rz2-z0.1-rc0"  # RMS 0.1
+    rows = {r.trial_id: r for r in report.rows}
+    assert rows["L363-M2-rn1"].reduction_pct == pytest.approx((0.1 - 0.25) / 0.1 * 100.0)
+    assert report.reference("L500").trial_id == "L500-M1-rz1-z0.1-rc0"  # the paper's rule
+
+
+def test_a_strictly_named_reference_never_falls_back_to_the_rule() -> None:
+    """An arm's own rule naming a trial that is not among the trials (an infeasible trial
+    leaves no bag): no reference, as the sweep had none, rather than the family rule's."""
+    lenient = ReferenceRule(named=("L363-M2-rn9",))
+    assert select_reference(HAND_SET, arm="L363", rule=lenient).trial_id == (
+        "L363-M1-rz1-z0.1-rc2")
+    strict = ReferenceRule(named=("L363-M2-rn9",), strict_named=True)
+    ref = select_reference(HAND_SET, arm="L363", rule=strict)
+    assert ref.trial_id is None and "L363-M2-rn9 has no RMS" in ref.note
+    assert select_reference(HAND_SET, arm="L363", rule=ReferenceRule(
+        named=("L363-M2-rn1",), strict_named=True)).trial_id == "L363-M2-rn1"
+
+
+@pytest.mark.parametrize("rule", [
+    ReferenceRule(), ReferenceRule(enabled=False),
+    ReferenceRule(params=(("r_z", 3.0), ("zeta", 0.30000000000000004))),
+    ReferenceRule(named=("L363-trajectory-0123456789",), strict_named=True)])
+def test_a_rule_round_trips_through_its_mapping_and_json(rule: ReferenceRule) -> None:
+    import json
+
+    assert rule_from_mapping(rule_to_mapping(rule), where="x") == rule
+    assert rule_from_json(json.dumps(rule_to_mapping(rule)), where="x") == rule
+    assert rule_from_mapping({}, where="x") == ReferenceRule()  # a trial that states none
+
+
+@pytest.mark.parametrize(("data", "needle"), [
+    ({"enabled": True}, "missing: family, params, named, strict_named"),
+    ({**rule_to_mapping(ReferenceRule()), "r_z": 1}, "unknown: r_z"),
+    ({**rule_to_mapping(ReferenceRule()), "enabled": "yes"}, "enabled and strict_named"),
+    ({**rule_to_mapping(ReferenceRule()), "params": {"r_z": "1"}}, "params = "),
+    ({**rule_to_mapping(ReferenceRule()), "named": "L363-M2-rn1"}, "named = "),
+])
+def test_a_bad_rule_is_refused_naming_the_key(data: dict[str, Any], needle: str) -> None:
+    with pytest.raises(AnalysisError, match=f"bag x: .*{needle}"):
+        rule_from_mapping(data, where="bag x")
 
 
 def test_custom_reference_rule_for_other_naming() -> None:

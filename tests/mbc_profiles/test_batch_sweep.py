@@ -45,7 +45,8 @@ from mbc_profiles import sweep_batch
 from mbc_profiles.core import trial as trial_module
 from mbc_profiles.core.doe import DoeGrid
 from mbc_profiles.core.records import record_from_run
-from mbc_profiles.core.trial import run_trial, trial_seed
+from mbc_profiles.core.trial import SweepSettings, run_trial, trial_seed
+from mbc_profiles.paper_design import paper_task
 from mbc_profiles.sweep import batch
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.console import headline
@@ -442,6 +443,28 @@ def test_a_named_reference_gives_reductions_against_it(full: FullRuns) -> None:
         assert t.reduction_pct == pytest.approx((ref_rms - t.rms_mps2) / ref_rms * 100, abs=1e-12)
     with pytest.raises(SweepRequestError, match=r"'L363-M3-rz1-z0\.1' is not a trial of this"):
         SweepRequest(arms=("L363",), families=("M2",), reference=("L363-M3-rz1-z0.1",))
+
+
+def test_the_task_files_reference_rule_picks_the_reference() -> None:
+    """A task whose reference is M1 r_z = 2, ζ = 0.1: the analysis takes that trial (not the
+    paper's r_z = 1, also run), with and without the reference among the requested trials."""
+    task = dataclasses.replace(paper_task("L363"), reference_r_z=2.0)
+    grid = dataclasses.replace(DoeGrid(), m1_r_z=(1.0, 2.0), m1_zeta=(0.1,), m1_r_c=(0.0,),
+                               m2_r_n=(1.0,))
+    request = SweepRequest(arms=("L363",), families=("M1", "M2"), tasks=(task,),
+                           grids=(("L363", grid),), settings=SweepSettings(t_r_s=0.5))
+    summary = run_batch_sweep(request, sweep_id="rz2")
+    rows = {t.trial_id: t for t in summary.trials}
+    assert summary.arms[0].reference_trial_id == "L363-M1-rz2-z0.1-rc0"
+    assert rows["L363-M1-rz2-z0.1-rc0"].is_reference
+    ref = rows["L363-M1-rz2-z0.1-rc0"].rms_mps2
+    rms = rows["L363-M2-rn1"].rms_mps2
+    assert ref is not None and rms is not None
+    assert rows["L363-M2-rn1"].reduction_pct == pytest.approx((ref - rms) / ref * 100, abs=1e-12)
+    added = run_batch_sweep(dataclasses.replace(request, families=("M2",)), sweep_id="rz2-m2")
+    assert [t.trial_id for t in added.trials] == ["L363-M1-rz2-z0.1-rc0", "L363-M2-rn1"]
+    assert "the reference (M1, r_z = 2, ζ = 0.1)" in added.trials[0].note
+    assert added.trials[1].reduction_pct == rows["L363-M2-rn1"].reduction_pct
 
 
 def test_trap_family_runs_with_the_added_reference(full: FullRuns) -> None:

@@ -12,15 +12,17 @@ from hypothesis import strategies as st
 
 from mbc_plant.arm_files import paper_arm
 from mbc_plant.trial_descriptor import TrialDescriptor
-from mbc_profiles.core.doe import make_trial
+from mbc_profiles.core.doe import DoeError, make_defined_trial, make_trial, rebuild_trial
 from mbc_profiles.core.families import (
     FAMILIES,
+    DefinedMove,
     FamilyError,
     FamilyParam,
     FamilySpec,
     MoveTask,
     build_profile,
     family_spec,
+    parse_trial_id,
     register_family,
     trial_id,
 )
@@ -28,6 +30,7 @@ from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.profiles import modification_1, modification_3, trapezoid
 from mbc_profiles.core.records import record_from_run
 from mbc_profiles.core.smooth_profiles import CycloidalProfile
+from mbc_profiles.core.trajectory import position_samples, trajectory_profile
 from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.paper_design import paper_doe
 from mbc_profiles.trial_msg import build_descriptor
@@ -103,3 +106,37 @@ def test_a_registered_family_runs_through_the_batch_engine_and_the_descriptor(
     rebuilt = build_profile(again.family, again.params, MoveTask(
         theta_m_rad=again.theta_m_rad, t_m_s=again.t_m_s, design_f1_hz=again.design_f1_hz))
     assert rebuilt == trial.profile
+
+
+def test_the_trajectory_family_is_defined_by_data_through_the_registry() -> None:
+    """The second path: the move from its samples, the id from their digest, the record's
+    parameters from the move; refused where parameters are expected."""
+    design = modification_3(theta_m_rad=TASK.theta_m_rad, t_m_s=1.0, f1_hz=6.839, r_z=1.0,
+                            zeta=0.1)
+    t = [k / 1000.0 for k in range(1001)]
+    samples = position_samples(t, design.theta_rad(t), source="m3.csv")
+    trial = make_defined_trial("L363", "trajectory", samples.to_dict(), task=TASK,
+                               control_rate_hz=1000.0)
+    assert trial.trial_id == f"L363-trajectory-{samples.digest[:10]}"
+    assert trial.profile == trajectory_profile(samples, theta_m_rad=TASK.theta_m_rad,
+                                               t_m_s=1.0, control_rate_hz=1000.0)
+    assert trial.profile.feasible and trial.params == {
+        "n_samples": 1001.0, "t_end_s": 1.0, "theta_end_rad": trial.params["theta_end_rad"]}
+    assert abs(trial.params["theta_end_rad"] - TASK.theta_m_rad) < 1e-12
+    again = rebuild_trial("L363", "trajectory", {}, task=TASK, definition=trial.definition,
+                          control_rate_hz=1000.0)
+    assert again.trial_id == trial.trial_id and again.profile == trial.profile
+    assert parse_trial_id(trial.trial_id) == ("L363", "trajectory", {})
+    with pytest.raises(FamilyError, match="family trajectory is defined by data"):
+        build_profile("trajectory", {}, TASK)
+    with pytest.raises(FamilyError, match="family M2 is built from its parameters"):
+        make_defined_trial("L363", "M2", samples.to_dict(), task=TASK, control_rate_hz=1e3)
+    with pytest.raises(DoeError, match="family M2 is built from its parameters"):
+        rebuild_trial("L363", "M2", {"r_n": 1.0}, task=TASK, definition=samples.to_dict(),
+                      control_rate_hz=1e3)
+    with pytest.raises(FamilyError, match="give exactly one of build"):
+        FamilySpec(tag="X", title="x", params=(), build=_cycloid,
+                   defined=family_spec("trajectory").defined)
+    with pytest.raises(FamilyError, match="give exactly one of build"):
+        FamilySpec(tag="X", title="x", params=())
+    assert isinstance(family_spec("trajectory").defined, DefinedMove)
