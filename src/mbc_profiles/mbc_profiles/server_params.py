@@ -55,7 +55,7 @@ TRIAL_ID = ParamSpec(
     name="trial_id", default="L363-M1-rz1-z0.1-rc0",
     description="The trial to run, by id (as in summary.json): any parameters of a "
                 "registered family on the arm of arm_file / task_file, on the grid or not, "
-                "e.g. L500-M2-rn1.5 or L363-M2-rn1.25.")
+                "e.g. L500-M2-rn1.5 or L363-M2-rn1.25; L363-trajectory with trajectory.")
 ARM_FILE = ParamSpec(
     name="arm_file", default="",
     description="Arm file of the trial's arm (docs/ARM_AND_TASK_FILES.md); empty = the "
