@@ -6,7 +6,10 @@
 sweep:
   ros__parameters:
     arms: [L363, L500]      # or "L363,L500"
-    families: [M1, M2, M3]  # or "M1,M2,M3"; also TRAP (docs/TRAJECTORIES.md)
+    families: [M1, M2, M3]  # or "M1,M2,M3"; also TRAP, trajectory (docs/TRAJECTORIES.md)
+    trajectory: ""          # the trajectory family's file: CSV, YAML or a rosbag2 bag
+    trajectory_joint: ""    # its joint, when a JointTrajectory has several
+    trajectory_topic: ""    # its topic, when a bag has several JointTrajectory topics
     reference: [auto]       # auto, none, or trial ids (one per arm): the reductions' reference
     t_r_s: 3.0              # residual time, s (one value for every trial)
     control_rate_hz: 1000.0
@@ -37,6 +40,9 @@ server:
     ready_nodes: ["plant", "glink", "analyzer"]
     # Standalone only (ros2 run mbc_profiles server): one trial of the paper's design.
     trial_id: "L363-M1-rz1-z0.1-rc0"
+    trajectory: ""          # a trajectory trial's file (trial_id L363-trajectory)
+    trajectory_joint: ""
+    trajectory_topic: ""
     output_dir: "bags"
     t_r_s: 3.0
     noise_seed: 0
