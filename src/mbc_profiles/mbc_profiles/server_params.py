@@ -55,7 +55,7 @@ TRIAL_ID = ParamSpec(
     name="trial_id", default="L363-M1-rz1-z0.1-rc0",
     description="The trial to run, by id (as in summary.json): any parameters of a "
                 "registered family on the arm of arm_file / task_file, on the grid or not, "
-                "e.g. L500-M2-rn1.5 or L363-M2-rn1.25.")
+                "e.g. L500-M2-rn1.5 or L363-M2-rn1.25; L363-trajectory with trajectory.")
 ARM_FILE = ParamSpec(
     name="arm_file", default="",
     description="Arm file of the trial's arm (docs/ARM_AND_TASK_FILES.md); empty = the "
@@ -64,11 +64,22 @@ TASK_FILE = ParamSpec(
     name="task_file", default="",
     description="Task file of that arm (θ_m, t_m, design f1); empty = the shipped task of "
                 "the arm named by trial_id.")
+TRAJECTORY = ParamSpec(
+    name="trajectory", default="",
+    description="For a trajectory trial (trial_id <arm>-trajectory or <arm>-trajectory-<digest>): "
+                "its file, a CSV, YAML or rosbag2 bag as the sweep's (docs/TRAJECTORIES.md).")
+TRAJECTORY_JOINT = ParamSpec(
+    name="trajectory_joint", default="",
+    description="The joint of a JointTrajectory with several; empty = its only joint.")
+TRAJECTORY_TOPIC = ParamSpec(
+    name="trajectory_topic", default="",
+    description="The bag topic of the JointTrajectory; empty = the bag's only one.")
 OUTPUT_DIR = ParamSpec(
     name="output_dir", default=str(DEFAULT_OUTPUT_ROOT),
     description="Directory that receives the trial's bag, as <output_dir>/<trial_id>/.")
-STANDALONE_PARAMETERS: tuple[ParamSpec, ...] = (TRIAL_ID, ARM_FILE, TASK_FILE, OUTPUT_DIR, T_R_S,
-                                                NOISE_SEED)
+STANDALONE_PARAMETERS: tuple[ParamSpec, ...] = (TRIAL_ID, ARM_FILE, TASK_FILE, TRAJECTORY,
+                                                TRAJECTORY_JOINT, TRAJECTORY_TOPIC, OUTPUT_DIR,
+                                                T_R_S, NOISE_SEED)
 """What ``ros2 run mbc_profiles server`` declares besides SERVER_PARAMETERS."""
 
 
@@ -82,3 +93,6 @@ class StandaloneJob:
     output_dir: str
     t_r_s: float
     noise_seed: int
+    trajectory: str = ""
+    trajectory_joint: str = ""
+    trajectory_topic: str = ""
