@@ -18,6 +18,7 @@ setup(
         ("share/" + PACKAGE_NAME, ["package.xml"]),
         ("share/" + PACKAGE_NAME + "/config", sorted(f for f in glob("config/*") if isfile(f))),
         ("share/" + PACKAGE_NAME + "/tasks", sorted(glob("tasks/*.yaml"))),
+        ("share/" + PACKAGE_NAME + "/examples", sorted(glob("examples/*.yaml"))),
     ],
     # Runtime dependencies are declared in package.xml (rosdep) and pinned for the venv in
     # requirements/; none are listed here so that pip never resolves ROS packages by itself.

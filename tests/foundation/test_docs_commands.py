@@ -14,6 +14,8 @@ its arguments, checked against the code (docs/TESTING.md "Docs commands").
 * ``.venv/bin/python -m <module> …``: the module exists; its ``main()`` is checked the same
   way (pytest: its path arguments exist). ``.venv/bin/<tool>``: the file is executable.
 * ``cd``, ``source``, ``deactivate``, ``colcon build``: the directory / file / venv exist.
+* ``cp SOURCE DEST`` (no options): SOURCE exists; the block's later commands are checked in a
+  scratch directory holding DEST (tests/foundation/doc_blocks.py), so they can name the copy.
 
 A command of another kind fails the test until this file learns to check it. The ``slow``
 tests run the cheap commands for real (``--help``, ``modal_table``, ``sweep_batch`` on a
@@ -33,6 +35,7 @@ import re
 import shlex
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from importlib.metadata import entry_points
@@ -41,92 +44,20 @@ from typing import Any
 
 import pytest
 
-from tests.foundation._support import PROJECT_VENV, REPO_ROOT
+from tests.foundation._support import PACKAGE_NAMES, PROJECT_VENV, REPO_ROOT
+from tests.foundation.doc_blocks import (
+    ASSIGNMENT,
+    COLCON_PRODUCTS,
+    DOCS,
+    PLACEHOLDERS,
+    DocCommand,
+    commands_of_text,
+    copy_source,
+    doc_commands,
+    is_plain_copy,
+    materialise_copies,
+)
 from tools.ros2_front_end.ros2 import Ros2FrontEndError, resolve_executable
-
-DOCS = (REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs").glob("*.md")))
-SHELL_LANGUAGES = frozenset({"bash", "sh", "shell"})
-_FENCE = re.compile(r"^\s*```\s*([\w+-]*)\s*$")
-_ASSIGNMENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*=")
-_OPERATORS = frozenset({"&&", "||", ";", "|", "&"})
-PLACEHOLDERS = {"<sweep-id>": "latest"}
-"""Placeholders of the docs and what the real runs put there (bags/latest is the sweep)."""
-COLCON_PRODUCTS = {("ros2_ws", "install/setup.bash")}
-"""Files a doc sources that a build creates: (working directory, path)."""
-
-
-@dataclass(frozen=True)
-class DocCommand:
-    """One simple command of a doc's bash block, with the shell state before it."""
-
-    where: str
-    text: str
-    argv: tuple[str, ...]
-    cwd: str = "."
-    """Working directory relative to the repository root (after the block's ``cd``s)."""
-    activated: bool = False
-    """A ``source .venv/bin/activate`` came before it in its block."""
-
-    def __str__(self) -> str:
-        return f"{self.where}: {self.text}"
-
-
-def _shell_words(line: str) -> list[str]:
-    lexer = shlex.shlex(line, posix=True, punctuation_chars="&|;")
-    lexer.whitespace_split = True
-    lexer.commenters = "#"
-    return list(lexer)
-
-
-def commands_of_text(text: str, *, doc: str) -> list[DocCommand]:
-    """Simple commands of every fenced bash/sh block in a Markdown text, in order."""
-    found: list[DocCommand] = []
-    language: str | None = None  # the open block's language, None outside blocks
-    cwd, activated, pending, start = ".", False, "", 0
-    for number, line in enumerate(text.splitlines(), 1):
-        fence = _FENCE.match(line)
-        if fence and not pending:
-            if language is None:
-                language = fence.group(1).lower()
-                cwd, activated = ".", False  # every block is a fresh shell
-            else:
-                language = None
-            continue
-        if language not in SHELL_LANGUAGES:
-            continue
-        if not pending:
-            start = number
-        if line.rstrip().endswith("\\"):
-            pending += line.rstrip()[:-1] + " "
-            continue
-        logical, pending = pending + line, ""
-        words = _shell_words(logical)
-        simple: list[list[str]] = [[]]
-        for word in words:
-            if word in _OPERATORS:
-                simple.append([])
-            else:
-                simple[-1].append(word)
-        for argv in (a for a in simple if a):
-            command = DocCommand(where=f"{doc}:{start}", text=shlex.join(argv),
-                                 argv=tuple(argv), cwd=cwd, activated=activated)
-            found.append(command)
-            if argv[0] == "cd" and len(argv) == 2:
-                cwd = os.path.normpath(os.path.join(cwd, argv[1]))
-            if argv[0] in ("source", ".") and argv[1:] == [".venv/bin/activate"]:
-                activated = True
-            if argv[0] == "deactivate":
-                activated = False
-    return found
-
-
-def doc_commands() -> list[DocCommand]:
-    commands: list[DocCommand] = []
-    for path in DOCS:
-        commands += commands_of_text(path.read_text(encoding="utf-8"),
-                                     doc=str(path.relative_to(REPO_ROOT)))
-    return commands
-
 
 DOC_COMMANDS = doc_commands()
 
@@ -135,7 +66,7 @@ DOC_COMMANDS = doc_commands()
 
 def _without_assignments(argv: Sequence[str]) -> tuple[str, ...]:
     words = list(argv)
-    while words and _ASSIGNMENT.match(words[0]):
+    while words and ASSIGNMENT.match(words[0]):
         words.pop(0)
     return tuple(words)
 
@@ -181,8 +112,8 @@ def _make_targets() -> set[str]:
 
 def _make_recipe(argv: Sequence[str]) -> list[DocCommand]:
     """The commands `make …` runs (dry run; the venv and browser set-up left out)."""
-    targets = [w for w in argv[1:] if not _ASSIGNMENT.match(w) and not w.startswith("-")]
-    assignments = [w for w in argv[1:] if _ASSIGNMENT.match(w)]
+    targets = [w for w in argv[1:] if not ASSIGNMENT.match(w) and not w.startswith("-")]
+    assignments = [w for w in argv[1:] if ASSIGNMENT.match(w)]
     unknown = sorted(set(targets) - _make_targets())
     assert not unknown, f"no Makefile target {', '.join(unknown)}; targets: " \
                         f"{', '.join(sorted(_make_targets()))}"
@@ -213,11 +144,18 @@ class Outcome:
 
 
 def _node_classes(module: object) -> list[type]:
+    """The Node classes a program module defines, or (none defined) the most derived ones it
+    imports from our packages (the server's main builds mbc_profiles.server_node's
+    ProfileServer); a base class is never one (its __init__ ends before the node's)."""
     from rclpy.node import Node
 
-    return [value for value in vars(module).values()
+    name = getattr(module, "__name__", None)
+    ours = [value for value in vars(module).values()
             if inspect.isclass(value) and issubclass(value, Node)
-            and value.__module__ == getattr(module, "__name__", None)]
+            and value.__module__.startswith(tuple(f"{p}." for p in PACKAGE_NAMES))]
+    defined = [cls for cls in ours if cls.__module__ == name]
+    return defined or [cls for cls in ours
+                       if not any(o is not cls and issubclass(o, cls) for o in ours)]
 
 
 def _stop_after(function: Callable[..., Any]) -> Callable[..., Any]:
@@ -291,9 +229,27 @@ def check_command(command: DocCommand, monkeypatch: pytest.MonkeyPatch,
     """Everything wrong with one doc command ([] when it exists and takes its arguments).
 
     ``ros_domain_id`` yields the domain for node programs (asked for only when needed)."""
+    if command.copies:  # in a scratch directory holding the block's copies, as its shell would
+        with tempfile.TemporaryDirectory(prefix="doc-block-") as scratch, \
+                monkeypatch.context() as patch:
+            materialise_copies(command, Path(scratch))
+            patch.chdir(scratch)
+            return _check(command, monkeypatch, ros_domain_id, cwd=Path(scratch))
+    return _check(command, monkeypatch, ros_domain_id, cwd=REPO_ROOT / command.cwd)
+
+
+def _check(command: DocCommand, monkeypatch: pytest.MonkeyPatch, ros_domain_id: Iterator[int],
+           *, cwd: Path) -> list[str]:
     argv = _without_assignments(command.argv)
     head = argv[0]
-    cwd = REPO_ROOT / command.cwd
+    if head == "cp":
+        if not is_plain_copy(argv):
+            return [f"{command}: only `cp SOURCE DEST` (no options) is known"]
+        source = copy_source(command, argv[1], cwd)
+        problems = [] if source.is_file() else [f"{command}: no such file {argv[1]}"]
+        if not (cwd / argv[2]).parent.is_dir():
+            problems.append(f"{command}: no directory for {argv[2]}")
+        return problems
     if head == "make":
         problems: list[str] = []
         for inner in _make_recipe(argv):
@@ -370,6 +326,7 @@ BAD_COMMANDS = {
     "sweep: before --ros-args": "ros2 run mbc_profiles sweep --arms L363",
     "sweep: -p out of range": "ros2 run mbc_profiles sweep --ros-args -p jobs:=99",
     "plant: undeclared -p": ".venv/bin/ros2 run mbc_plant plant --ros-args -p window:=3",
+    "server: undeclared -p": "ros2 run mbc_profiles server --ros-args -p trial:=L363-M2-rn1",
     "analyze: bad axis": ".venv/bin/ros2 run mbc_daq analyze bags/latest --axis w",
     "bench: no such option": "make bench BENCH_ARGS=--quik",
     "make: no such target": "make sweeep",
@@ -381,6 +338,9 @@ BAD_COMMANDS = {
     "pytest: no such path": "make pytest PYTEST_ARGS=tests/mbc_plantt",
     "unknown tool": "rosdep install --from-paths src",
     "no such directory": "cd ros2_wss",
+    "cp: no such source": "cp src/mbc_plant/examples/L421.yaml my_arm.yaml",
+    "cp: with options": "cp -r src/mbc_plant/examples my_examples",
+    "sweep: a file no cp made": "ros2 run mbc_profiles sweep --ros-args -p arm_file:=my_arm.yaml",
 }
 
 
@@ -401,7 +361,8 @@ def test_block_parsing_follows_the_shell() -> None:
     text = ("```python\nmake nothing\n```\n"
             "```bash\ncd ros2_ws && colcon build && source install/setup.bash  # ok\n"
             "make sweep SWEEP_ARGS=\"--ros-args -p a:=b\" \\\n  SWEEP_JOBS=1\n```\n"
-            "```bash\nsource .venv/bin/activate; ros2 run p e\ndeactivate\n```\n")
+            "```bash\nsource .venv/bin/activate; ros2 run p e\ndeactivate\n```\n"
+            "```bash\ncp a.yaml b.yaml && cp b.yaml c.yaml\nros2 run p e c.yaml\n```\n")
     commands = commands_of_text(text, doc="t.md")
     assert [(c.where, c.argv, c.cwd, c.activated) for c in commands] == [
         ("t.md:5", ("cd", "ros2_ws"), ".", False),
@@ -412,7 +373,13 @@ def test_block_parsing_follows_the_shell() -> None:
         ("t.md:10", ("source", ".venv/bin/activate"), ".", False),
         ("t.md:10", ("ros2", "run", "p", "e"), ".", True),
         ("t.md:11", ("deactivate",), ".", True),
+        ("t.md:14", ("cp", "a.yaml", "b.yaml"), ".", False),
+        ("t.md:14", ("cp", "b.yaml", "c.yaml"), ".", False),
+        ("t.md:15", ("ros2", "run", "p", "e", "c.yaml"), ".", False),
     ]
+    assert [c.copies for c in commands[-3:]] == [
+        (), (("a.yaml", "b.yaml"),), (("a.yaml", "b.yaml"), ("b.yaml", "c.yaml"))]
+    assert all(not c.copies for c in commands[:-3])  # a new block is a fresh shell
 
 
 # -- real runs of the cheap ones ----------------------------------------------------------
@@ -430,6 +397,8 @@ def _is_cheap(entry: EntryPoint) -> bool:
 
 
 def _runnable(command: DocCommand) -> EntryPoint | None:
+    if command.copies:
+        return None  # a block working on its copies: tests/graph/test_own_arm.py runs it
     try:
         entry = entry_point_of(command)
     except AssertionError:

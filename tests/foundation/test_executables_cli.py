@@ -279,7 +279,13 @@ def test_params_file_lists_parameters_of_the_table_with_their_defaults(
                       else spec.default, node_name=exe.node_name)
         assert got == want, f"{path}: {name} = {value!r}, the default is {spec.default!r}"
     unset = {n for n, s in specs.items() if s.default is None}
-    assert set(specs) - set(section) <= unset, f"{path} lacks {set(specs) - set(section)}"
+    # an empty string array cannot be given in a params file (rcl reads [] as no value, which
+    # the node refuses): such a parameter is named in a comment instead
+    empty = {n for n, s in specs.items() if s.value_kind is ParamKind.NAMES and not s.default}
+    text = path.read_text(encoding="utf-8")
+    assert all(re.search(rf"^\s*#.*\b{n}\b", text, flags=re.M) for n in empty - set(section)), \
+        f"{path}: a comment must name {sorted(empty - set(section))}"
+    assert set(specs) - set(section) <= unset | empty, f"{path} lacks {set(specs) - set(section)}"
 
 
 # -- quiet ends -------------------------------------------------------------------------------

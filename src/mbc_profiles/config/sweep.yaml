@@ -5,9 +5,12 @@
 # parameter with its type, range and meaning: ros2 run mbc_profiles sweep --help (server --help).
 sweep:
   ros__parameters:
-    arms: [L363, L500]      # or "L363,L500"
-    families: [M1, M2, M3]  # or "M1,M2,M3"
-    t_r_s: 3.0              # residual time, s (one value for every trial)
+    # arm_file, task_file, arms, families: empty by default (the shipped arms L363, L500
+    # with their tasks, every arm, each task's families), and an empty array cannot be
+    # written here (rcl reads [] as no value); give them to change them, e.g.
+    #   arm_file: [my_arm.yaml]   task_file: [my_task.yaml]   arms: [L363]   families: [M2]
+    # design_f1_hz, plant_f1_hz (one value per arm run): unset = each task's and arm file's.
+    t_r_s: 0.0              # residual time, s, one for every trial; 0 = the tasks' (paper: 3 s)
     control_rate_hz: 1000.0
     daq_rate_hz: 617.0      # 100, 256, 512 or 617 (50 is below the 30 Hz filter's Nyquist)
     noise_rms_mg: 1.5
@@ -33,8 +36,10 @@ server:
     trial_timeout_s: 30.0
     real_time: false
     ready_nodes: ["plant", "glink", "analyzer"]
-    # Standalone only (ros2 run mbc_profiles server): one trial of the paper's design.
+    # Standalone only (ros2 run mbc_profiles server): one trial, any arm and parameters.
     trial_id: "L363-M1-rz1-z0.1-rc0"
+    arm_file: ""            # empty: the shipped arm trial_id names
+    task_file: ""           # empty: that arm's shipped task
     output_dir: "bags"
     t_r_s: 3.0
     noise_seed: 0
