@@ -246,10 +246,9 @@ def _check(command: DocCommand, monkeypatch: pytest.MonkeyPatch, ros_domain_id: 
         if not is_plain_copy(argv):
             return [f"{command}: only `cp SOURCE DEST` (no options) is known"]
         source = copy_source(command, argv[1], cwd)
-        problems = [] if source.is_file() else [f"{command}: no such file {argv[1]}"]
-        if not (cwd / argv[2]).parent.is_dir():
-            problems.append(f"{command}: no directory for {argv[2]}")
-        return problems
+        return ([] if source.is_file() else [f"{command}: no such file {argv[1]}"]) + (
+            [] if (cwd / argv[2]).parent.is_dir() else [f"{command}: no directory for "
+                                                        f"{argv[2]}"])
     if head == "make":
         problems: list[str] = []
         for inner in _make_recipe(argv):

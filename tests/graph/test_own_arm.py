@@ -4,8 +4,9 @@ In a scratch directory, the block copies the shipped example arm (420 mm, lay-up
 (0, 45, −45, −45, 45, 0), sensor 100 mm from the tip) and its task, sweeps them in batch and
 through the graph with ``jobs:=2`` (bags and a report), and re-analyses one bag. Then: the
 graph's records equal the batch engine's trial by trial, each bag's descriptor carries the
-arm and task files' definitions, and ``analyze`` of the bag alone (the arm and task files
-deleted first) prints the record's RMS exactly.
+arm and task files' definitions, the sweep line run again after an edit of the arm file is
+refused (exit 2) naming the changed field with nothing written, and ``analyze`` of the bag
+alone (the arm and task files deleted first) prints the record's RMS exactly.
 """
 
 from __future__ import annotations
@@ -36,18 +37,20 @@ README_SECTION = "## Your own arm"
 RMS_LINE = re.compile(r"^residual RMS: (\S+) m/s²$", flags=re.M)
 
 
-def _run(command: DocCommand, workdir: Path, env: dict[str, str]) -> str:
-    """One README command in workdir (a cp, or a `.venv/bin/ros2 run`); its stdout."""
+def _run(command: DocCommand, workdir: Path, env: dict[str, str], *, status: int = 0
+         ) -> subprocess.CompletedProcess[str] | None:
+    """One README command in workdir (a cp, or a `.venv/bin/ros2 run` that must exit with
+    status); the finished process (None for a cp)."""
     argv = list(command.argv)
     if is_plain_copy(argv):
         shutil.copyfile(copy_source(command, argv[1], workdir), workdir / argv[2])
-        return ""
+        return None
     assert argv[0] == ".venv/bin/ros2" and argv[1] == "run", command
     done = subprocess.run([str(REPO / ".venv" / "bin" / "ros2"), *argv[1:]], cwd=workdir,
                           env=env, capture_output=True, text=True, timeout=300, check=False,
                           stdin=subprocess.DEVNULL)
-    assert done.returncode == 0, f"{command}\nexit {done.returncode}\n{done.stderr[-3000:]}"
-    return done.stdout
+    assert done.returncode == status, f"{command}\nexit {done.returncode}\n{done.stderr[-3000:]}"
+    return done
 
 
 def test_the_readme_own_arm_lines_run_and_the_graph_equals_batch(
@@ -91,11 +94,22 @@ def test_the_readme_own_arm_lines_run_and_the_graph_equals_batch(
         assert json.loads(descriptor.task_definition) == json.loads(
             json.dumps(task_to_mapping(task)))
 
-    (tmp_path / "my_arm.yaml").unlink()  # the bag alone: no arm or task file left
+    # the same sweep line after an edit of the arm file: resume refuses it, naming the field
+    arm_file = tmp_path / "my_arm.yaml"
+    arm_file.write_text(arm_file.read_text(encoding="utf-8").replace(
+        "length_m: 0.420", "length_m: 0.430"), encoding="utf-8")
+    before = {p: p.stat().st_mtime_ns for p in graph_dir.rglob("*")}
+    refused = _run(commands[3], tmp_path, env, status=2)
+    assert refused is not None
+    assert "arm_definition L420.length_m: 0.42 there, 0.43 now" in refused.stderr
+    assert {p: p.stat().st_mtime_ns for p in graph_dir.rglob("*")} == before
+
+    arm_file.unlink()  # the bag alone: no arm or task file left
     (tmp_path / "my_task.yaml").unlink()
     analyze = commands[4]
     bag_name = Path(analyze.argv[-1]).name
-    out = _run(analyze, tmp_path, env)
-    [rms_text] = RMS_LINE.findall(out)
+    done = _run(analyze, tmp_path, env)
+    assert done is not None
+    [rms_text] = RMS_LINE.findall(done.stdout)
     [record] = [t for t in graph.trials if t.trial_id == bag_name]
     assert float(rms_text) == record.rms_mps2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +12,12 @@ import pytest
 
 from mbc_daq.bag import check_bag
 from mbc_daq.core.results import load_summary
+from mbc_plant.arm_files import paper_arm
+from mbc_plant.core.plant import PlantModel
+from mbc_plant.core.rig import Rig
+from mbc_profiles.core.doe import make_trial
+from mbc_profiles.core.families import MoveTask
+from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.paper_design import paper_grid
 from tests.graph._support import REPO, node_env
 
@@ -214,3 +221,36 @@ def test_a_bad_array_exits_2_from_the_command_line_without_traceback(
     assert "Traceback" not in done.stderr
     assert done.stderr.startswith("sweep: node sweep: parameter m1_r_z = [true] has True, not "
                                   "a number; allowed: an array of numbers")
+
+
+def test_design_and_plant_f1_parameters_run_the_mismatch_the_batch_engine_gives(
+        graph_domain_id: int, tmp_path: Path) -> None:
+    """-p design_f1_hz / plant_f1_hz (issue 11 item 3): profiles designed at 6.5 Hz on a
+    plant calibrated to 7.5 Hz (the defaults: 6.839 and 6.85). The graph's RMS is the batch
+    engine's for a plant built here at 7.5 Hz and a move designed here at 6.5 Hz, and differs
+    from the matched defaults' (so both parameters reached the trial)."""
+    out = tmp_path / "sweep"
+    done = _sweep(graph_domain_id, "arms:=L363", "families:=M2", "m2_r_n:=[1.0]",
+                  "t_r_s:=0.5", "design_f1_hz:=[6.5]", "plant_f1_hz:=[7.5]", "report:=false",
+                  f"output_dir:={out}")
+    assert done.returncode == 0, done.stderr
+    summary = load_summary(out / "summary.json")
+    [record] = summary.trials
+    [arm_summary] = summary.arms
+    assert arm_summary.design_f1_hz == 6.5
+    assert arm_summary.plant_f1_hz == pytest.approx(7.5, rel=1e-9)
+
+    arm = paper_arm("L363")
+    settings = SweepSettings(t_r_s=0.5)
+
+    def batch_rms(*, design_f1_hz: float, plant_f1_hz: float) -> float:
+        plant = PlantModel.build(arm.geometry, rig=Rig(), calibrate_f1_hz=plant_f1_hz)
+        assert plant.modes.frequencies_hz[0] == pytest.approx(plant_f1_hz, rel=1e-9)
+        trial = make_trial("L363", "M2", {"r_n": 1.0}, task=MoveTask(
+            theta_m_rad=math.radians(60.0), t_m_s=1.0, design_f1_hz=design_f1_hz))
+        residual = run_trial(trial, plant=plant, settings=settings).residual
+        assert residual is not None
+        return residual.rms_mps2
+
+    assert record.rms_mps2 == batch_rms(design_f1_hz=6.5, plant_f1_hz=7.5)
+    assert record.rms_mps2 != batch_rms(design_f1_hz=6.839, plant_f1_hz=6.85)

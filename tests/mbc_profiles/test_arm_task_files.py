@@ -7,41 +7,22 @@ import sys
 from pathlib import Path
 
 import pytest
+from ament_index_python.packages import get_package_share_directory
 
 from mbc_plant.arm_files import load_arm_file, paper_arm, shipped_arms_dir
 from mbc_plant.core.arm_model import arm_from_json, arm_to_json
 from mbc_plant.core.definition_io import DefinitionError
 from mbc_plant.core.laminate import section_properties
 from mbc_plant.core.rig import ArmGeometry
+from mbc_profiles import sweep_batch
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.request import request_from_files
 
 PAPER = shipped_arms_dir() / "L363.yaml"
-CUSTOM_ARM = """\
-arm_file_version: 1
-name: L420
-length_m: 0.420
-section: {width_m: 0.020, thickness_m: 0.003}
-materials:
-  epoxy_glass: {density_kgpm3: 1510, e1_pa: 40.51e+9, e2_pa: 13.96e+9, e3_pa: 13.96e+9,
-                nu12: 0.22, nu13: 0.22, nu23: 0.11, g12_pa: 3.1e+9, g13_pa: 3.1e+9,
-                g23_pa: 1.5e+9}
-plies:
-  - {material: epoxy_glass, angle_deg: 0, thickness_m: 0.0005}
-  - {material: epoxy_glass, angle_deg: 45, thickness_m: 0.0005}
-  - {material: epoxy_glass, angle_deg: -45, thickness_m: 0.0005}
-  - {material: epoxy_glass, angle_deg: -45, thickness_m: 0.0005}
-  - {material: epoxy_glass, angle_deg: 45, thickness_m: 0.0005}
-  - {material: epoxy_glass, angle_deg: 0, thickness_m: 0.0005}
-sensor: {mass_kg: 0.054, distance_from_tip_m: 0.100, housing_m: [0.058, 0.043, 0.026],
-         mount_offset_m: 0.0145}
-joint_stiffness_nm_per_rad: 16000
-drive: {gear_ratio: 100, max_output_torque_nm: 108, vcm_rpm: 3000, vc_full_scale_v: 10,
-        speed_loop_bandwidth_hz: 50, speed_loop_integral_ratio: 4, speed_loop_rate_hz: 4000,
-        rated_torque_nm: 0.64, max_torque_nm: 1.9, rated_speed_rpm: 3000,
-        max_speed_rpm: 4500, rotor_inertia_kgm2: 0.26e-4}
-damping: {rayleigh_alpha_per_s: 0.00171, rayleigh_beta_s: 0.00085}
-"""
+EXAMPLE_ARM = Path(get_package_share_directory("mbc_plant")) / "examples" / "L420.yaml"
+CUSTOM_ARM = EXAMPLE_ARM.read_text(encoding="utf-8")
+"""The shipped example arm (README "Your own arm"): 420 mm, (0, 45, −45, −45, 45, 0), sensor
+100 mm from the tip, no calibration target."""
 CUSTOM_TASK = """\
 task_file_version: 1
 arm: L420
@@ -121,4 +102,48 @@ def test_sweep_batch_exits_2_naming_the_field_and_writes_nothing(tmp_path: Path)
                           timeout=120)
     assert proc.returncode == 2
     assert "plies[0].thickness_m = -0.001 m must be > 0 m" in proc.stderr
+    assert not out.exists()
+
+
+def test_the_example_arm_is_what_its_comments_say() -> None:
+    arm = load_arm_file(EXAMPLE_ARM)
+    g = arm.geometry
+    assert (arm.key, g.length_m, g.layup_deg) == ("L420", 0.420,
+                                                  (0.0, 45.0, -45.0, -45.0, 45.0, 0.0))
+    assert g.sensor_offset_from_tip_m == 0.100 and arm.calibrate_f1_hz is None
+    paper = paper_arm("L363")  # on the paper's drive: it can share a sweep with L363
+    assert (arm.servo, arm.gearbox) == (paper.servo, paper.gearbox)
+
+
+TASK_CASES = [
+    pytest.param(("theta_m_deg: 60\n", ""), "theta_m_deg is missing (a number, deg)",
+                 id="missing-field"),
+    pytest.param(("t_m_s: 1.2\n", "t_m_s: 75\n"), "t_m_s = 75 s must be > 0 and ≤ 60 s",
+                 id="out-of-range"),
+    pytest.param(("  M2: {r_n: [0, 1]}\n", "  M2: {r_n: [0, -1]}\n"),
+                 "families.M2.r_n[1] = -1.0 is outside the allowed range", id="grid-range"),
+    pytest.param(("t_r_s: 1.0\n", "t_r_s: 1.0\nt_residual_s: 2\n"),
+                 "the file: unknown key(s) t_residual_s; allowed: task_file_version, arm,",
+                 id="unknown-key"),
+    pytest.param(("arm: L420\n", "arm: [L420\n"),
+                 "not a YAML file at line 3, column 12: expected ',' or ']'", id="not-yaml"),
+    pytest.param((CUSTOM_TASK, "t_s,theta_rad\n0,0\n1,1.0472\n"),
+                 "not a YAML mapping of fields (got str)", id="a-csv-file"),
+]
+
+
+@pytest.mark.parametrize(("change", "message"), TASK_CASES)
+def test_bad_task_files_exit_2_naming_the_field_and_write_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], change: tuple[str, str],
+        message: str) -> None:
+    """sweep_batch's main() (what the entry point exits with), one case per kind of error."""
+    assert change[0] in CUSTOM_TASK
+    arm = _write(tmp_path, "arm.yaml", CUSTOM_ARM)
+    task = _write(tmp_path, "task.yaml", CUSTOM_TASK.replace(*change))
+    out = tmp_path / "out"
+    status = sweep_batch.main(["--arm-file", str(arm), "--task-file", str(task),
+                               "--output-dir", str(out)])
+    stderr = capsys.readouterr().err
+    assert status == 2, stderr
+    assert f"sweep_batch: task file {task}: {message}" in stderr
     assert not out.exists()
