@@ -7,7 +7,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 from mcap.writer import Writer
+from mcap_ros2.writer import Writer as Ros2Writer
 
 from tools.compare_sweeps import (
     BagComparison,
@@ -140,7 +142,7 @@ def test_a_changed_message_is_still_found_when_the_run_identity_differs(tmp_path
     before = _mcap_sweep(tmp_path / "run-a", sweep_id="20261216-201230-graph")
     after = _mcap_sweep(tmp_path / "run-b", sweep_id="20261216-211554-graph", data=b"y")
     _, bags = compare(before, after)
-    assert bags.differences == ["T1/T1_0.mcap: bytes differ"]
+    assert bags.differences == ["T1/T1_0.mcap: bytes differ: message 0 (/mbc/trial) differs"]
     assert bags.identical_up_to_identity == 1  # metadata.yaml
 
 
@@ -150,3 +152,98 @@ def test_directories_of_other_lengths_are_named_as_the_reason(
     after = _mcap_sweep(tmp_path / "run-bb", sweep_id="20261216-211554-graph")
     assert main([str(before), str(after)]) == 1
     assert "paths differ in length" in capsys.readouterr().out
+
+
+DIAGNOSTIC_STATUS = """byte level
+string name
+string message
+string hardware_id
+diagnostic_msgs/KeyValue[] values
+================================================================================
+MSG: diagnostic_msgs/KeyValue
+string key
+string value
+"""
+
+
+def _descriptor_sweep(root: Path, *, descriptor: dict[str, str], imu: bytes = b"1") -> Path:
+    """One trial bag as the rig writes it: the descriptor as a real DiagnosticStatus on
+    /mbc/trial and as custom_data JSON in metadata.yaml; one more message on /glink/imu."""
+    root.mkdir()
+    (root / "T1").mkdir()
+    descriptor = {**descriptor, "sweep_id": root.name, "bag_dir": str(root / "T1")}
+    metadata = {"rosbag2_bagfile_information": {"version": 9, "custom_data": {
+        "mbc_trial": json.dumps(descriptor), "mbc_rms_mps2": "0.5"}}}
+    (root / "T1" / "metadata.yaml").write_text(yaml.safe_dump(metadata), encoding="utf-8")
+    with (root / "T1" / "T1_0.mcap").open("wb") as stream:
+        writer = Ros2Writer(stream)
+        status = writer.register_msgdef("diagnostic_msgs/DiagnosticStatus", DIAGNOSTIC_STATUS)
+        writer.write_message("/mbc/trial", status, {
+            "level": 0, "name": "T1", "message": "trial T1", "hardware_id": root.name,
+            "values": [{"key": k, "value": v} for k, v in descriptor.items()]},
+            log_time=0, publish_time=0)
+        other = writer.register_msgdef("std_msgs/String", "string data")
+        writer.write_message("/glink/imu", other, {"data": imu.decode()}, log_time=1,
+                             publish_time=1)
+        writer.finish()
+    summary = {"sweep_id": root.name, "trials": [{"trial_id": "T1", "bag": str(root / "T1")}],
+               "extra": {"request": {"arms": ["L363"]}}}
+    (root / "summary.json").write_text(json.dumps(summary))
+    return root
+
+
+V1 = {"descriptor_version": "1", "trial_id": "T1", "t_m_s": "1.0"}
+V2 = {"descriptor_version": "2", "trial_id": "T1", "t_m_s": "1.0", "arm_definition": "{}"}
+
+
+def test_descriptor_keys_are_compared_one_by_one_and_can_be_allowed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # runs of other directory lengths: the descriptor's sweep_id and bag_dir name the run
+    before = _descriptor_sweep(tmp_path / "v1", descriptor=V1)
+    after = _descriptor_sweep(tmp_path / "v2-run", descriptor=V2)
+    _, bags = compare(before, after)
+    assert bags.differences == [
+        "T1/T1_0.mcap: bytes differ: descriptor arm_definition: only in after; descriptor "
+        "descriptor_version: '1' != '2'",
+        "T1/metadata.yaml: bytes differ: descriptor arm_definition: only in after; descriptor "
+        "descriptor_version: '1' != '2'"]
+    _, bags = compare(before, after,
+                      allow_descriptor=frozenset({"arm_definition", "descriptor_version"}))
+    assert bags.differences == []
+    assert bags.allowed == {"arm_definition": {"only in after": 2},
+                            "descriptor_version": {"'1' != '2'": 2}}
+    assert main([str(before), str(after), "--allow-descriptor", "arm_definition",
+                 "--allow-descriptor", "descriptor_version"]) == 0
+    out = capsys.readouterr().out
+    assert "bags, allowed: 2 file(s) identical but for the descriptor keys arm_definition, " \
+           "descriptor_version (every other message and field equal)" in out
+    # one allowed key is not enough
+    assert main([str(before), str(after), "--allow-descriptor", "arm_definition"]) == 1
+
+
+def test_a_changed_message_beside_an_allowed_descriptor_change_is_found(tmp_path: Path) -> None:
+    before = _descriptor_sweep(tmp_path / "v1", descriptor=V1)
+    after = _descriptor_sweep(tmp_path / "v2", descriptor=V2, imu=b"2")
+    _, bags = compare(before, after,
+                      allow_descriptor=frozenset({"arm_definition", "descriptor_version"}))
+    assert bags.differences == ["T1/T1_0.mcap: bytes differ: message 1 (/glink/imu) differs"]
+    changed = {**V2, "t_m_s": "1.5"}  # and a descriptor key that is not allowed
+    after2 = _descriptor_sweep(tmp_path / "v3", descriptor=changed)
+    _, bags = compare(before, after2,
+                      allow_descriptor=frozenset({"arm_definition", "descriptor_version"}))
+    assert [d.split(": ", 1)[1] for d in bags.differences] == [
+        "bytes differ: descriptor t_m_s: '1.0' != '1.5'"] * 2
+
+
+def test_summary_fields_can_be_allowed_by_path(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    before = _descriptor_sweep(tmp_path / "20261216-201230-graph", descriptor=V1)
+    after = _descriptor_sweep(tmp_path / "20261216-211554-graph", descriptor=V1)
+    summary = json.loads((after / "summary.json").read_text())
+    summary["extra"]["request"]["arm_definitions"] = {"L363": {"length_m": 0.363}}
+    (after / "summary.json").write_text(json.dumps(summary))
+    assert main([str(before), str(after)]) == 1
+    assert main([str(before), str(after), "--allow-summary",
+                 "extra.request.arm_definitions"]) == 0
+    assert "extra.request.arm_definitions: only in after" in capsys.readouterr().out
+    assert main([str(before), str(after), "--allow-summary", "extra.request.arm"]) == 1

@@ -142,8 +142,8 @@ def test_descriptor_round_trips_exactly_through_the_message(
     (lambda kv: [*kv, ("surprise", "1")], "unknown key"),
     (lambda kv: [(k, "x" if k == "n_ticks" else v) for k, v in kv], "n_ticks = 'x'"),
     (lambda kv: [(k, "nan" if k == "t_m_s" else v) for k, v in kv], "t_m_s = 'nan'"),
-    (lambda kv: [(k, "2" if k == "descriptor_version" else v) for k, v in kv],
-     "descriptor_version"),
+    (lambda kv: [(k, "1" if k == "descriptor_version" else v) for k, v in kv],
+     "descriptor_version = '1'; this node reads version 2"),  # an older server's
     (lambda kv: [(k, "[1]" if k == "params" else v) for k, v in kv], "params"),
     (lambda kv: [*kv, ("t_r_s", "1.0")], "appears twice"),
     (lambda kv: [(k, "0" if k == "rig.gearbox.ratio" else v) for k, v in kv],
