@@ -196,7 +196,7 @@ BAD_PARAMETERS = [
     pytest.param(("t_r_s:=fast",), "parameter t_r_s", id="t_r_s-wrong-type"),
     pytest.param(("daq_rate_hz:=600.0",), "daq_rate_hz = 600.0 is not a G-Link rate",
                  id="daq-rate-600"),
-    pytest.param(("arms:=L999",), "parameter arms = L999 names 'L999', not one of L363, L500",
+    pytest.param(("arms:=L999",), "arms: unknown arm 'L999'; known: L363, L500",
                  id="unknown-arm"),
     # the graph options (mbc_profiles.sweep.options): each refused combination names both
     pytest.param(("jobs:=2", "external_nodes:=true"),
@@ -238,7 +238,7 @@ def test_misspelt_parameter_exits_2_from_the_command_line(graph_domain_id: int,
     done = _run(graph_domain_id, *REQUEST, "t_r_ss:=0.5", f"output_dir:={out}",
                 timeout_s=60.0)
     assert done.returncode == 2, done.stderr
-    assert "unknown parameter(s) t_r_ss; valid parameters: arms" in done.stderr
+    assert "unknown parameter(s) t_r_ss; valid parameters: arm_file, arms," in done.stderr
     assert list(tmp_path.iterdir()) == []
 
 

@@ -58,7 +58,7 @@ def test_sweep_writes_bags_summary_and_headline(graph_domain_id: int, tmp_path: 
 def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) -> None:
     done = _sweep(graph_domain_id, "bogus_param:=1", "window:=100", timeout_s=60.0)
     assert done.returncode == 2, (done.stdout, done.stderr)
-    assert "unknown parameter(s) bogus_param; valid parameters: arms" in done.stderr
+    assert "unknown parameter(s) bogus_param; valid parameters: arm_file, arms," in done.stderr
     valid = done.stderr.split("valid parameters:")[1]
     for name in ("window", "jobs", "executor", "external_nodes", "on_failure"):
         assert name in valid, name
@@ -70,9 +70,13 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     # a G-Link rate, but its 25 Hz Nyquist frequency is below the 30 Hz filter: not offered
     ("daq_rate_hz", 50.0, "out of range Min: 100.0, Max: 617.0, value: 50.0"),
     ("observe_domain", 233, "Parameter observe_domain out of range. Min: -1, Max: 232"),
-    ("arms", "L363,L999", "parameter arms = L363,L999 names 'L999', not one of L363, L500"),
+    ("arms", "L363,L999", "arms: unknown arm 'L999'; known: L363, L500"),
     ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
-    ("t_r_s", 0.0, "t_r_s"),
+    ("t_r_s", -0.5, "t_r_s"),  # 0 is allowed: the task files' t_r_s
+    ("t_r_s", 61.0, "t_r_s"),
+    ("design_f1_hz", [6.8, 4.1, 5.0], "design_f1_hz has 3 value"),
+    ("plant_f1_hz", [-1.0, 4.2], "plant_f1_hz\[L363\] = -1.0 must be > 0 Hz"),
+    ("arm_file", "no_such_arm.yaml", "arm file no_such_arm.yaml: cannot be read"),
     ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),
     ("jobs", 0, "parameter jobs"),
     ("jobs", 17, "parameter jobs"),
@@ -194,7 +198,7 @@ def test_array_spellings_a_ros_user_types_are_accepted(
 
 
 @pytest.mark.parametrize(("param", "needle"), [
-    ("arms:=[L999]", "parameter arms = [L999] names 'L999', not one of L363, L500"),
+    ("arms:=[L999]", "arms: unknown arm 'L999'; known: L363, L500"),
     ("families:=[M2, M4]", "parameter families = [M2, M4] names 'M4', not one of M1, M2, M3"),
     ("arms:=[L363, '']", "parameter arms = [L363, \"\"] has an empty name"),
     ("arms:=7", "parameter arms = 7 is not a list of names; allowed: a string array"),
