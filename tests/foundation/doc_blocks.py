@@ -127,10 +127,15 @@ def section_commands(path: Path, heading: str) -> list[DocCommand]:
     """The commands of the fenced blocks under a Markdown heading (``## Your own arm``), up to
     the next heading of the same or a higher level."""
     lines = path.read_text(encoding="utf-8").splitlines()
-    level = len(heading) - len(heading.lstrip("#"))
+    level = _heading_level(heading)
     start = lines.index(heading)
-    end = next((i for i in range(start + 1, len(lines)) if _heading_level(lines[i]) in
-                range(1, level + 1)), len(lines))
+    end, in_block = len(lines), False
+    for i in range(start + 1, len(lines)):
+        if _FENCE.match(lines[i]):
+            in_block = not in_block  # a shell comment in a block is no heading
+        elif not in_block and 1 <= _heading_level(lines[i]) <= level:
+            end = i
+            break
     return commands_of_text("\n".join(lines[start:end]) + "\n",
                             doc=str(path.relative_to(REPO_ROOT)), first_line=start + 1)
 
