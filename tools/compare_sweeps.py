@@ -155,13 +155,16 @@ def _rewrite(data: bytes, rewrites: Sequence[tuple[bytes, bytes]]) -> bytes:
     return data
 
 
-def mcap_records(path: Path, rewrites: Sequence[tuple[bytes, bytes]]) -> Iterator[tuple[Any, ...]]:
-    """What a reader sees in an MCAP file, with ``rewrites`` applied to every payload."""
+def mcap_records(path: Path, rewrites: Sequence[tuple[bytes, bytes]], *,
+                 messages: bool = True) -> Iterator[tuple[Any, ...]]:
+    """What a reader sees in an MCAP file, with ``rewrites`` applied to every payload
+    (``messages`` False: all but the messages)."""
     with path.open("rb") as stream:
         reader = make_reader(stream)
         header = reader.get_header()
         yield ("header", header.profile, header.library)
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
+        for schema, channel, message in (reader.iter_messages(log_time_order=False)
+                                         if messages else ()):
             yield ("message", schema.name if schema else None, schema.encoding if schema
                    else None, schema.data if schema else None, channel.topic,
                    channel.message_encoding, sorted(channel.metadata.items()), message.log_time,
@@ -223,14 +226,15 @@ def _metadata_fields(text: str) -> tuple[Any, dict[str, Any]]:
     """metadata.yaml (or the MCAP's serialized_metadata) without its descriptor, and the
     descriptor as a dict ({} when there is none)."""
     data: Any = yaml.safe_load(text)
-    info: Any = data.get("rosbag2_bagfile_information") if isinstance(data, dict) else None
+    wrapped = isinstance(data, dict) and "rosbag2_bagfile_information" in data
+    info: Any = data["rosbag2_bagfile_information"] if wrapped else data  # the MCAP's: bare
     custom: Any = info.get("custom_data") if isinstance(info, dict) else None
     if not isinstance(custom, dict) or DESCRIPTOR_METADATA_KEY not in custom:
         return data, {}
     custom = dict(custom)
     descriptor = json.loads(custom.pop(DESCRIPTOR_METADATA_KEY))
     info = {**info, "custom_data": custom}
-    return {**data, "rosbag2_bagfile_information": info}, descriptor
+    return ({**data, "rosbag2_bagfile_information": info} if wrapped else info), descriptor
 
 
 def _compare_metadata_text(before: str, after: str, where: str,
@@ -243,12 +247,20 @@ def _compare_metadata_text(before: str, after: str, where: str,
             other.append(f"{where} differs")
         return
     descriptor.update(descriptor_key_differences(desc_b, desc_a))
-    other.extend(f"{where}: {d}" for d in json_differences(rest_b, rest_a))
+    other.extend(_short(f"{where}: {d}", 300) for d in json_differences(rest_b, rest_a))
 
 
 def _mcap_messages(path: Path) -> Iterator[tuple[Any, Any, Any]]:
     with path.open("rb") as stream:
         yield from make_reader(stream).iter_messages(log_time_order=False)
+
+
+def _head(schema: Any, channel: Any, message: Any) -> tuple[Any, ...]:
+    """Everything of a message record but its data."""
+    return (schema.name if schema else None, schema.encoding if schema else None,
+            schema.data if schema else None, channel.topic, channel.message_encoding,
+            sorted(channel.metadata.items()), message.log_time, message.publish_time,
+            message.sequence)
 
 
 def compare_fields(before: Path, after: Path, *, rewrites: Sequence[tuple[bytes, bytes]] = ()
@@ -266,14 +278,11 @@ def compare_fields(before: Path, after: Path, *, rewrites: Sequence[tuple[bytes,
             other.append(f"message {index}: only in {'after' if b is None else 'before'}")
             continue
         (schema_b, channel_b, msg_b), (schema_a, channel_a, msg_a) = b, a
-        head_b = (schema_b.name, schema_b.data, channel_b.topic, msg_b.log_time,
-                  msg_b.publish_time, msg_b.sequence)
-        head_a = (schema_a.name, schema_a.data, channel_a.topic, msg_a.log_time,
-                  msg_a.publish_time, msg_a.sequence)
+        head_b, head_a = _head(schema_b, channel_b, msg_b), _head(schema_a, channel_a, msg_a)
         data_a = _rewrite(msg_a.data, rewrites)
         if head_b == head_a and msg_b.data == data_a:
             continue
-        if head_b == head_a and channel_b.topic == DESCRIPTOR_TOPIC:
+        if head_b == head_a and channel_b.topic == DESCRIPTOR_TOPIC and schema_b is not None:
             decoded_b = _descriptor_message(schema_b, msg_b.data)
             decoded_a = _descriptor_message(schema_a, msg_a.data)
             if decoded_b is not None and decoded_a is not None:
@@ -283,8 +292,8 @@ def compare_fields(before: Path, after: Path, *, rewrites: Sequence[tuple[bytes,
                 descriptor.update(descriptor_key_differences(decoded_b[1], decoded_a[1]))
                 continue
         other.append(f"message {index} ({channel_b.topic}) differs")
-    records_b = [r for r in mcap_records(before, []) if r[0] != "message"]
-    records_a = [r for r in mcap_records(after, rewrites) if r[0] != "message"]
+    records_b = list(mcap_records(before, [], messages=False))
+    records_a = list(mcap_records(after, rewrites, messages=False))
     for index, (b, a) in enumerate(itertools.zip_longest(records_b, records_a)):
         if b == a:
             continue
@@ -341,12 +350,13 @@ def compare_bags(before_dir: Path, after_dir: Path, *, identity_before: RunIdent
                 found.append(f"{trial}/{name}: only in after")
             elif files_b[name] == files_a[name]:
                 identical += 1
-            elif same_up_to_identity(before_dir / trial / name, after_dir / trial / name,
-                                     identity_before=identity_before,
-                                     identity_after=identity_after):
-                up_to_identity += 1
             elif Path(name).suffix not in FIELD_FILES:
-                found.append(f"{trial}/{name}: bytes differ")
+                if same_up_to_identity(before_dir / trial / name, after_dir / trial / name,
+                                       identity_before=identity_before,
+                                       identity_after=identity_after):
+                    up_to_identity += 1
+                else:
+                    found.append(f"{trial}/{name}: bytes differ")
             else:
                 fields = compare_fields(before_dir / trial / name, after_dir / trial / name,
                                         rewrites=identity_after.rewrites_to(identity_before))
