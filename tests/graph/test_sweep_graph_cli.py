@@ -75,7 +75,7 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     ("t_r_s", -0.5, "t_r_s"),  # 0 is allowed: the task files' t_r_s
     ("t_r_s", 61.0, "t_r_s"),
     ("design_f1_hz", [6.8, 4.1, 5.0], "design_f1_hz has 3 value"),
-    ("plant_f1_hz", [-1.0, 4.2], "plant_f1_hz\[L363\] = -1.0 must be > 0 Hz"),
+    ("plant_f1_hz", [-1.0, 4.2], r"plant_f1_hz\[L363\] = -1.0 must be > 0 Hz"),
     ("arm_file", "no_such_arm.yaml", "arm file no_such_arm.yaml: cannot be read"),
     ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),
     ("jobs", 0, "parameter jobs"),
