@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from ament_index_python.packages import get_package_share_directory
 
 from mbc_daq.bag import check_bag
 from mbc_daq.core.results import load_summary
@@ -20,6 +21,8 @@ from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.paper_design import paper_grid
 from tests.graph._support import REPO, node_env
+
+EXAMPLE_ARM = Path(get_package_share_directory("mbc_plant")) / "examples" / "L420.yaml"
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -77,6 +80,7 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     ("design_f1_hz", [6.8, 4.1, 5.0], "design_f1_hz has 3 value"),
     ("plant_f1_hz", [-1.0, 4.2], r"plant_f1_hz\[L363\] = -1.0 must be > 0 Hz"),
     ("arm_file", "no_such_arm.yaml", "arm file no_such_arm.yaml: cannot be read"),
+    ("task_file", str(EXAMPLE_ARM), "task_file_version is missing"),  # an arm file
     ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),
     ("jobs", 0, "parameter jobs"),
     ("jobs", 17, "parameter jobs"),
