@@ -3,20 +3,29 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+from ament_index_python.packages import get_package_share_directory
 
 from mbc_daq.bag import check_bag
 from mbc_daq.core.results import load_summary
-from mbc_profiles.core.trial import SweepSettings
+from mbc_plant.arm_files import paper_arm
+from mbc_plant.core.plant import PlantModel
+from mbc_plant.core.rig import Rig
+from mbc_profiles.core.doe import make_trial
+from mbc_profiles.core.families import MoveTask
+from mbc_profiles.core.trial import SweepSettings, run_trial
 from mbc_profiles.paper_design import paper_grid
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.request import SweepRequest
 from tests.graph._support import REPO, node_env
+
+EXAMPLE_ARM = Path(get_package_share_directory("mbc_plant")) / "examples" / "L420.yaml"
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -75,7 +84,7 @@ def test_m2_alone_runs_the_reference_and_equals_the_batch_engine(graph_domain_id
 def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) -> None:
     done = _sweep(graph_domain_id, "bogus_param:=1", "window:=100", timeout_s=60.0)
     assert done.returncode == 2, (done.stdout, done.stderr)
-    assert "unknown parameter(s) bogus_param; valid parameters: arms" in done.stderr
+    assert "unknown parameter(s) bogus_param; valid parameters: arm_file, arms," in done.stderr
     valid = done.stderr.split("valid parameters:")[1]
     for name in ("window", "jobs", "executor", "external_nodes", "on_failure"):
         assert name in valid, name
@@ -87,9 +96,14 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     # a G-Link rate, but its 25 Hz Nyquist frequency is below the 30 Hz filter: not offered
     ("daq_rate_hz", 50.0, "out of range Min: 100.0, Max: 617.0, value: 50.0"),
     ("observe_domain", 233, "Parameter observe_domain out of range. Min: -1, Max: 232"),
-    ("arms", "L363,L999", "parameter arms = L363,L999 names 'L999', not one of L363, L500"),
+    ("arms", "L363,L999", "arms: unknown arm 'L999'; known: L363, L500"),
     ("progress_every", 150, "progress_every = 150 must be ≤ window / 2"),
-    ("t_r_s", 0.0, "t_r_s"),
+    ("t_r_s", -0.5, "t_r_s"),  # 0 is allowed: the task files' t_r_s
+    ("t_r_s", 61.0, "t_r_s"),
+    ("design_f1_hz", [6.8, 4.1, 5.0], "design_f1_hz has 3 value"),
+    ("plant_f1_hz", [-1.0, 4.2], r"plant_f1_hz\[L363\] = -1.0 must be > 0 Hz"),
+    ("arm_file", "no_such_arm.yaml", "arm file no_such_arm.yaml: cannot be read"),
+    ("task_file", str(EXAMPLE_ARM), "task_file_version is missing"),  # an arm file
     ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),
     ("jobs", 0, "parameter jobs"),
     ("jobs", 17, "parameter jobs"),
@@ -211,7 +225,7 @@ def test_array_spellings_a_ros_user_types_are_accepted(
 
 
 @pytest.mark.parametrize(("param", "needle"), [
-    ("arms:=[L999]", "parameter arms = [L999] names 'L999', not one of L363, L500"),
+    ("arms:=[L999]", "arms: unknown arm 'L999'; known: L363, L500"),
     ("families:=[M2, M4]", "parameter families = [M2, M4] names 'M4', not one of M1, M2, M3, TRAP"),
     ("arms:=[L363, '']", "parameter arms = [L363, \"\"] has an empty name"),
     ("arms:=7", "parameter arms = 7 is not a list of names; allowed: a string array"),
@@ -238,3 +252,36 @@ def test_a_bad_array_exits_2_from_the_command_line_without_traceback(
     assert "Traceback" not in done.stderr
     assert done.stderr.startswith("sweep: node sweep: parameter m1_r_z = [true] has True, not "
                                   "a number; allowed: an array of numbers")
+
+
+def test_design_and_plant_f1_parameters_run_the_mismatch_the_batch_engine_gives(
+        graph_domain_id: int, tmp_path: Path) -> None:
+    """-p design_f1_hz / plant_f1_hz (issue 11 item 3): profiles designed at 6.5 Hz on a
+    plant calibrated to 7.5 Hz (the defaults: 6.839 and 6.85). The graph's RMS is the batch
+    engine's for a plant built here at 7.5 Hz and a move designed here at 6.5 Hz, and differs
+    from the matched defaults' (so both parameters reached the trial)."""
+    out = tmp_path / "sweep"
+    done = _sweep(graph_domain_id, "arms:=L363", "families:=M2", "m2_r_n:=[1.0]",
+                  "t_r_s:=0.5", "design_f1_hz:=[6.5]", "plant_f1_hz:=[7.5]", "report:=false",
+                  f"output_dir:={out}")
+    assert done.returncode == 0, done.stderr
+    summary = load_summary(out / "summary.json")
+    [record] = summary.trials
+    [arm_summary] = summary.arms
+    assert arm_summary.design_f1_hz == 6.5
+    assert arm_summary.plant_f1_hz == pytest.approx(7.5, rel=1e-9)
+
+    arm = paper_arm("L363")
+    settings = SweepSettings(t_r_s=0.5)
+
+    def batch_rms(*, design_f1_hz: float, plant_f1_hz: float) -> float:
+        plant = PlantModel.build(arm.geometry, rig=Rig(), calibrate_f1_hz=plant_f1_hz)
+        assert plant.modes.frequencies_hz[0] == pytest.approx(plant_f1_hz, rel=1e-9)
+        trial = make_trial("L363", "M2", {"r_n": 1.0}, task=MoveTask(
+            theta_m_rad=math.radians(60.0), t_m_s=1.0, design_f1_hz=design_f1_hz))
+        residual = run_trial(trial, plant=plant, settings=settings).residual
+        assert residual is not None
+        return residual.rms_mps2
+
+    assert record.rms_mps2 == batch_rms(design_f1_hz=6.5, plant_f1_hz=7.5)
+    assert record.rms_mps2 != batch_rms(design_f1_hz=6.839, plant_f1_hz=6.85)
