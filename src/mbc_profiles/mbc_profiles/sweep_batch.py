@@ -84,6 +84,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plant-f1", default="", dest="plant_f1_hz",
                    help="plant mode-1 calibration target in Hz, comma-separated, one per arm "
                         "run (default: the arm file's calibration.mode1_target_hz)")
+    p.add_argument("--plant-f1-scales", default="1", dest="plant_f1_scales",
+                   help="robustness: comma-separated plant f1 scales (plant mode 1 / the "
+                        "nominal plant's, e.g. 0.9,1,1.1): every arm also runs its designs, "
+                        "held fixed, on each scaled plant, as arm <arm>_f<percent> "
+                        "(docs/COMPARE.md 'Robustness in a sweep'; default 1)")
+    p.add_argument("--plant-damping-scales", default="1", dest="plant_damping_scales",
+                   help="robustness: comma-separated scales of the plant's modal damping, "
+                        "arms <arm>_d<percent> (default 1)")
     p.add_argument("--t-r", type=float, default=None, dest="t_r_s",
                    help=f"residual time t_r in s, one for every trial (default: the task "
                         f"files' t_r_s, else {DEFAULT_RESIDUAL_TIME_S:g})")
@@ -123,20 +131,23 @@ def request_from_args(args: argparse.Namespace) -> SweepRequest:
         families=parse_list("families", args.families) if args.families else (),
         design_f1_hz=_numbers("--design-f1", args.design_f1_hz),
         plant_f1_hz=_numbers("--plant-f1", args.plant_f1_hz), t_r_s=args.t_r_s, base=settings,
-        reference=parse_list("reference", args.reference), trajectory=trajectory)
+        reference=parse_list("reference", args.reference), trajectory=trajectory,
+        plant_f1_scales=_numbers("--plant-f1-scales", args.plant_f1_scales, unit="1"),
+        plant_damping_scales=_numbers("--plant-damping-scales", args.plant_damping_scales,
+                                      unit="1"))
     if trajectory is not None:  # the rig limits need each arm's plant (its inertia)
         request.check_rig_limits({key: request.settings.build_plant(request.arm(key))
                                   for key in request.arms})
     return request
 
 
-def _numbers(name: str, text: str) -> tuple[float, ...]:
+def _numbers(name: str, text: str, *, unit: str = "Hz") -> tuple[float, ...]:
     if not text:
         return ()
     try:
         return tuple(float(v) for v in parse_list(name, text))
     except ValueError:
-        raise ValueError(f"{name} = {text!r} must be comma-separated numbers (Hz)") from None
+        raise ValueError(f"{name} = {text!r} must be comma-separated numbers ({unit})") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -157,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     start = time.monotonic()
     summary = run_batch_sweep(request, sweep_id=sweep_id, progress=trial_progress())
-    summary = dataclasses.replace(summary, extra={"wall_time_s": time.monotonic() - start})
+    summary = dataclasses.replace(summary, extra={**summary.extra,
+                                                  "wall_time_s": time.monotonic() - start})
     summary_path = out_dir / "summary.json"
     write_json_atomic(summary_path, summary.to_json())
     if args.output_dir is None:

@@ -105,7 +105,10 @@ ARMS_PARAM = ParamSpec(
 FAMILIES = ParamSpec(
     name="families", default=(), kind=ParamKind.NAMES, choices=KNOWN_FAMILIES,
     description="The profile families to run (Modification-1/2/3; TRAP: the plain trapezoid "
-                "over the grids trap_t_a_s x trap_t_c_s x trap_t_d_s; trajectory: sweep_batch "
+                "over the grids trap_t_a_s x trap_t_c_s x trap_t_d_s; the shapers ZV, ZVD, MZV, "
+                "EI, EI2, EI3 over <tag>_zeta x <tag>_cruise_fraction (EI: x ei_tolerance); "
+                "SCURVE over scurve_jerk_periods x scurve_cruise_fraction; POLY, CYCLOIDAL; "
+                "REST, the no-motion trial, added with any of those; trajectory: sweep_batch "
                 "only, for now); empty = each task's.")
 REFERENCE = ParamSpec(
     name="reference", default=(REFERENCE_AUTO,), kind=ParamKind.NAMES,
@@ -123,6 +126,17 @@ PLANT_F1_HZ = ParamSpec(
     constraints="one value > 0 per arm run, in order",
     description="Plant mode-1 calibration target (Hz) per arm; unset = the arm file's "
                 "calibration.mode1_target_hz (the paper's: Table 2 measured).")
+PLANT_F1_SCALES = ParamSpec(
+    name="plant_f1_scales", default=None, kind=ParamKind.DOUBLES,
+    constraints="each in [0.2, 5], no repeats",
+    description="Robustness: plant f1 / the nominal plant's f1; every arm also runs its designs, "
+                "held fixed, on each scaled plant, as arm <arm>_f<percent> (e.g. L363_f90); "
+                "unset = [1], the nominal plant only (docs/COMPARE.md).")
+PLANT_DAMPING_SCALES = ParamSpec(
+    name="plant_damping_scales", default=None, kind=ParamKind.DOUBLES,
+    constraints="each in [0.2, 5], no repeats",
+    description="Robustness: scales of the plant's modal damping, arms <arm>_d<percent>; with "
+                "plant_f1_scales every combination; unset = [1].")
 SWEEP_T_R_S = dataclasses.replace(
     T_R_S, default=0.0, float_range=(0.0, 60.0),
     description="Residual time t_r (s) after the motion, the window of the residual RMS; one "
@@ -160,7 +174,8 @@ GRIDS: tuple[ParamSpec, ...] = tuple(
 """DoeGrid fields settable as double arrays; unset = the paper's grid of each arm."""
 
 SWEEP_PARAMETERS: tuple[ParamSpec, ...] = (
-    ARM_FILE, TASK_FILE, ARMS_PARAM, FAMILIES, REFERENCE, DESIGN_F1_HZ, PLANT_F1_HZ, SWEEP_T_R_S,
+    ARM_FILE, TASK_FILE, ARMS_PARAM, FAMILIES, REFERENCE, DESIGN_F1_HZ, PLANT_F1_HZ,
+    PLANT_F1_SCALES, PLANT_DAMPING_SCALES, SWEEP_T_R_S,
     CONTROL_RATE_HZ, DAQ_RATE_HZ, NOISE_RMS_MG, NOISE_SEED,
     CALIBRATE_PLANT, OUTPUT_DIR, REPORT, *OPTION_PARAMETERS, *GRIDS)
 """The sweep node's parameters: the design, where the results go, and how the graph runs
@@ -244,7 +259,9 @@ class SweepNode(Node):
                 arms=values[ARMS_PARAM.name], families=values[FAMILIES.name],
                 grid_overrides=grids, design_f1_hz=values[DESIGN_F1_HZ.name] or (),
                 plant_f1_hz=values[PLANT_F1_HZ.name] or (), t_r_s=t_r_s or None,
-                base=settings, reference=values[REFERENCE.name])
+                base=settings, reference=values[REFERENCE.name],
+                plant_f1_scales=values[PLANT_F1_SCALES.name] or (1.0,),
+                plant_damping_scales=values[PLANT_DAMPING_SCALES.name] or (1.0,))
         except ValueError as err:
             raise refuse(str(err)) from None
         try:

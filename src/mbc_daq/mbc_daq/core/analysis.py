@@ -56,6 +56,19 @@ from mbc_daq.core.residual_metrics import ResidualMetrics, residual_metrics
 
 DEFAULT_RESIDUAL_TIME_S = 3.0
 """t_r: one value for every trial of a sweep (SPEC §3)."""
+REST_FAMILY = "REST"
+"""The no-motion trial's family (SPEC §7 the sensor floor: 0 V throughout, noise and
+quantisation only); mbc_profiles registers it, the reports read its RMS as the floor."""
+FLOOR_NOTE = "the sensor floor: no motion, noise and quantisation only (not ranked)"
+WITHIN_NOISE_FACTOR = 2.0
+"""A residual RMS below this × the sensor floor is within noise: rankings there are not
+something the rig can tell (SPEC §7)."""
+
+
+def within_noise(rms_mps2: float | None, floor_mps2: float | None) -> bool:
+    """RMS < WITHIN_NOISE_FACTOR × floor (False when either is missing)."""
+    return (rms_mps2 is not None and floor_mps2 is not None and math.isfinite(rms_mps2)
+            and rms_mps2 < WITHIN_NOISE_FACTOR * floor_mps2)
 
 
 class AnalysisError(ValueError):
@@ -364,10 +377,13 @@ def reduction_table(trials: Iterable[TrialLike], *,
                          "RMS not comparable")
         if ref.saturated and red is not None:
             notes.append("reference saturated: reduction not comparable")
+        floor = tr.family == REST_FAMILY
+        if floor:
+            notes.append(FLOOR_NOTE)
         rows.append(TrialReduction(
             trial_id=tr.trial_id, arm=tr.arm, family=tr.family, rms_mps2=rms,
             reduction_pct=red, saturated=saturated,
-            comparable=(rms is not None and not saturated
+            comparable=(rms is not None and not saturated and not floor
                         and (ref.trial_id is None or (red is not None and not ref.saturated))),
             is_reference=ref.trial_id is not None and tr.trial_id == ref.trial_id,
             note="; ".join(notes)))

@@ -32,6 +32,10 @@ from mbc_daq.core.residual_metrics import ResidualMetrics
 SCHEMA_VERSION = 1
 """The summary.json schema this code writes and reads."""
 
+PLANT_VARIANTS_KEY = "plant_variants"
+"""``extra`` key of a sweep with plant variants (SPEC §7 robustness): variant arm →
+{"arm": its nominal arm, "f1_scale": …, "damping_scale": …}."""
+
 STATUS_OK = "ok"
 STATUS_INFEASIBLE = "infeasible"
 STATUS_FAILED = "failed"
@@ -337,6 +341,7 @@ def _decode(cls: type[Record], data: Any, *, where: str) -> Record:
 
 
 __all__ = [
+    "PLANT_VARIANTS_KEY",
     "SCHEMA_VERSION",
     "STATUSES",
     "STATUS_FAILED",

@@ -77,6 +77,8 @@ class ArmSection:
     """family (or 'overview') → (Markdown path, CSV path), relative to report.html."""
     residual_figures: tuple[FigureImage, ...] = ()
     """The overlay/envelope and residual spectrum figures of the arm."""
+    mismatch_figure: FigureImage | None = None
+    """The mismatch map (mbc_daq.report.mismatch) of an arm swept over plant f1 scales."""
 
 
 def _e(value: object) -> str:
@@ -255,6 +257,9 @@ def arm_section_html(section: ArmSection) -> str:
            table_html(OVERVIEW_HEADER, overview_rows(ov), numeric=[1, 2, 3, 5, 6, 8, 9],
                   css_class="overview"),
            f"<p>{_e(overview_sentence(ov))}</p>", _links(section.table_links.get("overview"))]
+    if section.mismatch_figure is not None:
+        out.append("<h3>Mismatch map: which conclusions hold if the arm's f1 is off</h3>")
+        out.append(figure_html(section.mismatch_figure))
     if section.history_figures:
         out.append("<h3>Time histories: the reference and the best trial of each family</h3>")
         out += [figure_html(f) for f in section.history_figures]

@@ -37,6 +37,7 @@ from mbc_daq.report.figures_grid import family_overview_figure
 from mbc_daq.report.figures_residual import arm_residual_figures
 from mbc_daq.report.from_bags import SOURCE_BAGS, Provenance, summary_from_bags
 from mbc_daq.report.histories import HistorySource, TrialHistory, history_from_bag
+from mbc_daq.report.mismatch import mismatch_curves, mismatch_figure
 from mbc_daq.report.modal import modal_comparisons, modal_rows
 from mbc_daq.report.page import ArmSection, page_html, settings_rows
 from mbc_daq.report.tables import (
@@ -256,10 +257,15 @@ def render_report(sweep_dir: str | os.PathLike[str], summary: SweepSummary, *,
         voltage = (voltage_figure(plotted, arm=arm, name=f"{arm}-command-voltage")
                    if plotted else None)
         residual_figs = arm_residual_figures(ov, plotted)
-        figures += history_figs + residual_figs + ([voltage] if voltage is not None else [])
+        curves = mismatch_curves(data, arm)
+        mismatch = (mismatch_figure(arm, curves, name=f"{arm}-mismatch-map") if curves
+                    else None)
+        figures += history_figs + residual_figs + ([voltage] if voltage is not None else []) \
+            + ([mismatch] if mismatch is not None else [])
         sections.append(ArmSection(overview=ov, history_figures=tuple(history_figs),
                                    voltage_figure=voltage, family_figures=family_figs,
-                                   table_links=links, residual_figures=tuple(residual_figs)))
+                                   table_links=links, residual_figures=tuple(residual_figs),
+                                   mismatch_figure=mismatch))
 
     modal: list[tuple[str, str, list[list[str]]]] = []
     if modal_table:

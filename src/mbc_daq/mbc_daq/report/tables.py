@@ -22,7 +22,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mbc_daq.core.analysis import NAMED_REFERENCE_NOTE
+from mbc_daq.core.analysis import NAMED_REFERENCE_NOTE, REST_FAMILY, WITHIN_NOISE_FACTOR
 from mbc_daq.core.results import (
     STATUS_FAILED,
     STATUS_INFEASIBLE,
@@ -163,8 +163,18 @@ class ArmOverview:
     overall: Extremes
 
     @property
+    def overall_rows(self) -> tuple[TrialRecord, ...]:
+        return tuple(t for f in self.families for t in f.rows)
+
+    @property
     def stem(self) -> str:
         return f"{self.arm.arm}-overview"
+
+    @property
+    def floor(self) -> TrialRecord | None:
+        """The arm's no-motion trial (the sensor floor), if the sweep ran one with an RMS."""
+        return next((t for f in self.families if f.family == REST_FAMILY for t in f.rows
+                     if t.has_rms), None)
 
     @property
     def reference_over_best(self) -> float | None:
@@ -342,7 +352,21 @@ def overview_sentence(ov: ArmOverview) -> str:
     if ref_ratio is not None:
         text += (f" The best trial's RMS is {format_ratio(ref_ratio)} times smaller than the "
                  "reference's.")
-    return text
+    return text + floor_text(ov)
+
+
+def floor_text(ov: ArmOverview) -> str:
+    """The sensor floor beside the ranking (SPEC §7), '' when the sweep ran no REST trial."""
+    floor = ov.floor
+    if floor is None or floor.rms_mps2 is None:
+        return ""
+    limit = WITHIN_NOISE_FACTOR * floor.rms_mps2
+    below = [t for t in ov.overall_rows if t.family != REST_FAMILY and t.has_rms
+             and t.rms_mps2 is not None and t.rms_mps2 < limit]
+    return (f" Sensor floor (no-motion trial {floor.trial_id}): {format_rms(floor.rms_mps2)} "
+            f"m/s²; {len(below)} trial(s) lie below {WITHIN_NOISE_FACTOR:g} × that "
+            f"({format_rms(limit)} m/s²) and are within noise: their order is not something "
+            "this rig can tell (noted in their rows).")
 
 
 def overview_markdown(ov: ArmOverview) -> str:

@@ -6,7 +6,10 @@ parameter order, the first outermost: Modification-1 over r_z × ζ × r_c (r_c 
 Modification-2 over r_n, Modification-3 over r_z × ζ, and (not in the paper's tasks) TRAP,
 the plain trapezoid, over t_a × t_c × t_d in s (its own t_m = t_a + t_c + t_d: give
 durations summing to the task's t_m to compare on the task's move). Infeasible designs are
-yielded too, carrying their reason, so that every row is reported. The paper's arms and
+yielded too, carrying their reason, so that every row is reported. Beyond the paper (SPEC
+§7), the shapers ZV … EI3 ∗ trapezoid over ζ × cruise fraction (EI: × tolerance V) and
+SCURVE over jerk periods × cruise fraction have grids too (:data:`GRID_BOUNDS`); POLY and
+CYCLOIDAL are one trial each. The paper's arms and
 tasks are files (mbc_profiles.paper_design reads them); this module reads none.
 
 Trial ids read ``<arm>-<family>-<params>``, e.g. ``L363-M1-rz2-z0.3-rc0``,
@@ -27,6 +30,7 @@ import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from mbc_daq.core.analysis import REST_FAMILY
 from mbc_profiles.core.families import (
     MoveTask,
     build_profile,
@@ -37,6 +41,7 @@ from mbc_profiles.core.families import (
 )
 from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.profiles import Family
+from mbc_profiles.core.shapers import DEFAULT_EI_TOLERANCE, SHAPERS
 
 REFERENCE_R_Z = 1.0
 REFERENCE_ZETA = 0.1
@@ -72,11 +77,26 @@ _ZETA_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=1.0, high_inclusive
 _NONNEG_BOUNDS = GridBounds(low=0.0, low_inclusive=True)
 _DURATION_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=60.0)
 _CRUISE_BOUNDS = GridBounds(low=0.0, low_inclusive=True, high=60.0)
+_SHAPER_ZETA_BOUNDS = GridBounds(low=0.0, low_inclusive=True, high=1.0, high_inclusive=False)
+_FRACTION_BOUNDS = GridBounds(low=0.0, low_inclusive=True, high=1.0, high_inclusive=False)
+_TOLERANCE_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=1.0, high_inclusive=False)
+_JERK_PERIODS_BOUNDS = GridBounds(low=0.0, low_inclusive=False, high=60.0)
+SHAPER_FAMILIES: tuple[str, ...] = tuple(SHAPERS)
+"""ZV, ZVD, MZV, EI, EI2, EI3 (mbc_profiles.core.shapers): each over zeta × cruise_fraction
+(EI: zeta × tolerance × cruise_fraction)."""
+SMOOTH_FAMILIES: tuple[str, ...] = ("SCURVE", "POLY", "CYCLOIDAL")
+"""SCURVE over jerk_periods × cruise_fraction; POLY and CYCLOIDAL take no parameters (one
+trial each)."""
 GRID_BOUNDS: dict[str, GridBounds] = {
     "m1_r_z": _R_Z_BOUNDS, "m1_zeta": _ZETA_BOUNDS, "m1_r_c": _NONNEG_BOUNDS,
     "m2_r_n": _NONNEG_BOUNDS, "m3_r_z": _R_Z_BOUNDS, "m3_zeta": _ZETA_BOUNDS,
     "trap_t_a_s": _DURATION_BOUNDS, "trap_t_c_s": _CRUISE_BOUNDS,
     "trap_t_d_s": _DURATION_BOUNDS,
+    **{f"{tag.lower()}_{param}": bounds for tag in SHAPER_FAMILIES
+       for param, bounds in (("zeta", _SHAPER_ZETA_BOUNDS),
+                             *((("tolerance", _TOLERANCE_BOUNDS),) if tag == "EI" else ()),
+                             ("cruise_fraction", _FRACTION_BOUNDS))},
+    "scurve_jerk_periods": _JERK_PERIODS_BOUNDS, "scurve_cruise_fraction": _FRACTION_BOUNDS,
 }
 """Every DoeGrid field and the values it allows."""
 
@@ -103,6 +123,14 @@ TRAP_T_A_S: tuple[float, ...] = (0.25, 0.5)
 TRAP_T_C_S: tuple[float, ...] = (0.0, 0.5)
 TRAP_T_D_S: tuple[float, ...] = (0.25, 0.5)
 """Default TRAP grid (s): 8 trapezoids and triangles of t_m 0.5 … 1.5 s."""
+SHAPER_ZETA: tuple[float, ...] = (0.01, 0.02)
+"""Default shaper design damping ratios: around the paper arms' plant ζ1 (0.011 for L500,
+0.018 for L363); a task file gives its own arm's."""
+CRUISE_FRACTIONS: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6)
+"""Default cruise fractions of the shaped trapezoids and S-curves (0: a triangle)."""
+EI_TOLERANCE: tuple[float, ...] = (DEFAULT_EI_TOLERANCE,)
+SCURVE_JERK_PERIODS: tuple[float, ...] = (1.0, 2.0)
+"""Default S-curve jerk times in periods of the design f1 (t_j = k / f1)."""
 
 
 @dataclass(frozen=True)
@@ -122,6 +150,21 @@ class DoeGrid:
     trap_t_a_s: tuple[float, ...] = TRAP_T_A_S
     trap_t_c_s: tuple[float, ...] = TRAP_T_C_S
     trap_t_d_s: tuple[float, ...] = TRAP_T_D_S
+    zv_zeta: tuple[float, ...] = SHAPER_ZETA
+    zv_cruise_fraction: tuple[float, ...] = CRUISE_FRACTIONS
+    zvd_zeta: tuple[float, ...] = SHAPER_ZETA
+    zvd_cruise_fraction: tuple[float, ...] = CRUISE_FRACTIONS
+    mzv_zeta: tuple[float, ...] = SHAPER_ZETA
+    mzv_cruise_fraction: tuple[float, ...] = CRUISE_FRACTIONS
+    ei_zeta: tuple[float, ...] = SHAPER_ZETA
+    ei_tolerance: tuple[float, ...] = EI_TOLERANCE
+    ei_cruise_fraction: tuple[float, ...] = CRUISE_FRACTIONS
+    ei2_zeta: tuple[float, ...] = SHAPER_ZETA
+    ei2_cruise_fraction: tuple[float, ...] = CRUISE_FRACTIONS
+    ei3_zeta: tuple[float, ...] = SHAPER_ZETA
+    ei3_cruise_fraction: tuple[float, ...] = CRUISE_FRACTIONS
+    scurve_jerk_periods: tuple[float, ...] = SCURVE_JERK_PERIODS
+    scurve_cruise_fraction: tuple[float, ...] = CRUISE_FRACTIONS
 
     def __post_init__(self) -> None:
         for name in GRID_BOUNDS:
@@ -150,8 +193,10 @@ def grid_field(family: str, param: str) -> str:
 
 
 GRID_FAMILIES: tuple[str, ...] = (Family.M1.value, Family.M2.value, Family.M3.value,
-                                  Family.TRAPEZOID.value)
-"""The families a DoeGrid holds grids for."""
+                                  Family.TRAPEZOID.value, *SHAPER_FAMILIES, *SMOOTH_FAMILIES,
+                                  REST_FAMILY)
+"""The families a DoeGrid holds grids for (POLY, CYCLOIDAL and REST, the no-motion trial:
+the empty product, one trial)."""
 
 
 @dataclass(frozen=True)

@@ -21,12 +21,16 @@ Beyond the paper (SPEC §7, issue 12), each for the task's θ_m and t_m and its 
   t_j = ``jerk_periods`` / f1 (1: the window's gain is zero at f1), symmetric, cruise
   ``cruise_fraction`` of t_m − t_j;
 * POLY (4-5-6-7) and CYCLOIDAL: no parameters;
+* REST: no motion over t_m (0 V; the sensor floor of SPEC §7, mbc_daq.core.analysis);
 * OPT, OPT10, OPT20: the B-spline of :data:`OPT_WEIGHTS` inner weights ``w1`` … ``wN``
   (mbc_profiles.core.bspline.weights_profile: the shape, scaled to area θ_m). The three tags
   are the three designs of the comparison (nominal, minimax over plant f1 ± 10 %, ± 20 %;
   mbc_profiles.core.optimised finds the weights); the weights, not the optimisation's inputs,
   are the parameters, so any node rebuilds the very profile from the descriptor in
-  microseconds, independent of the solver, its version and the plants it was run on.
+  microseconds, independent of the solver, its version and the plants it was run on. Their
+  trial ids name the weights by a digest (:func:`params_digest`, ``L363-OPT10-h<12 hex>``):
+  sixteen listed weights made ids of ~260 characters, longer than a bag directory's name
+  may be (255 bytes); the descriptor and the record carry the weights in full.
 
 A design that cannot be made (a shaper longer than t_m, ζ outside a formula's range, a jerk
 time longer than the move) is returned infeasible with its reason, as the Modifications'.
@@ -35,11 +39,14 @@ time longer than the move) is returned infeasible with its reason, as the Modifi
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
+from mbc_daq.core.analysis import REST_FAMILY
 from mbc_profiles.core.bspline import BSplineProfile, weights_profile
 from mbc_profiles.core.motion import MotionProfile
 from mbc_profiles.core.profiles import (
@@ -96,6 +103,10 @@ class FamilySpec:
     params: tuple[FamilyParam, ...]
     build: FamilyBuilder
     needs_design_f1: bool = True
+    digest_id: bool = False
+    """The trial id names the parameters by a digest (:func:`params_digest`) instead of
+    listing them: for families of many parameters (the OPT weights), whose listed id would
+    exceed a file name's 255 bytes (bags are named after trial ids)."""
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -167,11 +178,31 @@ def format_number(x: float) -> str:
     return "0" if text in ("0", "-0") else text
 
 
+DIGEST_ID_PREFIX = "h"
+DIGEST_HEX_DIGITS = 12
+"""A digest id's length: 48 bits of SHA-256 (two designs share an id with probability
+≈ n² / 2⁴⁹: 2e-7 for ten thousand designs of one family on one arm)."""
+
+
+def params_digest(params: Mapping[str, float], names: tuple[str, ...]) -> str:
+    """The first DIGEST_HEX_DIGITS hex digits of the SHA-256 of the parameters in the
+    family's order as a JSON array of floats (``repr``: the exact binary values), e.g.
+    '[0.1, 0.25]'. Equal parameters give equal digests on every machine and Python."""
+    text = json.dumps([float(params[n]) for n in names], allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:DIGEST_HEX_DIGITS]
+
+
 def trial_id(arm_key: str, tag: str, params: Mapping[str, float]) -> str:
     """Readable, stable id of a trial: the arm, the family tag and each parameter's id tag
-    and value in the family's order, e.g. 'L363-M1-rz2-z0.3-rc0', 'L363-TRAP-ta0.4-tc0-td0.4'."""
+    and value in the family's order, e.g. 'L363-M1-rz2-z0.3-rc0', 'L363-TRAP-ta0.4-tc0-td0.4';
+    for a :attr:`FamilySpec.digest_id` family the digest of its parameters instead,
+    'L363-OPT10-h3f2a…' (its descriptor and record carry the parameters themselves)."""
     values = family_params(tag, params)
-    fields = [f"{p.id_tag}{format_number(values[p.name])}" for p in family_spec(tag).params]
+    spec = family_spec(tag)
+    if spec.digest_id:
+        return "-".join([arm_key, tag, DIGEST_ID_PREFIX + params_digest(values,
+                                                                      spec.param_names)])
+    fields = [f"{p.id_tag}{format_number(values[p.name])}" for p in spec.params]
     return "-".join([arm_key, tag, *fields])
 
 
@@ -188,6 +219,10 @@ def parse_trial_id(text: str) -> tuple[str, str, dict[str, float]]:
     arm, tag = parts[0], parts[1]
     spec = family_spec(tag)
     rest = parts[2] if len(parts) == 3 else ""
+    if spec.digest_id:
+        raise FamilyError(f"trial id {text!r}: family {tag} ids name their parameters by a "
+                          "digest, which cannot be read back; the trial's parameters are in "
+                          "its record (summary.json params) and its bag's descriptor")
     pattern = "-".join(re.escape(p.id_tag) + _ID_NUMBER for p in spec.params)
     match = re.fullmatch(pattern, rest)
     if match is None:
@@ -301,6 +336,11 @@ def _cycloidal(p: Mapping[str, float], task: MoveTask) -> CycloidalProfile:
     return CycloidalProfile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s)
 
 
+def _rest(p: Mapping[str, float], task: MoveTask) -> CycloidalProfile:
+    """No motion over the task's t_m: ω ≡ 0, the command 0 V (a cycloid of θ_m = 0)."""
+    return CycloidalProfile(theta_m_rad=0.0, t_m_s=task.t_m_s)
+
+
 OPT_WEIGHTS = 16
 """Inner weights (= interior knots) of the registered OPT families (docs/COMPARE.md: the
 reduction against the knot count, measured)."""
@@ -341,8 +381,10 @@ register_family(FamilySpec(tag="POLY", title="4-5-6-7 polynomial", build=_poly, 
                            needs_design_f1=False))
 register_family(FamilySpec(tag="CYCLOIDAL", title="cycloidal", build=_cycloidal, params=(),
                            needs_design_f1=False))
+register_family(FamilySpec(tag=REST_FAMILY, title="no motion (the sensor floor)", build=_rest,
+                           params=(), needs_design_f1=False))
 for _name in OPT_FAMILIES:
     register_family(FamilySpec(tag=_name, title=_OPT_TITLES[_name], build=_optimised,
-                               needs_design_f1=False,
+                               needs_design_f1=False, digest_id=True,
                                params=tuple(FamilyParam(n, f"{n}_")
                                             for n in weight_names(OPT_WEIGHTS))))

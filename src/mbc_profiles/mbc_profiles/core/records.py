@@ -5,7 +5,8 @@ the report shares); what only the profile package knows stays here: a design's p
 (:func:`trapezoid_durations`), a record of a :class:`TrialRun`
 (:func:`record_from_run`), the sweep settings as plain values (:func:`settings_dict`) and the
 per-arm facts and reductions of a whole sweep (:func:`summarise`, through the one analysis
-implementation, mbc_daq.core.analysis).
+implementation, mbc_daq.core.analysis), with the "within noise" note of every trial whose
+RMS is below twice its arm's sensor floor (the no-motion trial REST, when the sweep ran it).
 """
 
 from __future__ import annotations
@@ -15,8 +16,15 @@ import math
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from typing import Any
 
-from mbc_daq.core.analysis import ReferenceRule, reduction_table
+from mbc_daq.core.analysis import (
+    REST_FAMILY,
+    WITHIN_NOISE_FACTOR,
+    ReferenceRule,
+    reduction_table,
+    within_noise,
+)
 from mbc_daq.core.results import (
+    PLANT_VARIANTS_KEY,
     STATUS_INFEASIBLE,
     STATUS_OK,
     ArmSummary,
@@ -111,8 +119,24 @@ ADDED_REFERENCE_NOTE = ("run as a reference candidate: the requested families or
                         "out the reference (M1, r_z = 1, ζ = 0.1)")
 
 
-def _note(note: str, added: bool) -> str:
-    return "; ".join(n for n in (ADDED_REFERENCE_NOTE if added else "", note) if n)
+def _note(note: str, added: bool, noise: str = "") -> str:
+    return "; ".join(n for n in (ADDED_REFERENCE_NOTE if added else "", note, noise) if n)
+
+
+def sensor_floors(records: Iterable[TrialRecord]) -> dict[str, TrialRecord]:
+    """Each arm's no-motion trial (family REST) that has an RMS: its sensor floor."""
+    return {r.arm: r for r in records if r.family == REST_FAMILY and r.has_rms}
+
+
+def within_noise_note(record: TrialRecord, floor: TrialRecord | None) -> str:
+    """'within noise: …' for a trial whose RMS is below WITHIN_NOISE_FACTOR × its arm's
+    floor (SPEC §7: its ranking against another such trial is not something the rig can
+    tell), else ''."""
+    if floor is None or record.family == REST_FAMILY or not within_noise(record.rms_mps2,
+                                                                         floor.rms_mps2):
+        return ""
+    return (f"within noise: RMS below {WITHIN_NOISE_FACTOR:g} × the sensor floor "
+            f"{floor.rms_mps2:.4g} m/s² ({floor.trial_id})")
 
 
 def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
@@ -120,18 +144,23 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
               tasks: Mapping[str, MoveTask],
               sweep_id: str, engine: str, software: Mapping[str, str],
               missing_trials: Iterable[str] = (), reference: ReferenceRule | None = None,
-              added_reference_ids: Collection[str] = ()) -> SweepSummary:
+              added_reference_ids: Collection[str] = (),
+              plant_variants: Mapping[str, Mapping[str, Any]] | None = None) -> SweepSummary:
     """Attach references and reduction ratios (per arm) and the per-arm facts.
 
     ``reference``: the rule (default: the paper's); ``added_reference_ids``: the reference
-    candidates the sweep ran although its request left them out (their note says so)."""
+    candidates the sweep ran although its request left them out (their note says so);
+    ``plant_variants``: which arms are plant variants of which (``extra["plant_variants"]``,
+    written only when there are any)."""
     report = reduction_table(records, rule=reference)
     by_id = {row.trial_id: row for row in report.rows}
+    floors = sensor_floors(records)
     rows = tuple(dataclasses.replace(r, reduction_pct=by_id[r.trial_id].reduction_pct,
                                      comparable=by_id[r.trial_id].comparable,
                                      is_reference=by_id[r.trial_id].is_reference,
                                      note=_note(by_id[r.trial_id].note,
-                                                r.trial_id in added_reference_ids))
+                                                r.trial_id in added_reference_ids,
+                                                within_noise_note(r, floors.get(r.arm))))
                  for r in records)
     summaries = []
     for arm_key, plant in plants.items():
@@ -152,6 +181,8 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
             reference_candidates=() if ref is None else ref.candidate_ids,
             reference_note="" if ref is None else ref.note))
     missing = tuple(missing_trials)
+    extra = {PLANT_VARIANTS_KEY: {k: dict(v) for k, v in plant_variants.items()}} \
+        if plant_variants else {}
     return SweepSummary(sweep_id=sweep_id, engine=engine, software=dict(software),
                         settings=settings_dict(settings), arms=tuple(summaries), trials=rows,
-                        complete=not missing, missing_trials=missing)
+                        complete=not missing, missing_trials=missing, extra=extra)

@@ -15,17 +15,16 @@ mean is *within noise*: which is better is not something this rig can tell
 from __future__ import annotations
 
 import dataclasses
-import math
 import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from mbc_daq.core.analysis import REST_FAMILY, WITHIN_NOISE_FACTOR, within_noise
 from mbc_profiles.core.doe import Trial, make_trial
 from mbc_profiles.core.evaluate import ArmTask, plant_for, rms_of, run_trials
 from mbc_profiles.core.families import MoveTask
 from mbc_profiles.core.trial import SweepSettings
 
-WITHIN_NOISE_FACTOR = 2.0
 DEFAULT_FLOOR_SEEDS: tuple[int, ...] = (0, 1, 2, 3, 4)
 
 
@@ -54,15 +53,15 @@ class SensorFloor:
         return WITHIN_NOISE_FACTOR * self.mean_mps2
 
     def within_noise(self, rms_mps2: float | None) -> bool:
-        return rms_mps2 is not None and math.isfinite(rms_mps2) and \
-            rms_mps2 < self.noise_limit_mps2
+        return within_noise(rms_mps2, self.mean_mps2)
 
 
 def rest_trial(task: ArmTask) -> Trial:
-    """The no-motion 'move': the CYCLOIDAL family with θ_m = 0 over the task's t_m (ω ≡ 0,
-    the command 0 V); its id is the arm's cycloidal trial's, so its noise too."""
-    return make_trial(task.arm_key, "CYCLOIDAL", {},
-                      task=MoveTask(theta_m_rad=0.0, t_m_s=task.t_m_s, design_f1_hz=None))
+    """The no-motion trial: the REST family over the task's t_m (ω ≡ 0, the command 0 V),
+    ``<arm>-REST`` as in a sweep."""
+    return make_trial(task.arm_key, REST_FAMILY, {},
+                      task=MoveTask(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s,
+                                    design_f1_hz=None))
 
 
 def sensor_floor(task: ArmTask, *, settings: SweepSettings,

@@ -12,7 +12,7 @@ from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.records import record_from_run, summarise
 from mbc_profiles.core.trial import TrialPlan, finish_trial, plan_trial
 from mbc_profiles.sweep.output import software_versions
-from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep.request import SweepRequest, plant_variants_extra
 
 ProgressCallback = Callable[[int, int, Trial], None]
 
@@ -97,6 +97,7 @@ def run_batch_sweep(request: SweepRequest, *, sweep_id: str,
                      tasks={a: request.move_task(a) for a in request.arms},
                      sweep_id=sweep_id, engine="batch", software=software_versions(),
                      reference=request.reference_rule(),
-                     added_reference_ids=request.added_reference_ids())
+                     added_reference_ids=request.added_reference_ids(),
+                     plant_variants=plant_variants_extra(request))
 
 __all__ = ["run_batch_sweep"]

@@ -14,7 +14,7 @@ from mbc_plant.core.plant import PlantModel
 from mbc_profiles.core.command import trial_tick_count
 from mbc_profiles.core.records import summarise
 from mbc_profiles.sweep.output import software_versions
-from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep.request import SweepRequest, plant_variants_extra
 from mbc_profiles.sweep.resume import remove_stale_bag, request_identity
 
 
@@ -58,8 +58,10 @@ class SweepBook:
                             tasks={a: request.move_task(a) for a in request.arms},
                             sweep_id=self.sweep_id, engine="graph", software=software_versions(),
                             missing_trials=missing, reference=request.reference_rule(),
-                            added_reference_ids=request.added_reference_ids())
-        return dataclasses.replace(summary, extra={"request": request_identity(request)})
+                            added_reference_ids=request.added_reference_ids(),
+                            plant_variants=plant_variants_extra(request))
+        return dataclasses.replace(summary, extra={**summary.extra,
+                                                   "request": request_identity(request)})
 
 
 def clear_bag_dir(bag_dir: Path, *, output_dir: Path) -> None:

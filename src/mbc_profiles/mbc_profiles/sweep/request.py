@@ -13,15 +13,19 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
-from mbc_daq.core.analysis import ReferenceRule, TrialMeasurement
+from mbc_daq.core.analysis import REST_FAMILY, ReferenceRule, TrialMeasurement
 from mbc_plant.arm_files import load_arm_file, paper_arms
 from mbc_plant.core.arm_model import ArmModel
 from mbc_plant.core.definition_io import differences
 from mbc_plant.core.plant import PlantModel
+from mbc_plant.core.plant_variant import PlantVariant, PlantVariantError, variant_arm
 from mbc_plant.core.table2 import in_plane_f1_hz
 from mbc_profiles.core.doe import (
     GRID_FAMILIES,
+    SHAPER_FAMILIES,
+    SMOOTH_FAMILIES,
     DoeGrid,
     Trial,
     grid_trials,
@@ -37,10 +41,16 @@ from mbc_profiles.task_files import load_task_file, paper_tasks
 SWEEP_FAMILIES = (Family.M1.value, Family.M2.value, Family.M3.value)
 """The paper's families (its tasks run these)."""
 TRAJECTORY_FAMILY = Family.TRAJECTORY.value
-EXTRA_FAMILIES = (Family.TRAPEZOID.value, TRAJECTORY_FAMILY)
-"""Families a sweep runs when asked for even where a task does not list them (TRAP over the
-grid's TRAP durations, default or the task's; trajectory: the request's trajectory)."""
+EXTRA_FAMILIES = (Family.TRAPEZOID.value, *SHAPER_FAMILIES, *SMOOTH_FAMILIES, REST_FAMILY,
+                  TRAJECTORY_FAMILY)
+"""Families a sweep runs when asked for even where a task does not list them (TRAP, the
+shapers, SCURVE, POLY and CYCLOIDAL over the grid's values, default or the task's;
+trajectory: the request's trajectory)."""
 KNOWN_FAMILIES = (*SWEEP_FAMILIES, *EXTRA_FAMILIES)
+FLOOR_FAMILIES = (*SHAPER_FAMILIES, *SMOOTH_FAMILIES)
+"""Families that reach the sensor floor (SPEC §7: 99.9 % reductions, ≈ 0.005 m/s²): a sweep
+running any of them runs the no-motion trial REST on each arm too, so its report states the
+floor beside the ranking and flags the trials within noise."""
 REFERENCE_AUTO = "auto"
 """The paper's reference (M1, r_z = 1, ζ = 0.1, the larger RMS over r_c), run even when the
 request's families or grids leave it out."""
@@ -80,6 +90,9 @@ class SweepRequest:
     keep the paper's rule, without adding its trials)."""
     trajectory: TrajectorySamples | None = None
     """The samples of the ``trajectory`` family (given exactly when it is in families)."""
+    plant_variants: tuple[tuple[str, str, PlantVariant], ...] = ()
+    """(variant arm, its nominal arm, the scales) of every plant variant among ``arms``
+    (:func:`with_plant_variants`): the same designs on a plant of scaled f1 / damping."""
 
     def __post_init__(self) -> None:
         known = {a.key: a for a in self.arm_models}
@@ -108,6 +121,9 @@ class SweepRequest:
                                         f"{', '.join(KNOWN_FAMILIES)}")
         if len(set(self.families)) != len(self.families):
             raise SweepRequestError(f"families {self.families!r} lists a family twice")
+        if REST_FAMILY not in self.families and any(f in FLOOR_FAMILIES
+                                                    for f in self.families):
+            object.__setattr__(self, "families", (*self.families, REST_FAMILY))
         for key, f1 in self.design_f1_hz:
             if key not in self.arms:
                 raise SweepRequestError(f"design_f1_hz names arm {key!r}, not in arms")
@@ -279,6 +295,66 @@ class SweepRequest:
         return out
 
 
+def plant_variants_extra(request: SweepRequest) -> dict[str, dict[str, Any]]:
+    """summary.json ``extra["plant_variants"]``: variant arm → {arm, f1_scale,
+    damping_scale} (empty without variants; the report's mismatch map reads it)."""
+    return {key: {"arm": base, "f1_scale": v.f1_scale, "damping_scale": v.damping_scale}
+            for key, base, v in request.plant_variants}
+
+
+def with_plant_variants(request: SweepRequest, *, f1_scales: Sequence[float] = (1.0,),
+                        damping_scales: Sequence[float] = (1.0,)) -> SweepRequest:
+    """The request with every arm also run on its plant variants (SPEC §7 robustness): for
+    each f1 scale × damping scale but (1, 1), the variant arm (mbc_plant.core.plant_variant:
+    mode 1 = the nominal plant's × f1 scale, damping × its scale) with the arm's task, grid
+    and design f1 (held fixed), right after the arm. The nominal arm always runs."""
+    for name, values in (("plant_f1_scales", f1_scales),
+                         ("plant_damping_scales", damping_scales)):
+        if not values:
+            raise SweepRequestError(f"{name} is empty: give at least one scale (1 = nominal)")
+        texts = [f"{v:.6g}" for v in values]
+        if len(set(texts)) != len(texts):
+            raise SweepRequestError(f"{name} {list(values)!r} repeats a scale")
+    try:
+        variants = [PlantVariant(f1_scale=float(f), damping_scale=float(d))
+                    for f in f1_scales for d in damping_scales]
+    except PlantVariantError as err:
+        raise SweepRequestError(f"plant_f1_scales / plant_damping_scales: {err}") from None
+    variants = [v for v in variants if not v.nominal]
+    if not variants:
+        return request
+    settings = request.settings
+    if not settings.calibrate_plant and any(v.f1_scale != 1.0 for v in variants):
+        raise SweepRequestError("plant_f1_scales other than 1 need calibrate_plant true (the "
+                                "scaled f1 is the plant's calibration target)")
+    arms: list[str] = []
+    models = list(request.arm_models)
+    tasks = list(request.tasks)
+    grids = dict(request.grids)
+    added: list[tuple[str, str, PlantVariant]] = []
+    for key in request.arms:
+        arm = request.arm(key)
+        target = settings.plant_target_hz(arm)
+        nominal_f1 = target if target is not None else float(
+            settings.build_plant(arm).modes.frequencies_hz[0])
+        arms.append(key)
+        for v in variants:
+            try:
+                model = variant_arm(arm, v, nominal_f1_hz=nominal_f1)
+            except PlantVariantError as err:
+                raise SweepRequestError(str(err)) from None
+            arms.append(model.key)
+            models.append(model)
+            tasks.append(dataclasses.replace(request.task(key), arm=model.key,
+                                              design_f1_hz=request.design_f1(key)))
+            if key in grids:
+                grids[model.key] = grids[key]
+            added.append((model.key, key, v))
+    return dataclasses.replace(request, arms=tuple(arms), arm_models=tuple(models),
+                               tasks=tuple(tasks), grids=tuple(grids.items()),
+                               plant_variants=tuple(added))
+
+
 def trajectory_trial_id(arm_key: str, samples: TrajectorySamples) -> str:
     """``<arm>-trajectory-<first 10 hex digits of the samples' SHA-256>``: a changed file is
     another trial (resume runs it again)."""
@@ -339,7 +415,9 @@ def request_from_files(*, arm_files: Sequence[str] = (), task_files: Sequence[st
                        t_r_s: float | None = None,
                        base: SweepSettings | None = None,
                        reference: Sequence[str] = (REFERENCE_AUTO,),
-                       trajectory: TrajectorySamples | None = None) -> SweepRequest:
+                       trajectory: TrajectorySamples | None = None,
+                       plant_f1_scales: Sequence[float] = (1.0,),
+                       plant_damping_scales: Sequence[float] = (1.0,)) -> SweepRequest:
     """The request of the sweeps' options (both engines), validated once.
 
     arm_files: the arms (default: the paper's shipped ones); task_files: their tasks (a
@@ -347,7 +425,8 @@ def request_from_files(*, arm_files: Sequence[str] = (), task_files: Sequence[st
     design_f1_hz / plant_f1_hz: one value per arm run (default: the task's design f1, the arm
     file's calibration target); t_r_s: the sweep's t_r (default: the tasks' own, else 3 s);
     base: every other setting (its t_r_s is the fallback); reference: auto, none or trial
-    ids; trajectory: the trajectory family's samples.
+    ids; trajectory: the trajectory family's samples; plant_f1_scales / plant_damping_scales:
+    the plant variants every arm also runs on (:func:`with_plant_variants`).
     """
     settings0 = base if base is not None else SweepSettings()
     models = ([load_arm_file(p) for p in arm_files] if arm_files
@@ -371,7 +450,8 @@ def request_from_files(*, arm_files: Sequence[str] = (), task_files: Sequence[st
     if grid_overrides:
         request = dataclasses.replace(request, grids=tuple(
             (key, dataclasses.replace(request.grid(key), **grid_overrides)) for key in chosen))
-    return request
+    return with_plant_variants(request, f1_scales=plant_f1_scales,
+                               damping_scales=plant_damping_scales)
 
 
 def parse_list(name: str, text: str | Sequence[str]) -> tuple[str, ...]:

@@ -38,10 +38,11 @@ from mbc_daq.offline.descriptor import LIVE_RMS_KEY, custom_data_descriptor
 from mbc_daq.offline.errors import OfflineAnalysisError
 from mbc_plant.core.arm_model import arm_to_mapping
 from mbc_plant.core.definition_io import differences
-from mbc_profiles.core.profiles import Family
+from mbc_profiles.core.doe import GRID_FAMILIES, grid_field
+from mbc_profiles.core.families import family_spec
 from mbc_profiles.core.records import settings_dict
 from mbc_profiles.core.task import task_to_mapping
-from mbc_profiles.sweep.request import REFERENCE_AUTO, SweepRequest
+from mbc_profiles.sweep.request import REFERENCE_AUTO, SWEEP_FAMILIES, SweepRequest
 
 SUMMARY_NAME = "summary.json"
 OUR_PACKAGES = ("mbc_profiles", "mbc_plant", "mbc_daq")
@@ -66,9 +67,12 @@ class OutputDirError(OSError):
 
 def request_identity(request: SweepRequest) -> dict[str, Any]:
     """What makes two runs the same sweep (plain JSON values), kept in summary.extra."""
-    trap = Family.TRAPEZOID.value in request.families  # TRAP grids only when TRAP runs:
+    # The paper's grids always, another family's only when it runs: earlier summaries resume.
+    kept_fields = {grid_field(f, p) for f in GRID_FAMILIES
+                   if f in SWEEP_FAMILIES or f in request.families
+                   for p in family_spec(f).param_names}
     trials_grids = {arm: {k: list(v) for k, v in dataclasses.asdict(request.grid(arm)).items()
-                          if trap or not k.startswith("trap_")}  # earlier summaries resume
+                          if k in kept_fields}
                     for arm in request.arms}
     identity: dict[str, Any] = {
         "arms": list(request.arms), "families": list(request.families),
