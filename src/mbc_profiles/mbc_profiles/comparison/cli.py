@@ -3,8 +3,9 @@
 For each arm and task: every family's best and recommended design, their robustness curves
 (residual RMS vs plant f1), worst cases over ±10 % / ±20 %, band widths at 98 % and 99.5 %,
 the shortest moves, peak command and torque, settling time and the sensor floor, through the
-batch engine. Writes <output-dir>/summary.json (docs/COMPARE.md), then report.html, tables/
-and figures/ beside it.
+batch engine (``--engine graph``: the chosen designs also through the node graph, with bags:
+mbc_profiles.comparison.graph_engine). Writes <output-dir>/summary.json (docs/COMPARE.md),
+then report.html, tables/ and figures/ beside it.
 """
 
 from __future__ import annotations
@@ -20,6 +21,11 @@ from mbc_daq.core.results import write_json_atomic
 from mbc_plant.arm_files import load_arm_file, paper_arm
 from mbc_plant.cli_args import EXIT_USAGE
 from mbc_plant.core.arm_model import ArmModel
+from mbc_profiles.comparison.graph_engine import (
+    attach_graph_results,
+    graph_differences,
+    run_designs_on_graph,
+)
 from mbc_profiles.comparison.report import write_compare_report
 from mbc_profiles.comparison.summary import comparison_to_json
 from mbc_profiles.core.compare import CANDIDATES, check_families
@@ -30,7 +36,7 @@ from mbc_profiles.paper_design import paper_task
 from mbc_profiles.sweep.output import DEFAULT_OUTPUT_ROOT, new_sweep_id, software_versions
 from mbc_profiles.task_files import load_task_file
 
-ENGINES = ("batch",)
+ENGINES = ("batch", "graph")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,7 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--families", default="",
                    help=f"comma-separated families, of {','.join(CANDIDATES)} (default: all)")
     p.add_argument("--engine", default="batch", choices=ENGINES,
-                   help="batch (the only engine of compare so far)")
+                   help="batch (default), or graph: the chosen designs (each family's best "
+                        "and recommended), the reference and the no-motion trial also run "
+                        "through the ROS 2 node graph, one bag each under "
+                        "<output-dir>/graph/<arm>/, their figures checked equal to batch's "
+                        "(docs/COMPARE.md)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--f1-scales", default="", metavar="LIST",
                    help="plant f1 / nominal f1 of the robustness curves, comma-separated, "
@@ -154,8 +164,21 @@ def main(argv: list[str] | None = None) -> int:
     summary = comparison_to_json(comparisons, engine=args.engine, settings=settings,
                                  f1_scales=f1_scales, wall_time_s=time.monotonic() - start,
                                  software=software_versions())
+    if args.engine == "graph":
+        for comparison, arm_json in zip(comparisons, summary["arms"], strict=True):
+            key = comparison.task.arm_key
+            print(f"  {key}: the designs through the node graph", flush=True)
+            graph = run_designs_on_graph(comparison, output_dir=out_dir,
+                                         sweep_id=f"{out_dir.name}-{key}")
+            attach_graph_results(arm_json, graph)
+        summary["wall_time_s"] = time.monotonic() - start
     summary_path = out_dir / "summary.json"
     write_json_atomic(summary_path, json.dumps(summary, indent=1, allow_nan=False))
+    differ = graph_differences(summary["arms"])
+    if differ:
+        print(f"compare: the graph's figures differ from batch's for {', '.join(differ)}",
+              file=sys.stderr)
+        return 1
     print(f"results: {summary_path} ({summary['wall_time_s']:.1f} s)")
     if args.no_report:
         return 0

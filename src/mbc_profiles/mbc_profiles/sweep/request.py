@@ -90,6 +90,10 @@ class SweepRequest:
     keep the paper's rule, without adding its trials)."""
     trajectory: TrajectorySamples | None = None
     """The samples of the ``trajectory`` family (given exactly when it is in families)."""
+    designs: tuple[Trial, ...] = ()
+    """Trials run as given, after their arm's grid trials: designs of any registered family
+    made elsewhere (the comparison's optimised and shaped designs), each of an arm of the
+    request, on its task's move."""
     plant_variants: tuple[tuple[str, str, PlantVariant], ...] = ()
     """(variant arm, its nominal arm, the scales) of every plant variant among ``arms``
     (:func:`with_plant_variants`): the same designs on a plant of scaled f1 / damping."""
@@ -141,12 +145,27 @@ class SweepRequest:
         if not self.trials_families_nonempty():
             raise SweepRequestError(
                 f"families {', '.join(self.families)}: no selected task runs any of them")
+        self._check_designs()
         self._check_trajectory()
         self._check_reference()
 
     def trials_families_nonempty(self) -> bool:
         return any(self.arm_families(key) for key in self.arms) or (
-            TRAJECTORY_FAMILY in self.families)
+            TRAJECTORY_FAMILY in self.families) or bool(self.designs)
+
+    def _check_designs(self) -> None:
+        ids = [t.trial_id for t in self.designs]
+        if len(set(ids)) != len(ids):
+            raise SweepRequestError("designs lists a trial twice")
+        for trial in self.designs:
+            if trial.arm_key not in self.arms:
+                raise SweepRequestError(f"design {trial.trial_id} is of arm {trial.arm_key}, "
+                                        f"not one of arms {', '.join(self.arms)}")
+            task = self.move_task(trial.arm_key)
+            if (trial.task.theta_m_rad, trial.task.t_m_s) != (task.theta_m_rad, task.t_m_s):
+                raise SweepRequestError(f"design {trial.trial_id} is not of its arm's task "
+                                        f"(θ_m, t_m = {task.theta_m_rad:g} rad, "
+                                        f"{task.t_m_s:g} s)")
 
     def _check_trajectory(self) -> None:
         wanted = TRAJECTORY_FAMILY in self.families
@@ -257,6 +276,7 @@ class SweepRequest:
         return [t for key in self.arms
                 for t in [*grid_trials(key, task=self.move_task(key), grid=self.grid(key),
                                        families=self.arm_families(key)),
+                          *(d for d in self.designs if d.arm_key == key),
                           *([trajectories[key]] if key in trajectories else [])]]
 
     def _reference_trials(self, key: str) -> list[Trial]:

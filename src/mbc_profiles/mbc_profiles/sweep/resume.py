@@ -84,6 +84,8 @@ def request_identity(request: SweepRequest) -> dict[str, Any]:
         identity["reference"] = list(request.reference)
     if request.trajectory is not None:
         identity["trajectory_sha256"] = request.trajectory.digest
+    if request.designs:
+        identity["designs"] = [t.trial_id for t in request.designs]
     return identity
 
 
