@@ -103,3 +103,29 @@ def test_a_registered_family_runs_through_the_batch_engine_and_the_descriptor(
     rebuilt = build_profile(again.family, again.params, MoveTask(
         theta_m_rad=again.theta_m_rad, t_m_s=again.t_m_s, design_f1_hz=again.design_f1_hz))
     assert rebuilt == trial.profile
+
+
+def test_opt_ids_are_the_sha256_digest_of_the_weights_and_paper_ids_unchanged() -> None:
+    """Sixteen listed weights made ids of ~260 characters (a bag directory's name may hold
+    255 bytes); the digest id is short, the same for equal weights, and another for weights
+    one ulp apart. The paper's ids still list their parameters."""
+    import hashlib
+    import json
+
+    weights = [0.1 * i + 1.0 / 3.0 for i in range(16)]
+    params = {f"w{i + 1}": w for i, w in enumerate(weights)}
+    digest = hashlib.sha256(json.dumps(weights).encode()).hexdigest()[:12]
+    assert trial_id("L363", "OPT10", params) == f"L363-OPT10-h{digest}"
+    nudged = dict(params, w7=math.nextafter(params["w7"], 2.0))
+    assert trial_id("L363", "OPT10", nudged) != trial_id("L363", "OPT10", params)
+    assert trial_id("L363", "M1", {"r_z": 2.0, "zeta": 0.3, "r_c": 0.0}) == "L363-M1-rz2-z0.3-rc0"
+    from mbc_profiles.core.families import parse_trial_id
+    with pytest.raises(FamilyError, match="digest, which cannot be read back"):
+        parse_trial_id(f"L363-OPT10-h{digest}")
+
+
+def test_the_rest_family_commands_nothing() -> None:
+    rest = build_profile("REST", {}, TASK)
+    t = [0.0, 0.3, 0.99, 2.0]
+    assert rest.t_m_s == TASK.t_m_s and rest.feasible
+    assert list(rest.omega_radps(t)) == [0.0] * 4 and rest.omega_max_radps == 0.0
