@@ -23,7 +23,7 @@ def test_names_say_the_scales_in_percent() -> None:
     assert PlantVariant(f1_scale=0.975, damping_scale=0.5).key("L363") == "L363_f97p5_d50"
     assert PlantVariant(damping_scale=2.0).key("L500") == "L500_d200"
     assert variant_arm(L363, PlantVariant(), nominal_f1_hz=6.85) is L363
-    with pytest.raises(PlantVariantError, match="f1_scale = 0.1 is outside"):
+    with pytest.raises(PlantVariantError, match=r"f1_scale = 0\.1 is outside"):
         PlantVariant(f1_scale=0.1)
     with pytest.raises(PlantVariantError, match="not a valid arm name"):
         PlantVariant(f1_scale=0.9).key("A" * 30)
