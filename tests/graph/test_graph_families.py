@@ -1,7 +1,8 @@
 """Issue 12 families through the graph: a shaped and an optimised design (a B-spline of given
-weights, the OPT family) and the no-motion trial run as explicit designs of a sweep equal the
-batch engine record for record; the OPT trial's bag is named by its short digest id while its
-descriptor carries the 16 weights exactly."""
+weights, the OPT family) and the no-motion trial, run as explicit designs of a sweep on the
+nominal plant and on a plant variant of f1 × 0.9, equal the batch engine record for record;
+the OPT trial's bag is named by its short digest id while its descriptor carries the 16
+weights exactly."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.graph import run_graph_sweep
 from mbc_profiles.sweep.options import GraphSweepOptions
-from mbc_profiles.sweep.request import SweepRequest
+from mbc_profiles.sweep.request import SweepRequest, with_plant_variants
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -34,12 +35,18 @@ def test_shaped_and_optimised_designs_through_the_graph_equal_batch(tmp_path: Pa
     designs = (make_trial("L363", "ZVD", {"zeta": 0.0183, "cruise_fraction": 0.2}, task=move),
                make_trial("L363", "OPT10", dict(zip(weight_names(OPT_WEIGHTS), bump,
                                                     strict=True)), task=move))
-    request = dataclasses.replace(base, designs=designs)
+    request = with_plant_variants(dataclasses.replace(base, designs=designs),
+                                  f1_scales=(1.0, 0.9))
     graph = run_graph_sweep(request, GraphSweepOptions(trial_timeout_s=20.0), sweep_id="g",
                             output_dir=tmp_path)
     batch = run_batch_sweep(request, sweep_id="g")
-    assert [t.trial_id for t in graph.trials] == ["L363-REST", *(d.trial_id for d in designs)]
+    assert [t.trial_id for t in graph.trials] == [
+        f"{arm}{t}" for arm in ("L363", "L363_f90")
+        for t in ("-REST", *(d.trial_id[len("L363"):] for d in designs))]
     assert all(t.status == "ok" for t in graph.trials)
+    assert graph.arms == batch.arms  # the L363_f90 variant's plant built from its descriptor
+    assert graph.arms[1].plant_f1_hz == pytest.approx(0.9 * graph.arms[0].plant_f1_hz,
+                                                      rel=1e-6)
     for g, b in zip(graph.trials, batch.trials, strict=True):
         assert dataclasses.replace(g, bag=None) == b
     opt = graph.trials[2]

@@ -326,8 +326,8 @@ def with_plant_variants(request: SweepRequest, *, f1_scales: Sequence[float] = (
                         damping_scales: Sequence[float] = (1.0,)) -> SweepRequest:
     """The request with every arm also run on its plant variants (SPEC §7 robustness): for
     each f1 scale × damping scale but (1, 1), the variant arm (mbc_plant.core.plant_variant:
-    mode 1 = the nominal plant's × f1 scale, damping × its scale) with the arm's task, grid
-    and design f1 (held fixed), right after the arm. The nominal arm always runs."""
+    mode 1 = the nominal plant's × f1 scale, damping × its scale) with the arm's task, grid,
+    designs and design f1 (held fixed), right after the arm. The nominal arm always runs."""
     for name, values in (("plant_f1_scales", f1_scales),
                          ("plant_damping_scales", damping_scales)):
         if not values:
@@ -351,6 +351,7 @@ def with_plant_variants(request: SweepRequest, *, f1_scales: Sequence[float] = (
     models = list(request.arm_models)
     tasks = list(request.tasks)
     grids = dict(request.grids)
+    designs = list(request.designs)
     added: list[tuple[str, str, PlantVariant]] = []
     for key in request.arms:
         arm = request.arm(key)
@@ -369,10 +370,13 @@ def with_plant_variants(request: SweepRequest, *, f1_scales: Sequence[float] = (
                                               design_f1_hz=request.design_f1(key)))
             if key in grids:
                 grids[model.key] = grids[key]
+            designs.extend(dataclasses.replace(d, arm_key=model.key,
+                                               trial_id=model.key + d.trial_id[len(key):])
+                           for d in request.designs if d.arm_key == key)
             added.append((model.key, key, v))
     return dataclasses.replace(request, arms=tuple(arms), arm_models=tuple(models),
                                tasks=tuple(tasks), grids=tuple(grids.items()),
-                               plant_variants=tuple(added))
+                               designs=tuple(designs), plant_variants=tuple(added))
 
 
 def trajectory_trial_id(arm_key: str, samples: TrajectorySamples) -> str:
