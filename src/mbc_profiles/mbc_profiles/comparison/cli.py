@@ -66,8 +66,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plant f1 / nominal f1 of the robustness curves, comma-separated, "
                         "increasing, within [0.5, 2], 1 included (default 0.80 … 1.20 in 2 %% "
                         "steps)")
-    p.add_argument("--no-shortest", action="store_true",
-                   help="skip the shortest-move searches (the longest part of a run)")
+    shortest = p.add_mutually_exclusive_group()
+    shortest.add_argument("--shortest", action="store_true",
+                          help="also search the shortest moves (OPT10 and ZVD, 98 %% nominal "
+                               "and worst over ±10 %%): ~75 s more for both arms, most of a "
+                               "run's time (docs/COMPARE.md)")
+    shortest.add_argument("--no-shortest", action="store_true",
+                          help="skip the shortest-move searches (the default)")
     p.add_argument("--floor-seeds", type=int, default=5, metavar="N",
                    help="noise seeds of the sensor floor's no-motion trial (default 5)")
     p.add_argument("--output-dir", type=Path, default=None,
@@ -156,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     for arm, task in pairs:
         t0 = time.monotonic()
         comparisons.append(compare_arm(
-            arm, task, settings=settings, families=families, shortest=not args.no_shortest,
+            arm, task, settings=settings, families=families, shortest=args.shortest,
             f1_scales=f1_scales,
             floor_seeds=tuple(range(args.seed, args.seed + args.floor_seeds)),
             progress=lambda text: print(f"  {text}", flush=True)))

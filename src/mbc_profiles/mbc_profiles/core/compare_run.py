@@ -241,16 +241,19 @@ def shortest_design(name: str, ctx: CompareContext, zeta: float, half_width: flo
     solved: dict[float, tuple[float, ...]] = {}
 
     def optimised(task: ArmTask) -> Trial:
-        """From the flat profile; if that does not give a usable design, again from the
-        usable weights of the nearest t_m solved so far (a warm start: the weights are the
-        shape, independent of t_m)."""
+        """Warm-started from the usable weights of the nearest t_m solved so far (the weights
+        are the shape, independent of t_m), else, or if that gives nothing usable, from the
+        flat profile. The problem is convex (the largest of convex quadratics under linear
+        constraints), so both starts reach the same optimum; the warm one in fewer SLSQP
+        iterations (docs/COMPARE.md, wall time)."""
         hw = max(half_width, NOMINAL_DESIGN_HALF_WIDTH)
-        design = optimised_design(task, ctx, hw)
-        if not design.usable and solved:
+        design = None
+        if solved:
             nearest = min(solved, key=lambda t: abs(t - task.t_m_s))
             warm = optimised_design(task, ctx, hw, initial_weights=solved[nearest])
-            if warm.usable:
-                design = warm
+            design = warm if warm.usable else None
+        if design is None:
+            design = optimised_design(task, ctx, hw)
         cand = optimised_candidate(name, design, task)
         if cand.trial is None:
             raise ValueError(cand.reason)
