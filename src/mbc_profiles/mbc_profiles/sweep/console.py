@@ -8,6 +8,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from mbc_daq.console import ProgressBar
+from mbc_daq.core.analysis import REST_FAMILY, WITHIN_NOISE_FACTOR
 from mbc_daq.core.results import STATUS_FAILED, STATUS_INFEASIBLE, SweepSummary
 from mbc_profiles.core.doe import Trial
 
@@ -37,6 +38,12 @@ def headline(summary: SweepSummary) -> str:
                      f"{infeasible} infeasible, {failed} failed")
         families = sorted({t.family for t in rows})
         for family in families:
+            floor = next((t for t in rows if t.family == family == REST_FAMILY
+                          and t.rms_mps2 is not None), None)
+            if floor is not None and floor.rms_mps2 is not None:
+                lines.append(f"    sensor floor: {floor.trial_id}  RMS {floor.rms_mps2:.4f} "
+                             f"m/s² (below {WITHIN_NOISE_FACTOR:g} × that: within noise)")
+                continue
             ranked = [t for t in rows if t.family == family and t.comparable
                       and t.rms_mps2 is not None]
             if not ranked:
