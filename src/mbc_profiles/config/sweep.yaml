@@ -28,6 +28,9 @@ sweep:
     cluster: ""             # tcp://host:8786: on a Dask cluster's workers (README, several machines)
     # Grid overrides for every arm (arrays of numbers), e.g. m1_r_z: [1, 2]; unset = paper's
     # (TRAP: trap_t_a_s, trap_t_c_s, trap_t_d_s in s, default [0.25, 0.5], [0, 0.5], [0.25, 0.5]).
+    # Shapers and S-curve: zvd_zeta, zvd_cruise_fraction, ei_tolerance, scurve_jerk_periods, …
+    # (docs/ARM_AND_TASK_FILES.md). Robustness: plant_f1_scales: [0.9, 1.0, 1.1] and
+    # plant_damping_scales run the designs on scaled plants too (docs/COMPARE.md); unset = [1].
 server:
   ros__parameters:
     window: 200
