@@ -4,6 +4,8 @@ floor's "within noise" note and the report's mismatch map."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from mbc_daq.report.mismatch import mismatch_curves
@@ -11,6 +13,7 @@ from mbc_profiles.core.task import TaskError, task_from_text
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.sweep.batch import run_batch_sweep
 from mbc_profiles.sweep.request import request_from_files
+from mbc_profiles.sweep_batch import main as sweep_batch_main
 
 TASK = """task_file_version: 1
 arm: L363
@@ -62,3 +65,17 @@ def test_variants_hold_the_designs_and_are_judged_on_their_own_plant() -> None:
     assert [p.record.trial_id for p in zvd_curve.points] == [
         f"{a}-ZVD-z0.0183-c0.2" for a in ("L363_f90", "L363", "L363_f110")]
     assert zvd_curve.points[0].ratio == pytest.approx(0.9 * 6.85 / 6.839, rel=1e-6)
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--plant-f1-scales", "0.1,1"], "f1_scale = 0.1 is outside the allowed range [0.2, 5]"),
+    (["--plant-f1-scales", "0.9,0.9"], "plant_f1_scales [0.9, 0.9] repeats a scale"),
+    (["--plant-f1-scales", "0.9", "--uncalibrated"], "need calibrate_plant true"),
+])
+def test_bad_plant_scales_exit_2_writing_nothing(args: list[str], needle: str, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    assert sweep_batch_main(["--arms", "L363", "--families", "ZVD", *args,
+                             "--output-dir", str(out)]) == 2
+    assert needle in capsys.readouterr().err
+    assert not out.exists()
