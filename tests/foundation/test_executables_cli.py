@@ -69,7 +69,7 @@ IDS = [f"{c.package}.{c.name}" for c in SCRIPTS]
 def test_the_table_holds_every_executable() -> None:
     names = {c.name for c in SCRIPTS}
     assert names == {"sweep", "sweep_batch", "server", "plant", "modal_table", "glink",
-                     "analyzer", "analyze", "identify", "calibrate"}
+                     "analyzer", "analyze", "identify", "calibrate", "compare"}
     assert {c.name for c in NODE_SCRIPTS} == {"sweep", "server", "plant", "glink", "analyzer"}
     for console in NODE_SCRIPTS:
         exe = console.executable

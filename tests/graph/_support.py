@@ -171,6 +171,15 @@ def dispatch_order(request: SweepRequest) -> list[str]:
                                              key=longest_first)]
 
 
+def dispatch_order_sparing_references(request: SweepRequest,
+                                      summary: SweepSummary) -> list[str]:
+    """dispatch_order without the trials ``summary`` took as references: a killed reference
+    takes every reduction of its arm with it (ranked by RMS alone), which is not what a test
+    of one dead worker is about."""
+    references = {t.trial_id for t in summary.trials if t.is_reference}
+    return [t for t in dispatch_order(request) if t not in references]
+
+
 def pid_writing_under(directory: Path, pids: set[int]) -> int | None:
     """The process among pids with a file under directory open (e.g. the analyzer that
     records a trial's bag there), None if none has."""

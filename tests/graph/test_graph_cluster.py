@@ -37,7 +37,7 @@ from mbc_profiles.sweep.options import GraphSweepOptions
 from tests.graph._support import (
     REPO,
     SWEEP_ID,
-    dispatch_order,
+    dispatch_order_sparing_references,
     node_env,
     pid_writing_under,
     small_request,
@@ -101,7 +101,7 @@ def test_a_cluster_sweep_equals_jobs1_records_and_bag_bytes(cluster_runs: Cluste
 def test_a_killed_dask_worker_fails_only_its_trial(cluster_runs: ClusterRuns,
                                                    tmp_path: Path) -> None:
     request = small_request()
-    victim = dispatch_order(request)[0]
+    victim = dispatch_order_sparing_references(request, cluster_runs.jobs1)[0]
     out = tmp_path / "sweep"
     out.mkdir()
     killed: dict[str, int] = {}

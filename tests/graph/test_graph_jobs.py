@@ -38,7 +38,7 @@ from tests.graph._support import (
     REFERENCE_TRIAL,
     REPO,
     SWEEP_ID,
-    dispatch_order,
+    dispatch_order_sparing_references,
     node_env,
     pid_writing_under,
     recording,
@@ -171,12 +171,13 @@ def _worker_pids(parent_pid: int) -> set[int]:
 
 
 def test_a_killed_worker_fails_only_its_trial(jobs_runs: JobsRuns, tmp_path: Path) -> None:
-    """SIGKILL the worker recording the first trial handed out: that trial fails naming the
-    worker's pid and the signal; the trial the other worker was running is stopped with the
-    broken pool and run again; every other trial gives the jobs=1 record and a complete bag.
+    """SIGKILL the worker recording the first trial handed out (not a reference): it fails
+    naming the worker's pid and the signal; the trial the other worker was running is stopped
+    with the broken pool and run again; every other trial gives the jobs=1 record and a
+    complete bag.
     A trial whose directory holds a user's file fails too (not run), and the sweep goes on."""
     request = jobs_runs.request
-    order = dispatch_order(request)
+    order = dispatch_order_sparing_references(request, jobs_runs.jobs1)
     victim, blocked = order[0], order[-1]
     out = tmp_path / "sweep"
     (out / blocked).mkdir(parents=True)

@@ -25,6 +25,7 @@ from mbc_plant.sim_time import (
     tick_ns_table,
 )
 from mbc_plant.trial_descriptor import (
+    DESCRIPTOR_VERSION,
     DescriptorError,
     TrialDescriptor,
     abort_status,
@@ -143,7 +144,8 @@ def test_descriptor_round_trips_exactly_through_the_message(
     (lambda kv: [(k, "x" if k == "n_ticks" else v) for k, v in kv], "n_ticks = 'x'"),
     (lambda kv: [(k, "nan" if k == "t_m_s" else v) for k, v in kv], "t_m_s = 'nan'"),
     (lambda kv: [(k, "1" if k == "descriptor_version" else v) for k, v in kv],
-     "descriptor_version = '1'; this node reads version 2"),  # an older server's
+     # an older server's
+     f"descriptor_version = '1'; this node reads version {DESCRIPTOR_VERSION}"),
     (lambda kv: [(k, "[1]" if k == "params" else v) for k, v in kv], "params"),
     (lambda kv: [*kv, ("t_r_s", "1.0")], "appears twice"),
     (lambda kv: [(k, "0" if k == "rig.gearbox.ratio" else v) for k, v in kv],

@@ -262,7 +262,8 @@ def test_design_and_plant_f1_parameters_run_the_mismatch_the_batch_engine_gives(
     from the matched defaults' (so both parameters reached the trial)."""
     out = tmp_path / "sweep"
     done = _sweep(graph_domain_id, "arms:=L363", "families:=M2", "m2_r_n:=[1.0]",
-                  "t_r_s:=0.5", "design_f1_hz:=[6.5]", "plant_f1_hz:=[7.5]", "report:=false",
+                  "t_r_s:=0.5", "design_f1_hz:=[6.5]", "plant_f1_hz:=[7.5]", "reference:=none",
+                  "report:=false",
                   f"output_dir:={out}")
     assert done.returncode == 0, done.stderr
     summary = load_summary(out / "summary.json")
