@@ -20,6 +20,12 @@ Beyond the paper (SPEC §7, issue 12), each for the task's θ_m and t_m and its 
 * SCURVE: the 7-segment S-curve (mbc_profiles.core.smooth_profiles.s_curve) with jerk time
   t_j = ``jerk_periods`` / f1 (1: the window's gain is zero at f1), symmetric, cruise
   ``cruise_fraction`` of t_m − t_j;
+* RUCKIG: ruckig's jerk-limited move (mbc_profiles.core.ruckig_profile) of duration t_m
+  (its ``minimum_duration``) within the limits ``speed_ratio`` · |θ_m| / t_m,
+  ``accel_ratio`` · |θ_m| / t_m², ``jerk_ratio`` · |θ_m| / t_m³ (multiples of the task's
+  natural scales, so one grid fits every task: a move exists only for ratios above 1, 4 and
+  32, each with the others unlimited); infeasible, naming the limits to raise, when even the
+  fastest move within them takes longer than t_m;
 * POLY (4-5-6-7) and CYCLOIDAL: no parameters;
 * REST: no motion over t_m (0 V; the sensor floor of SPEC §7, mbc_daq.core.analysis);
 * OPT, OPT10, OPT20: the B-spline of :data:`OPT_WEIGHTS` inner weights ``w1`` … ``wN``
@@ -68,6 +74,7 @@ from mbc_profiles.core.profiles import (
     modification_3,
     trapezoid,
 )
+from mbc_profiles.core.ruckig_profile import JerkLimits, RuckigProfile, ruckig_profile
 from mbc_profiles.core.shapers import SHAPERS, ShapedProfile, Shaper, ei
 from mbc_profiles.core.smooth_profiles import (
     CycloidalProfile,
@@ -399,6 +406,33 @@ def _scurve(p: Mapping[str, float], task: MoveTask) -> SCurveProfile | ShapedPro
         return infeasible_shaped(task, f"SCURVE: {exc}")
 
 
+RUCKIG_RATIOS: tuple[tuple[str, str, int], ...] = (
+    ("speed_ratio", "max speed", 1), ("accel_ratio", "max acceleration", 2),
+    ("jerk_ratio", "max jerk", 3))
+"""RUCKIG's parameters: (name, the limit it sets, n): the limit is ratio · |θ_m| / t_mⁿ."""
+
+
+def natural_scale(task: MoveTask, n: int) -> float:
+    """|θ_m| / t_mⁿ: the task's natural speed (n = 1), acceleration (2) and jerk (3)."""
+    return abs(task.theta_m_rad) / task.t_m_s**n
+
+
+def _ruckig(p: Mapping[str, float], task: MoveTask) -> RuckigProfile | ShapedProfile:
+    bad = [f"{name} = {p[name]!r}" for name, _, _ in RUCKIG_RATIOS if not p[name] > 0.0]
+    if bad:
+        return infeasible_shaped(task, f"RUCKIG: {', '.join(bad)}; give ratios > 0 (limits "
+                                       "as multiples of |θ_m|/t_m, |θ_m|/t_m², |θ_m|/t_m³)")
+    v, a, j = (p[name] * natural_scale(task, n) for name, _, n in RUCKIG_RATIOS)
+    try:
+        return ruckig_profile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s,
+                              limits=JerkLimits(max_speed_radps=v, max_accel_radps2=a,
+                                                max_jerk_radps3=j))
+    except ValueError as exc:  # limits too low for t_m, θ_m = 0: a reason
+        return infeasible_shaped(task, f"RUCKIG (speed_ratio {p['speed_ratio']:.6g}, "
+                                       f"accel_ratio {p['accel_ratio']:.6g}, jerk_ratio "
+                                       f"{p['jerk_ratio']:.6g}): {exc}")
+
+
 def _poly(p: Mapping[str, float], task: MoveTask) -> PolynomialProfile:
     return PolynomialProfile(theta_m_rad=task.theta_m_rad, t_m_s=task.t_m_s)
 
@@ -448,6 +482,11 @@ for _name in SHAPERS:
 register_family(FamilySpec(tag="SCURVE", title="7-segment S-curve", build=_scurve,
                            params=(FamilyParam("jerk_periods", "k"),
                                    FamilyParam("cruise_fraction", "c"))))
+register_family(FamilySpec(tag="RUCKIG", title="ruckig jerk-limited move", build=_ruckig,
+                           needs_design_f1=False,
+                           params=(FamilyParam("speed_ratio", "v"),
+                                   FamilyParam("accel_ratio", "a"),
+                                   FamilyParam("jerk_ratio", "j"))))
 register_family(FamilySpec(tag="POLY", title="4-5-6-7 polynomial", build=_poly, params=(),
                            needs_design_f1=False))
 register_family(FamilySpec(tag="CYCLOIDAL", title="cycloidal", build=_cycloidal, params=(),
