@@ -28,11 +28,12 @@ MOVE = TASK.move
 
 def test_every_compared_family_is_a_registered_one() -> None:
     assert set(CANDIDATES) <= set(FAMILIES)
-    assert {"M1", "M2", "M3", "ZV", "ZVD", "MZV", "EI", "EI2", "EI3", "SCURVE", "POLY",
-            "CYCLOIDAL", "OPT", "OPT10", "OPT20"} <= set(CANDIDATES)
+    assert {"M1", "M2", "M3", "ZV", "ZVD", "MZV", "EI", "EI2", "EI3", "SCURVE", "RUCKIG",
+            "POLY", "CYCLOIDAL", "OPT", "OPT10", "OPT20"} <= set(CANDIDATES)
 
 
-@pytest.mark.parametrize("family", ["ZVD", "EI", "EI3", "SCURVE", "POLY", "CYCLOIDAL"])
+@pytest.mark.parametrize("family", ["ZVD", "EI", "EI3", "SCURVE", "RUCKIG", "POLY",
+                                    "CYCLOIDAL"])
 def test_candidates_rebuild_from_their_parameters_and_ids(family: str) -> None:
     """What a node does with a descriptor (family + params) and the standalone server with a
     trial id: the same profile."""

@@ -173,7 +173,7 @@ def test_non_positive_ratios_are_infeasible_by_name(params: dict[str, float],
 
 
 def test_no_move_and_bad_limits_are_refused_by_name() -> None:
-    with pytest.raises(RuckigProfileError, match="theta_m_rad = 0.0"):
+    with pytest.raises(RuckigProfileError, match=r"theta_m_rad = 0\.0"):
         ruckig_profile(theta_m_rad=0.0, t_m_s=1.0, limits=JerkLimits(
             max_speed_radps=1.0, max_accel_radps2=1.0, max_jerk_radps3=1.0))
     with pytest.raises(RuckigProfileError, match="max_jerk_radps3 = inf"):

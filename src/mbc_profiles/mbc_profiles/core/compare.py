@@ -13,6 +13,8 @@ the shapers, the design plant's mode-1 damping ratio ζ1:
   shaper's duration, its cruise a fraction :data:`BASE_CRUISE_FRACTIONS` of that (0 = triangle);
 * SCURVE: jerk time 1/f1 and 2/f1 (the window's gain is zero at f1), symmetric, cruise
   fractions as the shapers';
+* RUCKIG: ruckig's jerk-limited move of t_m for the limits :data:`RUCKIG_LIMITS` (speed,
+  acceleration and jerk as multiples of θ_m/t_m, θ_m/t_m², θ_m/t_m³);
 * POLY (4-5-6-7) and CYCLOIDAL: one design each;
 * OPT: the optimised B-spline, nominal; OPT10 / OPT20: minimax over plant f1 ± 10 % / ± 20 %
   (mbc_profiles.core.optimised), OPT10's peak speed capped at M3's best cell's when the
@@ -42,6 +44,11 @@ from mbc_profiles.core.trial import SweepSettings
 
 BASE_CRUISE_FRACTIONS: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6)
 SCURVE_JERK_PERIODS: tuple[float, ...] = (1.0, 2.0)
+RUCKIG_LIMITS: tuple[tuple[float, float, float], ...] = (
+    (2.0, 6.0, 60.0), (2.0, 8.0, 100.0), (2.0, 10.0, 300.0))
+"""(speed_ratio, accel_ratio, jerk_ratio) of the compared RUCKIG moves: peak acceleration 6,
+8, 10 θ_m/t_m² (the triangle's is 4) with jerk times a/j = t_m/10, t_m/12.5, t_m/30; the
+speed limit 2 θ_m/t_m (the triangle's peak) does not bind once t_m is stretched."""
 BAND_STEP = 0.025
 """Largest spacing of the minimax band's plants (f1 offsets): the residual between two
 sampled plants rose to 96 % at ±20 % with 10 % spacing (5 points), not with 2.5 %."""
@@ -111,6 +118,11 @@ def scurve_candidates(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
             for k in SCURVE_JERK_PERIODS for frac in BASE_CRUISE_FRACTIONS]
 
 
+def ruckig_candidates(task: ArmTask, ctx: CompareContext) -> list[Candidate]:
+    return [_trial(task, "RUCKIG", {"speed_ratio": v, "accel_ratio": a, "jerk_ratio": j})
+            for v, a, j in RUCKIG_LIMITS]
+
+
 def band_points(half_width: float) -> int:
     """Points over ±half_width spaced at most BAND_STEP apart, the ends and 0 included."""
     return 2 * math.ceil(half_width / BAND_STEP - 1e-9) + 1
@@ -160,6 +172,7 @@ CANDIDATES: dict[str, CandidateMaker] = {
     Family.M3.value: paper_candidates(Family.M3),
     **{name: shaper_candidates(name) for name in SHAPERS},
     "SCURVE": scurve_candidates,
+    "RUCKIG": ruckig_candidates,
     "POLY": lambda task, ctx: [_trial(task, "POLY", {})],
     "CYCLOIDAL": lambda task, ctx: [_trial(task, "CYCLOIDAL", {})],
     **{name: optimised_candidates(name) for name in OPT_HALF_WIDTHS},

@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from mbc_profiles.core.profiles import (
@@ -82,7 +82,8 @@ class RuckigProfile:
         """t at each phase's start, and the end (8 values)."""
         return np.concatenate([[0.0], np.cumsum(self.durations_s)])
 
-    def _phase(self, t_s: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    def _phase(self, t_s: ArrayLike) -> tuple[FloatArray, NDArray[np.intp], FloatArray,
+                                             NDArray[np.bool_]]:
         """(t, phase index, τ within it, moving mask) for t clipped into the move."""
         t = np.asarray(t_s, dtype=np.float64)
         if np.isnan(t).any():
