@@ -10,7 +10,7 @@ from typing import Any
 
 from mbc_plant.private_graph import init_context
 
-EXECUTOR_KINDS = ("events", "single")
+EXECUTOR_KINDS = ("events", "single", "drain")
 """`events`: rclpy.experimental.EventsExecutor (what the graph uses); `single`:
 SingleThreadedExecutor."""
 
@@ -27,6 +27,9 @@ def make_executor(kind: str, context: Any) -> Any:
     if kind == "single":
         from rclpy.executors import SingleThreadedExecutor
         return SingleThreadedExecutor(context=context)
+    if kind == "drain":
+        from mbc_plant.drain_executor import DrainingExecutor
+        return DrainingExecutor(context=context)
     raise BenchmarkError(f"executor {kind!r} is not one of {', '.join(EXECUTOR_KINDS)}")
 
 

@@ -26,6 +26,7 @@ zstd chunks. ``compression="none"`` gives rosbag2's default layout.
 
 from __future__ import annotations
 
+import functools
 import operator
 import os
 import threading
@@ -218,7 +219,7 @@ class Rosbag2McapWriter:
                 message_encoding=serialization_format,
                 schema_id=schema_id,
                 metadata={
-                    "offered_qos_profiles": dump_yaml([p.to_v9_dict() for p in profiles]),
+                    "offered_qos_profiles": offered_qos_yaml(profiles),
                     "topic_type_hash": definition.type_hash,
                 },
             )
@@ -354,6 +355,14 @@ class Rosbag2McapWriter:
                             duration_ns=duration_ns, message_count=message_count),),
             custom_data=dict(self._custom_data),
         )
+
+
+@functools.lru_cache(maxsize=64)
+def offered_qos_yaml(profiles: tuple[QosDescription, ...]) -> str:
+    """A channel's ``offered_qos_profiles`` metadata: the YAML text of its profiles. The same
+    for every bag of a topic, so emitted once per profile set (PyYAML's pure-Python emitter
+    took ≈ 0.6 ms a topic, ≈ 7 ms a bag of the rig's 12 topics)."""
+    return dump_yaml([p.to_v9_dict() for p in profiles])
 
 
 def _timestamp(name: str, value: int) -> int:

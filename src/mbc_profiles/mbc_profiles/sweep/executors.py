@@ -5,9 +5,12 @@ from __future__ import annotations
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 
+from mbc_plant.drain_executor import DrainingExecutor
+
 EXECUTOR_EVENTS = "events"
 EXECUTOR_SINGLE = "single"
-EXECUTOR_CHOICES = (EXECUTOR_EVENTS, EXECUTOR_SINGLE)
+EXECUTOR_DRAIN = "drain"
+EXECUTOR_CHOICES = (EXECUTOR_EVENTS, EXECUTOR_SINGLE, EXECUTOR_DRAIN)
 """The graph's executor: rclpy.experimental.EventsExecutor (default) or SingleThreadedExecutor.
 Results and bags are the same on both; only the speed differs (benchmarks/graph.py)."""
 
@@ -19,6 +22,8 @@ def make_executor(kind: str, context: Context) -> Executor:
         return EventsExecutor(context=context)
     if kind == EXECUTOR_SINGLE:
         return SingleThreadedExecutor(context=context)
+    if kind == EXECUTOR_DRAIN:
+        return DrainingExecutor(context=context)
     raise ValueError(f"executor = {kind!r} is not allowed; allowed: "
                      + ", ".join(EXECUTOR_CHOICES))
 

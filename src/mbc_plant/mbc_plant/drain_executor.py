@@ -1,0 +1,98 @@
+"""An rclpy SingleThreadedExecutor that takes its subscriptions' messages in loops first.
+
+rclpy's SingleThreadedExecutor rebuilds its wait set from every entity of every node each time
+it waits — in a composed rig graph 19 subscriptions, 32 services (the parameter services and
+``~/reset``), 84 QoS-event waitables, timers and guard conditions, all in Python — and it
+dispatches one callback per wait through a Task, triggering its guard condition twice per
+callback, so the next wait returns at once and rebuilds again. The EventsExecutor, written in
+C++, has no wait set, but it wakes once per message, also for the messages a queued run has
+already taken (docs/ARCHITECTURE.md "Performance").
+
+In the rig's simulated lock-step every message is published from a callback of the same
+thread and Fast DDS delivers it into the subscribers' queues before ``publish`` returns, so
+after a callback the work to do is simply what is queued. :class:`DrainingExecutor`
+therefore, on each ``spin_once``, first runs a *take round*: for every subscription of its
+nodes, in node order, it takes messages in a loop (``take_message`` until the queue is
+empty) and calls the subscription's callback with each, as rclpy's executors do (raw bytes
+for a raw subscription, with the MessageInfo when the callback asks for it). Only when a round
+takes nothing does it wait, through the SingleThreadedExecutor's own machinery, on the whole
+wait set: timers, services (``ros2 param`` on every node), guard conditions, waitables, tasks
+and subscriptions, with the caller's timeout. While rounds keep finding messages, a
+non-blocking pass over that wait set still runs at least every :data:`POLL_S`, so timers and
+service requests are served during a long trial too.
+
+Each message is still taken and handed to its callback on its own, per topic in arrival
+order; only the interleaving of different topics differs from the other executors, and the
+rig's results and bags do not depend on it (mbc_daq.core.recorder orders what it records).
+Coroutine callbacks and callbacks of a callback group that cannot run now are left to the
+base executor's path.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from typing import Any
+
+from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import SingleThreadedExecutor, TimeoutObject
+from rclpy.subscription import Subscription
+
+POLL_S = 0.005
+"""Longest wall time between two passes over the whole wait set while take rounds keep
+finding messages: how late a timer or a service request may be served during a trial."""
+
+_WITH_INFO = Subscription.CallbackType.WithMessageInfo
+
+
+class DrainingExecutor(SingleThreadedExecutor):
+    """SingleThreadedExecutor whose ``spin_once`` first drains every subscription in loops."""
+
+    def __init__(self, *, context: Context | None = None) -> None:
+        super().__init__(context=context)
+        self._last_poll = time.monotonic()
+        self._coroutine_callbacks: dict[int, bool] = {}
+
+    def _take_round(self) -> int:
+        """Take every message queued on every subscription and run its callback: the number
+        of messages dispatched."""
+        dispatched = 0
+        is_coroutine = self._coroutine_callbacks
+        for node in self.get_nodes():
+            for sub in node.subscriptions:
+                callback = sub.callback
+                key = id(callback)
+                coroutine = is_coroutine.get(key)
+                if coroutine is None:
+                    coroutine = is_coroutine[key] = inspect.iscoroutinefunction(callback)
+                if coroutine or sub._executor_event or \
+                        not sub.callback_group.can_execute(sub):
+                    continue
+                try:
+                    handle = sub.handle
+                    with handle:
+                        take, msg_type, raw = handle.take_message, sub.msg_type, sub.raw
+                        with_info = sub._callback_type is _WITH_INFO
+                        while (got := take(msg_type, raw)) is not None:
+                            dispatched += 1
+                            if with_info:
+                                callback(*got)
+                            else:
+                                callback(got[0])
+                except InvalidHandle:  # destroyed by a callback of this round
+                    continue
+        return dispatched
+
+    def _spin_once_impl(self, timeout_sec: float | TimeoutObject | None = None,
+                        wait_condition: Any = lambda: False) -> None:
+        if self._context.ok() and not self._is_shutdown and self._take_round():
+            now = time.monotonic()
+            if now - self._last_poll < POLL_S:
+                return
+            timeout_sec = 0.0  # messages keep coming: look at the rest without blocking
+        self._last_poll = time.monotonic()
+        super()._spin_once_impl(timeout_sec, wait_condition)
+
+
+__all__ = ["POLL_S", "DrainingExecutor"]
