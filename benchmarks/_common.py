@@ -9,10 +9,16 @@ from collections.abc import Iterator
 from typing import Any
 
 from mbc_plant.private_graph import init_context
+from mbc_profiles.sweep import executors as sweep_executors
+from mbc_profiles.sweep.executors import EXECUTOR_CHOICES, EXECUTOR_EVENTS, EXECUTOR_SINGLE
 
-EXECUTOR_KINDS = ("events", "single", "drain")
-"""`events`: rclpy.experimental.EventsExecutor (what the graph uses); `single`:
-SingleThreadedExecutor."""
+EXECUTOR_KINDS = EXECUTOR_CHOICES
+"""`drain`: mbc_plant.drain_executor.DrainingExecutor (the graph's default); `events`:
+rclpy.experimental.EventsExecutor; `single`: SingleThreadedExecutor
+(mbc_profiles.sweep.executors)."""
+ROS_FLOOR_KINDS = (EXECUTOR_EVENTS, EXECUTOR_SINGLE)
+"""rclpy's own executors: the lowest raw floor of these two is what issue 16's ≤ 1.3× target
+compares the graph with."""
 
 
 class BenchmarkError(RuntimeError):
@@ -20,17 +26,10 @@ class BenchmarkError(RuntimeError):
 
 
 def make_executor(kind: str, context: Any) -> Any:
-    """An executor of the given kind on the context."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    if kind == "single":
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor(context=context)
-    if kind == "drain":
-        from mbc_plant.drain_executor import DrainingExecutor
-        return DrainingExecutor(context=context)
-    raise BenchmarkError(f"executor {kind!r} is not one of {', '.join(EXECUTOR_KINDS)}")
+    """An executor of the given kind on the context (the sweep's own make_executor)."""
+    if kind not in EXECUTOR_KINDS:
+        raise BenchmarkError(f"executor {kind!r} is not one of {', '.join(EXECUTOR_KINDS)}")
+    return sweep_executors.make_executor(kind, context)
 
 
 @contextlib.contextmanager

@@ -26,11 +26,12 @@ import rclpy.publisher
 from benchmarks._common import EXECUTOR_KINDS
 from benchmarks.batch import subset_request
 from mbc_profiles.sweep import runner
+from mbc_profiles.sweep.executors import EXECUTOR_DEFAULT
 from mbc_profiles.sweep.graph import run_graph_sweep
 from mbc_profiles.sweep.options import GraphSweepOptions
 
 
-def run(*, trials: int, executor: str = "events",
+def run(*, trials: int, executor: str = EXECUTOR_DEFAULT,
         domain_id: int | None = None) -> dict[str, Any]:
     clock = time.perf_counter
     callback_s: dict[str, float] = collections.defaultdict(float)
@@ -103,7 +104,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=12, help="first N trials (default 12)")
-    parser.add_argument("--executor", choices=EXECUTOR_KINDS, default="events")
+    parser.add_argument("--executor", choices=EXECUTOR_KINDS, default=EXECUTOR_DEFAULT)
     parser.add_argument("--json", action="store_true", help="print one JSON line instead")
     args = parser.parse_args()
     res = run(trials=args.trials, executor=args.executor)

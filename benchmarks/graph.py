@@ -1,7 +1,8 @@
 """Figures `graph`, `graph_jobs`, `graph_executors`: the default design (or its first N trials)
 through the ROS 2 graph (mbc_profiles.sweep.graph.run_graph_sweep) with ``--jobs`` worker
-processes (1: the composed graph in this process) on ``--executor`` (events:
-EventsExecutor, single: SingleThreadedExecutor), with the peak memory. Run as its own process
+processes (1: the composed graph in this process) on ``--executor`` (drain, the default:
+mbc_plant.drain_executor.DrainingExecutor; events: EventsExecutor; single:
+SingleThreadedExecutor), with the peak memory. Run as its own process
 so the peak is the graph sweep's alone.
 
 Memory: ``peak_rss_mb`` is this process's ``ru_maxrss`` with jobs=1; with jobs > 1 it is the
@@ -30,6 +31,7 @@ from benchmarks._common import EXECUTOR_KINDS, peak_rss_mb
 from benchmarks.batch import simulated_seconds, subset_request
 from mbc_daq.core.results import STATUS_OK
 from mbc_profiles.sweep.errors import GraphSweepOptionsError
+from mbc_profiles.sweep.executors import EXECUTOR_DEFAULT
 from mbc_profiles.sweep.graph import run_graph_sweep
 from mbc_profiles.sweep.options import MAX_JOBS, GraphSweepOptions
 
@@ -149,7 +151,7 @@ def main() -> None:
     parser.add_argument("--domain-id", type=int, default=None)
     parser.add_argument("--jobs", type=int, default=1, metavar=f"1..{MAX_JOBS}",
                         help="worker processes (1: in this process)")
-    parser.add_argument("--executor", choices=EXECUTOR_KINDS, default="events")
+    parser.add_argument("--executor", choices=EXECUTOR_KINDS, default=EXECUTOR_DEFAULT)
     parser.add_argument("--keep-bags", type=Path, default=None,
                         help="write the sweep here and keep it (default: a temporary folder)")
     args = parser.parse_args()

@@ -17,13 +17,20 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from benchmarks._common import BenchmarkError, make_executor, percentile, ros_context
+from benchmarks._common import (
+    EXECUTOR_KINDS,
+    BenchmarkError,
+    make_executor,
+    percentile,
+    ros_context,
+)
 from mbc_plant.spin import spin_for
+from mbc_profiles.sweep.executors import EXECUTOR_DEFAULT
 
 RATE_HZ = 1000.0
 
 
-def run(*, seconds: float = 10.0, executor: str = "events",
+def run(*, seconds: float = 10.0, executor: str = EXECUTOR_DEFAULT,
         domain_id: int | None = None) -> dict[str, Any]:
     if not 0.0 < seconds <= 600.0:
         raise BenchmarkError(f"seconds = {seconds!r} is outside (0, 600]")
@@ -51,7 +58,7 @@ def run(*, seconds: float = 10.0, executor: str = "events",
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--executor", choices=("events", "single"), default="events")
+    parser.add_argument("--executor", choices=EXECUTOR_KINDS, default=EXECUTOR_DEFAULT)
     parser.add_argument("--domain-id", type=int, default=None)
     args = parser.parse_args()
     print(json.dumps(run(seconds=args.seconds, executor=args.executor,

@@ -8,10 +8,15 @@ parent and its workers; the 60 s target is judged on it); analyze (benchmarks.an
 `identify` of the same bags); bag_writer
 (benchmarks.bag_writer: the first of those bags written again by the rig's encoders and writer
 and by the mcap package's mcap_ros2 / mcap writers, µs per message and the ratios);
-graph_executors (the first EXECUTOR_TRIALS trials through the same graph on the EventsExecutor
-and on the SingleThreadedExecutor); the transport floor on both executors (benchmarks.floor) and the
-real-time timer error on both (benchmarks.realtime). Printed as figures and ratios; written
-to benchmarks/results/<UTC timestamp>.json and benchmarks/results/latest.json.
+graph_spread (SPREAD_REPETITIONS repetitions of the quick graph figure, the first
+QUICK_GRAPH_TRIALS trials: min / median / max µs per tick, so a target is judged on the
+median; with --quick the graph figure is the first of them); graph_executors (the first
+EXECUTOR_TRIALS trials through the same graph on each executor: DrainingExecutor,
+EventsExecutor, SingleThreadedExecutor); the transport floor on each executor
+(benchmarks.floor) and the real-time timer error on each (benchmarks.realtime). The graph's
+ratio to the lowest raw floor of rclpy's own two executors (issue 16) is printed beside the
+others. Printed as figures and ratios; written to benchmarks/results/<UTC timestamp>.json
+and benchmarks/results/latest.json.
 """
 
 from __future__ import annotations
@@ -21,24 +26,28 @@ import datetime as dt
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from benchmarks._common import EXECUTOR_KINDS, BenchmarkError
+from benchmarks._common import EXECUTOR_KINDS, ROS_FLOOR_KINDS, BenchmarkError
 from benchmarks.bag_writer import REPETITIONS
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 QUICK_GRAPH_TRIALS = 6
+SPREAD_REPETITIONS = 3
+"""graph_spread: repetitions of the quick graph figure (min / median / max)."""
 EXECUTOR_TRIALS = 8
 """graph_executors: the first 8 trials (both arms' first M1 trials), or fewer if the graph
 figures run a smaller subset."""
 JOBS = 2
 """graph_jobs: one worker per core of the 2-core development machine."""
-TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_jobs", "analyze",
-            "identify", "bag_writer", "graph_executors", "floor", "realtime", "ratios", "targets")
+TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_spread", "graph_jobs",
+            "analyze", "identify", "bag_writer", "graph_executors", "floor", "realtime",
+            "ratios", "targets")
 
 
 def _module(name: str, *args: str, timeout_s: float) -> dict[str, Any]:
@@ -56,18 +65,36 @@ def _ratio(a: float | None, b: float | None) -> float | None:
     return None if a is None or b is None or b == 0 else a / b
 
 
+def spread(values: list[float]) -> dict[str, float]:
+    """min, median and max of the values (one or more)."""
+    if not values:
+        raise BenchmarkError("a spread of no values")
+    return {"min": min(values), "median": statistics.median(values), "max": max(values)}
+
+
+def lowest_floor(floor: dict[str, dict[str, Any]]) -> tuple[str, float]:
+    """The executor of rclpy's own two (ROS_FLOOR_KINDS) with the lowest raw floor, and that
+    floor in µs per tick: what issue 16's ≤ 1.3× target compares the graph with."""
+    kind = min(ROS_FLOOR_KINDS, key=lambda k: floor[k]["us_per_tick"])
+    return kind, floor[kind]["us_per_tick"]
+
+
 def collect(args: argparse.Namespace) -> dict[str, Any]:
     d: list[str] = []  # every figure on private contexts, like the sweep (no domain)
     graph_trials = args.graph_trials if args.graph_trials is not None else (
         QUICK_GRAPH_TRIALS if args.quick else 0)
     executor_trials = args.executor_trials if args.executor_trials is not None else (
         min(EXECUTOR_TRIALS, graph_trials) if graph_trials else EXECUTOR_TRIALS)
+    spread_trials = min(QUICK_GRAPH_TRIALS, graph_trials) if graph_trials else \
+        QUICK_GRAPH_TRIALS
     out: dict[str, Any] = {
         "created_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "platform": platform.platform()},
         "options": {"quick": args.quick, "graph_trials": graph_trials or "all",
                     "graph_jobs": JOBS, "executor_trials": executor_trials,
+                    "spread_trials": spread_trials,
+                    "spread_repetitions": args.spread_repetitions,
                     "batch_trials": args.batch_trials or "all", "floor_ticks": args.floor_ticks,
                     "rt_seconds": args.rt_seconds,
                     "bag_writer_repetitions": args.bag_writer_repetitions,
@@ -77,6 +104,18 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
     out["batch"] = _module("batch", "--trials", str(args.batch_trials), timeout_s=600)
     print("graph ...", file=sys.stderr, flush=True)
     out["graph"] = _module("graph", "--trials", str(graph_trials), *d, timeout_s=3600)
+    # the quick figure repeated (the graph figure is the first when it is the quick one)
+    runs = [out["graph"]] if graph_trials == spread_trials else []
+    while len(runs) < args.spread_repetitions:
+        print(f"graph spread ({len(runs) + 1} of {args.spread_repetitions}) ...",
+              file=sys.stderr, flush=True)
+        runs.append(_module("graph", "--trials", str(spread_trials), *d, timeout_s=3600))
+    out["graph_spread"] = {
+        "trials": spread_trials, "repetitions": len(runs), "executor": runs[0]["executor"],
+        "us_per_tick_runs": [r["us_per_tick"] for r in runs],
+        "cpu_us_per_tick_runs": [r["cpu_us_per_tick"] for r in runs],
+        "us_per_tick": spread([r["us_per_tick"] for r in runs]),
+        "cpu_us_per_tick": spread([r["cpu_us_per_tick"] for r in runs])}
     with tempfile.TemporaryDirectory(prefix="mbc-bench-sweep-") as sweep_dir:
         print(f"graph (jobs={JOBS}) ...", file=sys.stderr, flush=True)
         out["graph_jobs"] = _module("graph", "--trials", str(graph_trials), "--jobs",
@@ -106,9 +145,18 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
     graph, batch, floor, bags = out["graph"], out["batch"], out["floor"], out["bag_writer"]
     jobs, execs = out["graph_jobs"], out["graph_executors"]
     graph_floor = floor[graph["executor"]]["us_per_tick"]
+    low_kind, low_floor = lowest_floor(floor)
+    median_us = out["graph_spread"]["us_per_tick"]["median"]
     batch_us = batch["wall_s"] / (batch["simulated_s"] * 1000.0) * 1e6 if batch[
         "simulated_s"] else None
     out["ratios"] = {
+        "lowest_floor_executor": low_kind,
+        "lowest_floor_us_per_tick": low_floor,
+        # issue 16: the quick graph figure's median over the lowest of rclpy's two raw floors
+        "graph_median_over_lowest_floor": _ratio(median_us, low_floor),
+        "graph_median_over_floor": _ratio(median_us, floor[out["graph_spread"]["executor"]][
+            "us_per_tick"]),
+        "graph_over_lowest_floor": _ratio(graph["us_per_tick"], low_floor),
         "graph_over_floor": _ratio(graph["us_per_tick"], graph_floor),
         "graph_over_floor_cpu": _ratio(graph["cpu_us_per_tick"],
                                        floor[graph["executor"]]["cpu_us_per_tick"]),
@@ -124,19 +172,27 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         "graph_jobs_over_floor": _ratio(jobs["us_per_tick"], graph_floor),
         "graph_single_over_events": _ratio(execs["single"]["us_per_tick"],
                                            execs["events"]["us_per_tick"]),
+        "graph_drain_over_events": _ratio(execs["drain"]["us_per_tick"],
+                                          execs["events"]["us_per_tick"]),
+        "floor_drain_over_lowest": _ratio(floor["drain"]["us_per_tick"], low_floor),
         "mcap_ros2_over_rig_encode_write": bags["encode_write_ratio"],
         "mcap_over_rig_write": bags["write_ratio"],
     }
     full_graph = not graph_trials
-    rt_events = out["realtime"]["events"]
+    rt_graph = out["realtime"][graph["executor"]]
     out["targets"] = {
         "batch_full_le_2s": (batch["wall_s"] <= 2.0) if not args.batch_trials else None,
         "graph_full_le_60s": (jobs["wall_s"] <= 60.0) if full_graph else None,
+        # issue 16: the full design with jobs=2 in ≤ 45 s; the quick graph figure's median
+        # ≤ 1.3 × the lowest of rclpy's two raw floors, same run
+        "graph_full_le_45s": (jobs["wall_s"] <= 45.0) if full_graph else None,
+        "graph_median_over_lowest_floor_le_1_3":
+            (out["ratios"]["graph_median_over_lowest_floor"] or 1e9) <= 1.3,
         "graph_over_floor_le_1_3": (out["ratios"]["graph_over_floor"] or 1e9) <= 1.3,
         "graph_peak_rss_le_400mb": graph["peak_rss_mb"] <= 400.0,
         # jobs > 1: the memory the process tree takes (Σ PSS: shared library pages once)
         "graph_jobs_peak_pss_le_400mb": jobs["peak_pss_tree_sampled_mb"] <= 400.0,
-        "realtime_p99_le_0_5ms": rt_events["error_p99_ms"] <= 0.5,
+        "realtime_p99_le_0_5ms": rt_graph["error_p99_ms"] <= 0.5,
         # issue 14: the full design's bags (180) analysed in ≤ 20 s, with --report in ≤ 40 s
         "analyze_full_le_20s": (out["analyze"]["wall_s"] <= 20.0) if full_graph else None,
         "analyze_report_full_le_40s": (out["analyze"]["report_wall_s"] <= 40.0)
@@ -167,6 +223,14 @@ def render(res: dict[str, Any]) -> str:
                  f"(CPU {g['cpu_us_per_tick'] or nan:.1f}), "
                  f"real-time factor {g['real_time_factor'] or nan:.2f}, "
                  f"peak RSS {g['peak_rss_mb']:.0f} MB")
+    s = res["graph_spread"]
+    lines.append(f"graph   spread: first {s['trials']} trials × {s['repetitions']}, executor "
+                 f"{s['executor']}: µs per tick min {s['us_per_tick']['min']:.1f} / median "
+                 f"{s['us_per_tick']['median']:.1f} / max {s['us_per_tick']['max']:.1f} "
+                 f"(CPU median {s['cpu_us_per_tick']['median']:.1f}); median / lowest floor "
+                 f"({q['lowest_floor_executor']}, {q['lowest_floor_us_per_tick']:.1f} µs) "
+                 f"{q['graph_median_over_lowest_floor']:.2f}×, median / {s['executor']} floor "
+                 f"{q['graph_median_over_floor']:.2f}×")
     j = res["graph_jobs"]
     lines.append(f"graph   {j['trials']} trials ({j['ok_trials']} ok{subset}), jobs "
                  f"{j['jobs']}, executor {j['executor']}: wall {j['wall_s']:.1f} s, "
@@ -216,6 +280,10 @@ def render(res: dict[str, Any]) -> str:
 
     def fmt(x: float | None) -> str:
         return "n/a" if x is None else f"{x:.2f}×"
+    lines.append(f"ratios  graph/lowest floor({q['lowest_floor_executor']}) "
+                 f"{fmt(q['graph_over_lowest_floor'])}, quick-graph median/lowest floor "
+                 f"{fmt(q['graph_median_over_lowest_floor'])}, floor drain/lowest "
+                 f"{fmt(q['floor_drain_over_lowest'])}")
     lines.append(f"ratios  graph/floor({g['executor']}) {fmt(q['graph_over_floor'])} (CPU "
                  f"{fmt(q['graph_over_floor_cpu'])}), graph/typed floor "
                  f"{fmt(q['graph_over_floor_typed'])}, "
@@ -225,7 +293,8 @@ def render(res: dict[str, Any]) -> str:
     lines.append(f"ratios  graph jobs 1/jobs {j['jobs']} wall (speed-up) "
                  f"{fmt(q['graph_jobs_speedup'])}, graph jobs {j['jobs']} (wall/tick)/floor "
                  f"{fmt(q['graph_jobs_over_floor'])}, graph single/events per tick "
-                 f"{fmt(q['graph_single_over_events'])}")
+                 f"{fmt(q['graph_single_over_events'])}, drain/events "
+                 f"{fmt(q['graph_drain_over_events'])}")
     lines.append("targets " + ", ".join(
         f"{k} {'n/a (subset)' if v is None else ('OK' if v else 'MISSED')}"
         for k, v in res["targets"].items()))
@@ -244,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
                         "or fewer with a smaller graph subset)")
     parser.add_argument("--batch-trials", type=int, default=0,
                         help="batch: the first N trials (0: all, the default)")
+    parser.add_argument("--spread-repetitions", type=int, default=SPREAD_REPETITIONS,
+                        help="graph_spread: repetitions of the quick graph figure (default "
+                        f"{SPREAD_REPETITIONS}; with --quick the graph figure is the first)")
     parser.add_argument("--floor-ticks", type=int, default=20_000)
     parser.add_argument("--rt-seconds", type=float, default=10.0)
     parser.add_argument("--bag-writer-repetitions", type=int, default=REPETITIONS,
@@ -252,6 +324,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="bag_writer: the bag's first N messages only (0: all)")
     parser.add_argument("--output-dir", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)
+    if args.spread_repetitions < 1:
+        parser.error(f"--spread-repetitions {args.spread_repetitions}: need at least 1")
     res = collect(args)
     print(render(res))
     args.output_dir.mkdir(parents=True, exist_ok=True)

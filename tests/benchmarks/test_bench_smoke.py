@@ -23,7 +23,8 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     done = subprocess.run(
         [sys.executable, "-m", "benchmarks.run", "--graph-trials", "1", "--batch-trials", "2",
          "--floor-ticks", "300", "--rt-seconds", "0.3", "--bag-writer-repetitions", "1",
-         "--bag-writer-messages", "300", "--output-dir", str(tmp_path)],
+         "--bag-writer-messages", "300", "--spread-repetitions", "2",
+         "--output-dir", str(tmp_path)],
         cwd=ROOT, capture_output=True, text=True, timeout=240, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     latest = json.loads((tmp_path / "latest.json").read_text())
@@ -38,7 +39,7 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
                                     "peak_rss_mb", "executor", "ticks"}
     assert latest["graph"]["ok_trials"] == 1 and latest["graph"]["failed_trials"] == []
     assert latest["graph"]["peak_rss_mb"] > 10.0
-    for kind in ("events", "single"):
+    for kind in ("drain", "events", "single"):
         floor = latest["floor"][kind]
         assert floor["ticks"] == 300 and floor["us_per_tick"] > 0.0
         # 617 samples per 1000 ticks: sample j needs tick floor(j·1000/617) + 1 ≤ 299.
@@ -49,7 +50,7 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     jobs = latest["graph_jobs"]
     assert jobs["jobs"] == 2 and jobs["ok_trials"] == 1 and jobs["failed_trials"] == []
     assert jobs["peak_pss_tree_sampled_mb"] > 10.0
-    for kind in ("events", "single"):
+    for kind in ("drain", "events", "single"):
         assert latest["graph_executors"][kind]["executor"] == kind
         assert latest["graph_executors"][kind]["ok_trials"] == 1
         assert latest["floor"][kind]["typed_us_per_tick"] > 0.0
@@ -58,8 +59,21 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
                                      "graph_over_batch_per_tick", "graph_over_floor_cpu",
                                      "graph_over_floor_typed", "graph_jobs_speedup",
                                      "graph_single_over_events"}
+    assert latest["graph"]["executor"] == "drain"  # the sweep's default
     assert latest["ratios"]["graph_over_floor"] == pytest.approx(
-        latest["graph"]["us_per_tick"] / latest["floor"]["events"]["us_per_tick"])
+        latest["graph"]["us_per_tick"] / latest["floor"]["drain"]["us_per_tick"])
+    # the spread: the graph figure (1 trial, the quick subset here) and one more run of it
+    spread = latest["graph_spread"]
+    assert (spread["trials"], spread["repetitions"]) == (1, 2)
+    assert spread["us_per_tick_runs"][0] == latest["graph"]["us_per_tick"]
+    runs = sorted(spread["us_per_tick_runs"])
+    assert (spread["us_per_tick"]["min"], spread["us_per_tick"]["max"]) == (runs[0], runs[-1])
+    assert spread["us_per_tick"]["median"] == pytest.approx(sum(runs) / 2)
+    lowest = min(latest["floor"][k]["us_per_tick"] for k in ("events", "single"))
+    assert latest["ratios"]["lowest_floor_us_per_tick"] == lowest
+    assert latest["floor"][latest["ratios"]["lowest_floor_executor"]]["us_per_tick"] == lowest
+    assert latest["ratios"]["graph_median_over_lowest_floor"] == pytest.approx(
+        spread["us_per_tick"]["median"] / lowest)
     analyze = latest["analyze"]  # the one bag graph_jobs recorded, analysed three ways
     assert analyze["bags"] == 1 and analyze["jobs"] >= 1
     for key in ("wall_s", "cpu_s", "jobs1_wall_s", "jobs1_cpu_s", "report_wall_s",
@@ -78,12 +92,14 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     # Subset runs never claim the full-design targets.
     assert latest["targets"]["batch_full_le_2s"] is None
     assert latest["targets"]["graph_full_le_60s"] is None
+    assert latest["targets"]["graph_full_le_45s"] is None
     assert latest["targets"]["analyze_full_le_20s"] is None
     assert latest["targets"]["analyze_report_full_le_40s"] is None
     assert latest["targets"]["identify_full_le_20s"] is None
     for line in ("batch ", "graph ", "jobs 2", "analyze 1 bags", "identify 1 bags",
                  "bag     300 messages",
-                 "executor single",
+                 "executor single", "graph   spread: first 1 trials × 2",
+                 "median / lowest floor",
                  "floor   events",
                  "floor   single", "typed messages", "rt 1kHz events", "ratios ", "SUBSET"):
         assert line in done.stdout, done.stdout

@@ -26,7 +26,7 @@ sweep:
     on_failure: "continue"  # or "stop": end the sweep at the first failed trial
     report: true            # write report.html, tables/ and figures/ at the end
     jobs: 1                 # 1..16 worker processes (a private graph each); 2 = both cores here
-    executor: "events"      # or "single": SingleThreadedExecutor (same results, slower)
+    executor: "drain"       # or "events" / "single": rclpy's executors (same results, slower)
     observe_domain: -1      # -1: private graph; N: public on ROS domain N (README "Safety")
     cluster: ""             # tcp://host:8786: on a Dask cluster's workers (README, several machines)
     # Grid overrides for every arm (arrays of numbers), e.g. m1_r_z: [1, 2]; unset = paper's

@@ -37,7 +37,7 @@ from mbc_profiles.server_params import (
     WINDOW,
 )
 from mbc_profiles.sweep.errors import GraphSweepOptionsError
-from mbc_profiles.sweep.executors import EXECUTOR_CHOICES, EXECUTOR_EVENTS
+from mbc_profiles.sweep.executors import EXECUTOR_CHOICES, EXECUTOR_DEFAULT
 from mbc_profiles.sweep.plan import ON_FAILURE_CHOICES, ON_FAILURE_CONTINUE
 
 MAX_JOBS = 16
@@ -63,9 +63,11 @@ JOBS = ParamSpec(
     description="Local worker processes running trials at once, each a private composed "
                 "graph; results and bags are the same as with 1 (one per core is fastest).")
 EXECUTOR = ParamSpec(
-    name="executor", default=EXECUTOR_EVENTS, choices=EXECUTOR_CHOICES,
-    description="The graph's executor: 'events' (rclpy.experimental.EventsExecutor) or "
-                "'single' (SingleThreadedExecutor); same results, different speed.")
+    name="executor", default=EXECUTOR_DEFAULT, choices=EXECUTOR_CHOICES,
+    description="The graph's executor: 'drain' (a SingleThreadedExecutor that takes every "
+                "queued message in loops before it waits; the fastest here), 'events' "
+                "(rclpy.experimental.EventsExecutor) or 'single' (SingleThreadedExecutor); "
+                "same results, different speed.")
 OBSERVE_DOMAIN = ParamSpec(
     name="observe_domain", default=PRIVATE_GRAPH, int_range=(PRIVATE_GRAPH, MAX_ROS_DOMAIN_ID),
     constraints="-1 or a domain with jobs:=1 and no cluster",
@@ -104,7 +106,7 @@ class GraphSweepOptions:
     """Pace the server at the control rate on the wall clock (default: as fast as it goes)."""
     on_failure: str = ON_FAILURE_CONTINUE
     """After a failed trial: ON_FAILURE_CHOICES."""
-    executor: str = EXECUTOR_EVENTS
+    executor: str = EXECUTOR_DEFAULT
     """The graph's rclpy executor: EXECUTOR_CHOICES."""
     jobs: int = 1
     """Local worker processes (1: the graph in this process)."""

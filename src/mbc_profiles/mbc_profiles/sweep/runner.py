@@ -34,7 +34,7 @@ from mbc_profiles.core.doe import Trial
 from mbc_profiles.core.task import TaskDefinition
 from mbc_profiles.core.trial import SweepSettings
 from mbc_profiles.server_node import ProfileServer
-from mbc_profiles.sweep.executors import EXECUTOR_EVENTS, make_executor
+from mbc_profiles.sweep.executors import EXECUTOR_DEFAULT, make_executor
 from mbc_profiles.sweep.plan import (
     TrialJob,
     TrialOutcome,
@@ -64,7 +64,7 @@ class GraphRunner:
                  server_parameters: Sequence[Parameter] = (),
                  node_parameters: dict[str, Sequence[Parameter]] | None = None,
                  extra_nodes: Sequence[Node] = (), settle_s: float = DEFAULT_SETTLE_S,
-                 executor: str = EXECUTOR_EVENTS, namespace: str = "") -> None:
+                 executor: str = EXECUTOR_DEFAULT, namespace: str = "") -> None:
         self._own_context = context is None and server is None
         if server is not None:
             context = server.context
