@@ -276,3 +276,47 @@ def test_plant_reports_ready_then_a_wrong_tick_as_a_fault(graph_domain_id: int) 
         graph.spin_for(0.3)
         assert len(got["joint"]) == 1  # the faulted trial is stopped
         assert math.isfinite(got["joint"][0].position[0])
+
+
+@pytest.mark.ros
+def test_every_node_of_a_composed_graph_answers_parameter_requests() -> None:
+    """`ros2 param` works on every node of the sweep's composed graph on its default executor
+    (the DrainingExecutor): list, get and describe through each node's parameter services."""
+    from rclpy.node import Node
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from mbc_plant.spin import spin_until
+    from mbc_profiles.sweep.executors import EXECUTOR_DEFAULT, EXECUTOR_DRAIN
+    from mbc_profiles.sweep.runner import GraphRunner
+
+    assert EXECUTOR_DEFAULT == EXECUTOR_DRAIN
+    with GraphRunner() as runner:
+        probe = Node("param_probe", context=runner.context)
+        runner.executor.add_node(probe)
+        try:
+            asked = {rt.SERVER: "window", rt.PLANT: "match_timeout_s",
+                     rt.GLINK: "match_timeout_s", rt.ANALYZER: "compression"}
+            clients = {name: AsyncParameterClient(probe, name) for name in asked}
+            assert spin_until(runner.executor, lambda: all(
+                c.services_are_ready() for c in clients.values()), timeout_s=20.0).done
+            futures = {name: (c.list_parameters(), c.get_parameters([asked[name]]),
+                              c.describe_parameters([asked[name]]))
+                       for name, c in clients.items()}
+            assert spin_until(runner.executor, lambda: all(
+                f.done() for fs in futures.values() for f in fs), timeout_s=20.0).done
+            nodes = {n.get_name(): n for n in runner.owned_nodes}
+            for name, (listed, got, described) in futures.items():
+                node = nodes[name]
+                assert set(listed.result().result.names) == set(
+                    node.list_parameters([], 0).names), name
+                [value] = got.result().values
+                local = node.get_parameter(asked[name]).get_parameter_value()
+                assert (value.type, value.double_value, value.integer_value,
+                        value.string_value) == (local.type, local.double_value,
+                                                local.integer_value, local.string_value)
+                [descriptor] = described.result().descriptors
+                assert descriptor.description == node.describe_parameter(
+                    asked[name]).description
+        finally:
+            runner.executor.remove_node(probe)
+            probe.destroy_node()

@@ -13,8 +13,10 @@ thread and Fast DDS delivers it into the subscribers' queues before ``publish`` 
 after a callback the work to do is simply what is queued. :class:`DrainingExecutor`
 therefore, on each ``spin_once``, first runs a *take round*: for every subscription of its
 nodes, in node order, it takes messages in a loop (``take_message`` until the queue is
-empty) and calls the subscription's callback with each, as rclpy's executors do (raw bytes
-for a raw subscription, with the MessageInfo when the callback asks for it). Only when a round
+empty, at most the subscription's history depth per round, so a callback that feeds its
+own topic cannot hold the round) and calls the subscription's callback with each, as
+rclpy's executors do (raw bytes for a raw subscription, with the MessageInfo when the
+callback asks for it). Only when a round
 takes nothing does it wait, through the SingleThreadedExecutor's own machinery, on the whole
 wait set: timers, services (``ros2 param`` on every node), guard conditions, waitables, tasks
 and subscriptions, with the caller's timeout. While rounds keep finding messages, a
@@ -42,6 +44,9 @@ from rclpy.subscription import Subscription
 POLL_S = 0.005
 """Longest wall time between two passes over the whole wait set while take rounds keep
 finding messages: how late a timer or a service request may be served during a trial."""
+
+ROUND_LIMIT = 1000
+"""Most messages a round takes from a subscription whose QoS gives no depth (keep all)."""
 
 _WITH_INFO = Subscription.CallbackType.WithMessageInfo
 
@@ -74,7 +79,10 @@ class DrainingExecutor(SingleThreadedExecutor):
                     with handle:
                         take, msg_type, raw = handle.take_message, sub.msg_type, sub.raw
                         with_info = sub._callback_type is _WITH_INFO
-                        while (got := take(msg_type, raw)) is not None:
+                        for _ in range(sub.qos_profile.depth or ROUND_LIMIT):
+                            got = take(msg_type, raw)
+                            if got is None:
+                                break
                             dispatched += 1
                             if with_info:
                                 callback(*got)
@@ -95,4 +103,4 @@ class DrainingExecutor(SingleThreadedExecutor):
         super()._spin_once_impl(timeout_sec, wait_condition)
 
 
-__all__ = ["POLL_S", "DrainingExecutor"]
+__all__ = ["POLL_S", "ROUND_LIMIT", "DrainingExecutor"]

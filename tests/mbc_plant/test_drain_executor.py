@@ -1,0 +1,143 @@
+"""mbc_plant.drain_executor: every message taken once, in order, with rclpy's callback
+signatures; timers, services and waking still served while messages keep coming."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import pytest
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.task import Future
+from std_msgs.msg import Int64
+from std_srvs.srv import Trigger
+
+from mbc_plant.drain_executor import POLL_S, DrainingExecutor
+from mbc_plant.spin import spin_for, spin_until, spin_until_future_done
+from tests.ros_harness import RosTestGraph
+
+pytestmark = pytest.mark.ros
+
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture
+def drain(ros_graph: RosTestGraph) -> Any:
+    executor = DrainingExecutor(context=ros_graph.context)
+    yield executor
+    executor.shutdown(timeout_sec=1.0)
+
+
+def _matched(*pairs: tuple[Any, Any]) -> Any:
+    return lambda: all(p.get_subscription_count() >= 1 and s.get_publisher_count() >= 1
+                       for p, s in pairs)
+
+
+def test_every_message_once_in_order_typed_raw_and_with_info(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    node = ros_graph.create_node("drained")
+    typed: list[int] = []
+    raw: list[int] = []
+    infos: list[int] = []
+    pub_a = node.create_publisher(Int64, "a", QOS)
+    pub_b = node.create_publisher(Int64, "b", QOS)
+    sub_a = node.create_subscription(Int64, "a", lambda m: typed.append(m.data), QOS)
+    sub_raw = node.create_subscription(
+        Int64, "b", lambda data: raw.append(deserialize_message(data, Int64).data), QOS,
+        raw=True)
+    sub_info = node.create_subscription(
+        Int64, "b", lambda m, info: infos.append(m.data + 0 * info["source_timestamp"]), QOS)
+    drain.add_node(node)
+    assert spin_until(drain, _matched((pub_a, sub_a), (pub_b, sub_raw), (pub_b, sub_info)),
+                      timeout_s=10.0).done
+    for k in range(300):  # all queued before the executor looks
+        pub_a.publish(Int64(data=k))
+        pub_b.publish(serialize_message(Int64(data=1000 + k)))
+    drain.spin_once(timeout_sec=1.0)  # one take round drains every queue
+    assert typed == list(range(300))
+    assert raw == infos == list(range(1000, 1300))
+    spin_for(drain, 0.05)
+    assert len(typed) == len(raw) == len(infos) == 300  # nothing delivered twice
+
+
+def test_timers_and_services_run_while_messages_keep_coming(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    node = ros_graph.create_node("busy")
+    ping_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # 10 a round
+    pub = node.create_publisher(Int64, "ping", ping_qos)
+    pings: list[int] = []
+
+    def echo(msg: Int64) -> None:  # every message publishes the next: never idle
+        pings.append(msg.data)
+        pub.publish(Int64(data=msg.data + 1))
+
+    sub = node.create_subscription(Int64, "ping", echo, ping_qos)
+    fired: list[float] = []
+    node.create_timer(0.01, lambda: fired.append(time.monotonic()))
+    node.create_service(Trigger, "poke", lambda _req, resp: setattr(resp, "success", True)
+                        or resp)
+    client_node = ros_graph.create_node("poker")
+    client = client_node.create_client(Trigger, "poke")
+    drain.add_node(node)
+    drain.add_node(client_node)
+    assert spin_until(drain, lambda: _matched((pub, sub))() and client.service_is_ready(),
+                      timeout_s=10.0).done
+    pub.publish(Int64(data=0))
+    response = client.call_async(Trigger.Request())
+    start = time.monotonic()
+    spin_for(drain, 0.3)
+    assert len(pings) > 1000  # the echo loop ran the whole time
+    assert response.done() and response.result().success  # served during it
+    # the 10 ms timer fired throughout, at most a poll period (plus a round) late
+    assert len(fired) >= 10
+    assert fired[0] - start < 0.1
+    gaps = [b - a for a, b in zip(fired, fired[1:], strict=False)]
+    assert max(gaps) < 0.01 + POLL_S + 0.05
+
+
+def test_a_round_takes_at_most_the_history_depth_from_one_subscription(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    node = ros_graph.create_node("feeder")
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(Int64, "loop", qos)
+    got: list[int] = []
+
+    def feed(msg: Int64) -> None:  # feeds its own topic
+        got.append(msg.data)
+        pub.publish(Int64(data=msg.data + 1))
+
+    sub = node.create_subscription(Int64, "loop", feed, qos)
+    drain.add_node(node)
+    assert spin_until(drain, _matched((pub, sub)), timeout_s=10.0).done
+    pub.publish(Int64(data=0))
+    drain.spin_once(timeout_sec=1.0)
+    # the round ended at the depth (10), not never; at most one more through the pass over
+    # the wait set that follows a round when POLL_S has gone by since the last one
+    assert got == list(range(len(got))) and 10 <= len(got) <= 11
+
+
+def test_a_future_done_elsewhere_ends_spin_until_future_done(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    node = ros_graph.create_node("waker")
+    future: Future = Future()
+    node.create_timer(0.02, lambda: future.done() or future.set_result("done"))
+    drain.add_node(node)
+    start = time.monotonic()
+    spin_until_future_done(drain, future, context=ros_graph.context)
+    assert future.result() == "done"
+    assert time.monotonic() - start < 1.0
+
+
+def test_a_node_removed_is_no_longer_drained(ros_graph: RosTestGraph, drain: Any) -> None:
+    node: Node = ros_graph.create_node("removed")
+    got: list[int] = []
+    pub = node.create_publisher(Int64, "x", QOS)
+    sub = node.create_subscription(Int64, "x", lambda m: got.append(m.data), QOS)
+    drain.add_node(node)
+    assert spin_until(drain, _matched((pub, sub)), timeout_s=10.0).done
+    drain.remove_node(node)
+    pub.publish(Int64(data=1))
+    spin_for(drain, 0.05)
+    assert got == []
