@@ -3,6 +3,7 @@ signatures; timers, services and waking still served while messages keep coming.
 
 from __future__ import annotations
 
+import itertools
 import time
 from typing import Any
 
@@ -93,7 +94,7 @@ def test_timers_and_services_run_while_messages_keep_coming(
     # the 10 ms timer fired throughout, at most a poll period (plus a round) late
     assert len(fired) >= 10
     assert fired[0] - start < 0.1
-    gaps = [b - a for a, b in zip(fired, fired[1:], strict=False)]
+    gaps = [b - a for a, b in itertools.pairwise(fired)]
     assert max(gaps) < 0.01 + POLL_S + 0.05
 
 
