@@ -44,12 +44,19 @@ def test_every_message_once_in_order_typed_raw_and_with_info(
     infos: list[int] = []
     pub_a = node.create_publisher(Int64, "a", QOS)
     pub_b = node.create_publisher(Int64, "b", QOS)
-    sub_a = node.create_subscription(Int64, "a", lambda m: typed.append(m.data), QOS)
-    sub_raw = node.create_subscription(
-        Int64, "b", lambda data: raw.append(deserialize_message(data, Int64).data), QOS,
-        raw=True)
-    sub_info = node.create_subscription(
-        Int64, "b", lambda m, info: infos.append(m.data + 0 * info["source_timestamp"]), QOS)
+    def on_typed(msg: Any) -> None:
+        typed.append(msg.data)
+
+    def on_raw(data: Any) -> None:
+        raw.append(deserialize_message(data, Int64).data)
+
+    def on_info(msg: Any, info: Any) -> None:  # rclpy passes the MessageInfo too
+        assert info["source_timestamp"] > 0
+        infos.append(msg.data)
+
+    sub_a = node.create_subscription(Int64, "a", on_typed, QOS)
+    sub_raw = node.create_subscription(Int64, "b", on_raw, QOS, raw=True)
+    sub_info = node.create_subscription(Int64, "b", on_info, QOS)  # type: ignore[arg-type]
     drain.add_node(node)
     assert spin_until(drain, _matched((pub_a, sub_a), (pub_b, sub_raw), (pub_b, sub_info)),
                       timeout_s=10.0).done
@@ -70,15 +77,18 @@ def test_timers_and_services_run_while_messages_keep_coming(
     pub = node.create_publisher(Int64, "ping", ping_qos)
     pings: list[int] = []
 
-    def echo(msg: Int64) -> None:  # every message publishes the next: never idle
+    def echo(msg: Any) -> None:  # every message publishes the next: never idle
         pings.append(msg.data)
         pub.publish(Int64(data=msg.data + 1))
 
     sub = node.create_subscription(Int64, "ping", echo, ping_qos)
     fired: list[float] = []
     node.create_timer(0.01, lambda: fired.append(time.monotonic()))
-    node.create_service(Trigger, "poke", lambda _req, resp: setattr(resp, "success", True)
-                        or resp)
+    def poke(_request: Any, response: Any) -> Any:
+        response.success = True
+        return response
+
+    node.create_service(Trigger, "poke", poke)
     client_node = ros_graph.create_node("poker")
     client = client_node.create_client(Trigger, "poke")
     drain.add_node(node)
@@ -105,7 +115,7 @@ def test_a_round_takes_at_most_the_history_depth_from_one_subscription(
     pub = node.create_publisher(Int64, "loop", qos)
     got: list[int] = []
 
-    def feed(msg: Int64) -> None:  # feeds its own topic
+    def feed(msg: Any) -> None:  # feeds its own topic
         got.append(msg.data)
         pub.publish(Int64(data=msg.data + 1))
 
@@ -135,7 +145,10 @@ def test_a_node_removed_is_no_longer_drained(ros_graph: RosTestGraph, drain: Any
     node: Node = ros_graph.create_node("removed")
     got: list[int] = []
     pub = node.create_publisher(Int64, "x", QOS)
-    sub = node.create_subscription(Int64, "x", lambda m: got.append(m.data), QOS)
+    def on_x(msg: Any) -> None:
+        got.append(msg.data)
+
+    sub = node.create_subscription(Int64, "x", on_x, QOS)
     drain.add_node(node)
     assert spin_until(drain, _matched((pub, sub)), timeout_s=10.0).done
     drain.remove_node(node)
