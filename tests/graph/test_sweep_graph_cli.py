@@ -93,7 +93,7 @@ def test_unknown_parameter_exits_2_listing_the_valid_ones(graph_domain_id: int) 
     ("m1_zeta", [0.1, 1.5], "m1_zeta value 1.5 is outside the allowed range"),
     ("jobs", 0, "parameter jobs"),
     ("jobs", 17, "parameter jobs"),
-    ("executor", "multi", "executor = 'multi' is not one of events, single"),
+    ("executor", "multi", "executor = 'multi' is not one of drain, events, single"),
 ])
 def test_bad_parameter_values_are_refused_naming_the_parameter(
         graph_domain_id: int, param: str, value: object, needle: str) -> None:
@@ -139,7 +139,8 @@ def test_jobs_and_executor_parameters_have_descriptors(graph_domain_id: int) -> 
     assert jobs.read_only and (jobs.integer_range[0].from_value,
                                jobs.integer_range[0].to_value) == (1, 16)
     assert "private composed graph" in jobs.description
-    assert executor.read_only and "one of: events, single" in executor.additional_constraints
+    assert executor.read_only and \
+        "one of: drain, events, single" in executor.additional_constraints
 
 
 def test_grid_parameters_override_the_paper_grid(graph_domain_id: int) -> None:

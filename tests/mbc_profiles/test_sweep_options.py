@@ -47,7 +47,7 @@ def test_options_are_frozen_and_keyword_only() -> None:
     ({"jobs": MAX_JOBS + 1}, "jobs = 17 is not allowed; allowed: range [1, 16]"),
     ({"on_failure": "halt"}, "on_failure = 'halt' is not allowed; allowed: one of: continue, "
                              "stop"),
-    ({"executor": "multi"}, "executor = 'multi' is not allowed; allowed: one of: events, "
+    ({"executor": "multi"}, "executor = 'multi' is not allowed; allowed: one of: drain, events, "
                             "single"),
     ({"trial_timeout_s": 0.0}, "trial_timeout_s = 0.0 is not allowed; allowed: range [0.1, "
                                "3600]"),
