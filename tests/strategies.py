@@ -29,9 +29,17 @@ def utf8_text(*, min_size: int = 0, max_size: int | None = None) -> st.SearchStr
     return st.text(utf8_characters(), min_size=min_size, max_size=max_size)
 
 
+def printable_text(*, min_size: int = 0, max_size: int | None = None) -> st.SearchStrategy[str]:
+    """UTF-8 strings without control characters (categories Cc, Cs): what a name in a YAML
+    file of ours holds. PyYAML writes a C1 control such as NEL (U+0085, a YAML 1.1 line break)
+    unquoted and reads it back as a space, so a round trip of it is not ours to promise."""
+    return st.text(st.characters(codec="utf-8", exclude_categories=("Cs", "Cc")),
+                   min_size=min_size, max_size=max_size)
+
+
 def ros_text(*, min_size: int = 0, max_size: int | None = None) -> st.SearchStrategy[str]:
     """Strings a ROS ``string`` field can hold (:func:`ros_characters`)."""
     return st.text(ros_characters(), min_size=min_size, max_size=max_size)
 
 
-__all__ = ["ros_characters", "ros_text", "utf8_characters", "utf8_text"]
+__all__ = ["printable_text", "ros_characters", "ros_text", "utf8_characters", "utf8_text"]

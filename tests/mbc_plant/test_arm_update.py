@@ -31,7 +31,7 @@ from mbc_plant.core.definition_io import (
     load_yaml_mapping,
 )
 from mbc_plant.core.plant import PlantModel, coupled_mode_1
-from tests.strategies import utf8_text
+from tests.strategies import printable_text
 
 ARM = paper_arm("L363")
 G = ARM.geometry
@@ -104,7 +104,7 @@ def test_the_updated_mapping_differs_from_the_file_in_the_identified_fields_only
 
 
 _scalars = st.one_of(st.floats(allow_nan=False, allow_infinity=False), st.integers(-10**9, 10**9),
-                     utf8_text(max_size=12),
+                     printable_text(max_size=12),
                      st.booleans(), st.none())
 _values = st.recursive(_scalars, lambda inner: st.one_of(
     st.lists(inner, max_size=4),

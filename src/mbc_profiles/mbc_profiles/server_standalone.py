@@ -96,10 +96,13 @@ def run_standalone(server: ProfileServer) -> int:
         return EXIT_USAGE
     settings = request.settings
     arm = request.arm(trial.arm_key)
-    print(f"server: trial {trial.trial_id}: waiting for {', '.join(server.ready_nodes)} "
-          f"(ROS domain {server.context.get_domain_id()}, up to {server.trial_timeout_s:g} s of "
-          "silence)", file=sys.stderr, flush=True)
     with GraphRunner(server=server, external_nodes=True) as runner:
+        # Said once the runner (its executor) exists: a SIGTERM from here on ends the wait
+        # through the spin loop (before, it could shut the context down under the executor
+        # being built: "failed to create guard_condition", in one of two full-suite runs).
+        print(f"server: trial {trial.trial_id}: waiting for {', '.join(server.ready_nodes)} "
+              f"(ROS domain {server.context.get_domain_id()}, up to "
+              f"{server.trial_timeout_s:g} s of silence)", file=sys.stderr, flush=True)
         record = graph_record(trial, arm=arm, task=request.task(trial.arm_key),
                               plant=settings.build_plant(arm), settings=settings,
                               runner=runner, sweep_id="server", trial_index=0,
