@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy import integrate
 
@@ -208,6 +208,7 @@ def test_rig_speed_limit_is_the_command_range() -> None:
 @given(st.lists(st.floats(-0.5, 2.0), min_size=2, max_size=20), st.floats(0.05, 3.0),
        st.floats(0.2, 2.0))
 @settings(max_examples=40)
+@example(weights=[0.0, 2.225073858507e-311], theta=1.0, t_m=1.0)  # subnormal: once NaN
 def test_weights_rebuild_the_design_scaled_to_its_area(weights: list[float], theta: float,
                                                       t_m: float) -> None:
     """The OPT families' parameters: any weights give area θ_m exactly (or, with no positive

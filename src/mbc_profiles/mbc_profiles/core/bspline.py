@@ -161,6 +161,11 @@ def weights_profile(*, theta_m_rad: float, t_m_s: float, weights: Sequence[float
     if w.ndim != 1 or not np.all(np.isfinite(w)):
         raise OptimisedProfileError(f"weights = {weights!r}: give N finite numbers")
     knots = clamped_knots(t_m_s, int(w.size))
+    # The shape does not depend on the weights' scale; normalising first keeps θ_m / area
+    # finite for weights of any size (subnormal weights overflowed it to inf, then NaN).
+    largest = float(np.max(np.abs(w))) if w.size else 0.0
+    if largest > 0.0:
+        w = w / largest
     area = float(basis_areas(knots)[free_slice(knots)] @ w)
     feasibility = FEASIBLE
     if not area > 0.0:
