@@ -65,7 +65,7 @@ from mbc_plant.ros_params import (
 from mbc_profiles.core.doe import GRID_BOUNDS
 from mbc_profiles.core.trajectory import TrajectorySamples
 from mbc_profiles.core.trial import SWEEP_SAMPLE_RATES_HZ, SweepSettings
-from mbc_profiles.server_params import NOISE_SEED, T_R_S
+from mbc_profiles.server_params import NOISE_SEED, T_R_S, TRAJECTORY_JOINT, TRAJECTORY_TOPIC
 from mbc_profiles.sweep.console import headline, resume_command, trial_progress
 from mbc_profiles.sweep.errors import ClusterError, GraphSweepOptionsError
 from mbc_profiles.sweep.graph import run_graph_sweep
@@ -117,12 +117,6 @@ TRAJECTORY = ParamSpec(
     description="The trajectory family's file (docs/TRAJECTORIES.md): a CSV (t_s,theta_rad or "
                 "t_s,omega_radps ...), a YAML list of samples or JointTrajectory, or a rosbag2 "
                 "bag directory with a JointTrajectory topic; with families:=[...,trajectory].")
-TRAJECTORY_JOINT = ParamSpec(
-    name="trajectory_joint", default="",
-    description="The joint of a JointTrajectory with several; empty = its only joint.")
-TRAJECTORY_TOPIC = ParamSpec(
-    name="trajectory_topic", default="",
-    description="The bag topic of the JointTrajectory; empty = the bag's only one.")
 REFERENCE = ParamSpec(
     name="reference", default=(REFERENCE_AUTO,), kind=ParamKind.NAMES,
     description="The reference of the reductions: auto = Modification-1 r_z = 1, zeta = 0.1 "
