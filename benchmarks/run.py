@@ -1,11 +1,12 @@
 """`make bench`: every figure of issue 6 in one run, each in its own process, side by side.
 
-Figures: batch (benchmarks.batch); graph (benchmarks.graph: jobs=1, EventsExecutor, the
-per-tick cost compared with the floor) with its peak memory; graph_jobs (the same trials with
-jobs=2 worker processes: wall time, µs per tick, real-time factor, peak RSS summed over the
-parent and its workers; the 60 s target is judged on it); analyze (benchmarks.analyze:
-`analyze` and `analyze --report` of the bags graph_jobs wrote); identify (benchmarks.identify:
-`identify` of the same bags); bag_writer
+Figures: batch (benchmarks.batch); graph (benchmarks.graph: jobs=1, the sweep's default
+executor, the per-tick cost compared with the floor) with its peak memory; graph_jobs (the
+same trials with jobs=2 worker processes: wall time, µs per tick, real-time factor, peak RSS
+summed over the parent and its workers), repeated JOBS_REPETITIONS times as graph_jobs_spread
+(min / median / max wall: the 60 s and 45 s targets are judged on the median); analyze
+(benchmarks.analyze: `analyze` and `analyze --report` of the bags graph_jobs wrote); identify
+(benchmarks.identify: `identify` of the same bags); bag_writer
 (benchmarks.bag_writer: the first of those bags written again by the rig's encoders and writer
 and by the mcap package's mcap_ros2 / mcap writers, µs per message and the ratios);
 graph_spread (SPREAD_REPETITIONS repetitions of the quick graph figure, the first
@@ -45,9 +46,12 @@ EXECUTOR_TRIALS = 8
 figures run a smaller subset."""
 JOBS = 2
 """graph_jobs: one worker per core of the 2-core development machine."""
+JOBS_REPETITIONS = 3
+"""graph_jobs: runs of the jobs=2 figure; the wall-time targets are judged on their median
+(issue 16: one run's spread on this machine is several seconds)."""
 TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_spread", "graph_jobs",
-            "analyze", "identify", "bag_writer", "graph_executors", "floor", "realtime",
-            "ratios", "targets")
+            "graph_jobs_spread", "analyze", "identify", "bag_writer", "graph_executors", "floor",
+            "realtime", "ratios", "targets")
 
 
 def _module(name: str, *args: str, timeout_s: float) -> dict[str, Any]:
@@ -95,6 +99,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
                     "graph_jobs": JOBS, "executor_trials": executor_trials,
                     "spread_trials": spread_trials,
                     "spread_repetitions": args.spread_repetitions,
+                    "jobs_repetitions": args.jobs_repetitions,
                     "batch_trials": args.batch_trials or "all", "floor_ticks": args.floor_ticks,
                     "rt_seconds": args.rt_seconds,
                     "bag_writer_repetitions": args.bag_writer_repetitions,
@@ -117,9 +122,21 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         "us_per_tick": spread([r["us_per_tick"] for r in runs]),
         "cpu_us_per_tick": spread([r["cpu_us_per_tick"] for r in runs])}
     with tempfile.TemporaryDirectory(prefix="mbc-bench-sweep-") as sweep_dir:
-        print(f"graph (jobs={JOBS}) ...", file=sys.stderr, flush=True)
+        print(f"graph (jobs={JOBS}, 1 of {args.jobs_repetitions}) ...", file=sys.stderr,
+              flush=True)
         out["graph_jobs"] = _module("graph", "--trials", str(graph_trials), "--jobs",
                                     str(JOBS), "--keep-bags", sweep_dir, *d, timeout_s=3600)
+        jobs_runs = [out["graph_jobs"]]
+        while len(jobs_runs) < args.jobs_repetitions:
+            print(f"graph (jobs={JOBS}, {len(jobs_runs) + 1} of {args.jobs_repetitions}) ...",
+                  file=sys.stderr, flush=True)
+            jobs_runs.append(_module("graph", "--trials", str(graph_trials), "--jobs",
+                                     str(JOBS), *d, timeout_s=3600))
+        out["graph_jobs_spread"] = {
+            "trials": out["graph_jobs"]["trials"], "repetitions": len(jobs_runs),
+            "wall_s_runs": [r["wall_s"] for r in jobs_runs],
+            "wall_s": spread([r["wall_s"] for r in jobs_runs]),
+            "us_per_tick": spread([r["us_per_tick"] for r in jobs_runs])}
         print("analyze (the graph_jobs sweep's bags) ...", file=sys.stderr, flush=True)
         out["analyze"] = _module("analyze", "--sweep-dir", sweep_dir, timeout_s=3600)
         print("identify (the same bags) ...", file=sys.stderr, flush=True)
@@ -144,6 +161,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
                                         "--executor", kind, *d, timeout_s=600 + args.rt_seconds)
     graph, batch, floor, bags = out["graph"], out["batch"], out["floor"], out["bag_writer"]
     jobs, execs = out["graph_jobs"], out["graph_executors"]
+    jobs_median_s = out["graph_jobs_spread"]["wall_s"]["median"]
     graph_floor = floor[graph["executor"]]["us_per_tick"]
     low_kind, low_floor = lowest_floor(floor)
     median_us = out["graph_spread"]["us_per_tick"]["median"]
@@ -182,10 +200,11 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
     rt_graph = out["realtime"][graph["executor"]]
     out["targets"] = {
         "batch_full_le_2s": (batch["wall_s"] <= 2.0) if not args.batch_trials else None,
-        "graph_full_le_60s": (jobs["wall_s"] <= 60.0) if full_graph else None,
-        # issue 16: the full design with jobs=2 in ≤ 45 s; the quick graph figure's median
-        # ≤ 1.3 × the lowest of rclpy's two raw floors, same run
-        "graph_full_le_45s": (jobs["wall_s"] <= 45.0) if full_graph else None,
+        # judged on the median of the graph_jobs repetitions
+        "graph_full_le_60s": (jobs_median_s <= 60.0) if full_graph else None,
+        # issue 16: the full design with jobs=2 in ≤ 45 s (median); the quick graph figure's
+        # median ≤ 1.3 × the lowest of rclpy's two raw floors, same run
+        "graph_full_le_45s": (jobs_median_s <= 45.0) if full_graph else None,
         "graph_median_over_lowest_floor_le_1_3":
             (out["ratios"]["graph_median_over_lowest_floor"] or 1e9) <= 1.3,
         "graph_over_floor_le_1_3": (out["ratios"]["graph_over_floor"] or 1e9) <= 1.3,
@@ -240,6 +259,11 @@ def render(res: dict[str, Any]) -> str:
                  f"{j['peak_pss_tree_sampled_mb']:.0f} MB; parent "
                  f"{j['peak_rss_parent_mb']:.0f} MB, largest worker "
                  f"{j['peak_rss_largest_worker_mb'] or nan:.0f} MB)")
+    js = res["graph_jobs_spread"]
+    lines.append(f"graph   jobs {j['jobs']} spread: {js['trials']} trials × {js['repetitions']}: "
+                 f"wall min {js['wall_s']['min']:.1f} / median {js['wall_s']['median']:.1f} / "
+                 f"max {js['wall_s']['max']:.1f} s (the 45 s and 60 s targets are judged on "
+                 "the median)")
     a = res["analyze"]
     lines.append(f"analyze {a['bags']} bags of the graph_jobs sweep{subset}: "
                  f"{a['wall_s']:.1f} s wall (CPU {a['cpu_s']:.1f} s) with --jobs {a['jobs']}, "
@@ -316,6 +340,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--spread-repetitions", type=int, default=SPREAD_REPETITIONS,
                         help="graph_spread: repetitions of the quick graph figure (default "
                         f"{SPREAD_REPETITIONS}; with --quick the graph figure is the first)")
+    parser.add_argument("--jobs-repetitions", type=int, default=JOBS_REPETITIONS,
+                        help="graph_jobs: repetitions of the jobs=2 figure (default "
+                        f"{JOBS_REPETITIONS}; its targets are judged on the median wall time)")
     parser.add_argument("--floor-ticks", type=int, default=20_000)
     parser.add_argument("--rt-seconds", type=float, default=10.0)
     parser.add_argument("--bag-writer-repetitions", type=int, default=REPETITIONS,
@@ -324,8 +351,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="bag_writer: the bag's first N messages only (0: all)")
     parser.add_argument("--output-dir", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)
-    if args.spread_repetitions < 1:
-        parser.error(f"--spread-repetitions {args.spread_repetitions}: need at least 1")
+    for option in ("spread_repetitions", "jobs_repetitions"):
+        if getattr(args, option) < 1:
+            parser.error(f"--{option.replace('_', '-')} {getattr(args, option)}: need at "
+                         "least 1")
     res = collect(args)
     print(render(res))
     args.output_dir.mkdir(parents=True, exist_ok=True)

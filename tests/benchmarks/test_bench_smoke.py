@@ -23,7 +23,7 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     done = subprocess.run(
         [sys.executable, "-m", "benchmarks.run", "--graph-trials", "1", "--batch-trials", "2",
          "--floor-ticks", "300", "--rt-seconds", "0.3", "--bag-writer-repetitions", "1",
-         "--bag-writer-messages", "300", "--spread-repetitions", "2",
+         "--bag-writer-messages", "300", "--spread-repetitions", "2", "--jobs-repetitions", "2",
          "--output-dir", str(tmp_path)],
         cwd=ROOT, capture_output=True, text=True, timeout=240, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -74,6 +74,11 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     assert latest["floor"][latest["ratios"]["lowest_floor_executor"]]["us_per_tick"] == lowest
     assert latest["ratios"]["graph_median_over_lowest_floor"] == pytest.approx(
         spread["us_per_tick"]["median"] / lowest)
+    jobs_spread = latest["graph_jobs_spread"]  # the jobs=2 figure and one more run of it
+    assert (jobs_spread["trials"], jobs_spread["repetitions"]) == (1, 2)
+    assert jobs_spread["wall_s_runs"][0] == jobs["wall_s"]
+    walls = sorted(jobs_spread["wall_s_runs"])
+    assert (jobs_spread["wall_s"]["min"], jobs_spread["wall_s"]["max"]) == (walls[0], walls[-1])
     analyze = latest["analyze"]  # the one bag graph_jobs recorded, analysed three ways
     assert analyze["bags"] == 1 and analyze["jobs"] >= 1
     for key in ("wall_s", "cpu_s", "jobs1_wall_s", "jobs1_cpu_s", "report_wall_s",
@@ -99,6 +104,7 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     for line in ("batch ", "graph ", "jobs 2", "analyze 1 bags", "identify 1 bags",
                  "bag     300 messages",
                  "executor single", "graph   spread: first 1 trials × 2",
+                 "jobs 2 spread: 1 trials × 2",
                  "median / lowest floor",
                  "floor   events",
                  "floor   single", "typed messages", "rt 1kHz events", "ratios ", "SUBSET"):
