@@ -420,6 +420,7 @@ def test_program_for_one_arm_and_family(tmp_path: Path, full: FullRuns) -> None:
     assert not (tmp_path / "latest").exists()     # an explicit --output-dir gets no link
 
 
+@pytest.mark.slow  # the module's full-design fixture: one xdist group builds it once
 def test_no_reference_ranks_by_rms(full: FullRuns) -> None:
     request = SweepRequest(arms=("L363",), families=("M2",), reference=("none",))
     summary = run_batch_sweep(request, sweep_id="none")
@@ -432,6 +433,7 @@ def test_no_reference_ranks_by_rms(full: FullRuns) -> None:
     assert f"best M2: {best.trial_id}  RMS {best.rms_mps2:.4f} m/s²\n" in headline(summary) + "\n"
 
 
+@pytest.mark.slow  # the module's full-design fixture: one xdist group builds it once
 def test_a_named_reference_gives_reductions_against_it(full: FullRuns) -> None:
     request = SweepRequest(arms=("L363",), families=("M2",), reference=("L363-M2-rn1",))
     summary = run_batch_sweep(request, sweep_id="named")
@@ -467,6 +469,7 @@ def test_the_task_files_reference_rule_picks_the_reference() -> None:
     assert added.trials[1].reduction_pct == rows["L363-M2-rn1"].reduction_pct
 
 
+@pytest.mark.slow  # the module's full-design fixture: one xdist group builds it once
 def test_trap_family_runs_with_the_added_reference(full: FullRuns) -> None:
     """TRAP is in no shipped task: asked for, it runs over the grid's TRAP durations."""
     grid = dataclasses.replace(DoeGrid(), trap_t_a_s=(0.2, 0.5), trap_t_c_s=(0.0,),
