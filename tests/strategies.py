@@ -1,5 +1,5 @@
-"""Hypothesis strategies for text, shared by every test (the one place that says what a
-string of ours may hold).
+"""Hypothesis strategies for text and float64 bits, shared by every test (the one place that
+says what a string of ours may hold).
 
 A ROS string is UTF-8 on the wire, so it cannot hold a lone surrogate (U+D800–U+DFFF:
 ``str.encode("utf-8")`` raises), and rcl and rclpy treat it as a NUL-terminated C string, so
@@ -11,7 +11,12 @@ bag metadata) and :func:`utf8_text` where a format can hold NUL (YAML, JSON).
 
 from __future__ import annotations
 
+import struct
+
 from hypothesis import strategies as st
+
+_F64_EDGES = (0.0, -0.0, float("inf"), float("-inf"), float("nan"), 5e-324, -5e-324,
+              2.2250738585072009e-308, 1.7976931348623157e308)
 
 
 def utf8_characters() -> st.SearchStrategy[str]:
@@ -42,4 +47,14 @@ def ros_text(*, min_size: int = 0, max_size: int | None = None) -> st.SearchStra
     return st.text(ros_characters(), min_size=min_size, max_size=max_size)
 
 
-__all__ = ["printable_text", "ros_characters", "ros_text", "utf8_characters", "utf8_text"]
+def float64_bits() -> st.SearchStrategy[float]:
+    """Any float64 bit pattern, as a Python float: NaNs with any payload and sign (quiet and
+    signalling), ±0.0, ±inf, subnormals, and the usual finite values. Compare what a codec
+    writes by its bytes (a NaN is not equal to itself)."""
+    patterns = st.integers(min_value=0, max_value=2**64 - 1).map(
+        lambda bits: struct.unpack("<d", struct.pack("<Q", bits))[0])
+    return st.one_of(st.sampled_from(_F64_EDGES), patterns, st.floats(width=64))
+
+
+__all__ = ["float64_bits", "printable_text", "ros_characters", "ros_text", "utf8_characters",
+           "utf8_text"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
@@ -13,7 +15,8 @@ from sensor_msgs.msg import Imu, JointState
 
 from mbc_daq.imu_msgs import prepare_imu
 from mbc_plant import rig_cdr as cdr
-from tests.strategies import ros_text
+from mbc_plant import rig_cdr_encoders as encoders
+from tests.strategies import float64_bits, ros_text
 
 secs = st.integers(min_value=0, max_value=2**31 - 1)
 nanos = st.integers(min_value=0, max_value=999_999_999)
@@ -102,3 +105,99 @@ def test_imu_rows_decode_as_the_messages_do(rows: list[tuple[int, int, float, fl
     assert accel.tobytes() == np.asarray([a for _, *a in one_by_one],
                                          dtype=np.float64).reshape(-1, 3).tobytes()
 
+
+
+# -- runs of one layout: the scalar decoders' integers and float64 bits ---------------------
+
+def _vector3(data: bytes) -> tuple[int, list[float]]:
+    stamp, x, y, z = cdr.decode_vector3_stamped(data)
+    return stamp, [x, y, z]
+
+
+def _accel(data: bytes) -> tuple[int, list[float]]:
+    stamp, values = cdr.decode_accel_stamped(data)
+    return stamp, list(values)
+
+
+_RUN_DECODERS = {
+    "vector3": (cdr.decode_vector3_stamped_run, _vector3,
+                lambda frame: encoders.speed_command_encoder(frame_id=frame), 3),
+    "accel": (cdr.decode_accel_stamped_run, _accel,
+              lambda frame: encoders.sensor_truth_encoder(frame_id=frame), 6),
+}
+any_secs = st.integers(min_value=-2**31, max_value=2**31 - 1)
+any_nanos = st.integers(min_value=0, max_value=2**32 - 1)
+
+
+def _same_as_one_by_one(name: str, messages: list[bytes]) -> None:
+    decode_run, decode_one, _, count = _RUN_DECODERS[name]
+    stamps, values = decode_run(messages)
+    one_by_one = [decode_one(m) for m in messages]
+    assert stamps.dtype == np.int64 and stamps.tolist() == [s for s, _ in one_by_one]
+    assert values.shape == (len(messages), count)
+    assert values.tobytes() == struct.pack(f"<{count * len(messages)}d",
+                                           *(v for _, vs in one_by_one for v in vs))
+
+
+@given(st.sampled_from(sorted(_RUN_DECODERS)), st.lists(frames, min_size=1, max_size=3),
+       st.data())
+def test_a_run_decodes_as_its_messages_do(name: str, frame_choices: list[str],
+                                          data: st.DataObject) -> None:
+    """One frame for the whole run (the vectorised path) or several (frame_ids of other
+    lengths: message by message); DDS's trailing padding on some of them; any stamp and
+    float64 bits (NaN payloads, -0.0, subnormals, inf)."""
+    *_, make_encoder, count = _RUN_DECODERS[name]
+    pads = data.draw(st.sampled_from([[b""], [b"\0\0\0"], [b"", b"\0\0\0"]]))
+    run = data.draw(st.lists(st.tuples(st.sampled_from(frame_choices), any_secs, any_nanos,
+                                       st.lists(float64_bits(), min_size=count,
+                                                max_size=count),
+                                       st.sampled_from(pads)),
+                             max_size=12))
+    built = {frame: make_encoder(frame) for frame in frame_choices}
+    messages = [built[frame].encode(sec, nanosec, *values) + pad
+                for frame, sec, nanosec, values, pad in run]
+    _same_as_one_by_one(name, messages)
+
+
+def test_a_run_of_frame_ids_of_other_lengths_but_one_size_decodes_as_its_messages_do() -> None:
+    """"ab" and "abc" give one message size (the doubles' alignment absorbs the byte): the
+    rows do not share a layout, so the run is decoded message by message."""
+    for name, (_, _, make_encoder, count) in _RUN_DECODERS.items():
+        messages = [make_encoder(frame).encode(k, 7, *([1.5 * k] * count))
+                    for k, frame in enumerate(["ab", "abc", "ab"])]
+        assert len({len(m) for m in messages}) == 1
+        _same_as_one_by_one(name, messages)
+
+
+@given(st.sampled_from(sorted(_RUN_DECODERS)), st.integers(min_value=0, max_value=5))
+def test_a_run_refuses_what_its_scalar_decoder_refuses(name: str, bad_at: int) -> None:
+    decode_run, decode_one, make_encoder, _ = _RUN_DECODERS[name]
+    encoder = make_encoder("frame")
+    messages = [encoder.encode_many(np.arange(6, dtype=np.int32), np.zeros(6, np.uint32),
+                                    *([0.5] * (len(encoder.column_types) - 2)))][0]
+    run = list(messages)
+    run[bad_at] = b"\x00\x00" + run[bad_at][2:]  # big-endian encapsulation, same length
+    with pytest.raises(cdr.CdrCodecError, match="encapsulation") as scalar:
+        decode_one(run[bad_at])
+    with pytest.raises(cdr.CdrCodecError) as vectorised:
+        decode_run(run)
+    assert str(vectorised.value) == str(scalar.value)
+    run[bad_at] = messages[bad_at][:20]  # cut short
+    with pytest.raises(cdr.CdrCodecError, match="too short"):
+        decode_run(run)
+
+
+def test_an_empty_run_is_empty_arrays() -> None:
+    for decode_run, _, _, count in _RUN_DECODERS.values():
+        stamps, values = decode_run([])
+        assert stamps.shape == (0,) and stamps.dtype == np.int64
+        assert values.shape == (0, count) and values.dtype == np.float64
+
+
+def test_imu_rows_of_different_frame_lengths_are_refused() -> None:
+    """The rows decoder needs one layout (its callers cut rows of one length)."""
+    data = [_imu(1, 2, (0.0, 0.0, 0.0), frame="ab"), _imu(1, 2, (0.0, 0.0, 0.0), frame="abc")]
+    assert len(data[0]) == len(data[1])  # the doubles' alignment absorbs the extra byte
+    rows = np.frombuffer(b"".join(data), dtype=np.uint8).reshape(2, -1)
+    with pytest.raises(cdr.CdrCodecError, match="frame_id length"):
+        cdr.decode_imu_linear_accelerations(rows)

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import struct
+from collections.abc import Callable
+
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
@@ -15,7 +19,7 @@ from mbc_daq.imu_msgs import UNKNOWN_COVARIANCE, prepare_imu
 from mbc_plant import rig_cdr_encoders as cdr
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_cdr import CdrCodecError
-from tests.strategies import ros_text
+from tests.strategies import float64_bits, ros_text
 
 secs = st.integers(min_value=0, max_value=2**31 - 1)
 nanos = st.integers(min_value=0, max_value=999_999_999)
@@ -178,3 +182,104 @@ def test_diagnostic_status_padding_is_zero() -> None:
 def test_diagnostic_status_with_nul_is_refused() -> None:
     with pytest.raises(CdrCodecError, match="NUL"):
         cdr.diagnostic_status_cdr(DiagnosticStatus(name="a\x00b"))
+
+
+# -- encode_many: the bytes of encode, message by message -----------------------------------
+
+ENCODERS: dict[str, Callable[[], cdr.CdrEncoder]] = {
+    "clock": cdr.clock_encoder,
+    "speed_command": cdr.speed_command_encoder,
+    "joint_state": cdr.joint_state_encoder,
+    "reference": lambda: cdr.joint_state_encoder(fields=("position", "velocity")),
+    "effort": lambda: cdr.joint_state_encoder(fields=("effort",)),
+    "sensor_truth": cdr.sensor_truth_encoder,
+    "imu": lambda: cdr.imu_encoder(_imu_template((0.25, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0,
+                                                  1.0))),
+    "time_reference": cdr.time_reference_encoder,
+}
+_BUILT = {name: build() for name, build in ENCODERS.items()}
+_INTS = {np.dtype("<i4"): st.integers(min_value=-2**31, max_value=2**31 - 1),
+         np.dtype("<u4"): st.integers(min_value=0, max_value=2**32 - 1)}
+
+
+@st.composite
+def _columns(draw: st.DrawFn, encoder: cdr.CdrEncoder
+             ) -> tuple[list[np.ndarray | float], list[tuple[object, ...]]]:
+    """encode_many's columns for a drawn run, in a drawn form (the field's own type, int64,
+    or a list; a float column sometimes one value for all), and encode's values per message."""
+    n = draw(st.integers(min_value=0, max_value=8))
+    columns: list[np.ndarray | float] = []
+    per_column: list[list[object]] = []
+    for i, dtype in enumerate(encoder.column_types):
+        if dtype.kind == "f":
+            if i > 1 and draw(st.booleans()):
+                value = draw(float64_bits())
+                columns.append(value)
+                per_column.append([value] * n)
+                continue
+            values = draw(st.lists(float64_bits(), min_size=n, max_size=n))
+            # the bits of the drawn floats, exactly (np.array of NaNs keeps their payloads)
+            bits = np.array([struct.unpack("<Q", struct.pack("<d", v))[0] for v in values],
+                            dtype=np.uint64).view(np.float64)
+            columns.append(bits)
+            per_column.append(bits.tolist())
+        else:
+            ints = draw(st.lists(_INTS[dtype], min_size=n, max_size=n))
+            form = draw(st.sampled_from(["own", "int64", "list"]))
+            column: np.ndarray = np.array(ints, dtype=dtype if form == "own" else np.int64)
+            columns.append(column if form != "list" else ints)  # type: ignore[arg-type]
+            per_column.append(list(ints))
+    return columns, list(zip(*per_column, strict=True)) if per_column[0] else []
+
+
+@given(st.data(), st.sampled_from(sorted(ENCODERS)))
+def test_encode_many_gives_encodes_bytes(data: st.DataObject, name: str) -> None:
+    encoder = _BUILT[name]
+    columns, messages = data.draw(_columns(encoder))
+    many = encoder.encode_many(*columns)
+    assert isinstance(many, tuple) and all(type(m) is bytes for m in many)
+    assert many == tuple(encoder.encode(*values) for values in messages)
+
+
+@given(st.lists(float64_bits(), min_size=1, max_size=6))
+def test_encode_many_writes_each_floats_bits(values: list[float]) -> None:
+    """NaN payloads (quiet or signalling), -0.0 and subnormals land in the bytes as given."""
+    encoder = cdr.speed_command_encoder()
+    n = len(values)
+    column = np.array([struct.unpack("<Q", struct.pack("<d", v))[0] for v in values],
+                      dtype=np.uint64).view(np.float64)
+    many = encoder.encode_many(np.zeros(n, np.int32), np.zeros(n, np.uint32), column, 0.0, 0.0)
+    x_at = len(many[0]) - 24
+    assert [m[x_at:x_at + 8] for m in many] == [struct.pack("<d", v) for v in values]
+
+
+@pytest.mark.parametrize(("sec", "nanosec"), [(2**31, 0), (-2**31 - 1, 0), (0, -1), (0, 2**32)])
+def test_encode_many_refuses_an_integer_its_field_cannot_hold(sec: int, nanosec: int) -> None:
+    encoder = cdr.clock_encoder()
+    with pytest.raises(struct.error):  # what encode does with it
+        encoder.encode(sec, nanosec)
+    with pytest.raises(CdrCodecError, match="outside"):
+        encoder.encode_many(np.array([0, sec]), np.array([0, nanosec]))
+
+
+def test_encode_many_refuses_columns_that_are_not_the_run() -> None:
+    encoder = cdr.time_reference_encoder()
+    sec, nanosec = np.zeros(3, np.int32), np.zeros(3, np.uint32)
+    with pytest.raises(CdrCodecError, match="takes 4 columns"):
+        encoder.encode_many(sec, nanosec)
+    with pytest.raises(CdrCodecError, match="not integers"):
+        encoder.encode_many(sec, nanosec, np.zeros(3), nanosec)
+    with pytest.raises(CdrCodecError, match="shape"):
+        encoder.encode_many(sec, nanosec, sec[:2], nanosec)
+    with pytest.raises(CdrCodecError, match="first column"):
+        encoder.encode_many(0, nanosec, sec, nanosec)
+    assert encoder.encode_many(sec[:0], nanosec[:0], sec[:0], nanosec[:0]) == ()
+
+
+def test_a_wrong_encode_many_fails_at_construction(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The self-check covers encode_many too: one that drops the last message is refused."""
+    original = cdr.CdrEncoder.encode_many
+    monkeypatch.setattr(cdr.CdrEncoder, "encode_many",
+                        lambda self, *columns: original(self, *columns)[:1])
+    with pytest.raises(CdrCodecError, match="encode_many disagrees with encode"):
+        cdr.clock_encoder()

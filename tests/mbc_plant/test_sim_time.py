@@ -10,13 +10,16 @@ from hypothesis import strategies as st
 
 from mbc_plant.sim_time import (
     SimTimeError,
+    StampArrays,
     decimal_seconds_to_ns,
     seconds_to_ns,
     split_ns,
+    split_ns_array,
     stamp_to_s,
     stamps_of_seconds,
     stamps_to_s,
     tick_ns,
+    tick_ns_array,
     tick_ns_table,
     tick_stamps,
 )
@@ -26,28 +29,51 @@ EPOCH_NS = 1_702_460_000 * NS + 123_456_789
 times = st.floats(min_value=0.0, max_value=3600.0, allow_nan=False)
 
 
-@given(st.lists(times, max_size=50))
+def _pairs(stamps: StampArrays) -> list[tuple[int, int]]:
+    sec, nanosec = stamps
+    assert sec.dtype == np.int32 and nanosec.dtype == np.uint32  # builtin_interfaces/Time's
+    return list(zip(sec.tolist(), nanosec.tolist(), strict=True))
+
+
+@given(st.lists(st.one_of(times, st.floats(min_value=-4e-10, max_value=0.0),
+                          st.floats(min_value=2.0**31 - 1.0, max_value=2.0**31 - 1e-6)),
+                max_size=50))
 def test_stamps_of_seconds_is_the_scalar_rule(t_s: list[float]) -> None:
-    assert stamps_of_seconds(t_s) == [split_ns(seconds_to_ns(t)) for t in t_s]
+    assert _pairs(stamps_of_seconds(t_s)) == [split_ns(seconds_to_ns(t)) for t in t_s]
 
 
-@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -1e-3])
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -1e-3, 2.0**31])
 def test_stamps_of_seconds_refuses_what_is_no_stamp(bad: float) -> None:
     with pytest.raises(SimTimeError):
         stamps_of_seconds([0.0, bad])
+
+
+@given(st.lists(st.integers(min_value=0, max_value=2**31 * NS - 1), max_size=20))
+def test_split_ns_array_is_split_ns(ns: list[int]) -> None:
+    assert _pairs(split_ns_array(np.array(ns, dtype=np.int64))) == [split_ns(n) for n in ns]
+
+
+@pytest.mark.parametrize("bad", [-1, 2**31 * NS])
+def test_split_ns_array_refuses_what_an_int32_of_seconds_cannot_hold(bad: int) -> None:
+    with pytest.raises(SimTimeError, match="outside"):
+        split_ns_array([0, bad])
 
 
 @pytest.mark.parametrize("rate_hz", [1000.0, 617.0, 4000.0, 1234.5])
 def test_cached_tables_are_the_scalar_rule(rate_hz: float) -> None:
     n = 4501
     assert tick_ns_table(n, rate_hz) == [tick_ns(k, rate_hz) for k in range(n)]
-    assert tick_stamps(n, rate_hz) == tuple(split_ns(tick_ns(k, rate_hz)) for k in range(n))
+    assert tick_ns_array(n, rate_hz).tolist() == tick_ns_table(n, rate_hz)
+    assert _pairs(tick_stamps(n, rate_hz)) == [split_ns(tick_ns(k, rate_hz)) for k in range(n)]
 
 
 def test_a_caller_cannot_change_the_cached_table() -> None:
     table = tick_ns_table(10, 1000.0)
     table[3] = -1
     assert tick_ns_table(10, 1000.0)[3] == 3_000_000
+    for array in (tick_ns_array(10, 1000.0), *tick_stamps(10, 1000.0)):
+        with pytest.raises(ValueError, match="read-only"):
+            array[3] = 0
 
 def test_stamp_to_s_hand_cases() -> None:
     assert stamp_to_s(1, 500_000_000) == 1.5

@@ -48,7 +48,7 @@ def test_a_block_is_published_as_the_three_tick_messages(ros_graph: RosTestGraph
     ros_graph.spin_until(lambda: all(len(v) == 5 for v in got.values()), timeout_s=10.0,
                          what="5 ticks on each topic")
     for i, k in enumerate(block.tick.tolist()):
-        sec, nanosec = stamps[k]
+        sec, nanosec = int(stamps[0][k]), int(stamps[1][k])
         clock = deserialize_message(got[rt.CLOCK][i], Clock)
         assert (clock.clock.sec, clock.clock.nanosec) == (sec, nanosec)
         command = deserialize_message(got[rt.SPEED_COMMAND][i], Vector3Stamped)

@@ -27,10 +27,11 @@ the noise generator (seeded with the trial's seed).
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped
 from sensor_msgs.msg import Imu, TimeReference
@@ -46,8 +47,13 @@ from mbc_daq.imu_msgs import (
     stream_filter_design,
 )
 from mbc_plant import rig_topics as rt
-from mbc_plant.rig_cdr import decode_accel_stamped
-from mbc_plant.rig_cdr_encoders import diagnostic_status_cdr, imu_encoder, time_reference_encoder
+from mbc_plant.rig_cdr import decode_accel_stamped_run
+from mbc_plant.rig_cdr_encoders import (
+    CdrEncoder,
+    diagnostic_status_cdr,
+    imu_encoder,
+    time_reference_encoder,
+)
 from mbc_plant.rig_node import (
     RIG_NODE_PARAMETERS,
     Endpoint,
@@ -59,7 +65,7 @@ from mbc_plant.rig_node import (
 from mbc_plant.rig_reports import GLinkProgress
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import stamps_of_seconds, tick_ns_table
+from mbc_plant.sim_time import stamps_of_seconds, tick_ns_array
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 EXECUTABLE = Executable(
@@ -90,7 +96,7 @@ class GLinkNode(RigNode):
         self._next_tick = 0
         self._n_ticks = 0
         self._every = 1
-        self._tick_ns: list[int] = []
+        self._tick_ns: npt.NDArray[np.int64] = np.zeros(0, dtype=np.int64)
 
         qos = rt.stream_qos()
         self._imu_pub = self.create_publisher(Imu, rt.relative(rt.GLINK_IMU), qos)
@@ -103,10 +109,10 @@ class GLinkNode(RigNode):
                                                    self._on_truth, qos, raw=True)
         # Per-sample messages go out as CDR bytes (mbc_plant.rig_cdr_encoders: same bytes);
         # the Imu encoders carry the trial's covariances, so prepare_trial builds them.
-        self._encode_imu: Callable[..., bytes] | None = None
-        self._encode_filtered: Callable[..., bytes] | None = None
-        self._encode_timeref = time_reference_encoder(
-            frame_id=rt.GLINK_FRAME, source=rt.TIME_REFERENCE_SOURCE).encode
+        self._imu_encoder: CdrEncoder | None = None
+        self._filtered_encoder: CdrEncoder | None = None
+        self._timeref_encoder = time_reference_encoder(
+            frame_id=rt.GLINK_FRAME, source=rt.TIME_REFERENCE_SOURCE)
         self.finish_init()
 
     # -- RigNode -----------------------------------------------------------------------------
@@ -124,12 +130,12 @@ class GLinkNode(RigNode):
         prepare_imu(imu, frame_id=rt.GLINK_FRAME,
                     linear_covariance=covariance_diagonal(reading_variance_mps2_sq(config)))
         prepare_imu(filtered, frame_id=rt.GLINK_FRAME, linear_covariance=ZERO_COVARIANCE)
-        self._encode_imu = imu_encoder(imu).encode
-        self._encode_filtered = imu_encoder(filtered).encode
+        self._imu_encoder = imu_encoder(imu)
+        self._filtered_encoder = imu_encoder(filtered)
         self._next_tick = 0
         self._n_ticks = descriptor.n_ticks
         self._every = descriptor.progress_every_ticks
-        self._tick_ns = tick_ns_table(descriptor.n_ticks, descriptor.control_rate_hz)
+        self._tick_ns = tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz)
 
     def reset_to_rest(self) -> None:
         if self._glink is not None:
@@ -157,27 +163,27 @@ class GLinkNode(RigNode):
         # This tick and the ones already waiting, stepped as runs that end where a progress
         # report is due (GLink and the filter are bit-identical for any blocking).
         batch = [data, *take_queued(self._truth_sub, limit=max(self._n_ticks - k0 - 1, 0))]
-        rows: list[tuple[float, ...]] = []
-        fault: str | None = None
-        for i, raw in enumerate(batch):
-            k = k0 + i
-            stamp_ns, accel = decode_accel_stamped(raw)
-            if k >= self._n_ticks or stamp_ns != self._tick_ns[k]:
-                expected = self._tick_ns[k] if k < self._n_ticks else None
-                fault = (f"{rt.SENSOR_TRUTH}: got a message stamped {stamp_ns} ns, expected "
-                         f"tick {k} of {self._n_ticks} at {expected} ns")
-                break
-            rows.append(accel[:3])
+        stamps_ns, accel = decode_accel_stamped_run(batch)
+        # the run's ticks up to the first that is not stamped as the next one
+        expected_ns = self._tick_ns[k0:k0 + len(batch)]
+        n_ok = len(expected_ns)
+        bad = np.flatnonzero(stamps_ns[:n_ok] != expected_ns)
+        if bad.size:
+            n_ok = int(bad[0])
+        rows = accel[:n_ok, :3]  # the linear acceleration of each good tick
         start = 0
-        while start < len(rows) and self.state is TrialState.RUNNING:
+        while start < n_ok and self.state is TrialState.RUNNING:
             k = k0 + start
             to_report = self._every - k % self._every  # ticks until progress is due
-            end = min(len(rows), start + to_report)
-            if not self._step(k, np.array(rows[start:end])):
+            end = min(n_ok, start + to_report)
+            if not self._step(k, np.ascontiguousarray(rows[start:end])):
                 return
             start = end
-        if fault is not None:
-            self.fault(fault)
+        if n_ok < len(batch):
+            k = k0 + n_ok
+            expected = int(self._tick_ns[k]) if k < self._n_ticks else None
+            self.fault(f"{rt.SENSOR_TRUTH}: got a message stamped {int(stamps_ns[n_ok])} ns, "
+                       f"expected tick {k} of {self._n_ticks} at {expected} ns")
 
     def _step(self, k0: int, rows: Any) -> bool:
         """Ticks k0 … k0 + len(rows) − 1 through the G-Link and filter, their samples
@@ -203,17 +209,19 @@ class GLinkNode(RigNode):
 
     def _publish_samples(self, t_true_s: Any, t_sensor_s: Any, readings: Any,
                          filtered: Any) -> None:
+        assert self._imu_encoder is not None and self._filtered_encoder is not None
+        sec, nanosec = stamps_of_seconds(t_true_s)
+        imus = self._imu_encoder.encode_many(sec, nanosec, readings[:, 0], readings[:, 1],
+                                             readings[:, 2])
+        filtereds = self._filtered_encoder.encode_many(sec, nanosec, filtered[:, 0],
+                                                       filtered[:, 1], filtered[:, 2])
+        timerefs = self._timeref_encoder.encode_many(sec, nanosec, *stamps_of_seconds(t_sensor_s))
         publish_imu, publish_filtered = self._imu_pub.publish, self._filtered_pub.publish
         publish_timeref = self._timeref_pub.publish
-        encode_imu, encode_filtered = self._encode_imu, self._encode_filtered
-        assert encode_imu is not None and encode_filtered is not None
-        encode_timeref = self._encode_timeref
-        for (sec, nanosec), (ref_sec, ref_nanosec), (ax, ay, az), (fx, fy, fz) in zip(
-                stamps_of_seconds(t_true_s), stamps_of_seconds(t_sensor_s), readings.tolist(),
-                filtered.tolist(), strict=True):
-            publish_imu(encode_imu(sec, nanosec, ax, ay, az))
-            publish_filtered(encode_filtered(sec, nanosec, fx, fy, fz))
-            publish_timeref(encode_timeref(sec, nanosec, ref_sec, ref_nanosec))
+        for imu, filtered_imu, timeref in zip(imus, filtereds, timerefs, strict=True):
+            publish_imu(imu)  # sample by sample, as before: the subscribers' arrival order
+            publish_filtered(filtered_imu)
+            publish_timeref(timeref)
 
     def _publish_progress(self, tick: int, *, final: bool) -> None:
         assert self._glink is not None and self.trial is not None

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from sensor_msgs.msg import JointState
@@ -31,7 +32,7 @@ from sensor_msgs.msg import JointState
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.plant import DrivePlant, PlantModel
 from mbc_plant.core.rig import Rig
-from mbc_plant.rig_cdr import decode_vector3_stamped
+from mbc_plant.rig_cdr import decode_vector3_stamped_run
 from mbc_plant.rig_cdr_encoders import (
     diagnostic_status_cdr,
     joint_state_encoder,
@@ -48,7 +49,7 @@ from mbc_plant.rig_node import (
 from mbc_plant.rig_reports import PlantStatus
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import tick_ns_table, tick_stamps
+from mbc_plant.sim_time import StampArrays, tick_ns_array, tick_stamps
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 PlantKey = tuple[str, Rig, float | None, int, int]
@@ -95,8 +96,8 @@ class PlantNode(RigNode):
         self._plant: DrivePlant | None = None
         self._next_tick = 0
         self._n_ticks = 0
-        self._tick_ns: list[int] = []
-        self._stamps: tuple[tuple[int, int], ...] = ()
+        self._tick_ns: npt.NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self._stamps: StampArrays = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint32))
         self._peak_motor_nm = 0.0
         self._peak_gearbox_nm = 0.0
         self._saturated_ticks = 0
@@ -109,8 +110,8 @@ class PlantNode(RigNode):
         self._command_sub = self.create_subscription(
             Vector3Stamped, rt.relative(rt.SPEED_COMMAND), self._on_command, qos, raw=True)
         # Per-tick messages go out as CDR bytes (mbc_plant.rig_cdr_encoders: same bytes).
-        self._encode_joint = joint_state_encoder(joint_name=rt.JOINT_NAME).encode
-        self._encode_truth = sensor_truth_encoder(frame_id=rt.GLINK_FRAME).encode
+        self._joint_encoder = joint_state_encoder(joint_name=rt.JOINT_NAME)
+        self._truth_encoder = sensor_truth_encoder(frame_id=rt.GLINK_FRAME)
         self.finish_init()
 
     # -- RigNode -----------------------------------------------------------------------------
@@ -125,7 +126,7 @@ class PlantNode(RigNode):
         self._plant = plant
         self._next_tick = 0
         self._n_ticks = descriptor.n_ticks
-        self._tick_ns = tick_ns_table(descriptor.n_ticks, descriptor.control_rate_hz)
+        self._tick_ns = tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz)
         self._stamps = tick_stamps(descriptor.n_ticks, descriptor.control_rate_hz)
         self._peak_motor_nm = 0.0
         self._peak_gearbox_nm = 0.0
@@ -155,43 +156,43 @@ class PlantNode(RigNode):
         # This tick and the ones already waiting: one DrivePlant.step over the run (bit for
         # bit the same as tick by tick), then each tick's messages in order.
         batch = [data, *take_queued(self._command_sub, limit=max(self._n_ticks - k0 - 1, 0))]
-        volts: list[float] = []
-        fault: str | None = None
-        for i, raw in enumerate(batch):
-            k = k0 + i
-            stamp_ns, v, _code, tick = decode_vector3_stamped(raw)
-            if tick != k or k >= self._n_ticks or stamp_ns != self._tick_ns[k]:
-                expected = self._tick_ns[k] if k < self._n_ticks else None
-                fault = (f"{rt.SPEED_COMMAND}: got tick {tick!r} stamped {stamp_ns} ns, "
-                         f"expected tick {k} of {self._n_ticks} at {expected} ns")
-                break
-            volts.append(v)
-        if volts:
-            self._step(k0, volts)
-        if fault is not None:
-            self.fault(fault)
+        stamps_ns, vectors = decode_vector3_stamped_run(batch)
+        # the run's ticks up to the first that is not the next one (z = k, stamped t_k)
+        expected_ns = self._tick_ns[k0:k0 + len(batch)]
+        n_ok = len(expected_ns)
+        bad = np.flatnonzero((vectors[:n_ok, 2] != np.arange(k0, k0 + n_ok))
+                             | (stamps_ns[:n_ok] != expected_ns))
+        if bad.size:
+            n_ok = int(bad[0])
+        if n_ok:
+            self._step(k0, np.ascontiguousarray(vectors[:n_ok, 0]))
+        if n_ok < len(batch):
+            k = k0 + n_ok
+            expected = int(self._tick_ns[k]) if k < self._n_ticks else None
+            self.fault(f"{rt.SPEED_COMMAND}: got tick {float(vectors[n_ok, 2])!r} stamped "
+                       f"{int(stamps_ns[n_ok])} ns, expected tick {k} of {self._n_ticks} at "
+                       f"{expected} ns")
 
-    def _step(self, k0: int, volts: list[float]) -> None:
+    def _step(self, k0: int, volts: npt.NDArray[np.float64]) -> None:
         """Ticks k0 … k0 + len(volts) − 1 through the plant, their outputs published."""
         assert self._plant is not None
         try:
-            out = self._plant.step(np.array(volts))
+            out = self._plant.step(volts)
         except Exception as err:
             self.fault(f"plant step at ticks {k0}…{k0 + len(volts) - 1} failed: "
                        f"{type(err).__name__}: {err}")
             return
         gear_nm = out.gearbox_torque_nm
         force = out.sensor_specific_force_mps2
+        sec, nanosec = (s[k0:k0 + len(volts)] for s in self._stamps)
+        joints = self._joint_encoder.encode_many(sec, nanosec, out.joint_angle_rad,
+                                                 out.joint_speed_radps, gear_nm)
+        truths = self._truth_encoder.encode_many(sec, nanosec, force[:, 0], force[:, 1],
+                                                 force[:, 2], 0.0, 0.0, out.joint_accel_radps2)
         publish_joint, publish_truth = self._joint_pub.publish, self._truth_pub.publish
-        encode_joint, encode_truth = self._encode_joint, self._encode_truth
-        stamps = self._stamps
-        for k, phi, phi_dot, gear, (fx, fy, fz), phi_dd in zip(
-                range(k0, k0 + len(volts)), out.joint_angle_rad.tolist(),
-                out.joint_speed_radps.tolist(), gear_nm.tolist(), force.tolist(),
-                out.joint_accel_radps2.tolist(), strict=True):
-            sec, nanosec = stamps[k]
-            publish_joint(encode_joint(sec, nanosec, phi, phi_dot, gear))
-            publish_truth(encode_truth(sec, nanosec, fx, fy, fz, 0.0, 0.0, phi_dd))
+        for joint, truth in zip(joints, truths, strict=True):  # tick by tick, as received
+            publish_joint(joint)
+            publish_truth(truth)
         self._peak_motor_nm = max(self._peak_motor_nm, float(np.max(np.abs(out.motor_torque_nm))))
         self._peak_gearbox_nm = max(self._peak_gearbox_nm, float(np.max(np.abs(gear_nm))))
         self._saturated_ticks += int(np.count_nonzero(out.torque_saturated))

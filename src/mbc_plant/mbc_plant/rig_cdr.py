@@ -15,6 +15,7 @@ order, each aligned to its own size relative to the end of that header.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +25,9 @@ from mbc_plant.sim_time import NS_PER_S
 ENCAPSULATION_BYTES = 4
 """The CDR encapsulation header before the fields (their alignment counts from its end)."""
 _CDR_LE = b"\x00\x01"
+_IMU_BEFORE_LINEAR_ACCELERATION = 4 + 9 + 3 + 9
+"""float64 of an Imu before linear_acceleration: orientation, its covariance, angular
+velocity, its covariance."""
 
 
 class CdrCodecError(ValueError):
@@ -71,7 +75,7 @@ def decode_accel_stamped(data: bytes) -> tuple[int, tuple[float, ...]]:
 
 def decode_imu_linear_acceleration(data: bytes) -> tuple[int, float, float, float]:
     """sensor_msgs/Imu: (stamp ns, linear_acceleration x, y, z)."""
-    stamp_ns, values = _doubles_after_header(data, 4 + 9 + 3 + 9 + 3)
+    stamp_ns, values = _doubles_after_header(data, _IMU_BEFORE_LINEAR_ACCELERATION + 3)
     return stamp_ns, values[-3], values[-2], values[-1]
 
 
@@ -80,22 +84,70 @@ def decode_imu_linear_accelerations(rows: npt.NDArray[np.uint8]
     """:func:`decode_imu_linear_acceleration` of n messages at once, ``rows`` (n × L) holding
     their bytes, all with the same frame_id length: (stamps ns, n × 3 accelerations), the
     same integers and float64 bits. CdrCodecError if the rows do not share that layout."""
+    return _doubles_after_header_rows(rows, skip=_IMU_BEFORE_LINEAR_ACCELERATION, count=3)
+
+
+def decode_vector3_stamped_run(messages: Sequence[bytes]
+                               ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """:func:`decode_vector3_stamped` of a run of messages: (stamps ns, n × 3 of x, y, z),
+    the same integers and float64 bits (and the same CdrCodecError for a message it
+    refuses)."""
+    return _doubles_after_header_run(messages, count=3)
+
+
+def decode_accel_stamped_run(messages: Sequence[bytes]
+                             ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """:func:`decode_accel_stamped` of a run of messages: (stamps ns, n × 6 of linear x, y,
+    z, angular x, y, z), the same integers and float64 bits (and the same CdrCodecError for a
+    message it refuses)."""
+    return _doubles_after_header_run(messages, count=6)
+
+
+def _doubles_after_header_run(messages: Sequence[bytes], *, count: int
+                              ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """_doubles_after_header of each message, as arrays: in a few numpy calls when the
+    messages share one layout (one length, frame_id length and encapsulation: a rig
+    stream), else message by message (the scalar decoder then names what it refuses)."""
+    n = len(messages)
+    if n and len(set(map(len, messages))) == 1:
+        rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(n, len(messages[0]))
+        try:
+            return _doubles_after_header_rows(rows, skip=0, count=count)
+        except CdrCodecError:
+            pass  # not one layout, or not the message: decoded one by one below
+    decoded = [_doubles_after_header(data, count) for data in messages]
+    stamps = np.array([stamp for stamp, _ in decoded], dtype=np.int64).reshape(n)
+    values = np.array([v for _, v in decoded], dtype=np.float64).reshape(n, count)
+    return stamps, values
+
+
+def _doubles_after_header_rows(rows: npt.NDArray[np.uint8], *, skip: int, count: int
+                               ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """_doubles_after_header's stamp and the ``count`` float64 after the first ``skip`` of
+    n messages at once, ``rows`` (n × L) holding their bytes; CdrCodecError unless every row
+    has the first's encapsulation (little endian) and frame_id length."""
     n, width = rows.shape
     if n == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 3), dtype=np.float64)
+        return np.zeros(0, dtype=np.int64), np.zeros((0, count), dtype=np.float64)
     first = bytes(rows[0])
     order = _order(first)
     _, end = _after_header(first, order)
-    at = -(-end // 8) * 8 + ENCAPSULATION_BYTES + 8 * (4 + 9 + 3 + 9)
-    if width < at + 24:
-        raise CdrCodecError(f"serialized messages of {width} bytes are too short for an Imu")
-    if (np.any(rows[:, :2] != np.frombuffer(_CDR_LE, dtype=np.uint8))
-            or np.any(rows[:, 12:16] != rows[0, 12:16])):
+    at = -(-end // 8) * 8 + ENCAPSULATION_BYTES + 8 * skip
+    if width < at + 8 * count:
+        raise CdrCodecError(f"serialized messages of {width} bytes are too short for "
+                            f"{count} float64 after {skip} after their header (need "
+                            f"{at + 8 * count})")
+    records = np.ascontiguousarray(rows).view(np.dtype({
+        "names": ["encapsulation", "sec", "nanosec", "frame_len", "values"],
+        "formats": ["<u2", "<i4", "<u4", "<u4", ("<f8", (count,))],
+        "offsets": [0, 4, 8, 12, at], "itemsize": width}))[:, 0]
+    if (np.any(records["encapsulation"] != records["encapsulation"][0])
+            or np.any(records["frame_len"] != records["frame_len"][0])):
         raise CdrCodecError("the messages differ in encapsulation or frame_id length")
-    sec = rows[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
-    nanosec = rows[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
-    accel: npt.NDArray[np.float64] = rows[:, at:at + 24].copy().view("<f8")
-    return sec * NS_PER_S + nanosec, accel
+    sec = records["sec"].astype(np.int64)
+    nanosec = records["nanosec"].astype(np.int64)
+    values: npt.NDArray[np.float64] = records["values"].astype(np.float64)
+    return sec * NS_PER_S + nanosec, values
 
 
 def decode_header_frame_id(data: bytes) -> str:
@@ -145,9 +197,11 @@ __all__ = [
     "ENCAPSULATION_BYTES",
     "CdrCodecError",
     "decode_accel_stamped",
+    "decode_accel_stamped_run",
     "decode_header_frame_id",
     "decode_imu_linear_acceleration",
     "decode_imu_linear_accelerations",
     "decode_joint_state",
     "decode_vector3_stamped",
+    "decode_vector3_stamped_run",
 ]

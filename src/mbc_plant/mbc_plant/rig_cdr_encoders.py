@@ -17,10 +17,14 @@ zeroed padding.
 from __future__ import annotations
 
 import copy
+import functools
+import re
 import struct
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.serialization import serialize_message
@@ -64,8 +68,34 @@ _STAMP = struct.Struct("<iI")
 _Slot = tuple[int, struct.Struct]
 
 
+_NUMPY_TYPES: dict[str, np.dtype[Any]] = {
+    "i": np.dtype("<i4"), "I": np.dtype("<u4"), "d": np.dtype("<f8")}
+"""numpy's type of each struct code a slot may hold (little endian, struct's standard sizes)."""
+
+
+def _slot_fields(slots: Sequence[_Slot]) -> list[tuple[int, np.dtype[Any]]]:
+    """(buffer offset, numpy type) of each value the slots hold, in order."""
+    fields = []
+    for at, packer in slots:
+        for count, code in re.findall(r"(\d*)([A-Za-z])", packer.format.lstrip("<")):
+            if code not in _NUMPY_TYPES:
+                raise CdrCodecError(f"CdrEncoder has no numpy type for struct code {code!r}")
+            for _ in range(int(count or 1)):
+                fields.append((at, _NUMPY_TYPES[code]))
+                at += _NUMPY_TYPES[code].itemsize
+    return fields
+
+
+@functools.lru_cache(maxsize=256)
+def _splitter(width: int, count: int) -> struct.Struct:
+    # One unpack cuts a buffer into `count` bytes objects in C (≈ 17 ns each, against
+    # ≈ 110 for a Python loop of slices); a sweep's runs have few distinct lengths.
+    return struct.Struct(f"{width}s" * count)
+
+
 class CdrEncoder:
-    """One message type with fixed strings and covariances: ``encode(*values)`` → bytes.
+    """One message type with fixed strings and covariances: ``encode(*values)`` → bytes,
+    ``encode_many(*columns)`` → the bytes of n messages.
 
     ``values`` are the stamp (sec, nanosec) followed by the numbers of ``slots`` in order.
     """
@@ -80,7 +110,56 @@ class CdrEncoder:
         self._widths = tuple(len(s.unpack(bytes(s.size))) for _, s in self._slots)
         self.encode: Callable[..., bytes] = self._build_encode()
         """The serialized message with these values (stamp sec, nanosec, then the slots')."""
+        fields = _slot_fields(self._slots)
+        width = len(self._template)
+        for at, t in fields:
+            if at + t.itemsize > width:
+                raise CdrCodecError(
+                    f"{type(template).__name__} encoder disagrees with rclpy's serializer: a "
+                    f"slot at byte {at} ends past the message's {width} bytes: fix its layout "
+                    "in rig_cdr_encoders.py")
+        # each message is one record of this type: the values at their offsets, the rest
+        # of its bytes the template's
+        self._row_type = np.dtype({"names": [f"v{i}" for i in range(len(fields))],
+                                   "formats": [t for _, t in fields],
+                                   "offsets": [at for at, _ in fields],
+                                   "itemsize": width})
+        self._row_fields = tuple((f"v{i}", t) for i, (_, t) in enumerate(fields))
+        self._template_row = np.frombuffer(self._template, dtype=np.uint8)
         self._self_check(template, setters)
+
+    @property
+    def column_types(self) -> tuple[np.dtype[Any], ...]:
+        """The field type of each value encode takes, in order (stamp sec int32, nanosec
+        uint32, then the slots'): columns of these types are written without a check."""
+        return tuple(t for _, t in self._row_fields)
+
+    def encode_many(self, *columns: npt.ArrayLike) -> tuple[bytes, ...]:
+        """``encode`` of n messages at once, each its own bytes: ``columns`` are what encode
+        takes (stamp sec, nanosec, then the slots' values), each an array of n values or one
+        value for all. The same bytes as encode for every value: floats are written bit for
+        bit (NaN payloads, -0.0, subnormals as given), integers must fit their field
+        (CdrCodecError otherwise, where encode raises struct.error). Columns already of the
+        field's type (int32 sec, uint32 nanosec: mbc_plant.sim_time.StampArrays) skip the
+        range check."""
+        if len(columns) != len(self._row_fields):
+            raise CdrCodecError(f"encode_many takes {len(self._row_fields)} columns, got "
+                                f"{len(columns)}")
+        arrays = [np.asarray(c) for c in columns]
+        if arrays[0].ndim != 1:
+            raise CdrCodecError("encode_many: the first column (stamp sec) must be an array "
+                                "of n values")
+        n = arrays[0].shape[0]
+        rows = np.empty(n, dtype=self._row_type)
+        rows.view(np.uint8).reshape(n, rows.itemsize)[:] = self._template_row
+        for (name, dtype), column in zip(self._row_fields, arrays, strict=True):
+            if column.ndim > 1 or (column.ndim == 1 and column.shape[0] != n):
+                raise CdrCodecError(f"encode_many: column {name} of shape {column.shape} for "
+                                    f"{n} messages")
+            if dtype.kind != "f" and column.dtype != dtype:
+                _check_fits(column, dtype, name)
+            rows[name] = column
+        return _splitter(rows.itemsize, n).unpack(rows.data)
 
     def _build_encode(self) -> Callable[..., bytes]:
         # Unrolled per layout: the generic loop over slots costs more than the packing.
@@ -148,6 +227,28 @@ class CdrEncoder:
                 f"{type(template).__name__} encoder disagrees with rclpy's serializer "
                 f"(got {got.hex()}, expected {expected.hex()}): fix its layout in "
                 "rig_cdr_encoders.py")
+        # encode_many against encode (just checked): the probe and a second message whose
+        # every value differs, so a column written to the wrong field or message shows
+        second = [v + 1 for v in probe]
+        many = self.encode_many(*(np.array(pair) for pair in zip(probe, second, strict=True)))
+        if many != (got, self.encode(*second)) or self.encode_many(
+                *(np.zeros(0, dtype=t) for _, t in self._row_fields)) != ():
+            raise CdrCodecError(f"{type(template).__name__} encoder: encode_many disagrees "
+                                "with encode: fix CdrEncoder.encode_many")
+
+
+def _check_fits(column: npt.NDArray[Any], dtype: np.dtype[Any], name: str) -> None:
+    """CdrCodecError unless every value of ``column`` is an integer ``dtype`` holds (numpy's
+    assignment would wrap or truncate it silently)."""
+    if column.size == 0:
+        return  # nothing to write (np.asarray([]) is float64)
+    if column.dtype.kind not in "iu":
+        raise CdrCodecError(f"encode_many: column {name} is {column.dtype}, not integers for "
+                            f"its {dtype} field")
+    info = np.iinfo(dtype)
+    if (column.min() < info.min or column.max() > info.max):
+        raise CdrCodecError(f"encode_many: column {name} has values outside {dtype} "
+                            f"[{info.min}, {info.max}]")
 
 
 def _set(path: str) -> Callable[[Any, Any], None]:

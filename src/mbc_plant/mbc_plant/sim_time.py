@@ -28,6 +28,11 @@ _CDR_LE = b"\x00\x01"
 _CDR_BE = b"\x00\x00"
 _STAMP_LE = struct.Struct("<iI")
 _STAMP_BE = struct.Struct(">iI")
+_NS_LIMIT = 2**31 * NS_PER_S  # the first stamp whose seconds an int32 cannot hold
+
+StampArrays = tuple[npt.NDArray[np.int32], npt.NDArray[np.uint32]]
+"""(sec, nanosec) of n stamps, builtin_interfaces/Time's integer types: what the encoders'
+``encode_many`` writes without a range check."""
 
 
 class SimTimeError(ValueError):
@@ -47,9 +52,16 @@ def tick_ns_table(n_ticks: int, control_rate_hz: float) -> list[int]:
     return list(_tick_ns_table(n_ticks, control_rate_hz))
 
 
-def tick_stamps(n_ticks: int, control_rate_hz: float) -> tuple[tuple[int, int], ...]:
-    """(sec, nanosec) of tick_ns(k) for k = 0 … n_ticks − 1: what the nodes write into the
-    stamps of a trial's tick messages (shared between trials of the same length)."""
+def tick_ns_array(n_ticks: int, control_rate_hz: float) -> npt.NDArray[np.int64]:
+    """tick_ns_table as a read-only int64 array (shared between trials of the same length):
+    what the nodes check each run of received ticks' stamps against."""
+    return _tick_ns_array(n_ticks, control_rate_hz)
+
+
+def tick_stamps(n_ticks: int, control_rate_hz: float) -> StampArrays:
+    """(sec, nanosec) of tick_ns(k) for k = 0 … n_ticks − 1, read-only arrays: what the nodes
+    write into the stamps of a trial's tick messages (shared between trials of the same
+    length)."""
     return _tick_stamps(n_ticks, control_rate_hz)
 
 
@@ -64,8 +76,18 @@ def _tick_ns_table(n_ticks: int, control_rate_hz: float) -> tuple[int, ...]:
 
 
 @functools.lru_cache(maxsize=8)
-def _tick_stamps(n_ticks: int, control_rate_hz: float) -> tuple[tuple[int, int], ...]:
-    return tuple(divmod(ns, NS_PER_S) for ns in _tick_ns_table(n_ticks, control_rate_hz))
+def _tick_ns_array(n_ticks: int, control_rate_hz: float) -> npt.NDArray[np.int64]:
+    ns = np.array(_tick_ns_table(n_ticks, control_rate_hz), dtype=np.int64).reshape(n_ticks)
+    ns.flags.writeable = False
+    return ns
+
+
+@functools.lru_cache(maxsize=8)
+def _tick_stamps(n_ticks: int, control_rate_hz: float) -> StampArrays:
+    sec, nanosec = split_ns_array(_tick_ns_array(n_ticks, control_rate_hz))
+    sec.flags.writeable = False
+    nanosec.flags.writeable = False
+    return sec, nanosec
 
 
 def _rate_ratio(control_rate_hz: float) -> tuple[int, int]:
@@ -102,18 +124,23 @@ def decimal_seconds_to_ns(text: str, *, name: str = "time") -> int:
     return int((value * NS_PER_S).to_integral_value(rounding=decimal.ROUND_HALF_EVEN))
 
 
-def stamps_of_seconds(t_s: npt.ArrayLike) -> list[tuple[int, int]]:
+def stamps_of_seconds(t_s: npt.ArrayLike) -> StampArrays:
     """(sec, nanosec) of seconds_to_ns for each time of an array (the G-Link's samples): the
-    same integers, rounded by numpy.rint on the same float64 products, in one call."""
+    same integers, rounded by numpy.rint on the same float64 products, in a few calls."""
     t = np.asarray(t_s, dtype=np.float64)
-    if not np.all(np.isfinite(t)):
-        raise SimTimeError(f"t_s has non-finite times {t[~np.isfinite(t)][:3]!r}: a stamp needs "
-                           "a finite time")
     ns = np.rint(t * 1e9)
-    if np.any(ns < 0):
-        raise SimTimeError(f"t_s has negative times {t[ns < 0][:3]!r}; simulated time starts "
-                           "at 0")
-    return [divmod(n, NS_PER_S) for n in ns.astype(np.int64).tolist()]
+    # NaN fails both comparisons, so this one test also refuses the non-finite times
+    ok = (ns >= 0) & (ns < _NS_LIMIT)
+    if not np.all(ok):
+        if not np.all(np.isfinite(t)):
+            raise SimTimeError(f"t_s has non-finite times {t[~np.isfinite(t)][:3]!r}: a stamp "
+                               "needs a finite time")
+        if np.any(ns < 0):
+            raise SimTimeError(f"t_s has negative times {t[ns < 0][:3]!r}; simulated time "
+                               "starts at 0")
+        raise SimTimeError(f"t_s has times {t[~ok][:3]!r} past what an int32 of seconds "
+                           "holds")
+    return split_ns_array(ns.astype(np.int64))
 
 
 def split_ns(ns: int) -> tuple[int, int]:
@@ -122,6 +149,17 @@ def split_ns(ns: int) -> tuple[int, int]:
         raise SimTimeError(f"stamp {ns} ns is negative; simulated time starts at 0")
     sec, nanosec = divmod(ns, NS_PER_S)
     return sec, nanosec
+
+
+def split_ns_array(ns: npt.ArrayLike) -> StampArrays:
+    """split_ns element-wise, as builtin_interfaces/Time's types (int32 sec, uint32 nanosec);
+    SimTimeError if a stamp is negative or its seconds do not fit an int32."""
+    ns_i = np.asarray(ns, dtype=np.int64)
+    if ns_i.size and (ns_i.min() < 0 or ns_i.max() >= _NS_LIMIT):
+        raise SimTimeError(f"stamps {ns_i[(ns_i < 0) | (ns_i >= _NS_LIMIT)][:3]!r} ns are "
+                           "outside 0 … 2³¹ s (builtin_interfaces/Time)")
+    sec, nanosec = np.divmod(ns_i, NS_PER_S)
+    return sec.astype(np.int32), nanosec.astype(np.uint32)
 
 
 def join_ns(sec: int, nanosec: int) -> int:

@@ -10,17 +10,17 @@ allows; this class writes them.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 from rclpy.publisher import Publisher
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_cdr_encoders import clock_encoder, joint_state_encoder, speed_command_encoder
+from mbc_plant.sim_time import StampArrays
 from mbc_profiles.core.command import CommandBlock
 
 
 class TickPublisher:
-    """``publish(block, stamps)``: every tick of a CommandBlock on the three tick topics."""
+    """``publish(block, stamps)``: every tick of a CommandBlock on the three tick topics,
+    each its own message (the block's messages encoded in one ``encode_many`` per topic)."""
 
     def __init__(self, *, clock: Publisher, command: Publisher, reference: Publisher) -> None:
         self._publishers = ((clock, rt.CLOCK), (command, rt.SPEED_COMMAND),
@@ -28,25 +28,27 @@ class TickPublisher:
         self._publish_clock = clock.publish
         self._publish_command = command.publish
         self._publish_reference = reference.publish
-        self._encode_clock = clock_encoder().encode
-        self._encode_command = speed_command_encoder(frame_id=rt.COMMAND_FRAME).encode
-        self._encode_reference = joint_state_encoder(
-            joint_name=rt.JOINT_NAME, fields=("position", "velocity")).encode
+        self._clock_encoder = clock_encoder()
+        self._command_encoder = speed_command_encoder(frame_id=rt.COMMAND_FRAME)
+        self._reference_encoder = joint_state_encoder(
+            joint_name=rt.JOINT_NAME, fields=("position", "velocity"))
 
-    def publish(self, block: CommandBlock, stamps: Sequence[tuple[int, int]]) -> None:
-        """Ticks block.tick[0] … block.tick[-1], each stamped stamps[k] (sec, nanosec)."""
+    def publish(self, block: CommandBlock, stamps: StampArrays) -> None:
+        """Ticks block.tick[0] … block.tick[-1], tick k stamped (sec[k], nanosec[k]) of
+        ``stamps`` (mbc_plant.sim_time.tick_stamps)."""
+        sec, nanosec = (s[block.tick] for s in stamps)
+        clocks = self._clock_encoder.encode_many(sec, nanosec)
+        commands = self._command_encoder.encode_many(sec, nanosec, block.volts_v,
+                                                     block.dac_code, block.tick)
+        references = self._reference_encoder.encode_many(sec, nanosec, block.theta_rad,
+                                                         block.omega_radps)
         # the hot loop of the whole graph: bound methods held in locals
         publish_clock, publish_command = self._publish_clock, self._publish_command
         publish_reference = self._publish_reference
-        encode_clock, encode_command = self._encode_clock, self._encode_command
-        encode_reference = self._encode_reference
-        for k, volts, code, theta, omega in zip(
-                block.tick.tolist(), block.volts_v.tolist(), block.dac_code.tolist(),
-                block.theta_rad.tolist(), block.omega_radps.tolist(), strict=True):
-            sec, nanosec = stamps[k]
-            publish_clock(encode_clock(sec, nanosec))
-            publish_command(encode_command(sec, nanosec, volts, float(code), float(k)))
-            publish_reference(encode_reference(sec, nanosec, theta, omega))
+        for clock, command, reference in zip(clocks, commands, references, strict=True):
+            publish_clock(clock)  # tick by tick, the three topics in this order
+            publish_command(command)
+            publish_reference(reference)
 
     def unmatched(self) -> list[str]:
         """Each tick topic with fewer matched subscriptions than rig_topics says it has."""
