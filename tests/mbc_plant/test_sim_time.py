@@ -22,6 +22,7 @@ from mbc_plant.sim_time import (
     tick_ns_array,
     tick_ns_table,
     tick_stamps,
+    ticks_in_sequence,
 )
 
 NS = 1_000_000_000
@@ -103,3 +104,33 @@ def test_stamping_then_converting_keeps_the_nanosecond(t_s: float) -> None:
     assert 0 <= nanosec < NS
     assert round(stamp_to_s(sec, nanosec) * 1e9) == round(t_s * 1e9)
 
+
+
+def _in_sequence_one_by_one(stamps: list[int], k0: int, table: list[int],
+                            numbers: list[float] | None) -> int:
+    """The nodes' rule message by message (what they did before runs were checked at once)."""
+    for i, stamp in enumerate(stamps):
+        k = k0 + i
+        if (numbers is not None and numbers[i] != k) or k >= len(table) or stamp != table[k]:
+            return i
+    return len(stamps)
+
+
+@given(st.integers(min_value=0, max_value=40), st.integers(min_value=0, max_value=45),
+       st.integers(min_value=0, max_value=12), st.booleans(), st.data())
+def test_ticks_in_sequence_is_the_message_by_message_rule(n_ticks: int, k0: int, n: int,
+                                                         numbered: bool,
+                                                         data: st.DataObject) -> None:
+    table = tick_ns_table(n_ticks, 617.0)
+    stamps = [table[k] if k < n_ticks else tick_ns(k, 617.0) for k in range(k0, k0 + n)]
+    numbers = [float(k) for k in range(k0, k0 + n)]
+    for i in data.draw(st.lists(st.integers(min_value=0, max_value=max(n - 1, 0)),
+                                max_size=2 if n else 0)):
+        if data.draw(st.booleans()):
+            stamps[i] += data.draw(st.sampled_from([-1, 1, 10**9]))
+        else:
+            numbers[i] = data.draw(st.sampled_from([float("nan"), numbers[i] + 1, -0.5]))
+    got = ticks_in_sequence(np.array(stamps, dtype=np.int64).reshape(n), k0,
+                            tick_ns_array(n_ticks, 617.0),
+                            np.array(numbers).reshape(n) if numbered else None)
+    assert got == _in_sequence_one_by_one(stamps, k0, table, numbers if numbered else None)

@@ -65,7 +65,7 @@ from mbc_plant.rig_node import (
 from mbc_plant.rig_reports import GLinkProgress
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import stamps_of_seconds, tick_ns_array
+from mbc_plant.sim_time import stamps_of_seconds, tick_ns_array, ticks_in_sequence
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 EXECUTABLE = Executable(
@@ -164,13 +164,8 @@ class GLinkNode(RigNode):
         # report is due (GLink and the filter are bit-identical for any blocking).
         batch = [data, *take_queued(self._truth_sub, limit=max(self._n_ticks - k0 - 1, 0))]
         stamps_ns, accel = decode_accel_stamped_run(batch)
-        # the run's ticks up to the first that is not stamped as the next one
-        expected_ns = self._tick_ns[k0:k0 + len(batch)]
-        n_ok = len(expected_ns)
-        bad = np.flatnonzero(stamps_ns[:n_ok] != expected_ns)
-        if bad.size:
-            n_ok = int(bad[0])
-        rows = accel[:n_ok, :3]  # the linear acceleration of each good tick
+        n_ok = ticks_in_sequence(stamps_ns, k0, self._tick_ns)
+        rows = accel[:n_ok, :3]  # the linear acceleration of each tick in sequence
         start = 0
         while start < n_ok and self.state is TrialState.RUNNING:
             k = k0 + start

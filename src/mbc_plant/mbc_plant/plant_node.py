@@ -49,7 +49,7 @@ from mbc_plant.rig_node import (
 from mbc_plant.rig_reports import PlantStatus
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import StampArrays, tick_ns_array, tick_stamps
+from mbc_plant.sim_time import StampArrays, tick_ns_array, tick_stamps, ticks_in_sequence
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 PlantKey = tuple[str, Rig, float | None, int, int]
@@ -157,13 +157,7 @@ class PlantNode(RigNode):
         # bit the same as tick by tick), then each tick's messages in order.
         batch = [data, *take_queued(self._command_sub, limit=max(self._n_ticks - k0 - 1, 0))]
         stamps_ns, vectors = decode_vector3_stamped_run(batch)
-        # the run's ticks up to the first that is not the next one (z = k, stamped t_k)
-        expected_ns = self._tick_ns[k0:k0 + len(batch)]
-        n_ok = len(expected_ns)
-        bad = np.flatnonzero((vectors[:n_ok, 2] != np.arange(k0, k0 + n_ok))
-                             | (stamps_ns[:n_ok] != expected_ns))
-        if bad.size:
-            n_ok = int(bad[0])
+        n_ok = ticks_in_sequence(stamps_ns, k0, self._tick_ns, numbers=vectors[:, 2])
         if n_ok:
             self._step(k0, np.ascontiguousarray(vectors[:n_ok, 0]))
         if n_ok < len(batch):

@@ -14,6 +14,7 @@ order, each aligned to its own size relative to the end of that header.
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Sequence
 
@@ -137,17 +138,23 @@ def _doubles_after_header_rows(rows: npt.NDArray[np.uint8], *, skip: int, count:
         raise CdrCodecError(f"serialized messages of {width} bytes are too short for "
                             f"{count} float64 after {skip} after their header (need "
                             f"{at + 8 * count})")
-    records = np.ascontiguousarray(rows).view(np.dtype({
-        "names": ["encapsulation", "sec", "nanosec", "frame_len", "values"],
-        "formats": ["<u2", "<i4", "<u4", "<u4", ("<f8", (count,))],
-        "offsets": [0, 4, 8, 12, at], "itemsize": width}))[:, 0]
-    if (np.any(records["encapsulation"] != records["encapsulation"][0])
-            or np.any(records["frame_len"] != records["frame_len"][0])):
+    records = np.ascontiguousarray(rows).view(_header_record(width, at, count))[:, 0]
+    encapsulation, frame_len = records["encapsulation"], records["frame_len"]
+    if (encapsulation != encapsulation[0]).any() or (frame_len != frame_len[0]).any():
         raise CdrCodecError("the messages differ in encapsulation or frame_id length")
     sec = records["sec"].astype(np.int64)
     nanosec = records["nanosec"].astype(np.int64)
     values: npt.NDArray[np.float64] = records["values"].astype(np.float64)
     return sec * NS_PER_S + nanosec, values
+
+
+@functools.lru_cache(maxsize=64)
+def _header_record(width: int, at: int, count: int) -> np.dtype[np.void]:
+    """A message of ``width`` bytes as a numpy record: its encapsulation, Header stamp and
+    frame_id length, and ``count`` float64 at byte ``at``."""
+    return np.dtype({"names": ["encapsulation", "sec", "nanosec", "frame_len", "values"],
+                     "formats": ["<u2", "<i4", "<u4", "<u4", ("<f8", (count,))],
+                     "offsets": [0, 4, 8, 12, at], "itemsize": width})
 
 
 def decode_header_frame_id(data: bytes) -> str:

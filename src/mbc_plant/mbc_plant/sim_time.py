@@ -90,6 +90,22 @@ def _tick_stamps(n_ticks: int, control_rate_hz: float) -> StampArrays:
     return sec, nanosec
 
 
+def ticks_in_sequence(stamps_ns: npt.NDArray[np.int64], k0: int,
+                      tick_ns: npt.NDArray[np.int64],
+                      numbers: npt.NDArray[np.float64] | None = None) -> int:
+    """How many of a run of received tick messages, from the first, are ticks k0, k0 + 1, …
+    of the trial whose ``tick_ns_array`` is ``tick_ns``: stamped t_k (and, given ``numbers``,
+    numbered k, as the speed command's z is), k < n_ticks. What a node steps before it
+    reports the first message out of sequence (the rest it does not look at)."""
+    expected = tick_ns[k0:k0 + len(stamps_ns)]
+    n = len(expected)  # ticks past the trial's last are out of sequence
+    wrong = stamps_ns[:n] != expected
+    if numbers is not None:
+        wrong |= numbers[:n] != np.arange(k0, k0 + n)
+    bad = np.flatnonzero(wrong)
+    return int(bad[0]) if bad.size else n
+
+
 def _rate_ratio(control_rate_hz: float) -> tuple[int, int]:
     if not (math.isfinite(control_rate_hz) and control_rate_hz > 0.0):
         raise SimTimeError(f"control_rate_hz = {control_rate_hz!r} must be finite and > 0")
