@@ -125,7 +125,7 @@ class CdrEncoder:
                                    "offsets": [at for at, _ in fields],
                                    "itemsize": width})
         self._row_fields = tuple((f"v{i}", t) for i, (_, t) in enumerate(fields))
-        self._template_row = np.frombuffer(self._template, dtype=np.uint8)
+        self._template_buffer = bytearray(self._template)
         self._self_check(template, setters)
 
     @property
@@ -150,8 +150,8 @@ class CdrEncoder:
             raise CdrCodecError("encode_many: the first column (stamp sec) must be an array "
                                 "of n values")
         n = arrays[0].shape[0]
-        rows = np.empty(n, dtype=self._row_type)
-        rows.view(np.uint8).reshape(n, rows.itemsize)[:] = self._template_row
+        buffer = self._template_buffer * n  # n templates, one C-level repeat
+        rows = np.frombuffer(buffer, dtype=self._row_type)
         for (name, dtype), column in zip(self._row_fields, arrays, strict=True):
             if column.ndim > 1 or (column.ndim == 1 and column.shape[0] != n):
                 raise CdrCodecError(f"encode_many: column {name} of shape {column.shape} for "
@@ -159,7 +159,7 @@ class CdrEncoder:
             if dtype.kind != "f" and column.dtype != dtype:
                 _check_fits(column, dtype, name)
             rows[name] = column
-        return _splitter(rows.itemsize, n).unpack(rows.data)
+        return _splitter(len(self._template), n).unpack(buffer)
 
     def _build_encode(self) -> Callable[..., bytes]:
         # Unrolled per layout: the generic loop over slots costs more than the packing.

@@ -145,18 +145,17 @@ def stamps_of_seconds(t_s: npt.ArrayLike) -> StampArrays:
     same integers, rounded by numpy.rint on the same float64 products, in a few calls."""
     t = np.asarray(t_s, dtype=np.float64)
     ns = np.rint(t * 1e9)
-    # NaN fails both comparisons, so this one test also refuses the non-finite times
-    ok = (ns >= 0) & (ns < _NS_LIMIT)
-    if not np.all(ok):
+    # a NaN makes min and max NaN, which fails both comparisons: one test for all
+    if ns.size and not (ns.min() >= 0 and ns.max() < _NS_LIMIT):
         if not np.all(np.isfinite(t)):
             raise SimTimeError(f"t_s has non-finite times {t[~np.isfinite(t)][:3]!r}: a stamp "
                                "needs a finite time")
         if np.any(ns < 0):
             raise SimTimeError(f"t_s has negative times {t[ns < 0][:3]!r}; simulated time "
                                "starts at 0")
-        raise SimTimeError(f"t_s has times {t[~ok][:3]!r} past what an int32 of seconds "
-                           "holds")
-    return split_ns_array(ns.astype(np.int64))
+        raise SimTimeError(f"t_s has times {t[ns >= _NS_LIMIT][:3]!r} past what an int32 of "
+                           "seconds holds")
+    return _split_ns_array(ns.astype(np.int64))
 
 
 def split_ns(ns: int) -> tuple[int, int]:
@@ -174,7 +173,12 @@ def split_ns_array(ns: npt.ArrayLike) -> StampArrays:
     if ns_i.size and (ns_i.min() < 0 or ns_i.max() >= _NS_LIMIT):
         raise SimTimeError(f"stamps {ns_i[(ns_i < 0) | (ns_i >= _NS_LIMIT)][:3]!r} ns are "
                            "outside 0 … 2³¹ s (builtin_interfaces/Time)")
-    sec, nanosec = np.divmod(ns_i, NS_PER_S)
+    return _split_ns_array(ns_i)
+
+
+def _split_ns_array(ns: npt.NDArray[np.int64]) -> StampArrays:
+    """split_ns_array of stamps already known to be in its range."""
+    sec, nanosec = np.divmod(ns, NS_PER_S)
     return sec.astype(np.int32), nanosec.astype(np.uint32)
 
 
