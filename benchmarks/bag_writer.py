@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
@@ -55,6 +56,9 @@ from mbc_plant import rig_topics as rt
 from mbc_profiles.sweep.graph import run_graph_sweep
 
 REPETITIONS = 5
+BATCH_MESSAGES = 350
+"""Messages a write_batch call gets: about what the recorder hands over at each progress
+(50 ticks × ≈ 7 recorded messages)."""
 
 Encode = Callable[..., bytes]
 
@@ -140,12 +144,16 @@ def write_rig(messages: Sequence[Recorded], bag_dir: Path, definitions: MessageD
         for topic in _topics(messages):
             spec = rt.topic_spec(topic)
             bag.add_topic(topic, spec.type_name, qos=spec.qos())
-        if not encode:
-            bag.write_many((m.topic, m.cdr, m.log_time_ns) for m in messages)
-            return
-        encoders = {topic: encoder_of(topic, m.message) for topic, m in _topics(messages).items()}
-        bag.write_many((m.topic, encoders[m.topic][0](*encoders[m.topic][1](m.message)),
-                        m.log_time_ns) for m in messages)
+        table = tuple(_topics(messages))
+        rank = {topic: k for k, topic in enumerate(table)}
+        encoders = {topic: encoder_of(topic, m.message)
+                    for topic, m in _topics(messages).items()} if encode else {}
+        for start in range(0, len(messages), BATCH_MESSAGES):
+            batch = messages[start:start + BATCH_MESSAGES]
+            data = [m.cdr for m in batch] if not encode else [
+                encoders[m.topic][0](*encoders[m.topic][1](m.message)) for m in batch]
+            bag.write_batch(table, np.array([rank[m.topic] for m in batch]),
+                            np.array([m.log_time_ns for m in batch], dtype=np.int64), data)
 
 
 def write_mcap_ros2(messages: Sequence[Recorded], path: Path,

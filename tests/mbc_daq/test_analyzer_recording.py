@@ -18,18 +18,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu
 
-from mbc_daq.analyzer_node import LAYOUT, AnalyzerNode
+from mbc_daq.analyzer_node import LAYOUT, AnalyzerNode, imu_bending_samples
 from mbc_daq.bag import bag_is_complete, iter_bag_messages
 from mbc_daq.core.analysis import residual_rms
 from mbc_plant import rig_topics as rt
 from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.arm_model import arm_to_json
+from mbc_plant.rig_cdr import CdrCodecError, decode_imu_linear_acceleration
 from mbc_plant.rig_cdr_encoders import (
     clock_encoder,
     imu_encoder,
@@ -315,3 +319,39 @@ def test_misstamped_messages_fault_the_trial(recorder: Recorder) -> None:
     assert run.faults[0] == (f"{rt.GLINK_IMU}: sample 50 stamped {imu[49].log_time_ns} ns is "
                              f"not after the previous one ({imu[49].log_time_ns} ns)")
     assert run.result is None
+
+
+def _imu(frame_id: str) -> Callable[..., bytes]:
+    template = Imu()
+    template.header.frame_id = frame_id
+    return imu_encoder(template).encode
+
+
+_IMU_ENCODERS = {frame: _imu(frame) for frame in ("", "g", rt.GLINK_FRAME)}
+_samples = st.lists(st.tuples(
+    st.sampled_from(sorted(_IMU_ENCODERS)), st.integers(-(1 << 31), (1 << 31) - 1),
+    st.integers(0, NS_PER_S - 1), st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans()), max_size=8)
+
+
+@settings(max_examples=200, deadline=None)
+@given(samples=_samples, same_frame=st.booleans())
+def test_imu_bending_samples_is_the_scalar_decoder_with_its_first_error(
+        samples: list[tuple[str, int, int, float, bool]], same_frame: bool) -> None:
+    """Runs of one length (array decode) and of mixed frame_ids, NaN/inf/-0.0 values,
+    negative and largest stamps, and messages cut short (the scalar's error, first one)."""
+    messages = []
+    for frame, sec, nanosec, x, cut in samples:
+        data = _IMU_ENCODERS[rt.GLINK_FRAME if same_frame else frame](sec, nanosec, x, 1.0, 2.0)
+        messages.append(data[:30] if cut else data)
+    try:
+        expected = [decode_imu_linear_acceleration(m)[:2] for m in messages]
+    except CdrCodecError as err:
+        with pytest.raises(CdrCodecError) as info:
+            imu_bending_samples(messages)
+        assert str(info.value) == str(err)
+        return
+    stamps, values = imu_bending_samples(messages)
+    assert stamps.dtype == np.int64 and stamps.tolist() == [ns for ns, _ in expected]
+    assert values.dtype == np.float64
+    assert values.tobytes() == np.array([x for _, x in expected], dtype=np.float64).tobytes()

@@ -9,6 +9,7 @@ import struct
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -102,14 +103,28 @@ _op = st.one_of(
 
 
 def _assert_same_as_library(ops: list[tuple[Any, ...]], compression: Compression,
-                            chunk_size: int) -> None:
+                            chunk_size: int, batch: int = 1) -> None:
+    """Our writer given the messages one by one (batch 1), or consecutive messages in
+    batches of up to ``batch`` (add_messages), writes the library's bytes."""
     ours, theirs = io.BytesIO(), io.BytesIO()
     mine = McapFileWriter(ours, profile="ros2", library="test", chunk_size_bytes=chunk_size,
                           compression=compression)
     library = _library_writer(theirs, chunk_size=chunk_size, compression=compression)
     library.start(profile="ros2", library="test")
     n_schemas = n_channels = 0
+    waiting: list[tuple[int, int, int, int, bytes]] = []
+
+    def add_waiting() -> None:
+        if waiting:
+            columns = list(zip(*waiting, strict=True))
+            mine.add_messages(np.array(columns[0]), np.array(columns[1], dtype=np.uint64),
+                              np.array(columns[2], dtype=np.uint64), np.array(columns[3]),
+                              list(columns[4]))
+            waiting.clear()
+
     for op in ops:
+        if op[0] != "message" or len(waiting) == batch:
+            add_waiting()
         if op[0] == "schema":
             n_schemas += 1
             assert mine.add_schema(name=op[1], encoding="ros2msg", data=op[2]) == \
@@ -125,34 +140,42 @@ def _assert_same_as_library(ops: list[tuple[Any, ...]], compression: Compression
         elif n_channels:
             _, channel, log_ns, pub_ns, sequence, data = op
             channel_id = 1 + channel % n_channels
-            mine.add_message(channel_id, log_ns, pub_ns, sequence, data)
+            if batch == 1:
+                mine.add_message(channel_id, log_ns, pub_ns, sequence, data)
+            else:
+                waiting.append((channel_id, log_ns, pub_ns, sequence, data))
             library.add_message(channel_id, log_ns, data, pub_ns, sequence)
+    add_waiting()
     mine.finish()
     library.finish()  # type: ignore[no-untyped-call,unused-ignore]
     assert ours.getvalue() == theirs.getvalue()
 
 
-@settings(max_examples=60, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow])
 @given(ops=st.lists(_op, max_size=120), compression=st.sampled_from(["zstd", "lz4", "none"]),
-       chunk_size=st.integers(1, 6000))
+       chunk_size=st.integers(1, 6000), batch=st.sampled_from([1, 2, 7, 1000]))
 def test_mcap_file_writer_writes_what_the_mcap_library_writes(
-        ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int) -> None:
+        ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
+        batch: int) -> None:
     """Random interleavings of schemas, channels, messages (any log time order, channels
-    with and without messages, several chunks) and metadata records."""
-    _assert_same_as_library(ops, compression, chunk_size)
+    with and without messages, several chunks, one chunk closing several times within a
+    batch) and metadata records, the messages one by one or in batches."""
+    _assert_same_as_library(ops, compression, chunk_size, batch)
 
 
 @pytest.mark.parametrize("compression", ["zstd", "none"])
 @pytest.mark.parametrize("last", ["message", "channel"])
+@pytest.mark.parametrize("batch", [1, 3, 7])
 def test_a_chunk_exactly_at_the_size_limit_stays_open_as_in_the_library(
-        compression: Compression, last: str) -> None:
+        compression: Compression, last: str, batch: int) -> None:
     # channel records: 9 + 2 + 2 + (4 + 2) + (4 + 3) + 4 = 30 bytes; message records 100 bytes
     messages = [("message", 0, 10 * k, 10 * k, k, bytes(69)) for k in range(7)]
     ops: list[tuple[Any, ...]] = [("channel", "/a", {}), *messages[:3]]
     if last == "channel":  # the record that reaches the limit is a channel, not a message
         ops.append(("channel", "/b", {}))
     _assert_same_as_library([*ops, *messages[3:]], compression,
-                            chunk_size=30 + 3 * 100 + (30 if last == "channel" else 0))
+                            chunk_size=30 + 3 * 100 + (30 if last == "channel" else 0),
+                            batch=batch)
 
 
 _message_op = st.tuples(st.integers(0, 3), st.integers(0, 50), st.binary(max_size=40))

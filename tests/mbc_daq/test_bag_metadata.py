@@ -173,6 +173,38 @@ def test_yaml_emitter_quotes_what_needs_quoting(tree: Any) -> None:
     assert yaml.safe_load(dump_yaml(tree)) == tree
 
 
+_long_text = st.lists(st.sampled_from(["word", " ", "\"", "\\", "\n", "é", "{", ": "]),
+                      min_size=100, max_size=400).map("".join)
+_text = st.one_of(utf8_text(max_size=20), _long_text)
+_metadata = st.builds(
+    BagMetadata,
+    duration_ns=st.integers(0, 2**63 - 1), starting_time_ns=st.integers(0, 2**63 - 1),
+    message_count=st.integers(0, 2**40),
+    topics=st.lists(st.builds(
+        TopicInfo, name=_text, type=_text, type_description_hash=_text,
+        offered_qos_profiles=st.lists(st.builds(
+            QosDescription, depth=st.integers(0, 2**64 - 1),
+            deadline_ns=st.integers(0, 2**40)), max_size=2).map(tuple),
+        message_count=st.integers(0, 2**40)), max_size=3).map(tuple),
+    relative_file_paths=st.lists(_text, max_size=2).map(tuple),
+    files=st.lists(st.builds(FileInfo, path=_text, starting_time_ns=st.integers(0, 2**63),
+                             duration_ns=st.integers(0, 2**63),
+                             message_count=st.integers(0, 2**40)), max_size=2).map(tuple),
+    custom_data=st.dictionaries(_text, _text, max_size=4),
+    compression_format=_text, ros_distro=_text)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_metadata)
+def test_metadata_yaml_is_the_whole_document_emitted(metadata: BagMetadata) -> None:
+    """metadata.yaml is the MCAP record's mapping indented under its key: the text the
+    emitter gives for the whole document, for any strings (line breaks, quotes, escapes,
+    non-ASCII, empty, long lines, keys that need quoting or a complex key)."""
+    assert metadata.to_yaml() == dump_yaml(
+        {"rosbag2_bagfile_information": metadata.to_dict()}) + "\n"
+    assert metadata.serialized_metadata() == dump_yaml(metadata.to_dict())
+
+
 @pytest.mark.parametrize("name, expected", [
     ("metadata.yaml", True), ("trial_0.mcap", True), (".metadata.yaml.1234.tmp", True),
     ("notes.txt", False), ("metadata.yml", False), (".metadata.yaml.1234", False),

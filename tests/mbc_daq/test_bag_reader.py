@@ -12,7 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
 from mbc_daq.bag import (
@@ -76,9 +76,10 @@ def test_killed_writer_leaves_a_recognisably_incomplete_bag(tmp_path: Path) -> N
         read_bag_metadata(bag_dir)
     salvaged = list(iter_bag_messages(bag_dir, require_complete=False))
     assert 0 < len(salvaged) < 3000
-    expected = [serialize_message(Float64MultiArray(data=[float(k)]))
-                for k in range(len(salvaged))]
-    assert [m.cdr_bytes for m in salvaged] == expected
+    # decoded, not compared as bytes: rclpy's serializer leaves the alignment padding
+    # uninitialised, so the writer process's bytes need not be this process's
+    assert [list(deserialize_message(m.cdr_bytes, Float64MultiArray).data)
+            for m in salvaged] == [[float(k)] for k in range(len(salvaged))]
     assert [m.log_time_ns for m in salvaged] == [k * 1000 for k in range(len(salvaged))]
 
 

@@ -6,9 +6,11 @@ implementation), mcap + mcap_ros2 (their own MCAP parser and ros2msg schema pars
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
@@ -188,7 +190,11 @@ def test_writer_rejects_misuse_with_specific_errors(tmp_path: Path) -> None:
         bag.add_topic("/z", F64_ARRAY, qos=qos_profile(depth=1))
 
 
-def test_write_many_records_what_write_records(recorded: Recorded, tmp_path: Path) -> None:
+@pytest.mark.parametrize("cuts", [(), (1, 2, 900), (333, 334, 2000)])
+def test_write_batch_records_what_write_records(recorded: Recorded, tmp_path: Path,
+                                                cuts: tuple[int, ...]) -> None:
+    """Columns in batches (of one message, several, the whole trial; a topic table in its
+    own order, with a topic the batch does not use) give write()'s bag byte for byte."""
     bag_dir = tmp_path / "trial_m1_rz1"  # same name: same file names inside the MCAP
     with Rosbag2McapWriter(bag_dir, chunk_size_bytes=16 * 1024,
                            custom_data=recorded.custom_data) as bag:
@@ -199,24 +205,36 @@ def test_write_many_records_what_write_records(recorded: Recorded, tmp_path: Pat
         bag.add_topic("/profile/command", F64_ARRAY, qos=qos_reliable)
         bag.add_topic("/plant/joint_states", JOINT_STATE, qos=[qos_reliable, qos_reliable])
         bag.add_topic("/glink/imu", IMU, qos=QosDescription(depth=50))
-        half = len(recorded.sent) // 2
-        bag.write_many((s.topic, s.data, s.log_time_ns) for s in recorded.sent[:half])
-        bag.write_many([(s.topic, memoryview(s.data), s.log_time_ns)
-                        for s in recorded.sent[half:]])
+        table = ("/glink/imu", "/not/used", "/plant/joint_states", "/clock",
+                 "/profile/command")
+        bounds = [0, *cuts, len(recorded.sent)]
+        for start, stop in itertools.pairwise(bounds):
+            sent = recorded.sent[start:stop]
+            bag.write_batch(table, np.array([table.index(s.topic) for s in sent]),
+                            np.array([s.log_time_ns for s in sent], dtype=np.int64),
+                            [s.data for s in sent])
     for name in ("trial_m1_rz1_0.mcap", "metadata.yaml"):
         assert (bag_dir / name).read_bytes() == (recorded.bag_dir / name).read_bytes(), name
 
 
-def test_write_many_stops_at_the_first_invalid_message(tmp_path: Path) -> None:
+def test_write_batch_stops_at_the_first_invalid_message(tmp_path: Path) -> None:
     data = serialize_message(Float64MultiArray(data=[1.0]))
     bag = Rosbag2McapWriter(tmp_path / "many", compression="none")
     bag.add_topic("/x", F64_ARRAY, qos=QosDescription())
+    topics = ("/x", "/nope")
     with pytest.raises(UnknownTopicError, match="/nope"):
-        bag.write_many([("/x", data, 1), ("/nope", data, 2), ("/x", data, 3)])
+        bag.write_batch(topics, [0, 1, 0], [1, 2, 3], [data] * 3)
     for bad_time in (-1, 1 << 63, 1.5):
         with pytest.raises(InvalidTimestampError):
-            bag.write_many([("/x", data, 4), ("/x", data, bad_time)])  # type: ignore[list-item]
-    bag.write_many([("/x", data, True)])  # an int-like time, as write() accepts
+            bag.write_batch(topics, [0, 0, 1], [4, bad_time, 5], [data] * 3)
+    with pytest.raises(UnknownTopicError):  # the unknown topic comes first
+        bag.write_batch(topics, [1, 0], [6, -1], [data] * 2)
+    bag.write_batch(topics, [0], [True], [data])  # an int-like time, as write() accepts
+    bag.write_batch(topics, [], [], [])
+    with pytest.raises(IndexError):
+        bag.write_batch(topics, [2], [7], [data])
+    with pytest.raises(ValueError, match="2 messages"):
+        bag.write_batch(topics, [0], [7, 8], [data, data])
     assert bag.close().message_count == 5
     assert [m.log_time_ns for m in iter_bag_messages(tmp_path / "many")] == [1, 1, 4, 4, 4]
 

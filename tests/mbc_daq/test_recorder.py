@@ -12,15 +12,17 @@ from __future__ import annotations
 import itertools
 import random
 import struct
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+import numpy.typing as npt
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mbc_daq.core.recorder import (
     WATERMARK_MARGIN_NS,
-    BagMessage,
     ProgressMark,
     RecordingError,
     StreamLayout,
@@ -37,15 +39,22 @@ RANK = {topic: rank for rank, topic in enumerate(LAYOUT.topics)}
 NS_PER_S = 1_000_000_000
 DESCRIPTOR = b"descriptor"
 _STAMP = struct.Struct("<q")
+BagMessage = tuple[str, bytes, int]
+"""(topic, bytes, log time ns): one message the recorder wrote."""
 
 
 def _stamp_ns(data: bytes) -> int:
     return int(_STAMP.unpack_from(data)[0])
 
 
-def _first_sample(data: bytes) -> tuple[int, float, float, float]:
-    ns = _stamp_ns(data)
-    return ns, float(ns % 997), 0.0, 0.0
+def _stamps_ns(messages: Sequence[bytes]) -> npt.NDArray[np.int64]:
+    return np.array([_stamp_ns(m) for m in messages], dtype=np.int64)
+
+
+def _first_samples(messages: Sequence[bytes]
+                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    ns = _stamps_ns(messages)
+    return ns, (ns % 997).astype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -137,9 +146,20 @@ def new_recorder(trial: Trial, log: Log) -> TrialRecorder:
 
     recorder = TrialRecorder(
         layout=LAYOUT, tick_ns=trial.tick_ns, progress_every_ticks=trial.every,
-        descriptor_cdr=DESCRIPTOR, stamp_ns=_stamp_ns, first_sample=_first_sample,
-        write=log.batches.append, report=report, complete=complete)
+        descriptor_cdr=DESCRIPTOR, stamps_ns=_stamps_ns, first_samples=_first_samples,
+        write=_rows(log.batches.append), report=report, complete=complete)
     return recorder
+
+
+def _rows(write: Callable[[list[BagMessage]], None]
+          ) -> Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64], list[bytes]], None]:
+    """The recorder's columns (ranks, log times, bytes) as (topic, bytes, log time) rows."""
+    def columns(ranks: npt.NDArray[np.int64], log_time_ns: npt.NDArray[np.int64],
+                data: list[bytes]) -> None:
+        assert len(ranks) == len(log_time_ns) == len(data)
+        write([(LAYOUT.topics[rank], d, ns)
+               for rank, ns, d in zip(ranks.tolist(), log_time_ns.tolist(), data, strict=True)])
+    return columns
 
 
 def record(trial: Trial, arrival: list[list[Message]]) -> tuple[TrialRecorder, Log]:
@@ -313,8 +333,8 @@ def test_a_write_error_becomes_a_recording_error_naming_the_topic() -> None:
 
     recorder = TrialRecorder(
         layout=LAYOUT, tick_ns=trial.tick_ns, progress_every_ticks=trial.every,
-        descriptor_cdr=DESCRIPTOR, stamp_ns=_stamp_ns, first_sample=_first_sample,
-        write=full, report=lambda: None, complete=lambda: None)
+        descriptor_cdr=DESCRIPTOR, stamps_ns=_stamps_ns, first_samples=_first_samples,
+        write=_rows(full), report=lambda: None, complete=lambda: None)
     with pytest.raises(RecordingError, match=r"^\w+: OSError: No space left on device$"):
         for run in _lock_step(trial):
             deliver(recorder, run)
@@ -326,3 +346,68 @@ def test_a_progress_outside_the_trial_is_an_error() -> None:
     recorder, _ = record(trial, [])
     with pytest.raises(RecordingError, match=r"^progress: tick 20 outside the trial's 20"):
         recorder.receive_progress(ProgressMark(tick=20, n_samples=0, final=False), b"")
+
+
+@dataclass
+class Outcome:
+    """What a recorder did with an arrival, up to its end or its first fault."""
+
+    written: list[BagMessage]
+    reports: list[tuple[int, int]]
+    """(reported tick, messages written) of each report."""
+    taken: int
+    """Messages taken, the one at fault included."""
+    error: str | None
+
+
+def outcome(trial: Trial, arrival: list[list[Message]]) -> Outcome:
+    log = Log()
+    recorder = new_recorder(trial, log)
+    taken = 0
+    error = None
+    for run in arrival:
+        try:
+            handled = deliver(recorder, run)
+        except RecordingError as err:
+            taken += err.handled
+            error = err.reason
+            break
+        taken += handled
+        if handled < len(run):  # the rest came after the trial completed
+            break
+    return Outcome([m for b in log.batches for m in b], [(t, w) for _, t, w in log.reports],
+                   taken, error)
+
+
+def _spoil(trial: Trial, topic: str, at: int, how: str) -> None:
+    """One message of a stream made wrong: unreadable, misstamped, or one message too many
+    (a tick topic: stamped as the tick after the last)."""
+    stream = trial.streams[topic]
+    if how == "extra":
+        last = stream[-1]
+        stream.append(Message(topic, last.index + 1, last.log_time_ns + 1,
+                              _STAMP.pack(last.log_time_ns + 1)))
+        return
+    m = stream[at % len(stream)]
+    data = b"bad" if how == "unreadable" else _STAMP.pack(
+        stream[at % len(stream) - 1].log_time_ns if at % len(stream) else -5) + m.data[8:]
+    stream[at % len(stream)] = Message(topic, m.index, m.log_time_ns, data)
+
+
+@settings(max_examples=150, deadline=None)
+@given(trial=trials, seed=st.integers(0, 2**32 - 1), max_run=st.integers(2, 40),
+       topic=st.sampled_from([*TICKS, *SAMPLES]), at=st.integers(0, 10_000),
+       how=st.sampled_from(["none", "unreadable", "misstamped", "extra"]))
+def test_a_run_is_taken_as_its_messages_one_by_one(trial: Trial, seed: int, max_run: int,
+                                                   topic: str, at: int, how: str) -> None:
+    """Runs give what one message per call gives: the same writes and reports, and for a
+    message at fault (unreadable, misstamped, a tick too many) the same error after the same
+    messages; a message after the end is not taken."""
+    if how != "none" and not (how == "extra" and topic in SAMPLES):
+        _spoil(trial, topic, at, how)
+    arrival = interleave(trial, random.Random(seed), max_run=max_run)
+    in_runs = outcome(trial, arrival)
+    one_by_one = outcome(trial, [[m] for m in _flat(arrival)])
+    assert in_runs == one_by_one
+    if how == "none" or (how == "extra" and topic in SAMPLES):
+        assert in_runs.error is None and in_runs.written == trial.bag_order()

@@ -1,15 +1,20 @@
 """mbc_plant.sim_time, the one time conversion: hand cases, and the array and cached forms give
-exactly the scalar rule's stamps."""
+exactly the scalar rule's stamps (and the run stamp reader the scalar reader's)."""
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mbc_plant.sim_time import (
+    NS_PER_S,
     SimTimeError,
+    cdr_stamp_ns,
+    cdr_stamps_ns,
     decimal_seconds_to_ns,
     seconds_to_ns,
     split_ns,
@@ -77,3 +82,52 @@ def test_stamping_then_converting_keeps_the_nanosecond(t_s: float) -> None:
     assert 0 <= nanosec < NS
     assert round(stamp_to_s(sec, nanosec) * 1e9) == round(t_s * 1e9)
 
+
+
+_cdr_message = st.one_of(
+    # a stamped message: encapsulation (mostly little-endian), sec, nanosec, then a body
+    st.builds(lambda head, sec, nanosec, body, big: head + struct.pack(
+        ">iI" if big else "<iI", sec, nanosec) + body,
+        st.sampled_from([b"\x00\x01\x00\x00", b"\x00\x01\x00\x00", b"\x00\x00\x00\x00",
+                         b"\x00\x07\x00\x00"]),
+        st.integers(-(1 << 31), (1 << 31) - 1), st.integers(0, (1 << 32) - 1),
+        st.binary(max_size=40), st.booleans()),
+    st.binary(max_size=14),  # short or arbitrary bytes
+)
+
+
+def _scalar_stamps(messages: list[bytes]) -> list[int] | str:
+    try:
+        return [cdr_stamp_ns(m) for m in messages]
+    except SimTimeError as err:
+        return str(err)
+
+
+@settings(max_examples=300)
+@given(messages=st.lists(_cdr_message, max_size=12), same_length=st.booleans())
+def test_cdr_stamps_ns_is_the_scalar_reader_with_its_first_error(messages: list[bytes],
+                                                                  same_length: bool) -> None:
+    """Runs of one length (the rig's fixed layouts) or of mixed lengths, empty and single,
+    negative and largest stamps, big-endian and bad encapsulations, messages too short."""
+    if same_length and messages:
+        width = max(len(m) for m in messages)
+        messages = [m.ljust(width, b"\x05") for m in messages]
+    expected = _scalar_stamps(messages)
+    if isinstance(expected, str):
+        with pytest.raises(SimTimeError) as info:
+            cdr_stamps_ns(messages)
+        assert str(info.value) == expected
+    else:
+        got = cdr_stamps_ns(messages)
+        assert got.dtype == np.int64 and got.tolist() == expected
+
+
+def test_cdr_stamps_ns_hand_cases() -> None:
+    le = b"\x00\x01\x00\x00"
+    extremes = [le + struct.pack("<iI", -(1 << 31), 0), le + struct.pack("<iI", (1 << 31) - 1,
+                                                                          (1 << 32) - 1)]
+    assert cdr_stamps_ns(extremes).tolist() == [-(1 << 31) * NS_PER_S,
+                                                ((1 << 31) - 1) * NS_PER_S + (1 << 32) - 1]
+    assert cdr_stamps_ns([]).shape == (0,)
+    with pytest.raises(SimTimeError, match="too short to hold a stamp"):
+        cdr_stamps_ns([*extremes, le])

@@ -26,12 +26,15 @@ server name the node that went silent if a trial stalls.
 
 from __future__ import annotations
 
+import functools
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.serialization import deserialize_message
@@ -42,7 +45,11 @@ from mbc_daq.bag.writer import COMPRESSIONS
 from mbc_daq.core.recorder import ProgressMark, RecordingError, StreamLayout, TrialRecorder
 from mbc_daq.offline.descriptor import live_custom_data
 from mbc_plant import rig_topics as rt
-from mbc_plant.rig_cdr import decode_imu_linear_acceleration
+from mbc_plant.rig_cdr import (
+    CdrCodecError,
+    decode_imu_linear_acceleration,
+    decode_imu_linear_accelerations,
+)
 from mbc_plant.rig_node import (
     RIG_NODE_PARAMETERS,
     Endpoint,
@@ -61,7 +68,7 @@ from mbc_plant.rig_reports import (
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_params import ParamSpec
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import cdr_stamp_ns, tick_ns_table
+from mbc_plant.sim_time import cdr_stamps_ns, tick_ns_table
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 TOPICS = tuple(spec.name for spec in rt.RECORDED_TOPICS)
@@ -72,6 +79,26 @@ LAYOUT = StreamLayout(
     progress=rt.GLINK_PROGRESS, status=rt.PLANT_STATUS)
 """The rig's recorded topics in their recorder roles (the first sample topic: the RMS axis)."""
 _RUNNING = TrialState.RUNNING
+
+
+def imu_bending_samples(messages: Sequence[bytes]
+                        ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """(stamps ns, linear_acceleration.x) of a run of /glink/imu messages: the recorder's
+    first-sample reader. One array decode when the run shares one length (the G-Link's
+    fixed frame_id), else, or when that refuses the run, message by message (the error of
+    the first message it refuses, as the recorder expects)."""
+    n = len(messages)
+    if n and len({len(m) for m in messages}) == 1:
+        rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(n, -1)
+        try:
+            stamps, accel = decode_imu_linear_accelerations(rows)
+        except CdrCodecError:
+            pass
+        else:
+            return stamps, accel[:, 0].copy()
+    decoded = [decode_imu_linear_acceleration(m)[:2] for m in messages]
+    return (np.array([ns for ns, _ in decoded], dtype=np.int64),
+            np.array([x for _, x in decoded], dtype=np.float64))
 
 COMPRESSION = ParamSpec(
     name="compression", default="zstd", choices=COMPRESSIONS, read_only=True,
@@ -168,8 +195,9 @@ class AnalyzerNode(RigNode):
         recorder = TrialRecorder(
             layout=LAYOUT, tick_ns=tick_ns_table(descriptor.n_ticks, descriptor.control_rate_hz),
             progress_every_ticks=descriptor.progress_every_ticks, descriptor_cdr=cdr_bytes,
-            stamp_ns=cdr_stamp_ns, first_sample=decode_imu_linear_acceleration,
-            write=writer.write_many, report=self._publish_progress, complete=self._finish)
+            stamps_ns=cdr_stamps_ns, first_samples=imu_bending_samples,
+            write=functools.partial(writer.write_batch, TOPICS), report=self._publish_progress,
+            complete=self._finish)
         self._trial = _Trial(descriptor=descriptor, writer=writer, recorder=recorder)
 
     def reset_to_rest(self) -> None:
@@ -310,7 +338,7 @@ class AnalyzerNode(RigNode):
         self.trial_finished()
         d, final, recorder = trial.descriptor, trial.final, trial.recorder
         residual = live_residual(d, stamps_ns=recorder.first_sample_stamps_ns(),
-                                 values=recorder.first_sample_values)
+                                 values=recorder.first_sample_values())
         ok, reason = not residual.error, residual.error
         try:
             trial.writer.update_custom_data(live_custom_data(

@@ -15,11 +15,11 @@ Plain functions of what the recorder holds: no node, no executor.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from mbc_daq.core.analysis import (
     AnalysisError,
@@ -46,8 +46,8 @@ class LiveResidual:
     """'' when computed, else the reason (the trial then fails)."""
 
 
-def live_residual(descriptor: TrialDescriptor, *, stamps_ns: Sequence[int],
-                  values: Sequence[float]) -> LiveResidual:
+def live_residual(descriptor: TrialDescriptor, *, stamps_ns: npt.ArrayLike,
+                  values: npt.ArrayLike) -> LiveResidual:
     """mbc_daq.core.analysis.residual_rms of the samples with the descriptor's settings."""
     d = descriptor
     try:

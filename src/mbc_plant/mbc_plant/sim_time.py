@@ -18,6 +18,7 @@ import decimal
 import functools
 import math
 import struct
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -28,6 +29,8 @@ _CDR_LE = b"\x00\x01"
 _CDR_BE = b"\x00\x00"
 _STAMP_LE = struct.Struct("<iI")
 _STAMP_BE = struct.Struct(">iI")
+_STAMP_END = 4 + _STAMP_LE.size
+"""A stamp's last byte + 1: the encapsulation header, then int32 sec and uint32 nanosec."""
 
 
 class SimTimeError(ValueError):
@@ -154,9 +157,9 @@ def cdr_stamp_ns(cdr_bytes: bytes) -> int:
     rig topics and rosgraph_msgs/Clock): after the 4-byte encapsulation header come int32 sec
     and uint32 nanosec. Lets the recorder read stamps without deserialising each message.
     """
-    if len(cdr_bytes) < 12:
+    if len(cdr_bytes) < _STAMP_END:
         raise SimTimeError(f"serialized message of {len(cdr_bytes)} bytes is too short to "
-                           "hold a stamp (need ≥ 12)")
+                           f"hold a stamp (need ≥ {_STAMP_END})")
     head = bytes(cdr_bytes[:2])
     if head == _CDR_LE:
         sec, nanosec = _STAMP_LE.unpack_from(cdr_bytes, 4)
@@ -166,3 +169,31 @@ def cdr_stamp_ns(cdr_bytes: bytes) -> int:
         raise SimTimeError(f"unknown CDR encapsulation {head.hex()}; expected 0001 (little "
                            "endian) or 0000 (big endian)")
     return int(sec) * NS_PER_S + int(nanosec)
+
+
+def cdr_stamps_ns(messages: Sequence[bytes]) -> npt.NDArray[np.int64]:
+    """:func:`cdr_stamp_ns` of each message of a run: the same integers, and for a run holding
+    a message the scalar reader refuses, its error (SimTimeError) for the first such message.
+
+    A run of little-endian messages of one length (the rig's fixed-layout topics) is read as
+    one numpy record array over the messages' concatenation; any other run message by message.
+    """
+    n = len(messages)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    width = len(messages[0])
+    if width >= _STAMP_END and len(set(map(len, messages))) == 1:
+        joined = b"".join(messages)
+        if joined[0::width] == bytes(n) and joined[1::width] == _CDR_LE[1:] * n:
+            fields = np.frombuffer(joined, dtype=_stamp_fields(width))
+            stamps: npt.NDArray[np.int64] = fields["sec"] * np.int64(NS_PER_S) + \
+                fields["nanosec"]
+            return stamps
+    return np.array([cdr_stamp_ns(m) for m in messages], dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=64)
+def _stamp_fields(width: int) -> np.dtype[np.void]:
+    """The stamp of a little-endian message of ``width`` bytes, as a record."""
+    return np.dtype({"names": ["sec", "nanosec"], "formats": ["<i4", "<u4"],
+                     "offsets": [4, 8], "itemsize": width})

@@ -2,9 +2,11 @@
 
 The analyzer records ~7 messages per control tick. ``mcap.writer.Writer`` builds each message
 as a dataclass and serialises it field by field through a BytesIO (~7 µs a message on the
-project's 2-core machine, with Rosbag2McapWriter around it); here a message is one
-``struct.pack`` of its 31-byte record header appended with its bytes to the open chunk's
-buffer, plus its (log time, offset) in its channel's message index (~1 µs).
+project's 2-core machine, with Rosbag2McapWriter around it); here a batch of messages is
+packed at once (:meth:`McapFileWriter.add_messages`): the 31-byte record headers as one numpy
+structured array, joined with the messages' bytes into the open chunk, the chunk boundaries
+found on the cumulative record lengths, and the message indexes kept as arrays (log time,
+offset in the chunk) and written per channel when the chunk closes.
 
 The file is byte for byte what ``mcap.writer.Writer`` (mcap-python 1.6) writes when configured
 as :class:`mbc_daq.bag.writer.Rosbag2McapWriter` used it: chunked (a chunk is closed as soon as
@@ -41,10 +43,10 @@ import mmap
 import os
 import struct
 import zlib
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import IO, Literal, NamedTuple, Self
+from typing import IO, Literal, NamedTuple, Self, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -68,6 +70,10 @@ OP_METADATA_INDEX = 0x0D
 OP_SUMMARY_OFFSET = 0x0E
 OP_DATA_END = 0x0F
 
+_U16Array = npt.NDArray[np.uint16]
+_U64Array = npt.NDArray[np.uint64]
+_I64Array = npt.NDArray[np.int64]
+
 MESSAGE_HEADER_BYTES = 2 + 4 + 8 + 8
 """channel id, sequence, log time, publish time: the Message record's body before its data."""
 
@@ -75,6 +81,11 @@ Compression = Literal["zstd", "lz4", "none"]
 
 _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<BQHIQQ")  # record header, channel, sequence, log, publish time
+_MESSAGE_ARRAY = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel_id", "<u2"),
+                           ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])
+"""_MESSAGE as a packed numpy record, to pack a batch's headers at once."""
+_MESSAGE_BYTES = np.dtype((np.void, _MESSAGE.size))
+assert _MESSAGE_ARRAY.itemsize == _MESSAGE.size
 _MESSAGE_INDEX = struct.Struct("<BQHI")  # record header, channel, entries' byte length
 _CHUNK = struct.Struct("<BQQQQI")  # record header, start, end, uncompressed size, its CRC
 _U16 = struct.Struct("<H")
@@ -165,8 +176,10 @@ class McapFileWriter:
         self._stream = stream
         self._chunk_size = chunk_size_bytes
         self._chunk = bytearray()
-        self._index: dict[int, list[int]] = {}
-        """channel id → [log time, offset in the chunk, …] of the open chunk's messages."""
+        self._index: list[tuple[_U16Array, _U64Array, _I64Array]] = []
+        """(channel ids, log times, offsets in the chunk) of the open chunk's messages, in
+        runs in the order added."""
+        self._index_count = 0
         self._schemas: list[bytes] = []
         self._channels: list[bytes] = []
         self._channel_counts: dict[int, int] = {}
@@ -202,18 +215,49 @@ class McapFileWriter:
 
     def add_message(self, channel_id: int, log_time_ns: int, publish_time_ns: int,
                     sequence: int, data: bytes) -> None:
-        """One message record appended to the open chunk (the hot path: keep it lean)."""
-        chunk = self._chunk
-        entries = self._index.get(channel_id)
-        if entries is None:
-            entries = self._index[channel_id] = []
-        entries.append(log_time_ns)
-        entries.append(len(chunk))
-        chunk += _MESSAGE.pack(OP_MESSAGE, MESSAGE_HEADER_BYTES + len(data), channel_id,
-                               sequence, log_time_ns, publish_time_ns)
-        chunk += data
-        if len(chunk) > self._chunk_size:
-            self._close_chunk()
+        """One message record appended to the open chunk (:meth:`add_messages` of one)."""
+        self.add_messages(np.array([channel_id]), np.array([log_time_ns], dtype=np.uint64),
+                          np.array([publish_time_ns], dtype=np.uint64), np.array([sequence]),
+                          [data])
+
+    def add_messages(self, channel_ids: npt.ArrayLike, log_time_ns: npt.ArrayLike,
+                     publish_time_ns: npt.ArrayLike, sequences: npt.ArrayLike,
+                     data: Sequence[bytes]) -> None:
+        """Message records appended in the order given, message k being ``data[k]`` on
+        channel ``channel_ids[k]`` (the hot path: one numpy pass per batch), each field an
+        integer its record field holds (the caller checks). The same bytes as adding them
+        one by one: a chunk closes right after the record that takes it past the size."""
+        n = len(data)
+        if n == 0:
+            return
+        lengths = np.fromiter(map(len, data), dtype=np.int64, count=n) + _MESSAGE.size
+        head = np.empty(n, dtype=_MESSAGE_ARRAY)
+        head["opcode"] = OP_MESSAGE
+        head["length"] = lengths - _RECORD.size
+        head["channel_id"] = channel_ids
+        head["sequence"] = sequences
+        head["log_time"] = log_time_ns
+        head["publish_time"] = publish_time_ns
+        parts: list[bytes] = [b""] * (2 * n)
+        parts[0::2] = cast(list[bytes], head.view(_MESSAGE_BYTES).tolist())
+        parts[1::2] = data
+        ends = np.cumsum(lengths)
+        at = done = 0  # messages, and their bytes, already in a chunk
+        while at < n:
+            chunk = self._chunk
+            # the first record that takes the chunk past its size closes it
+            past = int(np.searchsorted(ends, done + self._chunk_size - len(chunk), "right"))
+            stop = min(max(past, at) + 1, n)
+            whole = stop - at == n
+            starts = (ends if whole else ends[at:stop]) - (lengths if whole else
+                                                           lengths[at:stop])
+            self._index.append((head["channel_id"][at:stop], head["log_time"][at:stop],
+                                starts + (len(chunk) - done)))
+            self._index_count += stop - at
+            chunk += b"".join(parts if whole else parts[2 * at:2 * stop])
+            at, done = stop, int(ends[stop - 1])
+            if len(chunk) > self._chunk_size:
+                self._close_chunk()
 
     def add_metadata(self, name: str, entries: Mapping[str, str]) -> None:
         """A metadata record, written at once where the data section stands (the open chunk
@@ -256,16 +300,16 @@ class McapFileWriter:
 
     @property
     def message_count(self) -> int:
-        return sum(self._channel_counts.values()) + \
-            sum(len(e) for e in self._index.values()) // 2
+        return sum(self._channel_counts.values()) + self._index_count
 
     def time_range_ns(self) -> tuple[int, int] | None:
         """(earliest, latest) log time of the messages so far; None before the first."""
         start, end = self._start_ns, self._end_ns
-        for entries in self._index.values():
-            times = entries[::2]
-            start = min(times) if start is None else min(start, min(times))
-            end = max(end, max(times))
+        if self._index:
+            times = np.concatenate([log for _, log, _ in self._index])
+            low = int(times.min())
+            start = low if start is None else min(start, low)
+            end = max(end, int(times.max()))
         return None if start is None else (start, end)
 
     # -- internals -----------------------------------------------------------------------------
@@ -282,12 +326,13 @@ class McapFileWriter:
     def _close_chunk(self) -> None:
         """Write the open chunk and its message indexes; a chunk without messages is dropped
         (with any schema or channel records in it: they are repeated in the summary)."""
-        index = self._index
-        if not index:
+        if not self._index:
             return
+        channel = np.concatenate([c for c, _, _ in self._index])
+        log = np.concatenate([t for _, t, _ in self._index])
+        at = np.concatenate([a for _, _, a in self._index])
         records = bytes(self._chunk)
-        start_ns = min(min(entries[::2]) for entries in index.values())
-        end_ns = max(max(entries[::2]) for entries in index.values())
+        start_ns, end_ns = int(log.min()), int(log.max())
         compressed = records if self._compress is None else self._compress(records)
         name = self._compression_name
         body_tail = _U32.pack(len(name)) + name + _U64.pack(len(compressed))
@@ -296,15 +341,24 @@ class McapFileWriter:
         chunk_offset = self._offset
         self._write(head)
         self._write(compressed)
+        # each channel's (log time, offset) pairs in the order added, the channels in the
+        # order of their first message in the chunk
+        by_channel = np.argsort(channel, kind="stable")
+        entries = np.empty((channel.size, 2), dtype="<u8")
+        entries[:, 0] = log[by_channel]
+        entries[:, 1] = at[by_channel]
+        ids, first, counts = np.unique(channel, return_index=True, return_counts=True)
+        ends = np.cumsum(counts)
         message_indexes = bytearray()
         offsets: list[tuple[int, int]] = []
-        counts = self._channel_counts
-        for channel_id, entries in index.items():
+        channel_counts = self._channel_counts
+        for k in np.argsort(first).tolist():
+            channel_id, count = int(ids[k]), int(counts[k])
             offsets.append((channel_id, self._offset + len(message_indexes)))
-            message_indexes += _MESSAGE_INDEX.pack(OP_MESSAGE_INDEX, 6 + 8 * len(entries),
-                                                   channel_id, 8 * len(entries))
-            message_indexes += struct.pack(f"<{len(entries)}Q", *entries)
-            counts[channel_id] = counts.get(channel_id, 0) + len(entries) // 2
+            message_indexes += _MESSAGE_INDEX.pack(OP_MESSAGE_INDEX, 6 + 16 * count,
+                                                   channel_id, 16 * count)
+            message_indexes += entries[ends[k] - count:ends[k]].tobytes()
+            channel_counts[channel_id] = channel_counts.get(channel_id, 0) + count
         self._write(bytes(message_indexes))
         self._chunk_indexes.append(_ChunkIndex(
             start_ns=start_ns, end_ns=end_ns, offset=chunk_offset,
@@ -314,7 +368,8 @@ class McapFileWriter:
         self._start_ns = start_ns if self._start_ns is None else min(self._start_ns, start_ns)
         self._end_ns = max(self._end_ns, end_ns)
         self._chunk = bytearray()
-        self._index = {}
+        self._index = []
+        self._index_count = 0
 
     def _statistics(self) -> bytes:
         counts = self._channel_counts

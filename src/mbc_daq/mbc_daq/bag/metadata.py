@@ -10,6 +10,7 @@ the file reads like one rosbag2 wrote and any YAML parser reads it back to the s
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -23,6 +24,10 @@ from mbc_daq.bag.errors import BagFormatError
 from mbc_daq.bag.qos import QosDescription, qos_description
 
 METADATA_FILENAME = "metadata.yaml"
+METADATA_KEY = "rosbag2_bagfile_information"
+"""metadata.yaml's one top-level key, above the mapping the MCAP metadata record holds."""
+_INDENT = " " * 2
+"""The emitter's indent step (dump_yaml)."""
 MCAP_SUFFIX = ".mcap"
 """A bag's storage files (rosbag2's mcap plugin: ``<bag name>_<n>.mcap``)."""
 METADATA_VERSION = 9
@@ -113,12 +118,19 @@ class BagMetadata:
         }
 
     def to_yaml(self) -> str:
-        """The text of metadata.yaml."""
-        return dump_yaml({"rosbag2_bagfile_information": self.to_dict()}) + "\n"
+        """The text of metadata.yaml: :meth:`serialized_metadata` under its key, two spaces
+        deeper (what emitting the whole document gives, since no scalar ever spans lines,
+        and half the emitter's work of a bag)."""
+        inner = self.serialized_metadata().replace("\n", "\n" + _INDENT)
+        return f"{METADATA_KEY}:\n{_INDENT}{inner}\n"
+
+    @functools.cached_property
+    def _serialized(self) -> str:
+        return dump_yaml(self.to_dict())
 
     def serialized_metadata(self) -> str:
         """The inner mapping as YAML: the MCAP ``rosbag2`` metadata record's value."""
-        return dump_yaml(self.to_dict())
+        return self._serialized
 
     @property
     def end_time_ns(self) -> int:
@@ -141,7 +153,7 @@ class BagMetadata:
         except yaml.YAMLError as err:
             raise BagFormatError(f"metadata.yaml is not valid YAML: {err}") from None
         try:
-            info = doc["rosbag2_bagfile_information"]
+            info = doc[METADATA_KEY]
             return cls(
                 version=int(info["version"]),
                 storage_identifier=str(info["storage_identifier"]),
@@ -268,7 +280,8 @@ def dump_yaml(node: Any) -> str:
     Keys keep their order; the text is ASCII (anything else is escaped) and never wrapped.
     """
     text: str = yaml.dump(node, Dumper=_YamlCppLayoutDumper, default_flow_style=False,
-                          sort_keys=False, allow_unicode=False, width=math.inf, indent=2)
+                          sort_keys=False, allow_unicode=False, width=math.inf,
+                          indent=len(_INDENT))
     return text.removesuffix("\n").removesuffix("\n...")  # '...': the end of a bare scalar
 
 

@@ -15,8 +15,8 @@ rename). A bag whose writer died therefore has no metadata.yaml and is reported 
 :func:`mbc_daq.bag.reader.bag_is_complete`.
 
 The MCAP records are packed by :class:`mbc_daq.bag.mcap_file.McapFileWriter` (the same bytes
-as ``mcap.writer.Writer``, several times faster per message); :meth:`Rosbag2McapWriter.write_many`
-records a batch under one lock.
+as ``mcap.writer.Writer``, several times faster per message); :meth:`Rosbag2McapWriter.write_batch`
+records a batch given as columns (topic indexes, log times, bytes) in one pass.
 
 Chunk compression defaults to zstd: rosbag2's own default is none, but the rig's topics are
 dense float arrays sampled at 0.6 to 1 kHz and compress several-fold at a small CPU cost, and
@@ -30,12 +30,14 @@ import functools
 import operator
 import os
 import threading
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Literal, Self
+from typing import IO, Any, Literal, Self
 
+import numpy as np
+import numpy.typing as npt
 from mcap.writer import LIBRARY_IDENTIFIER
 
 from mbc_daq.bag.errors import (
@@ -246,26 +248,52 @@ class Rosbag2McapWriter:
             self._mcap.add_message(entry.channel_id, log_ns, pub_ns, sequence, data)
             entry.message_count = sequence
 
-    def write_many(self, messages: Iterable[tuple[str, bytes | bytearray | memoryview, int]]
-                   ) -> None:
-        """:meth:`write` of each ``(topic, cdr_bytes, log_time_ns)`` in turn (publish time =
-        log time), under one lock: the recorder's per-message path. Stops at the first
-        invalid message, those before it recorded."""
+    def write_batch(self, topics: Sequence[str], topic_index: npt.ArrayLike,
+                    log_time_ns: npt.ArrayLike, data: Sequence[bytes]) -> None:
+        """Record messages in the order given, message k being ``data[k]`` on
+        ``topics[topic_index[k]]`` at ``log_time_ns[k]`` (publish time = log time): the
+        recorder's path, as columns packed in one pass; :meth:`write` of each in turn writes
+        the same file. Stops at the first invalid message (unknown topic, log time outside
+        [0, 2**63 - 1]), those before it recorded."""
+        n = len(data)
+        index = np.asarray(topic_index, dtype=np.intp)
+        # not an array: the values as given (numpy would make 1.5 of a 1 beside it)
+        times = log_time_ns if isinstance(log_time_ns, np.ndarray) else \
+            np.array(log_time_ns, dtype=object)
+        if index.shape != (n,) or times.shape != (n,):
+            raise ValueError(f"{n} messages need {n} topic indexes and log times, got "
+                             f"{index.shape} and {times.shape}")
+        if n and (int(index.min()) < 0 or int(index.max()) >= len(topics)):
+            raise IndexError(f"topic indexes of {len(topics)} topics must be in "
+                             f"[0, {len(topics)})")
         with self._lock:
             self._require_open()
-            topics = self._topics
-            add_message = self._mcap.add_message
-            for topic, data, log_ns in messages:
-                entry = topics.get(topic)
-                if entry is None:
-                    raise self._unknown_topic(topic)
-                if log_ns.__class__ is not int or not 0 <= log_ns <= MAX_TIME_NS:
-                    log_ns = _timestamp("log_time_ns", log_ns)
-                if data.__class__ is not bytes:
-                    data = bytes(data)
-                sequence = entry.message_count + 1
-                add_message(entry.channel_id, log_ns, log_ns, sequence, data)
-                entry.message_count = sequence
+            entries = [self._topics.get(topic) for topic in topics]
+            stop, refused = _first_invalid(index, times, topics, entries)
+            if stop:
+                self._append_batch(entries, index[:stop], times[:stop].astype(np.uint64),
+                                   data if stop == n else data[:stop])
+            if isinstance(refused, str):
+                raise self._unknown_topic(refused)
+            if refused is not None:
+                raise refused
+
+    def _append_batch(self, entries: Sequence[_Topic | None], index: npt.NDArray[np.intp],
+                      times: npt.NDArray[np.uint64], data: Sequence[bytes]) -> None:
+        """Valid messages of known topics: their sequences (the 1-based position on their
+        topic, counted on from its messages so far) and records."""
+        n = len(data)
+        counts = np.bincount(index, minlength=len(entries))
+        so_far = np.array([0 if e is None else e.message_count for e in entries])
+        by_topic = np.argsort(index, kind="stable")
+        sequence = np.empty(n, dtype=np.int64)
+        sequence[by_topic] = np.arange(1, n + 1) - np.repeat(
+            np.cumsum(counts) - counts - so_far, counts)
+        channel_ids = np.array([0 if e is None else e.channel_id for e in entries])
+        self._mcap.add_messages(channel_ids[index], times, times, sequence, data)
+        for entry, count in zip(entries, counts.tolist(), strict=True):
+            if count and entry is not None:
+                entry.message_count += count
 
     def close(self) -> BagMetadata:
         """Finish the MCAP file, make it durable, then write metadata.yaml atomically.
@@ -363,6 +391,41 @@ def offered_qos_yaml(profiles: tuple[QosDescription, ...]) -> str:
     for every bag of a topic, so emitted once per profile set (PyYAML's pure-Python emitter
     took ≈ 0.6 ms a topic, ≈ 7 ms a bag of the rig's 12 topics)."""
     return dump_yaml([p.to_v9_dict() for p in profiles])
+
+
+def _first_invalid(index: npt.NDArray[np.intp], times: npt.NDArray[Any],
+                   topics: Sequence[str], entries: Sequence[_Topic | None]
+                   ) -> tuple[int, str | InvalidTimestampError | None]:
+    """Where write_batch must stop and why: (len, None) if nowhere, else the position and
+    the unknown topic's name or the log time's error."""
+    n = len(index)
+    stop: int = n
+    error: str | InvalidTimestampError | None = None
+    missing = [k for k, entry in enumerate(entries) if entry is None]
+    if missing and n:
+        hits = np.isin(index, missing)
+        if hits.any():
+            stop = int(hits.argmax())
+            error = topics[index[stop]]
+    if times.dtype.kind not in "iu":  # not integers: a Python check of each
+        checked = [_checked_timestamp(t) for t in times.tolist()]
+        wrong = next((k for k, t in enumerate(checked) if not isinstance(t, int)), n)
+    elif n and (int(times.min()) < 0 or int(times.max()) > MAX_TIME_NS):
+        wrong = int(((times < 0) | (times > MAX_TIME_NS)).argmax())
+    else:
+        wrong = n
+    if wrong < stop:
+        refused = _checked_timestamp(times.tolist()[wrong])
+        assert isinstance(refused, InvalidTimestampError)
+        stop, error = wrong, refused
+    return stop, error
+
+
+def _checked_timestamp(value: Any) -> int | InvalidTimestampError:
+    try:
+        return _timestamp("log_time_ns", value)
+    except InvalidTimestampError as err:
+        return err
 
 
 def _timestamp(name: str, value: int) -> int:

@@ -1,9 +1,9 @@
 """The analyzer's recorder: which message of a trial goes to the bag when, in which order.
 
 No ROS: the analyzer node (mbc_daq.analyzer_node) hands it each topic's serialized messages
-as they arrive, with the functions that read a stamp out of the bytes, and it calls back
-``write`` with what to append to the bag, ``report`` when a progress report is due and
-``complete`` when the trial has every message.
+in runs as they arrive, with the functions that read a run's stamps out of the bytes, and it
+calls back ``write`` with what to append to the bag, ``report`` when a progress report is due
+and ``complete`` when the trial has every message.
 
 Deterministic bags. Messages of different topics arrive in an order that depends on
 scheduling, so the recorder buffers them and writes in the total order (log time, topic rank
@@ -21,34 +21,50 @@ Completion is decided by counts, never by time: n_ticks messages on each tick to
 plant status, and the final G-Link progress with every sample it counts received on each
 sample topic; then everything pending is written.
 
-Per message the recorder reads the stamp, appends to the topic's pending list and compares
-the topic's count with a trigger; the watermark is re-evaluated only when a count reaches the
-value that can move it (a tick topic reaching the next progress tick or the last, a sample
-topic reaching the oldest unconfirmed progress's count, :func:`TrialRecorder._set_triggers`)
-or on a progress or status message. Each pending list is in bag order as it arrives (a topic
-whose order is not checked is sorted before a flush if it ever went backwards), so a flush
-merges the lists' prefixes below the watermark.
+A run of messages is handled as arrays: its stamps are read in one call, checked against the
+tick table (or for strict increase) in one comparison, and appended to the topic's pending
+runs (stamps, indexes and the bytes as arrays) in slices that end where a count reaches the
+value that can move the watermark (a tick topic reaching the next progress tick or the last,
+a sample topic reaching the oldest unconfirmed progress's count,
+:func:`TrialRecorder._set_triggers`), where the watermark is re-evaluated; so it is on a
+progress or status message. A message at fault ends the trial after the messages before it
+were taken, exactly as if the run had come one message at a time. Each topic's pending runs
+are in bag order (a topic whose order is not checked is sorted before a flush if it ever
+went backwards), so a flush cuts each topic's prefix below the watermark and merges them with
+one stable sort by log time.
 """
 
 from __future__ import annotations
 
-import bisect
 import sys
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import NoReturn
+from typing import NoReturn, TypeVar
+
+import numpy as np
+import numpy.typing as npt
 
 WATERMARK_MARGIN_NS = 2
 """A sample completed by a later tick than G is stamped ≥ t_G − 1 ns (rounding)."""
 NEVER = sys.maxsize
 """A trigger no count reaches."""
 
-BagMessage = tuple[str, bytes, int]
-"""(topic, serialized bytes, log time ns): what the bag writer appends."""
-Pending = tuple[int, int, int, bytes]
-"""A message waiting for the bag: (log time ns, topic rank, index on its topic, bytes); the
-bag order is the order of these tuples (unique: no two share log time, rank and index)."""
+Int64Array = npt.NDArray[np.int64]
+ObjectArray = npt.NDArray[np.object_]
+StampReader = Callable[[Sequence[bytes]], Int64Array]
+"""The stamps (ns) of a run of messages; raises for a run holding a message it cannot read,
+the error that message alone raises."""
+SampleReader = Callable[[Sequence[bytes]], tuple[Int64Array, npt.NDArray[np.float64]]]
+"""(stamps ns, the kept value of each sample) of a run of the first sample topic; raises like
+a StampReader."""
+BagWriter = Callable[[Int64Array, Int64Array, list[bytes]], None]
+"""Appends messages to the bag, in the order given: (topic rank of each, log times ns,
+serialized bytes)."""
+_Read = TypeVar("_Read")
+_RANK_SHIFT = 40
+"""A bag order key is rank << 40 | index on the topic (fewer than 2**40 messages a topic)."""
+_Scalar = TypeVar("_Scalar", bound=np.generic)
 
 
 class RecordingError(Exception):
@@ -101,40 +117,55 @@ class Stream:
     rank: int
     count: int = 0
     """Messages received (the next one's index)."""
-    pending: list[Pending] = field(default_factory=list)
-    """Received, not yet written; in bag order unless ``in_order`` is False."""
-    in_order: bool = True
-    """False once a message came with an earlier log time than the last pending one
-    (possible only where stamp order is not checked on arrival): the next flush sorts."""
-    stamps_ns: list[int] = field(default_factory=list)
-    """Every stamp received (sample topics), for the completeness check."""
+    stamps_ns: list[Int64Array] = field(default_factory=list)
+    """Every stamp received (sample topics), in runs, for the completeness check."""
     trigger: int = NEVER
     """Re-evaluate the watermark when ``count`` reaches this."""
 
 
-def merge_below(streams: Sequence[Stream], watermark_ns: int | None) -> list[Pending]:
-    """Take every pending message with log time < watermark (all if None) out of the
-    streams, in bag order."""
-    batch: list[Pending] = []
-    for stream in streams:
-        pending = stream.pending
-        if not pending:
-            continue
-        if not stream.in_order:
-            pending.sort()
-            stream.in_order = True
-        end = len(pending) if watermark_ns is None else bisect.bisect_left(
-            pending, (watermark_ns,))
-        if end == len(pending):
-            batch += pending
-            stream.pending = []
-        elif end:
-            batch += pending[:end]
-            del pending[:end]
-    # Sorted runs, one per topic: list.sort merges them (in C, several times faster than
-    # heapq.merge); ties are impossible, (log time, rank, index) is unique.
-    batch.sort()
-    return batch
+class Pending:
+    """The messages received and not yet written, of every topic, as runs of columns: log
+    times, bag order keys (rank, index on the topic) and bytes. Nothing is sorted on arrival;
+    :meth:`take_below` sorts what it takes."""
+
+    def __init__(self) -> None:
+        self._log_time_ns: list[Int64Array] = []
+        self._key: list[Int64Array] = []
+        self._data: list[ObjectArray] = []
+
+    def add(self, rank: int, first_index: int, log_time_ns: Int64Array,
+            data: ObjectArray) -> None:
+        """Messages first_index, first_index + 1, … of the topic of this rank."""
+        self._log_time_ns.append(log_time_ns)
+        self._key.append(np.arange(first_index, first_index + len(data), dtype=np.int64)
+                         + (rank << _RANK_SHIFT))
+        self._data.append(data)
+
+    def take_below(self, watermark_ns: int | None
+                   ) -> tuple[Int64Array, Int64Array, list[bytes]]:
+        """Take every message with log time < watermark (all if None), in bag order:
+        (topic ranks, log times, bytes)."""
+        if not self._data:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), []
+        log_time_ns, key, data = (
+            _one(self._log_time_ns), _one(self._key), _one(self._data))
+        below = None if watermark_ns is None else log_time_ns < watermark_ns
+        if below is None or below.all():
+            self._log_time_ns, self._key, self._data = [], [], []
+        else:
+            rest = ~below
+            self._log_time_ns, self._key, self._data = \
+                [log_time_ns[rest]], [key[rest]], [data[rest]]
+            log_time_ns, key, data = log_time_ns[below], key[below], data[below]
+        order = np.lexsort((key, log_time_ns))
+        return key[order] >> _RANK_SHIFT, log_time_ns[order], data[order].tolist()
+
+
+def object_array(items: Sequence[bytes]) -> ObjectArray:
+    """A 1-D object array of the items (numpy would make a 2-D one of equal-length tuples)."""
+    out = np.empty(len(items), dtype=object)
+    out[:] = items
+    return out
 
 
 class TrialRecorder:
@@ -145,23 +176,22 @@ class TrialRecorder:
 
     def __init__(self, *, layout: StreamLayout, tick_ns: Sequence[int],
                  progress_every_ticks: int, descriptor_cdr: bytes,
-                 stamp_ns: Callable[[bytes], int],
-                 first_sample: Callable[[bytes], tuple[int, float, float, float]],
-                 write: Callable[[list[BagMessage]], None], report: Callable[[], None],
+                 stamps_ns: StampReader, first_samples: SampleReader,
+                 write: BagWriter, report: Callable[[], None],
                  complete: Callable[[], None]) -> None:
         self.layout = layout
         self.tick_ns = list(tick_ns)
         """tick_ns(k) for every tick of the trial: its length is n_ticks."""
+        self._tick_table = np.array(self.tick_ns, dtype=np.int64)
         self.n_ticks = len(self.tick_ns)
         self.progress_every_ticks = progress_every_ticks
-        self._stamp_ns = stamp_ns
-        self._first_sample = first_sample
+        self._stamps_ns = stamps_ns
+        self._first_samples = first_samples
         self._write, self._report, self._complete = write, report, complete
         self.streams = tuple(Stream(rank=rank) for rank in range(len(layout.topics)))
         self._ticks = tuple(self.streams[layout.rank(t)] for t in layout.ticks)
         self._samples = tuple(self.streams[layout.rank(t)] for t in layout.samples)
-        self.first_sample_values: list[float] = []
-        """The first sample topic's value of each sample (the RMS axis)."""
+        self._values: list[npt.NDArray[np.float64]] = []
         self.unconfirmed: deque[ProgressMark] = deque()
         self.glink_tick = -1
         """Last G-Link progress tick whose samples have all arrived."""
@@ -170,77 +200,63 @@ class TrialRecorder:
         self.reported_tick = -1
         self.written = 0
         self.done = False
-        descriptor = self.streams[layout.rank(layout.descriptor)]
-        descriptor.pending.append((0, descriptor.rank, 0, bytes(descriptor_cdr)))
-        descriptor.count = 1
+        self.pending = Pending()
+        self._append(self.streams[layout.rank(layout.descriptor)], np.zeros(1, dtype=np.int64),
+                     object_array([bytes(descriptor_cdr)]))
         self._set_triggers()
 
     def count(self, topic: str) -> int:
         return self.streams[self.layout.rank(topic)].count
 
-    def first_sample_stamps_ns(self) -> list[int]:
-        return self._samples[0].stamps_ns
+    def first_sample_stamps_ns(self) -> Int64Array:
+        return _joined(self._samples[0].stamps_ns, np.int64)
+
+    def first_sample_values(self) -> npt.NDArray[np.float64]:
+        """The first sample topic's value of each sample (the RMS axis)."""
+        return _joined(self._values, np.float64)
 
     # -- receiving -----------------------------------------------------------------------------
 
     def receive_ticks(self, rank: int, messages: Sequence[bytes]) -> int:
         """Messages of a tick topic in arrival order; how many were taken (the rest arrived
         after the trial completed). Raises RecordingError."""
+        if self.done or not messages:
+            return 0
         stream = self.streams[rank]
-        tick_ns, n_ticks, stamp_ns = self.tick_ns, self.n_ticks, self._stamp_ns
-        handled = 0
-        try:
-            for data in messages:
-                if self.done:
-                    return handled
-                handled += 1
-                i = stream.count
-                ns = stamp_ns(data)
-                if i >= n_ticks or ns != tick_ns[i]:
-                    expected = tick_ns[i] if i < n_ticks else None
-                    raise RecordingError(
-                        f"{self.layout.topics[rank]}: message {i} stamped {ns} ns, expected "
-                        f"tick {i} of {n_ticks} at {expected} ns")
-                stream.count = i + 1
-                stream.pending.append((ns, rank, i, data))
-                if i + 1 >= stream.trigger:
-                    self._advance()
-        except Exception as err:
-            self._raise_fault(rank, err, handled)
-        return handled
+        stamps, fault = _read_run(self._stamps_ns, messages)
+        start, n_ticks = stream.count, self.n_ticks
+        n_known = max(0, min(len(stamps), n_ticks - start))
+        wrong = stamps[:n_known] != self._tick_table[start:start + n_known]
+        if n_known < len(stamps) or wrong.any():
+            bad = int(wrong.argmax()) if wrong.any() else n_known
+            i = start + bad
+            expected = self.tick_ns[i] if i < n_ticks else None
+            fault = (bad, RecordingError(
+                f"{self.layout.topics[rank]}: message {i} stamped {int(stamps[bad])} ns, "
+                f"expected tick {i} of {n_ticks} at {expected} ns"))
+        return self._take(stream, stamps, messages, fault)
 
     def receive_samples(self, rank: int, messages: Sequence[bytes]) -> int:
         """Messages of a sample topic in arrival order (see receive_ticks)."""
+        if self.done or not messages:
+            return 0
         stream = self.streams[rank]
-        stamps = stream.stamps_ns
-        is_first = stream is self._samples[0]
-        values = self.first_sample_values
-        handled = 0
-        try:
-            for data in messages:
-                if self.done:
-                    return handled
-                handled += 1
-                i = stream.count
-                if is_first:
-                    ns, x, _, _ = self._first_sample(data)
-                    if stamps and ns <= stamps[-1]:
-                        raise RecordingError(
-                            f"{self.layout.topics[rank]}: sample {i} stamped {ns} ns is not "
-                            f"after the previous one ({stamps[-1]} ns)")
-                    values.append(x)
-                else:
-                    ns = self._stamp_ns(data)
-                    if stream.pending and ns < stream.pending[-1][0]:
-                        stream.in_order = False
-                stamps.append(ns)
-                stream.count = i + 1
-                stream.pending.append((ns, rank, i, data))
-                if i + 1 >= stream.trigger:
-                    self._advance()
-        except Exception as err:
-            self._raise_fault(rank, err, handled)
-        return handled
+        if stream is not self._samples[0]:
+            stamps, fault = _read_run(self._stamps_ns, messages)
+            return self._take(stream, stamps, messages, fault, keep_stamps=True)
+        (stamps, values), fault = _read_run(self._first_samples, messages)
+        last = stream.stamps_ns[-1][-1:] if stream.stamps_ns else stamps[:0]
+        if len(stamps) and not ((stamps[1:] > stamps[:-1]).all()
+                                and (not len(last) or stamps[0] > last[0])):
+            previous = np.concatenate((last, stamps[:-1]))
+            after = len(stamps) - len(previous)  # 1: the first sample ever has none before
+            late = np.flatnonzero(stamps[after:] <= previous)
+            bad = int(late[0]) + after
+            fault = (bad, RecordingError(
+                f"{self.layout.topics[rank]}: sample {stream.count + bad} stamped "
+                f"{int(stamps[bad])} ns is not after the previous one "
+                f"({int(previous[late[0]])} ns)"))
+        return self._take(stream, stamps, messages, fault, keep_stamps=True, values=values)
 
     def receive_progress(self, mark: ProgressMark, data: bytes) -> None:
         """A G-Link progress (already checked to be this trial's). Raises RecordingError."""
@@ -249,13 +265,8 @@ class TrialRecorder:
             raise RecordingError(f"{topic}: tick {mark.tick} outside the trial's "
                                  f"{self.n_ticks} ticks")
         stream = self.streams[self.layout.rank(topic)]
-        ns = self.tick_ns[mark.tick]
-        if stream.pending and ns < stream.pending[-1][0]:
-            stream.in_order = False
-        i = stream.count
-        stream.count = i + 1
         self.unconfirmed.append(mark)
-        stream.pending.append((ns, stream.rank, i, data))
+        self._append(stream, self._tick_table[mark.tick:mark.tick + 1], object_array([data]))
         self._advance_or_fault(stream.rank)
 
     def receive_status(self, data: bytes) -> None:
@@ -265,9 +276,41 @@ class TrialRecorder:
             raise RecordingError(f"{topic}: a second status for the trial")
         self.has_status = True
         stream = self.streams[self.layout.rank(topic)]
-        stream.count = 1
-        stream.pending.append((self.tick_ns[-1], stream.rank, 0, data))
+        self._append(stream, self._tick_table[-1:], object_array([data]))
         self._advance_or_fault(stream.rank)
+
+    def _take(self, stream: Stream, stamps: Int64Array, messages: Sequence[bytes],
+              fault: tuple[int, Exception] | None, *, keep_stamps: bool = False,
+              values: npt.NDArray[np.float64] | None = None) -> int:
+        """Append the run's messages before the one at fault (all, without one) in slices
+        that end where the stream's count reaches its trigger, re-evaluating the watermark
+        there, then raise the fault: what taking the messages one by one would do. How many
+        were taken."""
+        good = len(messages) if fault is None else fault[0]
+        data = object_array(messages if good == len(messages) else messages[:good])
+        at = 0
+        while at < good:
+            end = min(good, at + stream.trigger - stream.count)
+            self._append(stream, stamps[at:end], data[at:end])
+            if keep_stamps:
+                stream.stamps_ns.append(stamps[at:end])
+            if values is not None:
+                self._values.append(values[at:end])
+            at = end
+            if stream.count >= stream.trigger:
+                try:
+                    self._advance()
+                except Exception as err:
+                    self._raise_fault(stream.rank, err, end)
+                if self.done:
+                    return end
+        if fault is not None:
+            self._raise_fault(stream.rank, fault[1], good + 1)
+        return good
+
+    def _append(self, stream: Stream, log_time_ns: Int64Array, data: ObjectArray) -> None:
+        self.pending.add(stream.rank, stream.count, log_time_ns, data)
+        stream.count += len(data)
 
     def _advance_or_fault(self, rank: int) -> None:
         try:
@@ -313,11 +356,12 @@ class TrialRecorder:
         assert self.final is not None
         n = self.final.n_samples
         first = self._samples[0]
+        first_stamps = _joined(first.stamps_ns, np.int64)
         problems = [f"{self.layout.topics[s.rank]} has {s.count} samples, the G-Link emitted "
                     f"{n}" for s in self._samples if s.count != n]
         problems += [f"{self.layout.topics[s.rank]} stamps differ from "
                      f"{self.layout.topics[first.rank]}" for s in self._samples[1:]
-                     if s.stamps_ns != first.stamps_ns]
+                     if not np.array_equal(_joined(s.stamps_ns, np.int64), first_stamps)]
         if problems:
             raise RecordingError("; ".join(problems))
         self._flush(None)
@@ -326,10 +370,9 @@ class TrialRecorder:
         self._complete()
 
     def _flush(self, watermark: int | None) -> None:
-        batch = merge_below(self.streams, watermark)
-        topics = self.layout.topics
-        self._write([(topics[rank], data, ns) for ns, rank, _, data in batch])
-        self.written += len(batch)
+        ranks, log_time_ns, data = self.pending.take_below(watermark)
+        self._write(ranks, log_time_ns, data)
+        self.written += len(data)
 
     def _set_triggers(self) -> None:
         """The counts at which a topic's next message can change what _advance does.
@@ -349,6 +392,32 @@ class TrialRecorder:
             stream.trigger = head if stream.count < head else NEVER
 
 
+def _read_run(read: Callable[[Sequence[bytes]], _Read], messages: Sequence[bytes]
+              ) -> tuple[_Read, tuple[int, Exception] | None]:
+    """What ``read`` gives for the run, or, when it raises, for the messages before the first
+    one it refuses alone, with that message's position and error (a reader that refuses the
+    run but none of its messages alone: the first, with the run's error)."""
+    try:
+        return read(messages), None
+    except Exception as run_error:
+        fault: tuple[int, Exception] = (0, run_error)
+    for at, message in enumerate(messages):
+        try:
+            read([message])
+        except Exception as err:
+            fault = (at, err)
+            break
+    return read(messages[:fault[0]]), fault
+
+
+def _one(parts: list[npt.NDArray[_Scalar]]) -> npt.NDArray[_Scalar]:
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def _joined(parts: list[npt.NDArray[_Scalar]], dtype: type[_Scalar]) -> npt.NDArray[_Scalar]:
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
 def watermark_ns(tick_ns: Sequence[int], *, glink_tick: int, last_tick: int) -> int:
     """Log time below which nothing can still arrive: samples of ticks after the last
     confirmed G-Link tick are stamped ≥ its time − margin; tick messages after the last
@@ -359,5 +428,6 @@ def watermark_ns(tick_ns: Sequence[int], *, glink_tick: int, last_tick: int) -> 
     return watermark
 
 
-__all__ = ["NEVER", "WATERMARK_MARGIN_NS", "BagMessage", "Pending", "ProgressMark",
-           "RecordingError", "StreamLayout", "TrialRecorder", "merge_below", "watermark_ns"]
+__all__ = ["NEVER", "WATERMARK_MARGIN_NS", "BagWriter", "Pending", "ProgressMark",
+           "RecordingError", "SampleReader", "StampReader", "StreamLayout", "TrialRecorder",
+           "object_array", "watermark_ns"]
