@@ -21,7 +21,13 @@ from mbc_daq.bag import (
     is_bag_file,
     read_bag_metadata,
 )
-from mbc_daq.bag.metadata import BagMetadata, FileInfo, TopicInfo, dump_yaml
+from mbc_daq.bag.metadata import (
+    BagMetadata,
+    FileInfo,
+    TopicInfo,
+    dump_yaml,
+    dump_yaml_by_shape,
+)
 from tests.mbc_daq._bags import JAZZY, Recorded
 from tests.strategies import utf8_text
 
@@ -163,6 +169,24 @@ def test_yaml_emitter_round_trips_through_an_independent_parser(tree: Any) -> No
     text = dump_yaml(tree)
     assert text.isascii()
     assert yaml.safe_load(text) == tree
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.one_of(_trees, st.dictionaries(utf8_text(max_size=30), _trees, max_size=3)))
+def test_emitting_by_shape_is_emitting_the_whole_tree(tree: Any) -> None:
+    assert dump_yaml_by_shape(tree) == dump_yaml(tree)
+
+
+@pytest.mark.parametrize("tree", [
+    {"mbcscalar0000000": 1}, {"k": "mbcscalar0000000", "j": [1, "x"]},
+    {"a" * 200: {"b": []}, "c": {}}, {"k": True, "j": 1, "i": None, "h": 1.5},
+    [["a", [True]], {"x\ny": "z"}], "bare", 7, None, {},
+])
+def test_emitting_by_shape_hand_cases(tree: Any) -> None:
+    """A key holding the token text, a value holding it, a complex key, True beside 1, a
+    scalar outside the shapes (float), a bare scalar, empty collections."""
+    assert dump_yaml_by_shape(tree) == dump_yaml(tree)
+    assert dump_yaml_by_shape(tree) == dump_yaml(tree)  # again, from the caches
 
 
 @pytest.mark.parametrize("tree", [

@@ -6,6 +6,11 @@ durations as ``{nanoseconds}``, times as ``{nanoseconds_since_epoch}``, per-topi
 The emitter is PyYAML's safe dumper in yaml-cpp's block layout (2-space indent, sequences
 indented under their key, ``[]`` for an empty sequence on its own line, ``~`` for None), so
 the file reads like one rosbag2 wrote and any YAML parser reads it back to the same values.
+That emitter is pure Python (≈ 13 ms for a sweep bag's 12 kB, twice: the MCAP metadata
+record and metadata.yaml), so a bag's metadata is emitted once (metadata.yaml is the record's
+text under its key) and by shape (:func:`dump_yaml_by_shape`: the layout of the bags' common
+shape once, each scalar's text once per value): ≈ 3.5 ms a bag, most of it the trial
+descriptor's string, the same text.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -126,7 +132,7 @@ class BagMetadata:
 
     @functools.cached_property
     def _serialized(self) -> str:
-        return dump_yaml(self.to_dict())
+        return dump_yaml_by_shape(self.to_dict())
 
     def serialized_metadata(self) -> str:
         """The inner mapping as YAML: the MCAP ``rosbag2`` metadata record's value."""
@@ -283,6 +289,84 @@ def dump_yaml(node: Any) -> str:
                           sort_keys=False, allow_unicode=False, width=math.inf,
                           indent=len(_INDENT))
     return text.removesuffix("\n").removesuffix("\n...")  # '...': the end of a bare scalar
+
+
+def dump_yaml_by_shape(node: Any) -> str:
+    """:func:`dump_yaml` of a tree whose layout repeats (every bag's metadata has the same
+    keys and list lengths, only the scalars change): the emitter's text for the tree's shape,
+    with tokens for the scalars, is kept once per shape, and each scalar's own text once per
+    value, then joined. The same text, because with an unbounded width no scalar spans
+    lines or changes another line (tests/mbc_daq/test_bag_metadata.py checks on any tree);
+    a tree this does not cover (keys that are not strings, scalars that are not str, int,
+    bool or None, a key holding the token text) is emitted whole."""
+    leaves: list[Any] = []
+    shape = _shape(node, leaves)
+    pieces = _layout(shape) if isinstance(shape, tuple) else None  # a bare scalar: whole
+    if pieces is None:
+        return dump_yaml(node)
+    out = [pieces[0]]
+    for leaf, piece in zip(leaves, pieces[1:], strict=True):
+        text = _scalar_text(type(leaf).__name__, leaf)
+        if text is None:
+            return dump_yaml(node)
+        out += (text, piece)
+    return "".join(out)
+
+
+_LEAF_TYPES = (str, int, bool, type(None))
+_TOKEN = "mbcscalar{:07d}"
+_TOKENS = re.compile(r"mbcscalar(\d{7})")
+"""A scalar's place in a shape's text: emitted plain, as it is."""
+Shape = tuple[Any, ...] | None
+"""("map", ((key, shape), …)), ("seq", (shape, …)) or None for a scalar."""
+
+
+def _shape(node: Any, leaves: list[Any]) -> Shape | bool:
+    """The node's shape, its scalars appended to leaves in the emitter's order; False if it
+    is not a tree of string-keyed dicts, lists and _LEAF_TYPES."""
+    if type(node) in _LEAF_TYPES:
+        leaves.append(node)
+        return None
+    if type(node) is dict:
+        items = []
+        for key, value in node.items():
+            inner = _shape(value, leaves)
+            if type(key) is not str or inner is False:
+                return False
+            items.append((key, inner))
+        return ("map", tuple(items))
+    if type(node) is list:
+        inner_shapes = [_shape(value, leaves) for value in node]
+        return False if False in inner_shapes else ("seq", tuple(inner_shapes))
+    return False
+
+
+@functools.lru_cache(maxsize=16)
+def _layout(shape: Shape) -> list[str] | None:
+    """The text of the shape between its scalars (one more piece than scalars), or None when
+    a key holds the token text."""
+    count = iter(range(1 << 30))
+
+    def tree(s: Shape) -> Any:
+        if s is None:
+            return _TOKEN.format(next(count))
+        kind, items = s
+        if kind == "map":
+            return {key: tree(value) for key, value in items}
+        return [tree(value) for value in items]
+
+    parts = _TOKENS.split(dump_yaml(tree(shape)))
+    if parts[1::2] != [f"{k:07d}" for k in range(next(count))]:
+        return None
+    return parts[0::2]
+
+
+@functools.lru_cache(maxsize=512)
+def _scalar_text(kind: str, value: Any) -> str | None:
+    """A scalar's text as a mapping's value (its type's name keeps True apart from 1); None
+    if it were not one line."""
+    text = dump_yaml({"k": value})
+    return text[3:] if text.startswith("k: ") and "\n" not in text else None
 
 
 # -- parsing helpers ------------------------------------------------------------------------
