@@ -137,7 +137,8 @@ def _decompressor(compression: str) -> Callable[[bytes | memoryview, int], bytes
     raise BagFormatError(f"chunk compression {compression!r} is not one of zstd, lz4 or none")
 
 
-def _compressor(compression: Compression) -> tuple[bytes, Callable[[bytes], bytes] | None]:
+def _compressor(compression: Compression
+                ) -> tuple[bytes, Callable[[bytearray], bytes] | None]:
     """(the chunk's compression string, the compressing function) as mcap-python uses them."""
     if compression == "zstd":
         import zstandard
@@ -146,7 +147,7 @@ def _compressor(compression: Compression) -> tuple[bytes, Callable[[bytes], byte
     if compression == "lz4":
         import lz4.frame  # type: ignore[import-untyped,unused-ignore]
 
-        compress: Callable[[bytes], bytes] = lz4.frame.compress
+        compress: Callable[[bytearray], bytes] = lz4.frame.compress
         return b"lz4", compress
     if compression == "none":
         return b"", None
@@ -314,7 +315,7 @@ class McapFileWriter:
 
     # -- internals -----------------------------------------------------------------------------
 
-    def _write(self, data: bytes) -> None:
+    def _write(self, data: bytes | bytearray) -> None:
         self._stream.write(data)
         self._offset += len(data)
 
@@ -331,7 +332,7 @@ class McapFileWriter:
         channel = np.concatenate([c for c, _, _ in self._index])
         log = np.concatenate([t for _, t, _ in self._index])
         at = np.concatenate([a for _, _, a in self._index])
-        records = bytes(self._chunk)
+        records = self._chunk  # compressed, checksummed and written as it is: no copy
         start_ns, end_ns = int(log.min()), int(log.max())
         compressed = records if self._compress is None else self._compress(records)
         name = self._compression_name

@@ -147,18 +147,15 @@ class Pending:
         (topic ranks, log times, bytes)."""
         if not self._data:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), []
-        log_time_ns, key, data = (
-            _one(self._log_time_ns), _one(self._key), _one(self._data))
-        below = None if watermark_ns is None else log_time_ns < watermark_ns
-        if below is None or below.all():
-            self._log_time_ns, self._key, self._data = [], [], []
-        else:
-            rest = ~below
-            self._log_time_ns, self._key, self._data = \
-                [log_time_ns[rest]], [key[rest]], [data[rest]]
-            log_time_ns, key, data = log_time_ns[below], key[below], data[below]
+        log_time_ns, key, data = _one(self._log_time_ns), _one(self._key), _one(self._data)
         order = np.lexsort((key, log_time_ns))
-        return key[order] >> _RANK_SHIFT, log_time_ns[order], data[order].tolist()
+        log_time_ns = log_time_ns[order]
+        cut = len(order) if watermark_ns is None else \
+            int(log_time_ns.searchsorted(watermark_ns))
+        take, rest = order[:cut], order[cut:]
+        self._log_time_ns, self._key, self._data = \
+            ([log_time_ns[cut:]], [key[rest]], [data[rest]]) if len(rest) else ([], [], [])
+        return key[take] >> _RANK_SHIFT, log_time_ns[:cut], data[take].tolist()
 
 
 def object_array(items: Sequence[bytes]) -> ObjectArray:
