@@ -22,16 +22,14 @@ plant status, and the final G-Link progress with every sample it counts received
 sample topic; then everything pending is written.
 
 A run of messages is handled as arrays: its stamps are read in one call, checked against the
-tick table (or for strict increase) in one comparison, and appended to the topic's pending
-runs (stamps, indexes and the bytes as arrays) in slices that end where a count reaches the
-value that can move the watermark (a tick topic reaching the next progress tick or the last,
-a sample topic reaching the oldest unconfirmed progress's count,
-:func:`TrialRecorder._set_triggers`), where the watermark is re-evaluated; so it is on a
-progress or status message. A message at fault ends the trial after the messages before it
-were taken, exactly as if the run had come one message at a time. Each topic's pending runs
-are in bag order (a topic whose order is not checked is sorted before a flush if it ever
-went backwards), so a flush cuts each topic's prefix below the watermark and merges them with
-one stable sort by log time.
+tick table (or for strict increase) in one comparison, and appended to the pending pool
+(log times, bag order keys, bytes) in slices that end where a count reaches the value that
+can move the watermark (a tick topic reaching the next progress tick or the last, a sample
+topic reaching the oldest unconfirmed progress's count, :func:`TrialRecorder._set_triggers`),
+where the watermark is re-evaluated; so it is on a progress or status message. A message at
+fault ends the trial after the messages before it were taken, exactly as if the run had come
+one message at a time. A flush sorts the pool once by (log time, rank, index) and takes what
+is below the watermark.
 """
 
 from __future__ import annotations
@@ -126,7 +124,7 @@ class Stream:
 class Pending:
     """The messages received and not yet written, of every topic, as runs of columns: log
     times, bag order keys (rank, index on the topic) and bytes. Nothing is sorted on arrival;
-    :meth:`take_below` sorts what it takes."""
+    :meth:`take_below` sorts the pool."""
 
     def __init__(self) -> None:
         self._log_time_ns: list[Int64Array] = []
