@@ -5,11 +5,13 @@ mbc_plant.drain_executor.DrainingExecutor; events: EventsExecutor; single:
 SingleThreadedExecutor), with the peak memory. Run as its own process
 so the peak is the graph sweep's alone.
 
-Memory: ``peak_rss_mb`` is this process's ``ru_maxrss`` with jobs=1; with jobs > 1 it is the
-largest sum of RSS over this process and its workers, sampled every :data:`RSS_SAMPLE_S` from
-/proc/<pid>/smaps_rollup. That sum counts the pages the processes share (libraries) once per
-process; ``peak_pss_tree_sampled_mb`` (Σ PSS, shared pages split between their users) is the
-memory the tree really takes. Also reported: this process's own peak, the largest worker's
+Memory: ``peak_rss_mb`` is this process's ``ru_maxrss`` with jobs=1 (nothing is sampled: the
+``*_sampled_mb`` fields are null); with jobs > 1 it is the largest sum of RSS over this
+process and its workers, sampled every :data:`RSS_SAMPLE_S` from /proc/<pid>/statm. That
+sum counts the pages the processes share (libraries) once per process;
+``peak_pss_tree_sampled_mb`` (Σ PSS, shared pages split between their users, sampled every
+:data:`PSS_EVERY` × RSS_SAMPLE_S from /proc/<pid>/smaps_rollup) is the memory the tree really
+takes. Also reported: this process's own peak, the largest worker's
 ``ru_maxrss`` (RUSAGE_CHILDREN) and the bound parent + jobs × largest worker.
 
 CPU: ``cpu_us_per_tick`` is the CPU time of this process and its workers per control tick, the
@@ -18,6 +20,7 @@ figure to compare with the floor's ``cpu_us_per_tick`` when the machine is share
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -36,6 +39,10 @@ from mbc_profiles.sweep.graph import run_graph_sweep
 from mbc_profiles.sweep.options import MAX_JOBS, GraphSweepOptions
 
 RSS_SAMPLE_S = 0.2
+PSS_EVERY = 5
+"""PSS is sampled with every PSS_EVERY-th RSS sample (every second): smaps_rollup walks every
+page of a process (≈ 2–4 ms of kernel time for a worker), statm's RSS is a counter (0.03 ms)."""
+PAGE_KIB = os.sysconf("SC_PAGE_SIZE") // 1024
 
 
 def _cpu_s() -> float:
@@ -46,42 +53,44 @@ def _cpu_s() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def _rss_pss_kib(pid: int) -> tuple[int, int]:
-    """(RSS, PSS) of a process in KiB; (0, 0) if it is gone."""
-    rss = pss = 0
+def _rss_kib(pid: int) -> int:
+    """RSS of a process in KiB (a counter of the kernel's, /proc/<pid>/statm); 0 if it is gone."""
+    try:
+        return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * PAGE_KIB
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def _pss_kib(pid: int) -> int:
+    """PSS of a process in KiB (/proc/<pid>/smaps_rollup); 0 if it is gone."""
     try:
         for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-            if line.startswith("Rss:"):
-                rss = int(line.split()[1])
-            elif line.startswith("Pss:"):
-                pss = int(line.split()[1])
-    except (OSError, ValueError):
+            if line.startswith("Pss:"):
+                return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
         pass
-    return rss, pss
+    return 0
 
 
 def _descendants(root: int) -> list[int]:
-    """Every live process below root (by /proc/<pid>/stat parent ids)."""
-    children: dict[int, list[int]] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-        children.setdefault(ppid, []).append(int(entry.name))
+    """Every live process below root, from each of its threads' /proc/<pid>/task/<tid>/children
+    (the kernel's list): a pass reads only the tree's files, not every process's stat."""
     out: list[int] = []
     todo = [root]
     while todo:
-        for child in children.get(todo.pop(), []):
-            out.append(child)
-            todo.append(child)
+        for children in Path(f"/proc/{todo.pop()}/task").glob("*/children"):
+            try:
+                pids = [int(pid) for pid in children.read_text().split()]
+            except (OSError, ValueError):  # the thread or process ended meanwhile
+                continue
+            out.extend(pids)
+            todo.extend(pids)
     return out
 
 
 class TreeRssSampler:
-    """Largest Σ RSS and Σ PSS of this process and its descendants, sampled in a thread."""
+    """Largest Σ RSS and Σ PSS of this process and its descendants, sampled in a thread (only
+    with jobs > 1: its passes cost the graph CPU)."""
 
     def __init__(self, period_s: float = RSS_SAMPLE_S) -> None:
         self.peak_kib = 0
@@ -94,9 +103,10 @@ class TreeRssSampler:
     def _run(self) -> None:
         me = os.getpid()
         while not self._stop.is_set():
-            sizes = [_rss_pss_kib(pid) for pid in [me, *_descendants(me)]]
-            self.peak_kib = max(self.peak_kib, sum(rss for rss, _ in sizes))
-            self.peak_pss_kib = max(self.peak_pss_kib, sum(pss for _, pss in sizes))
+            tree = [me, *_descendants(me)]
+            self.peak_kib = max(self.peak_kib, sum(_rss_kib(pid) for pid in tree))
+            if self.samples % PSS_EVERY == 0:
+                self.peak_pss_kib = max(self.peak_pss_kib, sum(_pss_kib(pid) for pid in tree))
             self.samples += 1
             self._stop.wait(self._period_s)
 
@@ -115,8 +125,10 @@ def run(*, trials: int = 0, options: GraphSweepOptions,
     figure re-analyses it) instead of into a temporary directory."""
     request = subset_request(trials)
     jobs = options.jobs
+    # jobs=1 takes its peak from ru_maxrss: no sampler thread competing for the GIL then
+    sampler = TreeRssSampler() if jobs > 1 else None
     with tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as scratch, \
-            TreeRssSampler() as sampler:
+            sampler if sampler is not None else contextlib.nullcontext():
         out = Path(scratch) if keep_bags is None else keep_bags
         start, cpu_start = time.perf_counter(), _cpu_s()
         summary = run_graph_sweep(request, options, sweep_id="bench-graph", output_dir=out)
@@ -128,18 +140,19 @@ def run(*, trials: int = 0, options: GraphSweepOptions,
     ticks = int(summary.extra.get("ticks_run") or 0)
     parent_mb = peak_rss_mb()
     worker_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
-    tree_mb = sampler.peak_kib / 1024.0
+    tree_mb = sampler.peak_kib / 1024.0 if sampler is not None else None
     result = {"trials": len(summary.trials), "ok_trials": len(ok), "failed_trials": failed,
               "wall_s": wall_s, "simulated_s": sim_s,
               "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
               "ticks": ticks, "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
               "cpu_s": cpu_s, "cpu_us_per_tick": cpu_s / ticks * 1e6 if ticks else None,
               "executor": options.executor, "jobs": jobs,
-              "peak_rss_mb": parent_mb if jobs == 1 else tree_mb,
+              "peak_rss_mb": tree_mb if tree_mb is not None else parent_mb,
               "peak_rss_parent_mb": parent_mb,
               "peak_rss_tree_sampled_mb": tree_mb,
-              "peak_pss_tree_sampled_mb": sampler.peak_pss_kib / 1024.0,
-              "rss_samples": sampler.samples,
+              "peak_pss_tree_sampled_mb": sampler.peak_pss_kib / 1024.0
+              if sampler is not None else None,
+              "rss_samples": sampler.samples if sampler is not None else 0,
               "peak_rss_largest_worker_mb": worker_mb if jobs > 1 else None,
               "peak_rss_bound_mb": parent_mb + jobs * worker_mb if jobs > 1 else parent_mb}
     return result

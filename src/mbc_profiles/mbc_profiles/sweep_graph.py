@@ -49,7 +49,12 @@ from mbc_daq.core.glink import (
     DEFAULT_SAMPLE_RATE_HZ,
     GLinkConfig,
 )
-from mbc_daq.core.results import STATUS_FAILED, SweepSummary, write_json_atomic
+from mbc_daq.core.results import (
+    STATUS_FAILED,
+    SummaryEncoder,
+    SweepSummary,
+    write_json_atomic,
+)
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
 from mbc_plant.private_graph import PrivateGraphError, init_context
@@ -348,8 +353,10 @@ def run_sweep(node: SweepNode, *, ros_args: Sequence[str]) -> int:
                  if resume.redo else ""), file=sys.stderr)
     out_dir.mkdir(parents=True, exist_ok=True)
 
+    encoder = SummaryEncoder()  # a checkpoint re-encodes only the records new since the last
+
     def checkpoint(partial: SweepSummary) -> None:
-        write_json_atomic(summary_path, partial.to_json())
+        write_json_atomic(summary_path, encoder.encode(partial))
 
     start = time.monotonic()
     try:
@@ -362,7 +369,7 @@ def run_sweep(node: SweepNode, *, ros_args: Sequence[str]) -> int:
         return 2
     summary = dataclasses.replace(
         summary, extra={**summary.extra, "wall_time_s": time.monotonic() - start})
-    write_json_atomic(summary_path, summary.to_json())
+    write_json_atomic(summary_path, encoder.encode(summary))
     if options.output_dir is None:
         update_latest_link(out_dir)
     print(headline(summary))

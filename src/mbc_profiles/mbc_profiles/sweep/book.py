@@ -6,6 +6,7 @@ Shared by the in-process loop (mbc_profiles.sweep.inprocess) and the pool dispat
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -31,6 +32,17 @@ class SweepBook:
         self.records: dict[int, TrialRecord] = {}
         self.ticks = 0
         self.simulated_s = 0.0
+        # What every summary of this sweep says besides its records: fixed by the request and
+        # this process, and 20-25 ms to derive (the design rebuilt for the added reference
+        # ids, every package's metadata read for the versions), so derived once rather than
+        # at every checkpoint
+        self._arms = {a: request.arm(a) for a in request.arms}
+        self._tasks = {a: request.move_task(a) for a in request.arms}
+        self._arm_rules = request.reference_rules()
+        self._added_reference_ids = request.added_reference_ids()
+        self._plant_variants = plant_variants_extra(request)
+        self._software = software_versions()
+        self._identity = request_identity(request)
 
     def add(self, index: int, record: TrialRecord) -> None:
         trial = self.trials[index]
@@ -52,16 +64,14 @@ class SweepBook:
         """Every known record in design order; the trials without one in missing_trials."""
         rows = [r for i in range(len(self.trials)) if (r := self.record(i)) is not None]
         missing = [t.trial_id for i, t in enumerate(self.trials) if self.record(i) is None]
-        request = self.request
-        summary = summarise(rows, settings=request.settings, plants=self.plants,
-                            arms={a: request.arm(a) for a in request.arms},
-                            tasks={a: request.move_task(a) for a in request.arms},
-                            sweep_id=self.sweep_id, engine="graph", software=software_versions(),
-                            missing_trials=missing, arm_rules=request.reference_rules(),
-                            added_reference_ids=request.added_reference_ids(),
-                            plant_variants=plant_variants_extra(request))
+        summary = summarise(rows, settings=self.request.settings, plants=self.plants,
+                            arms=self._arms, tasks=self._tasks, sweep_id=self.sweep_id,
+                            engine="graph", software=self._software, missing_trials=missing,
+                            arm_rules=self._arm_rules,
+                            added_reference_ids=self._added_reference_ids,
+                            plant_variants=self._plant_variants)
         return dataclasses.replace(summary, extra={**summary.extra,
-                                                   "request": request_identity(request)})
+                                                   "request": copy.deepcopy(self._identity)})
 
 
 def clear_bag_dir(bag_dir: Path, *, output_dir: Path) -> None:
