@@ -1,7 +1,8 @@
-"""mbc_profiles.sweep.pool without a graph: how a worker's end is told (describe_exit), and the
+"""mbc_profiles.sweep.pool without a graph: how a worker's end is told (describe_exit), the
 worker process that remembers whether the sweep or the pool stopped it, which is how the trial
-of a worker that died is told from the trials stopped with the broken pool. (The pool running
-trials, a killed worker included: tests/graph/test_graph_jobs.py.)"""
+of a worker that died is told from the trials stopped with the broken pool, and the trials
+queued ahead. (The pool running trials, a killed worker included:
+tests/graph/test_graph_jobs.py.)"""
 
 from __future__ import annotations
 
@@ -9,10 +10,22 @@ import os
 import signal
 import sys
 import time
+from pathlib import Path
+from typing import Any
 
 import pytest
 
-from mbc_profiles.sweep.pool import WorkerProcess, _TrackingContext, describe_exit
+import mbc_profiles.sweep.graph as sweep_graph
+from mbc_profiles.sweep.graph_spec import GraphSpec
+from mbc_profiles.sweep.options import GraphSweepOptions
+from mbc_profiles.sweep.pool import (
+    QUEUE_AHEAD,
+    LocalTrialPool,
+    WorkerProcess,
+    _TrackingContext,
+    describe_exit,
+)
+from mbc_profiles.sweep.request import SweepRequest
 from mbc_profiles.sweep.worker_graph import EXIT_TERMINATED
 
 
@@ -58,3 +71,34 @@ def test_a_worker_ending_by_itself_died_even_with_the_stops_exit_status() -> Non
     process.join()
     process.terminate()  # already dead: not a stop
     assert (process.exitcode, process.stopped, process.died) == (EXIT_TERMINATED, False, True)
+
+
+def test_the_pool_takes_its_queued_trials_beyond_one_per_worker() -> None:
+    spec = GraphSpec.of(GraphSweepOptions(jobs=2))
+    with LocalTrialPool(jobs=2, spec=spec) as pool:  # no worker starts before a submit
+        assert pool.capacity() == 2
+    with LocalTrialPool(jobs=3, spec=spec, queue_ahead=QUEUE_AHEAD) as pool:
+        assert pool.capacity() == 3 + QUEUE_AHEAD
+
+
+class _Built(Exception):
+    """Raised by the stand-in pool once it has seen its arguments."""
+
+
+@pytest.mark.parametrize(("on_failure", "queued"), [("continue", QUEUE_AHEAD), ("stop", 0)])
+def test_only_a_sweep_that_goes_on_after_a_failure_queues_trials_ahead(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path, on_failure: str, queued: int) -> None:
+    """A queued trial starts whatever happened to the one before it in its worker, so with
+    on_failure = stop (no trial starts after a failure) none is queued."""
+    seen: dict[str, Any] = {}
+
+    def pool(**kwargs: Any) -> None:
+        seen.update(kwargs)
+        raise _Built
+
+    monkeypatch.setattr(sweep_graph, "LocalTrialPool", pool)
+    with pytest.raises(_Built):
+        sweep_graph.run_graph_sweep(SweepRequest(arms=("L363",)),
+                                    GraphSweepOptions(jobs=2, on_failure=on_failure),
+                                    sweep_id="s", output_dir=tmp_path)
+    assert (seen["jobs"], seen["queue_ahead"]) == (2, queued)

@@ -3,7 +3,8 @@
 :func:`run_on_pool` is the sweep side shared by the local process pool
 (mbc_profiles.sweep.pool) and a Dask cluster (mbc_profiles.sweep.cluster), both a
 :class:`TrialPool`: each trial is a task returning its :class:`TrialOutcome`; at most
-``pool.capacity()`` run at once, handed out longest first (:func:`plan.longest_first`), so
+``pool.capacity()`` are in flight at once (a local pool with on_failure = continue keeps one
+queued beyond its workers), handed out longest first (:func:`plan.longest_first`), so
 ``on_failure`` = stop starts nothing more while the trials running finish. Each outcome is
 recorded under the trial's place in the design, so summary.json lists the records in design
 order and equals the ``jobs`` = 1 one (every bag too: a trial's bag depends only on its
@@ -56,7 +57,7 @@ class TrialPool(Protocol):
     """Workers that run trials (each a composed graph): what :func:`run_on_pool` needs."""
 
     def capacity(self) -> int:
-        """How many trials may run at once now."""
+        """How many trials may be in flight (running, or queued for a worker) now."""
         ...
 
     def submit(self, job: TrialJob) -> cf.Future[TrialOutcome]:

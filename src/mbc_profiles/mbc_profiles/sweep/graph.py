@@ -34,8 +34,13 @@ from mbc_profiles.sweep.dispatch import run_on_pool
 from mbc_profiles.sweep.graph_spec import GraphSpec
 from mbc_profiles.sweep.inprocess import run_in_process
 from mbc_profiles.sweep.options import GraphSweepOptions
-from mbc_profiles.sweep.plan import PlannedTrial, ProgressCallback, plan_trial
-from mbc_profiles.sweep.pool import LocalTrialPool
+from mbc_profiles.sweep.plan import (
+    ON_FAILURE_STOP,
+    PlannedTrial,
+    ProgressCallback,
+    plan_trial,
+)
+from mbc_profiles.sweep.pool import QUEUE_AHEAD, LocalTrialPool
 from mbc_profiles.sweep.request import SweepRequest
 from mbc_profiles.sweep.resume import ResumeState
 from mbc_profiles.sweep.runner import GraphRunner
@@ -98,7 +103,8 @@ def run_graph_sweep(request: SweepRequest, options: GraphSweepOptions = DEFAULT_
                                      checkpoint=checkpoint, context=context,
                                      extra_nodes=extra_nodes)
     elif options.jobs > 1:
-        with LocalTrialPool(jobs=options.jobs, spec=spec) as pool:
+        queue_ahead = 0 if options.on_failure == ON_FAILURE_STOP else QUEUE_AHEAD
+        with LocalTrialPool(jobs=options.jobs, spec=spec, queue_ahead=queue_ahead) as pool:
             stopped_on = run_on_pool(book, pool, prepare=prepare, output_dir=output_dir,
                                      progress=progress, checkpoint=checkpoint,
                                      on_failure=options.on_failure, context=context,

@@ -53,6 +53,12 @@ TERMINATE_GRACE_S = 2.0
 MAX_BLIND_BREAKS = 3
 """Broken pools with no trial to blame after which the trials in flight fail."""
 
+QUEUE_AHEAD = 1
+"""Trials handed to the pool beyond one per worker (``queue_ahead``, on_failure = continue):
+waiting in the pool's call queue, the next trial starts the moment a worker is free instead
+of after the round trip through the sweep process (result, its threads, submit, its feeder
+thread: ≈ 10 ms a trial with two busy workers on two cores, measured)."""
+
 
 def describe_exit(exitcode: int | None) -> str:
     """How a process ended, for a reason: 'killed by SIGKILL (signal 9, exit code -9)' /
@@ -116,10 +122,13 @@ class _TrackingContext(multiprocessing.context.SpawnContext):
 
 
 class LocalTrialPool:
-    """``jobs`` local worker processes as a :class:`mbc_profiles.sweep.dispatch.TrialPool`."""
+    """``jobs`` local worker processes as a :class:`mbc_profiles.sweep.dispatch.TrialPool`;
+    ``queue_ahead`` more trials than workers in flight (:data:`QUEUE_AHEAD`). A queued trial
+    starts whatever happens to the others, so on_failure = stop wants none."""
 
-    def __init__(self, *, jobs: int, spec: GraphSpec) -> None:
+    def __init__(self, *, jobs: int, spec: GraphSpec, queue_ahead: int = 0) -> None:
         self._jobs = jobs
+        self._queue_ahead = queue_ahead
         self._spec = spec
         self._context = _TrackingContext()
         self._blind_breaks = 0
@@ -134,7 +143,7 @@ class LocalTrialPool:
         return executor, reports
 
     def capacity(self) -> int:
-        return self._jobs
+        return self._jobs + self._queue_ahead
 
     def submit(self, job: TrialJob) -> cf.Future[TrialOutcome]:
         return self._executor.submit(run_trial, job)
@@ -203,5 +212,5 @@ class LocalTrialPool:
         self.close()
 
 
-__all__ = ["MAX_BLIND_BREAKS", "TERMINATE_GRACE_S", "LocalTrialPool", "WorkerProcess",
-           "describe_exit"]
+__all__ = ["MAX_BLIND_BREAKS", "QUEUE_AHEAD", "TERMINATE_GRACE_S", "LocalTrialPool",
+           "WorkerProcess", "describe_exit"]
