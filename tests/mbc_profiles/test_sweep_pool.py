@@ -81,7 +81,7 @@ def test_the_pool_takes_its_queued_trials_beyond_one_per_worker() -> None:
         assert pool.capacity() == 3 + QUEUE_AHEAD
 
 
-class _Built(Exception):
+class _BuiltError(Exception):
     """Raised by the stand-in pool once it has seen its arguments."""
 
 
@@ -94,10 +94,10 @@ def test_only_a_sweep_that_goes_on_after_a_failure_queues_trials_ahead(
 
     def pool(**kwargs: Any) -> None:
         seen.update(kwargs)
-        raise _Built
+        raise _BuiltError
 
     monkeypatch.setattr(sweep_graph, "LocalTrialPool", pool)
-    with pytest.raises(_Built):
+    with pytest.raises(_BuiltError):
         sweep_graph.run_graph_sweep(SweepRequest(arms=("L363",)),
                                     GraphSweepOptions(jobs=2, on_failure=on_failure),
                                     sweep_id="s", output_dir=tmp_path)
