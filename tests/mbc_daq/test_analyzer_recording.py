@@ -206,8 +206,8 @@ class Recorder:
         monkeypatch.setattr(node._progress_pub, "publish", self._on_progress)
         monkeypatch.setattr(node._diag_pub, "publish", self._on_diagnostic)
 
-    def _on_progress(self, status: Any) -> None:
-        self.reports.append((self.position, AnalyzerProgress.from_msg(status).tick))
+    def _on_progress(self, data: bytes) -> None:
+        self.reports.append((self.position, AnalyzerProgress.from_cdr(data).tick))
 
     def _on_diagnostic(self, array: Any) -> None:
         self.faults += [str(s.message) for s in array.status]

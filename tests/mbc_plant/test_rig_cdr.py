@@ -6,10 +6,11 @@ import struct
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from hypothesis import given
 from hypothesis import strategies as st
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
@@ -201,3 +202,100 @@ def test_imu_rows_of_different_frame_lengths_are_refused() -> None:
     rows = np.frombuffer(b"".join(data), dtype=np.uint8).reshape(2, -1)
     with pytest.raises(cdr.CdrCodecError, match="frame_id length"):
         cdr.decode_imu_linear_accelerations(rows)
+
+
+# -- DiagnosticStatus: encode is rclpy's serializer (padding zeroed), decode its deserializer --
+
+diag_texts = ros_text(max_size=16)  # any unicode without NUL or surrogates, empty included
+diag_fields = st.builds(
+    cdr.DiagnosticFields, level=st.integers(min_value=0, max_value=255), name=diag_texts,
+    message=diag_texts, hardware_id=diag_texts,
+    values=st.lists(st.tuples(diag_texts, diag_texts), max_size=20).map(tuple))
+
+
+def _status(f: cdr.DiagnosticFields) -> DiagnosticStatus:
+    return DiagnosticStatus(level=bytes([f.level]), name=f.name, message=f.message,
+                            hardware_id=f.hardware_id,
+                            values=[KeyValue(key=k, value=v) for k, v in f.values])
+
+
+def _encode(f: cdr.DiagnosticFields) -> bytes:
+    return cdr.encode_diagnostic_status(level=f.level, name=f.name, message=f.message,
+                                        hardware_id=f.hardware_id, values=f.values)
+
+
+def _fields_of(status: DiagnosticStatus) -> cdr.DiagnosticFields:
+    return cdr.DiagnosticFields(
+        level=status.level[0], name=status.name, message=status.message,
+        hardware_id=status.hardware_id,
+        values=tuple((kv.key, kv.value) for kv in status.values))
+
+
+@given(diag_fields)
+def test_diagnostic_status_encodes_as_rclpy_with_zero_padding(f: cdr.DiagnosticFields) -> None:
+    got = _encode(f)
+    rclpy_bytes = bytes(serialize_message(_status(f)))
+    assert len(got) == len(rclpy_bytes)
+    assert deserialize_message(got, DiagnosticStatus) == _status(f)
+    # only padding differs, and ours is zero: every differing byte is a zero of ours
+    assert all(g == 0 for g, r in zip(got, rclpy_bytes, strict=True) if g != r)
+
+
+@given(diag_fields)
+def test_diagnostic_status_decodes_as_rclpy(f: cdr.DiagnosticFields) -> None:
+    for data in (_encode(f), bytes(serialize_message(_status(f)))):
+        got = cdr.decode_diagnostic_status(data)
+        assert got == _fields_of(deserialize_message(data, DiagnosticStatus)) == f
+
+
+def test_diagnostic_status_padding_and_level_byte() -> None:
+    """The level octet, then 3 zero bytes before the name's length (payload offset 4)."""
+    data = cdr.encode_diagnostic_status(level=200, name="plant", message="", hardware_id="")
+    assert data[:12] == b"\x00\x01\x00\x00\xc8\0\0\0\x06\0\0\0"
+    assert cdr.decode_diagnostic_status(data).level == 200
+
+
+@given(diag_fields, st.data())
+def test_a_truncated_diagnostic_status_is_refused_by_both(f: cdr.DiagnosticFields,
+                                                          data: st.DataObject) -> None:
+    full = _encode(f)
+    cut = full[:data.draw(st.integers(min_value=0, max_value=len(full) - 1))]
+    with pytest.raises(cdr.CdrCodecError):
+        cdr.decode_diagnostic_status(cut)
+    with pytest.raises(Exception):  # noqa: B017 - rclpy raises a bare RuntimeError
+        deserialize_message(cut, DiagnosticStatus)
+
+
+@pytest.mark.parametrize("where", ["name", "message", "hardware_id", "key", "value"])
+def test_nul_in_a_diagnostic_status_string_is_refused_both_ways(where: str) -> None:
+    texts = {"name": "n", "message": "m", "hardware_id": "h", "key": "k", "value": "v"}
+    texts[where] = "a\x00b"
+    with pytest.raises(cdr.CdrCodecError, match="NUL"):
+        cdr.encode_diagnostic_status(level=0, name=texts["name"], message=texts["message"],
+                                     hardware_id=texts["hardware_id"],
+                                     values=[(texts["key"], texts["value"])])
+    # the same bytes with the NUL written in: rclpy would cut the string, we refuse
+    texts[where] = "a?b"
+    data = cdr.encode_diagnostic_status(level=0, name=texts["name"], message=texts["message"],
+                                        hardware_id=texts["hardware_id"],
+                                        values=[(texts["key"], texts["value"])])
+    with pytest.raises(cdr.CdrCodecError, match="NUL"):
+        cdr.decode_diagnostic_status(data.replace(b"a?b", b"a\x00b"))
+
+
+def test_diagnostic_status_decode_refuses_what_encode_cannot_write() -> None:
+    data = cdr.encode_diagnostic_status(level=1, name="é", message="m", hardware_id="h",
+                                        values=[("k", "v")])
+    with pytest.raises(cdr.CdrCodecError, match="UTF-8"):  # rclpy would write U+FFFD
+        cdr.decode_diagnostic_status(data.replace("é".encode(), b"\xff\xfe"))
+    assert cdr.decode_diagnostic_status(data + b"\0\0\0").values == (("k", "v"),)
+    with pytest.raises(cdr.CdrCodecError, match="after its end"):
+        cdr.decode_diagnostic_status(data + b"\0\0\0\0")
+    with pytest.raises(cdr.CdrCodecError, match="not 0001"):
+        cdr.decode_diagnostic_status(b"\x00\x00" + data[2:])
+    with pytest.raises(cdr.CdrCodecError, match="does not fit an octet"):
+        cdr.encode_diagnostic_status(level=256, name="", message="", hardware_id="")
+    empty = cdr.encode_diagnostic_status(level=1, name="n", message="m", hardware_id="h")
+    huge = empty[:-4] + struct.pack("<I", 2**31)  # the KeyValue count, past the data
+    with pytest.raises(cdr.CdrCodecError, match="too short for 2147483648 KeyValues"):
+        cdr.decode_diagnostic_status(huge)

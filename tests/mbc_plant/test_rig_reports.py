@@ -190,3 +190,43 @@ def test_ready_has_a_detail_only_when_not_ok() -> None:
     assert status_pairs(waiting) == [("detail", "waiting: publisher /mbc/joint_states")]
     with pytest.raises(ReportError, match=r"ready report from 'plant': level 3"):
         ReadyReport(node="plant", trial_id="t", sweep_id="s", level=3)
+
+
+# -- to_cdr / from_cdr: the message's bytes without message objects ---------------------------
+
+@given(report=any_report)
+def test_to_cdr_is_the_serialized_message(report: Any) -> None:
+    """The bytes the nodes published (and the bags recorded) before: diagnostic_status_cdr of
+    to_msg, which is rclpy's serializer with zeroed padding (test_rig_cdr_encoders)."""
+    data = report.to_cdr()
+    assert data == diagnostic_status_cdr(report.to_msg())
+    assert deserialize_message(data, DiagnosticStatus) == report.to_msg()
+
+
+@given(report=any_report)
+def test_from_cdr_is_from_msg_of_the_deserialized_message(report: Any) -> None:
+    data = report.to_cdr()
+    back = type(report).from_cdr(data)
+    expected = type(report).from_msg(deserialize_message(data, DiagnosticStatus))
+    assert all(_same(getattr(back, f), getattr(expected, f))
+               for f in report.__dataclass_fields__)
+    # and from rclpy's own bytes (their padding not zeroed)
+    rclpy_back = type(report).from_cdr(bytes(serialize_message(report.to_msg())))
+    assert all(_same(getattr(rclpy_back, f), getattr(report, f))
+               for f in report.__dataclass_fields__)
+
+
+def test_from_cdr_refuses_bytes_that_are_not_a_status_with_a_report_error() -> None:
+    data = GLinkProgress(node="glink", trial_id="t", sweep_id="s", tick=3, n_samples=2,
+                         saturation_x=0, saturation_y=0, saturation_z=0, final=False).to_cdr()
+    with pytest.raises(ReportError, match=r"^G-Link progress: .*cut short"):
+        GLinkProgress.from_cdr(data[:-1])
+
+
+def test_from_cdr_checks_what_from_msg_checks() -> None:
+    """A report of another type's keys is refused the same way through both."""
+    data = GLinkProgress(node="glink", trial_id="t", sweep_id="s", tick=3, n_samples=2,
+                         saturation_x=0, saturation_y=0, saturation_z=0, final=True).to_cdr()
+    with pytest.raises(ReportError, match=r"^plant status from 'glink': key 'n_ticks' is "
+                                          r"missing"):
+        PlantStatus.from_cdr(data)

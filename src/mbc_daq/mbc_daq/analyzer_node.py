@@ -37,7 +37,6 @@ import numpy as np
 import numpy.typing as npt
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
-from rclpy.serialization import deserialize_message
 
 from mbc_daq.analyzer_result import LiveReductions, live_residual, trial_result
 from mbc_daq.bag import MessageDefinitionSource, Rosbag2McapWriter
@@ -282,14 +281,14 @@ class AnalyzerNode(RigNode):
         return on_message
 
     def _on_glink_progress(self, trial: _Trial, data: bytes) -> None:
-        status = deserialize_message(data, DiagnosticStatus)
-        if status.message != trial.descriptor.trial_id:
-            raise RecordingError(f"{rt.GLINK_PROGRESS}: progress of trial {status.message!r} "
-                                 f"during trial {trial.descriptor.trial_id!r}")
         try:
-            progress = GLinkProgress.from_msg(status)
+            progress = GLinkProgress.from_cdr(data)
         except ReportError as err:
             raise RecordingError(f"{rt.GLINK_PROGRESS}: malformed progress ({err})") from None
+        if progress.trial_id != trial.descriptor.trial_id:
+            raise RecordingError(f"{rt.GLINK_PROGRESS}: progress of trial "
+                                 f"{progress.trial_id!r} during trial "
+                                 f"{trial.descriptor.trial_id!r}")
         if progress.final:
             trial.final = progress
         trial.recorder.receive_progress(
@@ -297,14 +296,14 @@ class AnalyzerNode(RigNode):
                          final=progress.final), data)
 
     def _on_plant_status(self, trial: _Trial, data: bytes) -> None:
-        status = deserialize_message(data, DiagnosticStatus)
-        if status.message != trial.descriptor.trial_id or trial.plant_status is not None:
-            raise RecordingError(f"{rt.PLANT_STATUS}: unexpected status of trial "
-                                 f"{status.message!r}")
         try:
-            trial.plant_status = PlantStatus.from_msg(status)
+            status = PlantStatus.from_cdr(data)
         except ReportError as err:
             raise RecordingError(f"{rt.PLANT_STATUS}: malformed status ({err})") from None
+        if status.trial_id != trial.descriptor.trial_id or trial.plant_status is not None:
+            raise RecordingError(f"{rt.PLANT_STATUS}: unexpected status of trial "
+                                 f"{status.trial_id!r}")
+        trial.plant_status = status
         trial.recorder.receive_status(data)
 
     # -- reports -----------------------------------------------------------------------------
@@ -325,7 +324,7 @@ class AnalyzerNode(RigNode):
 
     def _publish_progress(self) -> None:
         if self._trial is not None:
-            self._progress_pub.publish(self._progress(self._trial).to_msg())
+            self._progress_pub.publish(self._progress(self._trial).to_cdr())
 
     def _on_heartbeat(self) -> None:
         if self._trial is not None and self.state is TrialState.RUNNING:
@@ -355,7 +354,7 @@ class AnalyzerNode(RigNode):
                               n_messages=recorder.written)
         self.last_result = result
         self._trial = None
-        self._progress_pub.publish(self._progress(trial).to_msg())
+        self._progress_pub.publish(self._progress(trial).to_cdr())
         self._result_pub.publish(result.to_msg())
 
 

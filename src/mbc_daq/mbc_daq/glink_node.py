@@ -50,7 +50,6 @@ from mbc_plant import rig_topics as rt
 from mbc_plant.rig_cdr import decode_accel_stamped_run
 from mbc_plant.rig_cdr_encoders import (
     CdrEncoder,
-    diagnostic_status_cdr,
     imu_encoder,
     time_reference_encoder,
 )
@@ -225,7 +224,7 @@ class GLinkNode(RigNode):
             node=self.get_name(), trial_id=self.trial.trial_id, sweep_id=self.trial.sweep_id,
             tick=tick, n_samples=int(self._glink.n_samples), saturation_x=int(sx),
             saturation_y=int(sy), saturation_z=int(sz), final=final)
-        self._progress_pub.publish(diagnostic_status_cdr(progress.to_msg()))
+        self._progress_pub.publish(progress.to_cdr())
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the G-Link node until shut down (``--help``: EXECUTABLE); args = the whole argv."""

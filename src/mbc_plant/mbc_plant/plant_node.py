@@ -34,7 +34,6 @@ from mbc_plant.core.plant import DrivePlant, PlantModel
 from mbc_plant.core.rig import Rig
 from mbc_plant.rig_cdr import decode_vector3_stamped_run
 from mbc_plant.rig_cdr_encoders import (
-    diagnostic_status_cdr,
     joint_state_encoder,
     sensor_truth_encoder,
 )
@@ -202,7 +201,7 @@ class PlantNode(RigNode):
             n_ticks=self._n_ticks, peak_motor_torque_nm=self._peak_motor_nm,
             peak_gearbox_torque_nm=self._peak_gearbox_nm,
             torque_saturated_ticks=self._saturated_ticks)
-        self._status_pub.publish(diagnostic_status_cdr(status.to_msg()))
+        self._status_pub.publish(status.to_cdr())
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the plant node until shut down (``--help``: EXECUTABLE); args = the whole argv."""

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import functools
 import struct
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -200,15 +201,126 @@ def decode_joint_state(data: bytes) -> tuple[int, tuple[float, ...], tuple[float
     return stamp_ns, sequences[0], sequences[1], sequences[2]
 
 
+# -- diagnostic_msgs/DiagnosticStatus ---------------------------------------------------------
+# The rig's reports (mbc_plant.rig_reports) and trial descriptors. Its layout: the level octet,
+# name, message, hardware_id, then a sequence of KeyValue (key, value); each string a uint32
+# length (bytes + 1), its UTF-8 bytes and a NUL, aligned to 4 (padding written as zeros).
+
+_U32 = struct.Struct("<I")
+_ENCAPSULATION = _CDR_LE + b"\x00\x00"
+_PADDING = (b"", b"\x00\x00\x00", b"\x00\x00", b"\x00")
+"""Zeros that align a buffer of length ≡ i (mod 4) to 4 (the header is 4 bytes, so buffer
+and payload offsets align alike)."""
+
+
+@dataclass(frozen=True, slots=True)
+class DiagnosticFields:
+    """The fields of a diagnostic_msgs/DiagnosticStatus, as plain values."""
+
+    level: int
+    name: str
+    message: str
+    hardware_id: str
+    values: tuple[tuple[str, str], ...]
+    """The KeyValues as (key, value), in order."""
+
+
+def encode_diagnostic_status(*, level: int, name: str, message: str, hardware_id: str,
+                             values: Iterable[tuple[str, str]] = ()) -> bytes:
+    """The serialized DiagnosticStatus: rclpy's bytes with the alignment padding zeroed.
+    CdrCodecError for a string holding NUL (a ROS string cannot: rclpy's serializer would cut
+    it there) or a level outside an octet."""
+    if not 0 <= level <= 255:
+        raise CdrCodecError(f"DiagnosticStatus level {level} does not fit an octet")
+    pairs = tuple(values)
+    parts = [_ENCAPSULATION, bytes((level,))]
+    size = 5
+
+    def string(text: str) -> None:
+        nonlocal size
+        encoded = text.encode()
+        if b"\x00" in encoded:
+            raise CdrCodecError("a DiagnosticStatus string contains NUL, which a ROS string "
+                                "cannot hold (the serializer would cut it there)")
+        pad = _PADDING[size & 3]
+        parts.extend((pad, _U32.pack(len(encoded) + 1), encoded, b"\x00"))
+        size += len(pad) + len(encoded) + 5
+
+    string(name)
+    string(message)
+    string(hardware_id)
+    pad = _PADDING[size & 3]
+    parts.extend((pad, _U32.pack(len(pairs))))
+    size += len(pad) + 4
+    for key, value in pairs:
+        string(key)
+        string(value)
+    return b"".join(parts)
+
+
+def decode_diagnostic_status(data: bytes) -> DiagnosticFields:
+    """The fields of a serialized DiagnosticStatus, equal to rclpy's deserialize_message.
+
+    Stricter than rclpy, so that what decodes is what :func:`encode_diagnostic_status`
+    writes: CdrCodecError for truncated data, a string without its NUL or holding one (rclpy
+    would cut it there), invalid UTF-8, or more than alignment padding after the message."""
+    view = memoryview(data)
+    end = len(view)
+    if end < ENCAPSULATION_BYTES + 1:
+        raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is too short")
+    _order(data)
+    at = ENCAPSULATION_BYTES + 1
+
+    def u32() -> int:
+        nonlocal at
+        at = -(-at // 4) * 4
+        if at + 4 > end:
+            raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is cut short")
+        (n,) = _U32.unpack_from(view, at)
+        at += 4
+        return int(n)
+
+    def string() -> str:
+        nonlocal at
+        n = u32()
+        if n == 0 or at + n > end:
+            raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes has a string of "
+                                f"{n} bytes at {at}: cut short or without its NUL")
+        raw = bytes(view[at:at + n])
+        at += n
+        if raw[-1] != 0 or 0 in raw[:-1]:
+            raise CdrCodecError("a DiagnosticStatus string does not end at its one NUL")
+        try:
+            return raw[:-1].decode()
+        except UnicodeDecodeError as err:
+            raise CdrCodecError(f"a DiagnosticStatus string is not UTF-8 ({err})") from None
+
+    level = view[ENCAPSULATION_BYTES]
+    name, message, hardware_id = string(), string(), string()
+    n_values = u32()
+    if n_values * 10 > end - at:  # a KeyValue takes at least 2 × (4 + 1) bytes: refuse early
+        raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is too short for "
+                                f"{n_values} KeyValues")
+    values = tuple((string(), string()) for _ in range(n_values))
+    if end - at >= 4:
+        raise CdrCodecError(f"serialized DiagnosticStatus has {end - at} bytes after its "
+                            "end (more than alignment padding)")
+    return DiagnosticFields(level=level, name=name, message=message, hardware_id=hardware_id,
+                            values=values)
+
+
 __all__ = [
     "ENCAPSULATION_BYTES",
     "CdrCodecError",
+    "DiagnosticFields",
     "decode_accel_stamped",
     "decode_accel_stamped_run",
+    "decode_diagnostic_status",
     "decode_header_frame_id",
     "decode_imu_linear_acceleration",
     "decode_imu_linear_accelerations",
     "decode_joint_state",
     "decode_vector3_stamped",
     "decode_vector3_stamped_run",
+    "encode_diagnostic_status",
 ]

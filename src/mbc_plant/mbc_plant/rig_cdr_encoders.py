@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, TimeReference
 
 from mbc_plant import rig_topics as rt
-from mbc_plant.rig_cdr import ENCAPSULATION_BYTES, CdrCodecError
+from mbc_plant.rig_cdr import ENCAPSULATION_BYTES, CdrCodecError, encode_diagnostic_status
 
 
 class _Cursor:
@@ -361,27 +361,11 @@ def time_reference_encoder(*, frame_id: str = rt.GLINK_FRAME,
 
 def diagnostic_status_cdr(status: DiagnosticStatus) -> bytes:
     """rclpy's bytes of a diagnostic_msgs/DiagnosticStatus with the alignment padding zeroed
-    (the rig's recorded once-per-trial messages: descriptor, G-Link progress, plant status)."""
-    texts = [status.name, status.message, status.hardware_id,
-             *(t for pair in status.values for t in (pair.key, pair.value))]
-    if any("\x00" in text for text in texts):
-        raise CdrCodecError("a DiagnosticStatus string contains NUL, which a ROS string "
-                            "cannot hold (the serializer would cut it there)")
-    data = bytearray(serialize_message(status))
-    c = _Cursor()
-    c.field(1)  # level (octet)
-    for text in (status.name, status.message, status.hardware_id):
-        c.string(text)
-    c.field(4)  # values: sequence length
-    for pair in status.values:
-        c.string(pair.key)
-        c.string(pair.value)
-    if c.offset + ENCAPSULATION_BYTES != len(data):
-        raise CdrCodecError(f"DiagnosticStatus layout walked {c.offset + ENCAPSULATION_BYTES} "
-                            f"bytes of rclpy's {len(data)}: fix diagnostic_status_cdr")
-    for start, end in c.padding:
-        data[start:end] = bytes(end - start)
-    return bytes(data)
+    (the rig's recorded once-per-trial messages: descriptor, abort), by
+    mbc_plant.rig_cdr.encode_diagnostic_status."""
+    return encode_diagnostic_status(
+        level=status.level[0], name=status.name, message=status.message,
+        hardware_id=status.hardware_id, values=[(kv.key, kv.value) for kv in status.values])
 
 
 __all__ = [

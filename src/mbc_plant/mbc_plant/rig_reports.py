@@ -3,7 +3,10 @@
 Every report travels as a diagnostic_msgs/DiagnosticStatus whose ``values`` are KeyValue
 strings; this module is the one place that knows their keys, their order and how each value
 is written, so the node that publishes a report and the node that reads it share one frozen
-dataclass (``to_msg`` / ``from_msg``) instead of a dict of strings parsed by key name:
+dataclass instead of a dict of strings parsed by key name. Each report has its fields
+(``to_fields`` / ``from_fields``: the one place of its layout) and, built on them, the typed
+message (``to_msg`` / ``from_msg``) and its CDR bytes (``to_cdr`` / ``from_cdr``, through
+mbc_plant.rig_cdr: no message objects, for the reports sent every M ticks):
 
 ==========================  ===============================  ==========================
 report (topic)              envelope (name, message, hw id)  publisher → readers
@@ -37,6 +40,12 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, Self, TypeVar
 
+from mbc_plant.rig_cdr import (
+    CdrCodecError,
+    DiagnosticFields,
+    decode_diagnostic_status,
+    encode_diagnostic_status,
+)
 from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
     LEVEL_OK,
@@ -125,16 +134,56 @@ RESULT_STATUS: ValueCodec[bool] = ValueCodec(
 METRICS: ValueCodec[Metrics] = ValueCodec(json.dumps, _decode_metrics)
 
 
-class KeyValueReport:
-    """A frozen dataclass whose fields named in VALUES travel as KeyValues, in that order."""
+class DiagnosticReport:
+    """A report that travels as a DiagnosticStatus: the message and its bytes, both from the
+    report's fields (``to_fields`` / ``from_fields``, defined by each report)."""
 
     REPORT: ClassVar[str]
     """What the report is called in error messages."""
+
+    def to_fields(self) -> DiagnosticFields:
+        raise NotImplementedError
+
+    @classmethod
+    def from_fields(cls, fields: DiagnosticFields) -> Self:
+        raise NotImplementedError
+
+    def to_msg(self) -> Any:
+        f = self.to_fields()
+        return diagnostic_status(level=f.level, name=f.name, message=f.message,
+                                 hardware_id=f.hardware_id, pairs=f.values)
+
+    @classmethod
+    def from_msg(cls, status: Any) -> Self:
+        return cls.from_fields(DiagnosticFields(
+            level=status_level(status), name=str(status.name), message=str(status.message),
+            hardware_id=str(status.hardware_id), values=tuple(status_pairs(status))))
+
+    def to_cdr(self) -> bytes:
+        """The serialized message: rclpy's bytes of ``to_msg()``, padding zeroed."""
+        f = self.to_fields()
+        return encode_diagnostic_status(level=f.level, name=f.name, message=f.message,
+                                        hardware_id=f.hardware_id, values=f.values)
+
+    @classmethod
+    def from_cdr(cls, data: bytes) -> Self:
+        """``from_msg`` of the deserialized message (ReportError also for bytes that are not
+        a DiagnosticStatus)."""
+        try:
+            fields = decode_diagnostic_status(data)
+        except CdrCodecError as err:
+            raise ReportError(f"{cls.REPORT}: {err}") from None
+        return cls.from_fields(fields)
+
+
+class KeyValueReport(DiagnosticReport):
+    """A frozen dataclass whose fields named in VALUES travel as KeyValues, in that order."""
     VALUES: ClassVar[tuple[tuple[str, str, ValueCodec[Any]], ...]]
     """(attribute, key, codec) of each value, in wire order."""
 
-    def value_pairs(self) -> list[tuple[str, str]]:
-        return [(key, codec.encode(getattr(self, attr))) for attr, key, codec in self.VALUES]
+    def value_pairs(self) -> tuple[tuple[str, str], ...]:
+        return tuple((key, codec.encode(getattr(self, attr)))
+                     for attr, key, codec in self.VALUES)
 
     @classmethod
     def decode_values(cls, pairs: Iterable[tuple[str, str]], *, sender: str) -> dict[str, Any]:
@@ -165,8 +214,8 @@ def unique_pairs(pairs: Iterable[tuple[str, str]], *, where: str) -> dict[str, s
     return out
 
 
-def _check_level(status: Any, expected: Iterable[int], *, where: str) -> int:
-    level = status_level(status)
+def _check_level(fields: DiagnosticFields, expected: Iterable[int], *, where: str) -> int:
+    level = fields.level
     if level not in tuple(expected):
         raise ReportError(f"{where}: level {level} is not one of {tuple(expected)}")
     return level
@@ -175,7 +224,7 @@ def _check_level(status: Any, expected: Iterable[int], *, where: str) -> int:
 # -- /mbc/ready ------------------------------------------------------------------------------
 
 @dataclass(frozen=True, kw_only=True)
-class ReadyReport:
+class ReadyReport(DiagnosticReport):
     """A rig node's answer to a trial descriptor: OK ready, WARN waiting, ERROR refused."""
 
     node: str
@@ -193,21 +242,21 @@ class ReadyReport:
             raise ReportError(f"{self.REPORT} from {self.node!r}: level {self.level} is not "
                               f"one of {READY_LEVELS}")
 
-    def to_msg(self) -> Any:
-        values = [(DETAIL_KEY, self.detail)] if self.detail else []
-        return diagnostic_status(level=self.level, name=self.node, message=self.trial_id,
-                                 hardware_id=self.sweep_id, pairs=values)
+    def to_fields(self) -> DiagnosticFields:
+        values = ((DETAIL_KEY, self.detail),) if self.detail else ()
+        return DiagnosticFields(level=self.level, name=self.node, message=self.trial_id,
+                                hardware_id=self.sweep_id, values=values)
 
     @classmethod
-    def from_msg(cls, status: Any) -> ReadyReport:
-        where = f"{cls.REPORT} from {str(status.name)!r}"
-        level = _check_level(status, READY_LEVELS, where=where)
-        values = unique_pairs(status_pairs(status), where=where)
+    def from_fields(cls, fields: DiagnosticFields) -> Self:
+        where = f"{cls.REPORT} from {fields.name!r}"
+        level = _check_level(fields, READY_LEVELS, where=where)
+        values = unique_pairs(fields.values, where=where)
         detail = values.pop(DETAIL_KEY, "")
         if values:
             raise ReportError(f"{where}: unknown key(s) {', '.join(sorted(values))}")
-        return cls(node=str(status.name), trial_id=str(status.message),
-                   sweep_id=str(status.hardware_id), level=level, detail=detail)
+        return cls(node=fields.name, trial_id=fields.message, sweep_id=fields.hardware_id,
+                   level=level, detail=detail)
 
 
 # -- node progress and status: name = node, message = trial_id, hardware_id = sweep_id -------
@@ -220,17 +269,16 @@ class NodeReport(KeyValueReport):
     trial_id: str
     sweep_id: str
 
-    def to_msg(self) -> Any:
-        return diagnostic_status(level=LEVEL_OK, name=self.node, message=self.trial_id,
-                                 hardware_id=self.sweep_id, pairs=self.value_pairs())
+    def to_fields(self) -> DiagnosticFields:
+        return DiagnosticFields(level=LEVEL_OK, name=self.node, message=self.trial_id,
+                                hardware_id=self.sweep_id, values=self.value_pairs())
 
     @classmethod
-    def from_msg(cls, status: Any) -> Self:
-        sender = str(status.name)
-        _check_level(status, (LEVEL_OK,), where=f"{cls.REPORT} from {sender!r}")
-        values = cls.decode_values(status_pairs(status), sender=sender)
-        return cls(node=sender, trial_id=str(status.message), sweep_id=str(status.hardware_id),
-                   **values)
+    def from_fields(cls, fields: DiagnosticFields) -> Self:
+        sender = fields.name
+        _check_level(fields, (LEVEL_OK,), where=f"{cls.REPORT} from {sender!r}")
+        values = cls.decode_values(fields.values, sender=sender)
+        return cls(node=sender, trial_id=fields.message, sweep_id=fields.hardware_id, **values)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -349,23 +397,23 @@ class TrialResult(KeyValueReport):
     def level(self) -> int:
         return LEVEL_OK if self.ok else LEVEL_ERROR
 
-    def to_msg(self) -> Any:
-        return diagnostic_status(level=self.level, name=self.trial_id,
-                                 message=self.reason or RESULT_OK, hardware_id=self.sweep_id,
-                                 pairs=self.value_pairs())
+    def to_fields(self) -> DiagnosticFields:
+        return DiagnosticFields(level=self.level, name=self.trial_id,
+                                message=self.reason or RESULT_OK, hardware_id=self.sweep_id,
+                                values=self.value_pairs())
 
     @classmethod
-    def from_msg(cls, status: Any) -> TrialResult:
-        sender = str(status.name)
-        values = cls.decode_values(status_pairs(status), sender=sender)
-        result = cls(trial_id=sender, sweep_id=str(status.hardware_id), **values)
+    def from_fields(cls, fields: DiagnosticFields) -> Self:
+        sender = fields.name
+        values = cls.decode_values(fields.values, sender=sender)
+        result = cls(trial_id=sender, sweep_id=fields.hardware_id, **values)
         status_text = RESULT_STATUS.encode(result.ok)
-        _check_level(status, (result.level,),
+        _check_level(fields, (result.level,),
                      where=f"{cls.REPORT} from {sender!r} (status {status_text})")
         return result
 
 
 __all__ = ["FLAG", "FLOAT", "INT", "METRICS", "RESULT_FAILED", "RESULT_OK", "TEXT",
-           "AnalyzerProgress", "GLinkProgress", "KeyValueReport", "Metrics", "NodeReport",
-           "PlantStatus", "ReadyReport", "ReportError", "TrialResult", "ValueCodec",
+           "AnalyzerProgress", "DiagnosticReport", "GLinkProgress", "KeyValueReport", "Metrics",
+           "NodeReport", "PlantStatus", "ReadyReport", "ReportError", "TrialResult", "ValueCodec",
            "optional", "unique_pairs"]

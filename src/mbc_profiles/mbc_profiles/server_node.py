@@ -142,7 +142,7 @@ class ProfileServer(ShutdownSafeNode):
         self._ready_sub = self.create_subscription(DiagnosticStatus, rel(rt.READY),
                                                    self._on_ready, event)
         self._progress_sub = self.create_subscription(
-            DiagnosticStatus, rel(rt.ANALYZER_PROGRESS), self._on_progress, event)
+            DiagnosticStatus, rel(rt.ANALYZER_PROGRESS), self._on_progress, event, raw=True)
         self._result_sub = self.create_subscription(DiagnosticStatus, rel(rt.TRIAL_RESULT),
                                                     self._on_result, event)
         self._diag_sub = self.create_subscription(DiagnosticArray, rel(rt.DIAGNOSTICS),
@@ -289,15 +289,18 @@ class ProfileServer(ShutdownSafeNode):
             self.state = ServerState.WAIT_MATCH
             self._on_poll()
 
-    def _on_progress(self, status: DiagnosticStatus) -> None:
+    def _on_progress(self, data: bytes) -> None:
+        # raw: decoded from its bytes, every M ticks (no message object)
         job = self._job
-        if job is None or status.message != job.descriptor.trial_id or \
-                status.hardware_id != job.descriptor.sweep_id:
+        if job is None:
             return
         try:
-            progress = AnalyzerProgress.from_msg(status)
+            progress = AnalyzerProgress.from_cdr(data)
         except ReportError as err:
             self._fail(str(err))
+            return
+        if progress.trial_id != job.descriptor.trial_id or \
+                progress.sweep_id != job.descriptor.sweep_id:
             return
         if progress != self._progress:
             self._last_event = time.monotonic()
