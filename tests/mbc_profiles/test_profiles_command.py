@@ -26,6 +26,7 @@ from mbc_profiles.core.command import (
     trial_tick_count,
     volts_to_code,
 )
+from mbc_profiles.core.command import _block as block_evaluated_alone
 from mbc_profiles.core.profiles import (
     InfeasibleProfileError,
     ProfileDesign,
@@ -33,6 +34,7 @@ from mbc_profiles.core.profiles import (
     modification_2,
     trapezoid,
 )
+from mbc_profiles.paper_design import paper_doe
 from tests.paper import ARMS
 
 LSB_V = 20.0 / 4096.0  # 0.0048828125 V, exact in binary
@@ -275,6 +277,35 @@ def test_streaming_equals_batch_for_any_blocking(sizes: list[int]) -> None:
     blocks = [stream.step(n) for n in sizes]
     blocks.append(stream.step(stream.remaining))
     _assert_identical(_concat(blocks), batch)
+
+
+_DEFAULT_FEASIBLE = [t for t in paper_doe() if t.profile.feasible]
+
+
+@pytest.mark.parametrize("family", sorted({t.family for t in _DEFAULT_FEASIBLE}))
+def test_a_streamed_block_is_bit_for_bit_the_block_evaluated_alone(family: str) -> None:
+    """The stream slices the trial evaluated once; the server evaluated each block on its
+    own before (and the bags hold those values): the same bits for every trial of each
+    family of the default design, in blocks of random sizes (numpy's SIMD loops and their
+    scalar tails must agree wherever a block starts)."""
+    rng = np.random.default_rng(sum(map(ord, family)))
+    for trial in (t for t in _DEFAULT_FEASIBLE if t.family == family):
+        stream = CommandStream(trial.profile)
+        while not stream.done:
+            k0 = stream.tick
+            got = stream.step(int(rng.integers(1, 400)))
+            alone = block_evaluated_alone(trial.profile, stream.rig, k0, stream.tick)
+            for f in dataclasses.fields(CommandBlock):
+                x, y = getattr(got, f.name), getattr(alone, f.name)
+                assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), (trial.trial_id,
+                                                                           f.name, k0)
+
+
+def test_streamed_blocks_are_read_only() -> None:
+    """Slices of the one evaluation: writing into one would change the later blocks."""
+    block = CommandStream(_reference()).step(5)
+    with pytest.raises(ValueError, match="read-only"):
+        block.omega_radps[0] = 1.0
 
 
 def test_stream_reset_and_bad_arguments() -> None:

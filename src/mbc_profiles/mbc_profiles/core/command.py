@@ -238,6 +238,15 @@ def trial_tick_count(*, t_m_s: float, t_r_s: float, control_rate_hz: float) -> i
     return round((t_m_s + t_r_s) * control_rate_hz) + 1
 
 
+def _command_ticks(design: MotionProfile, rig: Rig, t_r_s: float) -> int:
+    """The trial's tick count; InfeasibleProfileError for a profile that has no command."""
+    if not design.feasible:
+        raise InfeasibleProfileError(
+            f"no command for an infeasible profile: {design.feasibility.reason}")
+    return trial_tick_count(t_m_s=design.t_m_s, t_r_s=t_r_s,
+                            control_rate_hz=rig.control_rate_hz)
+
+
 def _block(design: MotionProfile, rig: Rig, k0: int, k1: int) -> CommandBlock:
     tick = np.arange(k0, k1, dtype=np.int64)
     t_s = tick / rig.control_rate_hz
@@ -252,14 +261,18 @@ class CommandStream:
 
     def __init__(self, design: MotionProfile, *, rig: Rig | None = None,
                  t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> None:
-        if not design.feasible:
-            raise InfeasibleProfileError(
-                f"no command for an infeasible profile: {design.feasibility.reason}")
         self._design = design
         self._rig = rig if rig is not None else Rig()
-        self._n_ticks = trial_tick_count(t_m_s=design.t_m_s, t_r_s=t_r_s,
-                                         control_rate_hz=self._rig.control_rate_hz)
+        self._n_ticks = _command_ticks(design, self._rig, t_r_s)
         self._tick = 0
+        # The whole trial evaluated once, each step a slice (read-only views): per block the
+        # profile's segment selection and ufunc calls cost more than the arithmetic, and the
+        # values are elementwise, so a slice is bit for bit the block evaluated alone
+        # (tests/mbc_profiles/test_profiles_command.py checks every family of the default
+        # design).
+        self._whole = _block(design, self._rig, 0, self._n_ticks)
+        for array in vars(self._whole).values():
+            array.flags.writeable = False
 
     @property
     def design(self) -> MotionProfile:
@@ -294,7 +307,10 @@ class CommandStream:
         k0 = self._tick
         k1 = min(k0 + int(n_ticks), self._n_ticks)
         self._tick = k1
-        return _block(self._design, self._rig, k0, k1)
+        w = self._whole
+        return CommandBlock(tick=w.tick[k0:k1], t_s=w.t_s[k0:k1],
+                            omega_radps=w.omega_radps[k0:k1], theta_rad=w.theta_rad[k0:k1],
+                            volts_v=w.volts_v[k0:k1], dac_code=w.dac_code[k0:k1])
 
     def reset(self) -> None:
         """Back to tick 0."""
@@ -304,5 +320,5 @@ class CommandStream:
 def command_batch(design: MotionProfile, *, rig: Rig | None = None,
                   t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> CommandBlock:
     """The whole trial's command at once; equals any blocking of :class:`CommandStream`."""
-    stream = CommandStream(design, rig=rig, t_r_s=t_r_s)
-    return stream.step(stream.n_ticks)
+    r = rig if rig is not None else Rig()
+    return _block(design, r, 0, _command_ticks(design, r, t_r_s))
