@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import functools
 import struct
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -207,10 +207,24 @@ def decode_joint_state(data: bytes) -> tuple[int, tuple[float, ...], tuple[float
 # length (bytes + 1), its UTF-8 bytes and a NUL, aligned to 4 (padding written as zeros).
 
 _U32 = struct.Struct("<I")
-_ENCAPSULATION = _CDR_LE + b"\x00\x00"
-_PADDING = (b"", b"\x00\x00\x00", b"\x00\x00", b"\x00")
-"""Zeros that align a buffer of length ≡ i (mod 4) to 4 (the header is 4 bytes, so buffer
-and payload offsets align alike)."""
+_STATUS_HEADS = tuple(_CDR_LE + bytes((0, 0, level, 0, 0, 0)) for level in range(256))
+"""The encapsulation, the level octet and the padding before the name's length, by level."""
+_STRING_TAILS = (b"\x00" * 4, b"\x00" * 3, b"\x00" * 2, b"\x00")
+"""A string's NUL and the zeros after it to the next 4-byte boundary, by its length mod 4
+(every string of a DiagnosticStatus starts 4-aligned: a uint32 length comes first)."""
+
+
+@functools.lru_cache(maxsize=4096)
+def _string_chunk(text: str) -> tuple[bytes, int]:
+    """A string as it sits in a DiagnosticStatus, padded to the next 4-byte boundary, and
+    that padding's length (the last string of a message has none). Cached: a report's keys,
+    envelope and most of its values repeat from one report to the next."""
+    encoded = text.encode()
+    if b"\x00" in encoded:
+        raise CdrCodecError("a DiagnosticStatus string contains NUL, which a ROS string "
+                            "cannot hold (the serializer would cut it there)")
+    tail = _STRING_TAILS[len(encoded) & 3]
+    return _U32.pack(len(encoded) + 1) + encoded + tail, len(tail) - 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -226,36 +240,44 @@ class DiagnosticFields:
 
 
 def encode_diagnostic_status(*, level: int, name: str, message: str, hardware_id: str,
-                             values: Iterable[tuple[str, str]] = ()) -> bytes:
+                             values: Sequence[tuple[str, str]] = ()) -> bytes:
     """The serialized DiagnosticStatus: rclpy's bytes with the alignment padding zeroed.
     CdrCodecError for a string holding NUL (a ROS string cannot: rclpy's serializer would cut
     it there) or a level outside an octet."""
     if not 0 <= level <= 255:
         raise CdrCodecError(f"DiagnosticStatus level {level} does not fit an octet")
-    pairs = tuple(values)
-    parts = [_ENCAPSULATION, bytes((level,))]
-    size = 5
+    chunk = _string_chunk
+    parts = [_STATUS_HEADS[level], chunk(name)[0], chunk(message)[0]]
+    last, pad = chunk(hardware_id)
+    parts += (last, _U32.pack(len(values)))
+    if values:
+        for key, value in values:
+            parts.append(chunk(key)[0])
+            last, pad = chunk(value)
+            parts.append(last)
+    else:
+        pad = 0  # the message ends with the sequence length
+    data = b"".join(parts)
+    return data[:len(data) - pad] if pad else data
 
-    def string(text: str) -> None:
-        nonlocal size
-        encoded = text.encode()
-        if b"\x00" in encoded:
-            raise CdrCodecError("a DiagnosticStatus string contains NUL, which a ROS string "
-                                "cannot hold (the serializer would cut it there)")
-        pad = _PADDING[size & 3]
-        parts.extend((pad, _U32.pack(len(encoded) + 1), encoded, b"\x00"))
-        size += len(pad) + len(encoded) + 5
 
-    string(name)
-    string(message)
-    string(hardware_id)
-    pad = _PADDING[size & 3]
-    parts.extend((pad, _U32.pack(len(pairs))))
-    size += len(pad) + 4
-    for key, value in pairs:
-        string(key)
-        string(value)
-    return b"".join(parts)
+def _read_string(data: bytes, at: int, end: int) -> tuple[str, int]:
+    """The string whose length is at the next 4-byte boundary from ``at``, and the offset
+    just past its NUL."""
+    at = (at + 3) & ~3
+    if at + 4 > end:
+        raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is cut short")
+    (n,) = _U32.unpack_from(data, at)
+    stop = at + 3 + n  # the NUL's offset
+    if n == 0 or stop >= end:
+        raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes has a string of "
+                            f"{n} bytes at {at}: cut short or without its NUL")
+    if data[stop] != 0 or data.find(0, at + 4, stop) >= 0:
+        raise CdrCodecError("a DiagnosticStatus string does not end at its one NUL")
+    try:
+        return data[at + 4:stop].decode(), stop + 1
+    except UnicodeDecodeError as err:
+        raise CdrCodecError(f"a DiagnosticStatus string is not UTF-8 ({err})") from None
 
 
 def decode_diagnostic_status(data: bytes) -> DiagnosticFields:
@@ -264,49 +286,32 @@ def decode_diagnostic_status(data: bytes) -> DiagnosticFields:
     Stricter than rclpy, so that what decodes is what :func:`encode_diagnostic_status`
     writes: CdrCodecError for truncated data, a string without its NUL or holding one (rclpy
     would cut it there), invalid UTF-8, or more than alignment padding after the message."""
-    view = memoryview(data)
-    end = len(view)
+    data = bytes(data)
+    end = len(data)
     if end < ENCAPSULATION_BYTES + 1:
         raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is too short")
     _order(data)
-    at = ENCAPSULATION_BYTES + 1
-
-    def u32() -> int:
-        nonlocal at
-        at = -(-at // 4) * 4
-        if at + 4 > end:
-            raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is cut short")
-        (n,) = _U32.unpack_from(view, at)
-        at += 4
-        return int(n)
-
-    def string() -> str:
-        nonlocal at
-        n = u32()
-        if n == 0 or at + n > end:
-            raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes has a string of "
-                                f"{n} bytes at {at}: cut short or without its NUL")
-        raw = bytes(view[at:at + n])
-        at += n
-        if raw[-1] != 0 or 0 in raw[:-1]:
-            raise CdrCodecError("a DiagnosticStatus string does not end at its one NUL")
-        try:
-            return raw[:-1].decode()
-        except UnicodeDecodeError as err:
-            raise CdrCodecError(f"a DiagnosticStatus string is not UTF-8 ({err})") from None
-
-    level = view[ENCAPSULATION_BYTES]
-    name, message, hardware_id = string(), string(), string()
-    n_values = u32()
+    name, at = _read_string(data, ENCAPSULATION_BYTES + 1, end)
+    message, at = _read_string(data, at, end)
+    hardware_id, at = _read_string(data, at, end)
+    at = (at + 3) & ~3
+    if at + 4 > end:
+        raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is cut short")
+    (n_values,) = _U32.unpack_from(data, at)
+    at += 4
     if n_values * 10 > end - at:  # a KeyValue takes at least 2 × (4 + 1) bytes: refuse early
         raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is too short for "
-                                f"{n_values} KeyValues")
-    values = tuple((string(), string()) for _ in range(n_values))
+                            f"{n_values} KeyValues")
+    texts = []
+    for _ in range(2 * n_values):
+        text, at = _read_string(data, at, end)
+        texts.append(text)
     if end - at >= 4:
         raise CdrCodecError(f"serialized DiagnosticStatus has {end - at} bytes after its "
                             "end (more than alignment padding)")
-    return DiagnosticFields(level=level, name=name, message=message, hardware_id=hardware_id,
-                            values=values)
+    return DiagnosticFields(level=data[ENCAPSULATION_BYTES], name=name, message=message,
+                            hardware_id=hardware_id,
+                            values=tuple(zip(texts[::2], texts[1::2], strict=True)))
 
 
 __all__ = [
