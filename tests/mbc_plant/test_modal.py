@@ -11,12 +11,13 @@ import scipy.linalg
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from mbc_plant.core.modal import (
+    DEFAULT_N_ELEMENTS,
     all_modes,
     calibrate_stiffness_scale,
     in_plane_fe,
     in_plane_modes,
 )
-from mbc_plant.core.table2 import compare_with_table2
+from mbc_plant.core.table2 import compare_with_table2, in_plane_f1_hz
 from tests.paper import ARMS
 
 K_M = 16000.0
@@ -130,3 +131,16 @@ def test_eigen_solves_run_on_one_blas_thread_and_leave_the_callers_limit(
         assert set(_blas_threads()) == {2}
     assert len(modes) == 9 and len(during) == 3
     assert all(set(threads) == {1} for threads in during)
+
+
+def test_in_plane_f1_is_cached_per_arm_and_stiffness() -> None:
+    """The cache (summaries state each arm's f1 at every checkpoint) gives what the
+    eigen-solve gives for that arm and stiffness, never another's."""
+    for arm in (paper.model for paper in ARMS.values()):
+        for k_m in (K_M, 2 * K_M):
+            fresh = in_plane_f1_hz.__wrapped__(arm, k_m=k_m, n_elements=DEFAULT_N_ELEMENTS)
+            assert in_plane_f1_hz(arm, k_m=k_m, n_elements=DEFAULT_N_ELEMENTS) == fresh
+            assert in_plane_f1_hz(arm, k_m=k_m, n_elements=DEFAULT_N_ELEMENTS) == fresh
+    stiff, soft = (in_plane_f1_hz(ARMS["L363"].model, k_m=k, n_elements=DEFAULT_N_ELEMENTS)
+                   for k in (2 * K_M, K_M))
+    assert stiff > soft

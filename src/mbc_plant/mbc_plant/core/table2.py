@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 from mbc_plant.core.arm_model import ArmModel
@@ -45,8 +46,13 @@ class ModalComparison:
     rows: tuple[ModeRow, ...]
 
 
+@functools.lru_cache(maxsize=64)
 def in_plane_f1_hz(arm: ArmModel, *, k_m: float, n_elements: int) -> float:
-    """The arm model's own (first-principles) mode 1 on a joint of stiffness k_m."""
+    """The arm model's own (first-principles) mode 1 on a joint of stiffness k_m.
+
+    Cached (an arm model is frozen and hashable): every summary states it for each arm, and
+    a graph sweep summarises after every trial, on the core its workers need (≈ 2.7 ms an
+    eigen-solve, twice per checkpoint)."""
     modes = in_plane_modes(arm.geometry, joint_stiffness_nm_per_rad=k_m, n_modes=1,
                            n_elements=n_elements)
     return float(modes.frequencies_hz[0])
