@@ -11,40 +11,13 @@ workers (steadier than the wall time on a shared machine).
 
 from __future__ import annotations
 
-import argparse
-import json
-import resource
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 from benchmarks._common import BenchmarkError
-from benchmarks.batch import subset_request
+from benchmarks.bag_tools import main_on_sweep, timed_tool
 from mbc_daq.offline.sweep_analysis import default_jobs, find_bags
-from mbc_profiles.sweep.graph import run_graph_sweep
-from mbc_profiles.sweep.options import GraphSweepOptions
-
-SWEEP_JOBS = 2
-
-
-def _children_cpu_s() -> float:
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
-def timed_analyze(*args: str) -> dict[str, float]:
-    """Wall and CPU seconds of one `python -m mbc_daq.analyze ARGS --quiet` (exit 0)."""
-    cmd = [sys.executable, "-m", "mbc_daq.analyze", *args, "--quiet"]
-    cpu_start, start = _children_cpu_s(), time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, text=True, check=False, timeout=1800)
-    wall_s = time.perf_counter() - start
-    if done.returncode != 0:
-        raise BenchmarkError(f"{' '.join(cmd)} exited {done.returncode}:\n"
-                             f"{done.stderr[-3000:]}")
-    return {"wall_s": wall_s, "cpu_s": _children_cpu_s() - cpu_start}
 
 
 def measure(sweep_dir: Path) -> dict[str, Any]:
@@ -53,9 +26,10 @@ def measure(sweep_dir: Path) -> dict[str, Any]:
         raise BenchmarkError(f"no bags under {sweep_dir}: nothing to analyse")
     jobs = default_jobs()
     with tempfile.TemporaryDirectory(prefix="mbc-bench-report-") as report_dir:
-        one = timed_analyze(str(sweep_dir), "--jobs", "1")
-        default = timed_analyze(str(sweep_dir))
-        report = timed_analyze(str(sweep_dir), "--report", "--report-dir", report_dir)
+        one = timed_tool("mbc_daq.analyze", str(sweep_dir), "--jobs", "1")
+        default = timed_tool("mbc_daq.analyze", str(sweep_dir))
+        report = timed_tool("mbc_daq.analyze", str(sweep_dir), "--report", "--report-dir",
+                            report_dir)
     return {"bags": bags, "jobs": jobs, "sweep_dir": str(sweep_dir),
             "jobs1_wall_s": one["wall_s"], "jobs1_cpu_s": one["cpu_s"],
             "wall_s": default["wall_s"], "cpu_s": default["cpu_s"],
@@ -63,25 +37,8 @@ def measure(sweep_dir: Path) -> dict[str, Any]:
             "ms_per_bag_jobs1": one["wall_s"] / bags * 1e3}
 
 
-def run(*, sweep_dir: Path | None = None, trials: int = 0) -> dict[str, Any]:
-    if sweep_dir is not None:
-        return measure(sweep_dir)
-    # the workers' graphs are private: no ROS domain to claim (none could be observed)
-    with tempfile.TemporaryDirectory(prefix="mbc-bench-analyze-") as out:
-        run_graph_sweep(subset_request(trials), GraphSweepOptions(jobs=SWEEP_JOBS),
-                        sweep_id="bench-analyze", output_dir=Path(out))
-        return measure(Path(out))
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--sweep-dir", type=Path, default=None,
-                        help="analyse this sweep's bags (default: run a graph sweep first)")
-    parser.add_argument("--trials", type=int, default=0,
-                        help="without --sweep-dir: the first N trials only (0: all)")
-    args = parser.parse_args()
-    print(json.dumps(run(sweep_dir=args.sweep_dir, trials=args.trials)))
+    main_on_sweep(measure, name="analyze", doc=__doc__, verb="analyse")
 
 
 if __name__ == "__main__":
