@@ -19,7 +19,6 @@ in the bag.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -28,7 +27,12 @@ from typing import Any, TextIO
 
 from mbc_daq.bag import is_bag_dir
 from mbc_daq.bag.errors import BagError
-from mbc_daq.bag_cli import add_jobs_arguments, add_recording_arguments, options_from_args
+from mbc_daq.bag_cli import (
+    add_jobs_arguments,
+    add_recording_arguments,
+    options_from_args,
+    write_json,
+)
 from mbc_daq.console import ProgressBar
 from mbc_daq.core.analysis import ReductionReport
 from mbc_daq.core.glink import GLinkConfig
@@ -213,16 +217,6 @@ def results_document(s: SweepAnalysis, *, mode: str, options: OfflineOptions) ->
     }
 
 
-def _write_json(path: str, doc: dict[str, Any], stdout: TextIO) -> None:
-    text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
-    if path == "-":
-        stdout.write(text)
-    else:
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text, encoding="utf-8")
-
-
 def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
          stderr: TextIO | None = None) -> int:
     out = stdout if stdout is not None else sys.stdout
@@ -265,7 +259,7 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
         elif not single:
             print(format_sweep(sweep), file=out)
     if args.json_path is not None:
-        _write_json(args.json_path, results_document(sweep, mode=mode, options=options), out)
+        write_json(args.json_path, results_document(sweep, mode=mode, options=options), out)
     if args.report:
         # imported here: the report's matplotlib adds ~30 MB and ~0.9 s to every analyze
         # (measured, 127 -> 157 MB); only --report needs it (tests/foundation/test_layering.py)

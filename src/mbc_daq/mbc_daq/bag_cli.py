@@ -1,5 +1,6 @@
 """The command-line options of the tools that read a recording (analyze, identify): which
-topic and axis, the residual window and filter, the motion start, the worker processes.
+topic and axis, the residual window and filter, the motion start, the worker processes; and
+their ``--json`` writer.
 
 One definition for both, so a bag is read the same way by each (mbc_daq.offline.OfflineOptions).
 """
@@ -7,6 +8,9 @@ One definition for both, so a bag is read the same way by each (mbc_daq.offline.
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
+from typing import Any, TextIO
 
 from mbc_daq.offline.bag_analysis import OfflineOptions
 from mbc_daq.offline.imu import AXES
@@ -69,4 +73,16 @@ def options_from_args(args: argparse.Namespace) -> OfflineOptions:
         start_at_first=t_start == "first")
 
 
-__all__ = ["add_jobs_arguments", "add_recording_arguments", "options_from_args"]
+def write_json(path: str, doc: dict[str, Any], stdout: TextIO) -> None:
+    """``--json PATH`` of the tools: the document, indented, to PATH (its folder made) or to
+    stdout for ``-``."""
+    text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
+    if path == "-":
+        stdout.write(text)
+    else:
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text, encoding="utf-8")
+
+
+__all__ = ["add_jobs_arguments", "add_recording_arguments", "options_from_args", "write_json"]

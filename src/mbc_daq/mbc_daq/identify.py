@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -35,7 +34,12 @@ from typing import Any, TextIO
 
 from mbc_daq.bag import BagMetadata
 from mbc_daq.bag.errors import BagError
-from mbc_daq.bag_cli import add_jobs_arguments, add_recording_arguments, options_from_args
+from mbc_daq.bag_cli import (
+    add_jobs_arguments,
+    add_recording_arguments,
+    options_from_args,
+    write_json,
+)
 from mbc_daq.console import ProgressBar
 from mbc_daq.core.modal_id import (
     ESTIMATORS,
@@ -364,16 +368,6 @@ def result_document(r: IdentifyResult, *, options: OfflineOptions, how: Identify
     }
 
 
-def _write_json(path: str, doc: dict[str, Any], stdout: TextIO) -> None:
-    text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
-    if path == "-":
-        stdout.write(text)
-    else:
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text, encoding="utf-8")
-
-
 def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
          stderr: TextIO | None = None) -> int:
     out = stdout if stdout is not None else sys.stdout
@@ -426,7 +420,7 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
                   f"{written['damping_factor']:.4g}, from the {written['estimator']} "
                   "combination)", file=out)
     if args.json_path is not None:
-        _write_json(args.json_path, result_document(result, options=options, how=how,
+        write_json(args.json_path, result_document(result, options=options, how=how,
                                                     arm_written=written), out)
     if args.figure_path is not None and result.arms:
         # imported here: matplotlib adds ~0.9 s and ~30 MB to every identify; only --figure
