@@ -44,11 +44,7 @@ from mbc_daq.bag.writer import COMPRESSIONS
 from mbc_daq.core.recorder import ProgressMark, RecordingError, StreamLayout, TrialRecorder
 from mbc_daq.offline.descriptor import live_custom_data
 from mbc_plant import rig_topics as rt
-from mbc_plant.rig_cdr import (
-    CdrCodecError,
-    decode_imu_linear_acceleration,
-    decode_imu_linear_accelerations,
-)
+from mbc_plant.rig_cdr import decode_imu_linear_acceleration_run
 from mbc_plant.rig_node import (
     RIG_NODE_PARAMETERS,
     Endpoint,
@@ -83,21 +79,11 @@ _RUNNING = TrialState.RUNNING
 def imu_bending_samples(messages: Sequence[bytes]
                         ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
     """(stamps ns, linear_acceleration.x) of a run of /glink/imu messages: the recorder's
-    first-sample reader. One array decode when the run shares one length (the G-Link's
-    fixed frame_id), else, or when that refuses the run, message by message (the error of
-    the first message it refuses, as the recorder expects)."""
-    n = len(messages)
-    if n and len({len(m) for m in messages}) == 1:
-        rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(n, -1)
-        try:
-            stamps, accel = decode_imu_linear_accelerations(rows)
-        except CdrCodecError:
-            pass
-        else:
-            return stamps, accel[:, 0].copy()
-    decoded = [decode_imu_linear_acceleration(m)[:2] for m in messages]
-    return (np.array([ns for ns, _ in decoded], dtype=np.int64),
-            np.array([x for _, x in decoded], dtype=np.float64))
+    first-sample reader (rig_cdr.decode_imu_linear_acceleration_run: one array decode for a
+    run of one layout, else message by message with the scalar decoder's first error)."""
+    stamps, accel = decode_imu_linear_acceleration_run(messages)
+    return stamps, accel[:, 0].copy()
+
 
 COMPRESSION = ParamSpec(
     name="compression", default="zstd", choices=COMPRESSIONS, read_only=True,

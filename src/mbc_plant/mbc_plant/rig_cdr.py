@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import functools
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,17 +107,41 @@ def decode_accel_stamped_run(messages: Sequence[bytes]
 
 def _doubles_after_header_run(messages: Sequence[bytes], *, count: int
                               ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
-    """_doubles_after_header of each message, as arrays: in a few numpy calls when the
-    messages share one layout (one length, frame_id length and encapsulation: a rig
-    stream), else message by message (the scalar decoder then names what it refuses)."""
+    """_doubles_after_header of each message, as arrays (see :func:`_run`)."""
+    return _run(messages, count=count,
+                rows_decoder=lambda rows: _doubles_after_header_rows(rows, skip=0, count=count),
+                one_decoder=lambda data: _doubles_after_header(data, count))
+
+
+def decode_imu_linear_acceleration_run(messages: Sequence[bytes]
+                                       ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """:func:`decode_imu_linear_acceleration` of a run of messages: (stamps ns, n × 3 of
+    linear_acceleration x, y, z), the same integers and float64 bits (and the same
+    CdrCodecError for a message it refuses)."""
+    def one(data: bytes) -> tuple[int, tuple[float, ...]]:
+        stamp_ns, x, y, z = decode_imu_linear_acceleration(data)
+        return stamp_ns, (x, y, z)
+    return _run(messages, count=3, rows_decoder=decode_imu_linear_accelerations,
+                one_decoder=one)
+
+
+def _run(messages: Sequence[bytes], *, count: int,
+         rows_decoder: Callable[[npt.NDArray[np.uint8]],
+                                tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]],
+         one_decoder: Callable[[bytes], tuple[int, Sequence[float]]]
+         ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """(stamps ns, n × count values) of a run: ``rows_decoder`` on the run's bytes as one
+    n × L array when the messages share one layout (one length, frame_id length and
+    encapsulation: a rig stream), else ``one_decoder`` message by message (the scalar
+    decoder then names what it refuses)."""
     n = len(messages)
     if n and len(set(map(len, messages))) == 1:
         rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(n, len(messages[0]))
         try:
-            return _doubles_after_header_rows(rows, skip=0, count=count)
+            return rows_decoder(rows)
         except CdrCodecError:
             pass  # not one layout, or not the message: decoded one by one below
-    decoded = [_doubles_after_header(data, count) for data in messages]
+    decoded = [one_decoder(data) for data in messages]
     stamps = np.array([stamp for stamp, _ in decoded], dtype=np.int64).reshape(n)
     values = np.array([v for _, v in decoded], dtype=np.float64).reshape(n, count)
     return stamps, values
@@ -323,6 +347,7 @@ __all__ = [
     "decode_diagnostic_status",
     "decode_header_frame_id",
     "decode_imu_linear_acceleration",
+    "decode_imu_linear_acceleration_run",
     "decode_imu_linear_accelerations",
     "decode_joint_state",
     "decode_vector3_stamped",
