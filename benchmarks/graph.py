@@ -15,7 +15,17 @@ takes. Also reported: this process's own peak, the largest worker's
 ``ru_maxrss`` (RUSAGE_CHILDREN) and the bound parent + jobs × largest worker.
 
 CPU: ``cpu_us_per_tick`` is the CPU time of this process and its workers per control tick, the
-figure to compare with the floor's ``cpu_us_per_tick`` when the machine is shared."""
+figure to compare with the floor's ``cpu_us_per_tick`` when the machine is shared.
+
+Per tick: ``us_per_tick`` is the whole call's wall time over the ticks run: it includes what a
+sweep does once, whatever its length — building the arms' plant models and, with jobs = 1,
+composing the graph (a DDS participant, the nodes' type supports and loggers: ≈ 0.2–0.3 s, 8–12
+µs per tick of the 6-trial quick figure, < 0.5 of the full design). With jobs = 1 the figure
+also gives ``setup_s`` (from the call to the first trial's start, as the sweep's progress
+callback sees it) and ``trials_us_per_tick`` / ``trials_cpu_us_per_tick``: from the first
+trial's start to the last trial's end over the ticks, every trial's own start, finish, bag and
+bookkeeping included — the span the transport floor (benchmarks.floor) is timed over too,
+since the floor also excludes composing its nodes."""
 
 from __future__ import annotations
 
@@ -33,6 +43,7 @@ from typing import Any
 from benchmarks._common import EXECUTOR_KINDS, peak_rss_mb
 from benchmarks.batch import simulated_seconds, subset_request
 from mbc_daq.core.results import STATUS_OK
+from mbc_profiles.core.doe import Trial
 from mbc_profiles.sweep.errors import GraphSweepOptionsError
 from mbc_profiles.sweep.executors import EXECUTOR_DEFAULT
 from mbc_profiles.sweep.graph import run_graph_sweep
@@ -119,6 +130,19 @@ class TreeRssSampler:
         self._thread.join()
 
 
+def _trial_span(marks: list[tuple[float, float]], *, start: float,
+                ticks: int) -> dict[str, float | None]:
+    """``setup_s`` and the per-tick cost from the first trial's start (the first progress
+    call) to the last trial's end (the last one); all None without ticks (or jobs > 1, whose
+    workers compose their graphs while trials already run)."""
+    if not ticks or len(marks) < 2:
+        return {"setup_s": None, "trials_us_per_tick": None, "trials_cpu_us_per_tick": None}
+    (first_wall, first_cpu), (last_wall, last_cpu) = marks[0], marks[-1]
+    return {"setup_s": first_wall - start,
+            "trials_us_per_tick": (last_wall - first_wall) / ticks * 1e6,
+            "trials_cpu_us_per_tick": (last_cpu - first_cpu) / ticks * 1e6}
+
+
 def run(*, trials: int = 0, options: GraphSweepOptions,
         keep_bags: Path | None = None) -> dict[str, Any]:
     """``keep_bags``: write the sweep (bags, summary.json) there and keep it (the analyze
@@ -130,8 +154,14 @@ def run(*, trials: int = 0, options: GraphSweepOptions,
     with tempfile.TemporaryDirectory(prefix="mbc-bench-graph-") as scratch, \
             sampler if sampler is not None else contextlib.nullcontext():
         out = Path(scratch) if keep_bags is None else keep_bags
+        marks: list[tuple[float, float]] = []  # (wall, CPU) at every progress call
+
+        def mark(_done: int, _total: int, _trial: Trial) -> None:
+            marks.append((time.perf_counter(), _cpu_s()))
+
         start, cpu_start = time.perf_counter(), _cpu_s()
-        summary = run_graph_sweep(request, options, sweep_id="bench-graph", output_dir=out)
+        summary = run_graph_sweep(request, options, sweep_id="bench-graph", output_dir=out,
+                                  progress=mark)
         wall_s = time.perf_counter() - start
     cpu_s = _cpu_s() - cpu_start  # workers count once they have exited (jobs > 1)
     ok = {r.trial_id for r in summary.trials if r.status == STATUS_OK}
@@ -146,6 +176,7 @@ def run(*, trials: int = 0, options: GraphSweepOptions,
               "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
               "ticks": ticks, "us_per_tick": wall_s / ticks * 1e6 if ticks else None,
               "cpu_s": cpu_s, "cpu_us_per_tick": cpu_s / ticks * 1e6 if ticks else None,
+              **_trial_span(marks, start=start, ticks=ticks if jobs == 1 else 0),
               "executor": options.executor, "jobs": jobs,
               "peak_rss_mb": tree_mb if tree_mb is not None else parent_mb,
               "peak_rss_parent_mb": parent_mb,

@@ -120,7 +120,10 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         "us_per_tick_runs": [r["us_per_tick"] for r in runs],
         "cpu_us_per_tick_runs": [r["cpu_us_per_tick"] for r in runs],
         "us_per_tick": spread([r["us_per_tick"] for r in runs]),
-        "cpu_us_per_tick": spread([r["cpu_us_per_tick"] for r in runs])}
+        "cpu_us_per_tick": spread([r["cpu_us_per_tick"] for r in runs]),
+        "setup_s": spread([r["setup_s"] for r in runs]),
+        "trials_us_per_tick_runs": [r["trials_us_per_tick"] for r in runs],
+        "trials_us_per_tick": spread([r["trials_us_per_tick"] for r in runs])}
     with tempfile.TemporaryDirectory(prefix="mbc-bench-sweep-") as sweep_dir:
         print(f"graph (jobs={JOBS}, 1 of {args.jobs_repetitions}) ...", file=sys.stderr,
               flush=True)
@@ -174,7 +177,11 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         "graph_median_over_lowest_floor": _ratio(median_us, low_floor),
         "graph_median_over_floor": _ratio(median_us, floor[out["graph_spread"]["executor"]][
             "us_per_tick"]),
+        # the same over the trials' span (the graph composed, as the floor is timed)
+        "graph_trials_median_over_lowest_floor": _ratio(
+            out["graph_spread"]["trials_us_per_tick"]["median"], low_floor),
         "graph_over_lowest_floor": _ratio(graph["us_per_tick"], low_floor),
+        "graph_trials_over_lowest_floor": _ratio(graph["trials_us_per_tick"], low_floor),
         "graph_over_floor": _ratio(graph["us_per_tick"], graph_floor),
         "graph_over_floor_cpu": _ratio(graph["cpu_us_per_tick"],
                                        floor[graph["executor"]]["cpu_us_per_tick"]),
@@ -207,6 +214,8 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         "graph_full_le_45s": (jobs_median_s <= 45.0) if full_graph else None,
         "graph_median_over_lowest_floor_le_1_3":
             (out["ratios"]["graph_median_over_lowest_floor"] or 1e9) <= 1.3,
+        "graph_trials_median_over_lowest_floor_le_1_3":
+            (out["ratios"]["graph_trials_median_over_lowest_floor"] or 1e9) <= 1.3,
         "graph_over_floor_le_1_3": (out["ratios"]["graph_over_floor"] or 1e9) <= 1.3,
         "graph_peak_rss_le_400mb": graph["peak_rss_mb"] <= 400.0,
         # jobs > 1: the memory the process tree takes (Σ PSS: shared library pages once)
@@ -250,6 +259,12 @@ def render(res: dict[str, Any]) -> str:
                  f"({q['lowest_floor_executor']}, {q['lowest_floor_us_per_tick']:.1f} µs) "
                  f"{q['graph_median_over_lowest_floor']:.2f}×, median / {s['executor']} floor "
                  f"{q['graph_median_over_floor']:.2f}×")
+    lines.append(f"graph   spread over the trials' span (the graph composed once first, "
+                 f"setup median {s['setup_s']['median']:.2f} s): µs per tick min "
+                 f"{s['trials_us_per_tick']['min']:.1f} / median "
+                 f"{s['trials_us_per_tick']['median']:.1f} / max "
+                 f"{s['trials_us_per_tick']['max']:.1f}; median / lowest floor "
+                 f"{q['graph_trials_median_over_lowest_floor']:.2f}×")
     j = res["graph_jobs"]
     lines.append(f"graph   {j['trials']} trials ({j['ok_trials']} ok{subset}), jobs "
                  f"{j['jobs']}, executor {j['executor']}: wall {j['wall_s']:.1f} s, "

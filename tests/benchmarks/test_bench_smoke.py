@@ -74,6 +74,16 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     assert latest["floor"][latest["ratios"]["lowest_floor_executor"]]["us_per_tick"] == lowest
     assert latest["ratios"]["graph_median_over_lowest_floor"] == pytest.approx(
         spread["us_per_tick"]["median"] / lowest)
+    # the trials' span: the graph composed first (setup), the trial inside the call's wall
+    graph = latest["graph"]
+    assert 0.0 < graph["setup_s"] < graph["wall_s"]
+    assert 0.0 < graph["trials_us_per_tick"] < graph["us_per_tick"]
+    assert graph["trials_us_per_tick"] == pytest.approx(
+        graph["us_per_tick"] - graph["setup_s"] / graph["ticks"] * 1e6, rel=0.05)
+    assert spread["trials_us_per_tick_runs"][0] == graph["trials_us_per_tick"]
+    assert latest["ratios"]["graph_trials_median_over_lowest_floor"] == pytest.approx(
+        spread["trials_us_per_tick"]["median"] / lowest)
+    assert latest["graph_jobs"]["trials_us_per_tick"] is None  # workers compose concurrently
     jobs_spread = latest["graph_jobs_spread"]  # the jobs=2 figure and one more run of it
     assert (jobs_spread["trials"], jobs_spread["repetitions"]) == (1, 2)
     assert jobs_spread["wall_s_runs"][0] == jobs["wall_s"]
@@ -105,7 +115,7 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
                  "bag     300 messages",
                  "executor single", "graph   spread: first 1 trials × 2",
                  "jobs 2 spread: 1 trials × 2",
-                 "median / lowest floor",
+                 "median / lowest floor", "over the trials' span",
                  "floor   events",
                  "floor   single", "typed messages", "rt 1kHz events", "ratios ", "SUBSET"):
         assert line in done.stdout, done.stdout
