@@ -3,8 +3,9 @@
 A thin adapter around mbc_daq.core.glink.GLink and mbc_daq.core.filters.CausalButterworth.
 Per ``/mbc/sensor_truth`` message (tick k, checked to be the next tick) it calls
 ``GLink.step`` and publishes every sample that tick completes (truth messages already waiting
-behind tick k are taken in the same callback and stepped as runs ending at the progress
-reports, ``ros_take.take_queued``; the cores are bit-identical for any blocking):
+behind tick k are taken in the same callback, ``ros_take.take_queued``, and stepped at once,
+the cores being bit-identical for any blocking; the samples go out in runs that end at the
+progress reports):
 
 * ``/glink/imu`` sensor_msgs/Imu, frame "glink_link", stamp = aligned true instant t_j
   (ns-rounded), linear_acceleration = the quantised reading (m/s²), orientation and angular
@@ -37,7 +38,7 @@ from geometry_msgs.msg import AccelStamped
 from sensor_msgs.msg import Imu, TimeReference
 
 from mbc_daq.core.filters import ButterworthDesign, CausalButterworth
-from mbc_daq.core.glink import GLink
+from mbc_daq.core.glink import GLink, GLinkInputError, GLinkSamples
 from mbc_daq.imu_msgs import (
     ZERO_COVARIANCE,
     covariance_diagonal,
@@ -89,6 +90,7 @@ class GLinkNode(RigNode):
 
     def __init__(self, *, node_name: str = rt.GLINK, **node_kwargs: Any) -> None:
         super().__init__(node_name, parameters=EXECUTABLE.parameters, **node_kwargs)
+        self._node_name = self.get_name()  # fixed at construction; rclpy asks rcl every time
         self._glink: GLink | None = None
         self._filter: CausalButterworth | None = None
         self._designs: dict[tuple[float, float, int], ButterworthDesign] = {}
@@ -159,72 +161,99 @@ class GLinkNode(RigNode):
             self.stray(rt.SENSOR_TRUTH)
             return
         k0 = self._next_tick
-        # This tick and the ones already waiting, stepped as runs that end where a progress
-        # report is due (GLink and the filter are bit-identical for any blocking).
+        # This tick and the ones already waiting, stepped at once (GLink and the filter are
+        # bit-identical for any blocking) and published in runs that end where a progress
+        # report is due.
         batch = [data, *take_queued(self._truth_sub, limit=max(self._n_ticks - k0 - 1, 0))]
         stamps_ns, accel = decode_accel_stamped_run(batch)
         n_ok = ticks_in_sequence(stamps_ns, k0, self._tick_ns)
-        rows = accel[:n_ok, :3]  # the linear acceleration of each tick in sequence
-        start = 0
-        while start < n_ok and self.state is TrialState.RUNNING:
-            k = k0 + start
-            to_report = self._every - k % self._every  # ticks until progress is due
-            end = min(n_ok, start + to_report)
-            if not self._step(k, np.ascontiguousarray(rows[start:end])):
-                return
-            start = end
+        rows = np.ascontiguousarray(accel[:n_ok, :3])  # the linear acceleration of each tick
+        if n_ok and not self._step(k0, rows):
+            return
         if n_ok < len(batch):
             k = k0 + n_ok
             expected = int(self._tick_ns[k]) if k < self._n_ticks else None
             self.fault(f"{rt.SENSOR_TRUTH}: got a message stamped {int(stamps_ns[n_ok])} ns, "
                        f"expected tick {k} of {self._n_ticks} at {expected} ns")
 
+    def _run_ends(self, k0: int, n: int) -> list[int]:
+        """The last tick of each run of ticks k0 … k0 + n − 1 cut where progress is due."""
+        k_last = k0 + n - 1
+        first = k0 + self._every - 1 - k0 % self._every
+        return [*range(first, k_last, self._every), k_last]
+
     def _step(self, k0: int, rows: Any) -> bool:
-        """Ticks k0 … k0 + len(rows) − 1 through the G-Link and filter, their samples
-        published, then progress if due; False if the step failed (trial faulted)."""
+        """Ticks k0 … k0 + len(rows) − 1 through the G-Link and filter at once; their samples
+        published run by run (_run_ends), each run followed by its progress if due; False if
+        the step failed (trial faulted)."""
         assert self._glink is not None and self._filter is not None
-        k_last = k0 + rows.shape[0] - 1
+        glink = self._glink
+        ends = self._run_ends(k0, rows.shape[0])
+        n_before, sat_before = glink.n_samples, glink.saturation_counts
         try:
-            samples = self._glink.step(rows)
+            samples = glink.step(rows)
             filtered = self._filter.step(samples.accel_mps2) if len(samples) else None
         except Exception as err:
-            self.fault(f"G-Link step at ticks {k0}…{k_last} failed: "
+            if isinstance(err, GLinkInputError) and len(ends) > 1:
+                # GLink refuses a block before it changes any state: step the runs one at a
+                # time, so the runs before the refused one go out and the fault names its
+                # ticks, as when each run came in its own callback.
+                starts = [k0, *(end + 1 for end in ends[:-1])]
+                return all(self._step(a, rows[a - k0:b + 1 - k0])
+                           for a, b in zip(starts, ends, strict=True))
+            self.fault(f"G-Link step at ticks {k0}…{ends[-1]} failed: "
                        f"{type(err).__name__}: {err}")
             return False
-        if filtered is not None:
-            self._publish_samples(samples.t_true_s, samples.t_sensor_s, samples.accel_mps2,
-                                  filtered)
-        self._next_tick = k_last + 1
-        if self._next_tick == self._n_ticks or self._next_tick % self._every == 0:
-            self._publish_progress(k_last, final=self._next_tick == self._n_ticks)
+        messages = self._encode_samples(samples, filtered) if filtered is not None else ()
+        cuts, saturated = samples.emitted_by(ends)
+        start = 0
+        for end, cut, sat in zip(ends, cuts.tolist(), saturated.tolist(), strict=True):
+            self._publish_samples(messages, start, cut)
+            start = cut
+            self._next_tick = end + 1
+            final = self._next_tick == self._n_ticks
+            if final or self._next_tick % self._every == 0:
+                self._publish_progress(end, n_samples=n_before + cut,
+                                       saturation=[a + b for a, b in zip(sat_before, sat,
+                                                                         strict=True)],
+                                       final=final)
         if self._next_tick == self._n_ticks:
             self.trial_finished()
         return True
 
-    def _publish_samples(self, t_true_s: Any, t_sensor_s: Any, readings: Any,
-                         filtered: Any) -> None:
+    def _encode_samples(self, samples: GLinkSamples, filtered: Any
+                        ) -> tuple[tuple[bytes, bytes, bytes], ...]:
+        """Each sample's imu, imu_filtered and time_reference message, in sample order."""
         assert self._imu_encoder is not None and self._filtered_encoder is not None
-        sec, nanosec = stamps_of_seconds(t_true_s)
+        readings = samples.accel_mps2
+        sec, nanosec = stamps_of_seconds(samples.t_true_s)
         imus = self._imu_encoder.encode_many(sec, nanosec, readings[:, 0], readings[:, 1],
                                              readings[:, 2])
         filtereds = self._filtered_encoder.encode_many(sec, nanosec, filtered[:, 0],
                                                        filtered[:, 1], filtered[:, 2])
-        timerefs = self._timeref_encoder.encode_many(sec, nanosec, *stamps_of_seconds(t_sensor_s))
+        timerefs = self._timeref_encoder.encode_many(
+            sec, nanosec, *stamps_of_seconds(samples.t_sensor_s))
+        return tuple(zip(imus, filtereds, timerefs, strict=True))
+
+    def _publish_samples(self, messages: Sequence[tuple[bytes, bytes, bytes]], start: int,
+                         stop: int) -> None:
         publish_imu, publish_filtered = self._imu_pub.publish, self._filtered_pub.publish
         publish_timeref = self._timeref_pub.publish
-        for imu, filtered_imu, timeref in zip(imus, filtereds, timerefs, strict=True):
+        for imu, filtered_imu, timeref in messages[start:stop]:
             publish_imu(imu)  # sample by sample, as before: the subscribers' arrival order
             publish_filtered(filtered_imu)
             publish_timeref(timeref)
 
-    def _publish_progress(self, tick: int, *, final: bool) -> None:
-        assert self._glink is not None and self.trial is not None
-        sx, sy, sz = self._glink.saturation_counts
+    def _publish_progress(self, tick: int, *, n_samples: int, saturation: Sequence[int],
+                          final: bool) -> None:
+        assert self.trial is not None
+        sx, sy, sz = saturation
         progress = GLinkProgress(
-            node=self.get_name(), trial_id=self.trial.trial_id, sweep_id=self.trial.sweep_id,
-            tick=tick, n_samples=int(self._glink.n_samples), saturation_x=int(sx),
-            saturation_y=int(sy), saturation_z=int(sz), final=final)
+            node=self._node_name, trial_id=self.trial.trial_id, sweep_id=self.trial.sweep_id,
+            tick=tick, n_samples=n_samples, saturation_x=sx, saturation_y=sy,
+            saturation_z=sz, final=final)
         self._progress_pub.publish(progress.to_cdr())
+
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the G-Link node until shut down (``--help``: EXECUTABLE); args = the whole argv."""

@@ -220,8 +220,16 @@ def quantise(accel_mps2: npt.ArrayLike, *, config: GLinkConfig
     lsb = config.lsb_mps2
     top = (1 << config.bits) - 1
     x = np.asarray(accel_mps2, dtype=np.float64)
-    code_f = np.clip(np.floor((x + fs) / lsb + 0.5), 0.0, float(top))
-    reading: FloatArray = -fs + code_f * lsb
+    # clip(floor((x + fs)/lsb + 0.5), 0, top) and −fs + code·lsb, in place on one buffer:
+    # the same operations on the same values (clip is min(max(·, 0), top))
+    code_f = x + fs
+    code_f /= lsb
+    code_f += 0.5
+    np.floor(code_f, out=code_f)
+    np.maximum(code_f, 0.0, out=code_f)
+    np.minimum(code_f, float(top), out=code_f)
+    reading: FloatArray = code_f * lsb
+    reading += -fs
     return code_f.astype(np.int32), reading
 
 
@@ -245,13 +253,16 @@ def anti_alias_coefficients(*, corner_hz: float, control_rate_hz: float
 class GLinkSamples:
     """Samples emitted by one step (or a whole trial), in index order.
 
-    index: sample number j; t_true_s: aligned PC instant t_j; t_sensor_s: sensor
+    index: sample number j; tick: the tick whose arrival emits it, floor(t_j·f_c) + 1
+    (non-decreasing: a step that ends at tick K emits the samples with tick ≤ K);
+    t_true_s: aligned PC instant t_j; t_sensor_s: sensor
     clock τ_j; accel_analog_mps2: anti-aliased, interpolated truth before
     saturation, noise and quantisation (for diagnostics); accel_mps2: the
     quantised reading; code: ADC codes; saturated: per-axis clip flags.
     """
 
     index: npt.NDArray[np.int64]
+    tick: npt.NDArray[np.int64]
     t_true_s: FloatArray
     t_sensor_s: FloatArray
     accel_analog_mps2: FloatArray
@@ -262,11 +273,22 @@ class GLinkSamples:
     def __len__(self) -> int:
         return int(self.index.shape[0])
 
+    def emitted_by(self, ticks: npt.ArrayLike
+                   ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.int64]]:
+        """For each of ``ticks``: how many of these samples had been emitted once it arrived
+        (a prefix: they are in emission order), and how many of those saturated per axis
+        (len(ticks) × 3). What steps ending at those ticks would have returned in all."""
+        n = np.searchsorted(self.tick, ticks, side="right")
+        saturated = np.zeros((len(self) + 1, N_AXES), dtype=np.int64)
+        np.cumsum(self.saturated, axis=0, out=saturated[1:])
+        return n, saturated[n]
+
     @staticmethod
     def empty() -> GLinkSamples:
         z3 = np.zeros((0, N_AXES), dtype=np.float64)
         return GLinkSamples(
-            index=np.zeros(0, dtype=np.int64), t_true_s=np.zeros(0), t_sensor_s=np.zeros(0),
+            index=np.zeros(0, dtype=np.int64), tick=np.zeros(0, dtype=np.int64),
+            t_true_s=np.zeros(0), t_sensor_s=np.zeros(0),
             accel_analog_mps2=z3, accel_mps2=z3.copy(),
             code=np.zeros((0, N_AXES), dtype=np.int32),
             saturated=np.zeros((0, N_AXES), dtype=np.bool_))
@@ -278,6 +300,7 @@ class GLinkSamples:
             return GLinkSamples.empty()
         return GLinkSamples(
             index=np.concatenate([p.index for p in parts]),
+            tick=np.concatenate([p.tick for p in parts]),
             t_true_s=np.concatenate([p.t_true_s for p in parts]),
             t_sensor_s=np.concatenate([p.t_sensor_s for p in parts]),
             accel_analog_mps2=np.concatenate([p.accel_analog_mps2 for p in parts]),
@@ -306,6 +329,11 @@ class GLink:
         else:
             self._b = None
             self._a = np.array([1.0])
+        # The config is frozen: what step needs of it is derived once (its properties
+        # recompute each time), the same floats.
+        self._true_rate_hz = cfg.true_rate_hz
+        self._full_scale_mps2 = cfg.full_scale_mps2
+        self._noise_rms_mps2 = cfg.noise_rms_mps2 if cfg.noise_rms_mg > 0.0 else None
         self.reset()
 
     def reset(self) -> None:
@@ -363,15 +391,16 @@ class GLink:
                 "with columns x (bending), y (toward joint), z (up)")
         if u.shape[0] == 0:
             return GLinkSamples.empty()
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             raise GLinkInputError(
                 f"accel_mps2 has non-finite values in ticks {self._n_ticks}…"
                 f"{self._n_ticks + u.shape[0] - 1}")
         cfg = self._config
+        fc = cfg.control_rate_hz
         y = self._filter(u)
         k0 = self._n_ticks
         if k0 > 0:
-            ext = np.vstack([self._y_last[None, :], y])
+            ext = np.concatenate((self._y_last[None, :], y))
             base = k0 - 1
         else:
             ext = y
@@ -381,34 +410,38 @@ class GLink:
         k_last = self._n_ticks - 1
 
         # Samples j ≥ next_j with floor(t_j·f_c) + 1 ≤ k_last; estimate, then select exactly.
-        j_end = math.floor((k_last / cfg.control_rate_hz - cfg.start_offset_s)
-                           * cfg.true_rate_hz) + 3
+        j_end = math.floor((k_last / fc - cfg.start_offset_s) * self._true_rate_hz) + 3
         if j_end <= self._next_j:
             return GLinkSamples.empty()
         j = np.arange(self._next_j, j_end, dtype=np.int64)
         t = sample_instants_s(j, config=cfg)
-        p = t * cfg.control_rate_hz
+        p = t * fc
         k = np.floor(p)
-        m = int(np.count_nonzero(k + 1.0 <= float(k_last)))  # a prefix: p increases with j
+        # a prefix, k + 1 ≤ k_last: t_j is rounded monotonically, so k never decreases with j
+        m = int(np.searchsorted(k, float(k_last) - 1.0, side="right"))
         if m == 0:
             return GLinkSamples.empty()
         j, t, p, k = j[:m], t[:m], p[:m], k[:m]
-        idx = k.astype(np.int64) - base
+        k_int = k.astype(np.int64)
+        idx = k_int - base
         w = (p - k)[:, None]
-        lo = ext[idx]
-        hi = ext[idx + 1]
+        lo = ext.take(idx, axis=0)  # = ext[idx], without fancy indexing's overhead
+        hi = ext.take(idx + 1, axis=0)
         analog = lo + w * (hi - lo)
 
-        fs = cfg.full_scale_mps2
+        fs = self._full_scale_mps2
         sat = np.abs(analog) > fs
         self._sat_counts += sat.sum(axis=0)
-        value = np.clip(analog, -fs, fs)
-        if cfg.noise_rms_mg > 0.0:
-            value = value + cfg.noise_rms_mps2 * self._rng.standard_normal((m, N_AXES))
+        # np.clip's own definition, min(max(a, −fs), fs), without its Python wrapper
+        value = np.minimum(np.maximum(analog, -fs), fs)
+        if self._noise_rms_mps2 is not None:
+            noise = self._rng.standard_normal((m, N_AXES))
+            noise *= self._noise_rms_mps2
+            value += noise  # value + rms·draw, as one expression would, in place
         code, reading = quantise(value, config=cfg)
         self._next_j += m
         return GLinkSamples(
-            index=j, t_true_s=t, t_sensor_s=sensor_clock_s(j, config=cfg),
+            index=j, tick=k_int + 1, t_true_s=t, t_sensor_s=sensor_clock_s(j, config=cfg),
             accel_analog_mps2=analog, accel_mps2=reading, code=code, saturated=sat)
 
 
