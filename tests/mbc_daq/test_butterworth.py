@@ -3,6 +3,7 @@ causal streaming = sosfilt, zero-phase = sosfiltfilt (SPEC §1, §5)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -18,6 +19,7 @@ from mbc_daq.core.filters import (
     causal_lowpass,
     zero_phase_lowpass,
 )
+from tests.strategies import float64_bits
 
 
 def butterworth_power_gain(f_hz: np.ndarray, *, fc_hz: float, fs_hz: float, order: int
@@ -129,6 +131,40 @@ def test_steady_initial_state_equals_sosfilt_with_scaled_zi() -> None:
     np.testing.assert_array_equal(got, want)
     const = causal_lowpass(np.full(300, 9.80665), design=design, initial="steady")
     np.testing.assert_allclose(const, 9.80665, rtol=1e-13)
+
+
+def _bits(a: np.ndarray) -> bytes:
+    return np.ascontiguousarray(a, dtype=np.float64).tobytes()
+
+
+@given(design=st.builds(ButterworthDesign, sample_rate_hz=st.sampled_from([50.0, 256.0, 617.0]),
+                        cutoff_hz=st.floats(1.0, 24.0), order=st.integers(1, 12)),
+       channels=st.sampled_from([None, 1, 3]), initial=st.sampled_from(["zero", "steady"]),
+       n=st.integers(1, 300), cuts=st.lists(st.integers(0, 300), max_size=8),
+       specials=st.lists(st.tuples(st.integers(0, 299), float64_bits()), max_size=6),
+       seed=st.integers(0, 2**16))
+@settings(max_examples=150, deadline=None)
+def test_causal_streaming_is_sosfilt_bit_for_bit(
+        design: ButterworthDesign, channels: int | None, initial: str, n: int,
+        cuts: list[int], specials: list[tuple[int, float]], seed: int) -> None:
+    """sosfilt's compiled kernel, run by the filter on its own layout, gives sosfilt's bits
+    (NaN payloads, ±0.0, ±inf, subnormals, huge values included) over any blocking, from
+    either initial state."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(scale=10.0, size=(n,) if channels is None else (n, channels))
+    flat = x.reshape(-1)
+    for at, value in specials:
+        flat[at % flat.size] = value
+    sos = design.sos
+    zi = sosfilt_zi(sos) if channels is None else sosfilt_zi(sos)[:, :, None] * np.ones(channels)
+    zi = zi * x[0] if initial == "steady" else np.zeros_like(zi)
+    want, _ = sosfilt(sos, x, axis=0, zi=zi)
+    filt = CausalButterworth(design=design, initial=initial)  # type: ignore[arg-type]
+    edges = sorted({0, n, *(c for c in cuts if c < n)})
+    blocks = [x[a:b] for a, b in itertools.pairwise(edges)]
+    got = [filt.step(block) for block in blocks]
+    assert [g.shape for g in got] == [block.shape for block in blocks]
+    assert _bits(np.concatenate(got)) == _bits(want)
 
 
 def test_reset_restarts_and_channel_change_needs_reset() -> None:

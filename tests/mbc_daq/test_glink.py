@@ -28,6 +28,7 @@ from mbc_daq.core.glink import (
     sample_instants_s,
 )
 from mbc_plant.core.constants import STANDARD_GRAVITY_MPS2 as G
+from tests.strategies import float64_bits
 
 
 def clean(**kw: Any) -> GLinkConfig:
@@ -46,10 +47,16 @@ def run_blocks(truth: np.ndarray, cfg: GLinkConfig, sizes: list[int]) -> GLinkSa
     return GLinkSamples.concatenate(parts)
 
 
+FIELDS = ("index", "tick", "t_true_s", "t_sensor_s", "accel_analog_mps2", "accel_mps2", "code",
+          "saturated")
+
+
 def assert_same(a: GLinkSamples, b: GLinkSamples) -> None:
-    for name in ("index", "t_true_s", "t_sensor_s", "accel_analog_mps2", "accel_mps2",
-                 "code", "saturated"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    """Every field equal bit for bit (−0.0 is not 0.0, a NaN's payload counts)."""
+    for name in FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x.dtype, x.shape) == (y.dtype, y.shape), name
+        assert np.ascontiguousarray(x).tobytes() == np.ascontiguousarray(y).tobytes(), name
 
 
 # --- configuration ---------------------------------------------------------------------------
@@ -158,6 +165,8 @@ def test_sample_on_a_tick_waits_for_the_next_tick() -> None:
     emitted = [len(glink.step(np.zeros(3))) for _ in range(42)]
     # tick 0 → nothing; tick 1 completes j=0; tick 21 completes j=1; tick 41 completes j=2.
     assert [k for k, n in enumerate(emitted) if n] == [1, 21, 41]
+    glink.reset()
+    np.testing.assert_array_equal(glink.step(np.zeros((42, 3))).tick, [1, 21, 41])
 
 
 def test_emitted_samples_do_not_depend_on_future_ticks() -> None:
@@ -338,6 +347,24 @@ def test_glink_readings_are_the_quantised_clipped_values() -> None:
     fs, lsb = 10 * G, 20 * G / 4096
     want = np.clip(np.floor((clipped + fs) / lsb + 0.5), 0, 4095)
     np.testing.assert_array_equal(out.code, want)
+    assert out.accel_mps2.tobytes() == (-fs + want * lsb).tobytes()
+
+
+@given(values=st.lists(float64_bits(), min_size=1, max_size=40), bits=st.integers(1, 24),
+       range_g=st.sampled_from([0.5, 2.0, 10.0]))
+def test_quantise_is_the_documented_expression_bit_for_bit(values: list[float], bits: int,
+                                                            range_g: float) -> None:
+    """quantise's in-place steps give clip(floor((x + FS)/LSB + 0.5), 0, top) and
+    −FS + code·LSB exactly, at the rails, ±0.0, ±inf and NaN too."""
+    cfg = GLinkConfig(bits=bits, range_g=range_g)
+    fs, lsb, top = cfg.full_scale_mps2, cfg.lsb_mps2, (1 << bits) - 1
+    x = np.array([*values, fs, -fs, fs - lsb / 2, -fs - lsb / 2])
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN, inf: their codes are not defined
+        code, reading = quantise(x, config=cfg)
+        want = np.clip(np.floor((x + fs) / lsb + 0.5), 0.0, float(top))
+        assert reading.tobytes() == (-fs + want * lsb).tobytes()
+        finite = np.isfinite(want)
+        np.testing.assert_array_equal(code[finite], want[finite].astype(np.int32))
 
 
 # --- noise -----------------------------------------------------------------------------------
@@ -427,6 +454,51 @@ def test_streaming_equals_batch_for_random_blockings(cuts: list[int]) -> None:
     batch = glink_batch(truth, config=STREAM_CFG)
     assert_same(GLinkSamples.concatenate(parts), batch)
     assert glink.saturation_counts == tuple(int(c) for c in batch.saturated.sum(axis=0))
+
+
+@given(head=st.integers(0, 400), n=st.integers(1, 600),
+       cuts=st.lists(st.integers(0, 600), max_size=8))
+@settings(max_examples=60, deadline=None)
+def test_one_step_cut_by_emitted_by_is_the_steps_ending_at_those_ticks(
+        head: int, n: int, cuts: list[int]) -> None:
+    """What the node publishes per run from one step over a callback's ticks: emitted_by's
+    counts and saturations at each run's last tick are those of the steps ending there."""
+    truth = _stream_truth()[:head + n]
+    one, runs = GLink(config=STREAM_CFG), GLink(config=STREAM_CFG)
+    one.step(truth[:head])
+    runs.step(truth[:head])
+    ends = sorted({head + n - 1, *(head + c for c in cuts if c < n)})
+    samples = one.step(truth[head:])
+    got_n, got_sat = samples.emitted_by(ends)
+    n0, sat0 = runs.n_samples, np.array(runs.saturation_counts)
+    parts, start = [], head
+    for i, end in enumerate(ends):
+        parts.append(runs.step(truth[start:end + 1]))
+        start = end + 1
+        assert int(got_n[i]) == runs.n_samples - n0
+        np.testing.assert_array_equal(got_sat[i], np.array(runs.saturation_counts) - sat0)
+    assert_same(samples, GLinkSamples.concatenate(parts))
+    assert (one.n_samples, one.saturation_counts) == (runs.n_samples, runs.saturation_counts)
+    np.testing.assert_array_equal(samples.tick, np.floor(samples.t_true_s * 1000.0) + 1)
+
+
+@given(good=st.integers(0, 500), bad_at=st.integers(0, 99), value=st.sampled_from(
+    [math.nan, math.inf, -math.inf]))
+@settings(max_examples=30, deadline=None)
+def test_a_refused_block_changes_no_state(good: int, bad_at: int, value: float) -> None:
+    """The node relies on it: after a refused block the G-Link goes on as if it had never
+    been offered."""
+    truth = _stream_truth()
+    glink, clean_run = GLink(config=STREAM_CFG), GLink(config=STREAM_CFG)
+    first = glink.step(truth[:good])
+    assert_same(first, clean_run.step(truth[:good]))
+    bad = truth[good:good + 100].copy()
+    bad[bad_at, 1] = value
+    state = (glink.n_ticks, glink.n_samples, glink.saturation_counts)
+    with pytest.raises(GLinkInputError, match=f"ticks {good}…{good + 99}"):
+        glink.step(bad)
+    assert (glink.n_ticks, glink.n_samples, glink.saturation_counts) == state
+    assert_same(glink.step(truth[good:]), clean_run.step(truth[good:]))
 
 
 def test_sample_instants_function_matches_emitted_instants() -> None:
