@@ -147,9 +147,9 @@ def _bits(a: np.ndarray) -> bytes:
 def test_causal_streaming_is_sosfilt_bit_for_bit(
         design: ButterworthDesign, channels: int | None, initial: str, n: int,
         cuts: list[int], specials: list[tuple[int, float]], seed: int) -> None:
-    """sosfilt's compiled kernel, run by the filter on its own layout, gives sosfilt's bits
-    (NaN payloads, ±0.0, ±inf, subnormals, huge values included) over any blocking, from
-    either initial state."""
+    """The streaming filter, its state carried across blocks, gives the bits of one sosfilt
+    of the whole record (NaN payloads, ±0.0, ±inf, subnormals, huge values included) over
+    any blocking, from either initial state."""
     rng = np.random.default_rng(seed)
     x = rng.normal(scale=10.0, size=(n,) if channels is None else (n, channels))
     flat = x.reshape(-1)

@@ -5,8 +5,7 @@ the bilinear transform with pre-warping, so |H(f_c)| = 1/√2 exactly):
 
 - ``CausalButterworth``: a streaming filter whose state is carried across
   blocks; with the default zero initial state it equals
-  ``scipy.signal.sosfilt`` on the whole record, bit for bit (it runs the compiled
-  kernel sosfilt runs, on the arrays sosfilt would hand it).
+  ``scipy.signal.sosfilt`` on the whole record (bit-identical in practice).
   ``initial="steady"`` starts in steady state at the first sample instead
   (equals ``sosfilt`` with ``zi = sosfilt_zi(sos) · x[0]``), which avoids a
   start-up transient on an axis that reads 1 g at rest.
@@ -29,14 +28,7 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import butter, sosfilt_zi, sosfiltfilt
-
-# The compiled kernel of scipy.signal.sosfilt (scipy is pinned, requirements/runtime.txt).
-# sosfilt's argument handling (array-API dispatch, validating the sections, moveaxis and
-# reshape of x and zi) costs ~10x the filtering of a G-Link run's few dozen samples; the
-# streaming filter checks its arrays once and keeps the state in the kernel's own layout.
-# tests/mbc_daq/test_butterworth.py proves it bit for bit against sosfilt.
-from scipy.signal._sosfilt import _sosfilt
+from scipy.signal import butter, sosfilt, sosfilt_zi, sosfiltfilt
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -106,13 +98,10 @@ class CausalButterworth:
             raise FilterConfigError(f"initial = {initial!r} must be 'zero' or 'steady'")
         self._design = design
         self._initial: InitialState = initial
-        self._sos = design.sos  # the kernel takes a writable, C-contiguous float64 array
         self.reset()
 
     def reset(self) -> None:
         """Forget all state; the next block is treated as the start of a record."""
-        # The kernel's layout: (channels, n_sections, 2), C-contiguous (a 1-D record is one
-        # channel); sosfilt's is (n_sections, 2[, channels]).
         self._zi: FloatArray | None = None
         self._channel_shape: tuple[int, ...] | None = None
 
@@ -132,17 +121,15 @@ class CausalButterworth:
                 f"{self._channel_shape}; call reset() to change it")
         if x.shape[0] == 0:
             return x.copy()
+        sos = self._design.sos
         if self._zi is None:
             self._channel_shape = x.shape[1:]
-            first = np.atleast_1d(x[0])[:, None, None]
-            if self._initial == "steady":  # sosfilt_zi · x[0]: the products sosfilt's zi holds
-                self._zi = np.ascontiguousarray(sosfilt_zi(self._sos)[None, :, :] * first)
-            else:
-                self._zi = np.zeros((first.shape[0], self._sos.shape[0], 2))
-        # One C-contiguous row per channel, filtered in place (a copy: sosfilt copies too).
-        rows = np.array(x.T if x.ndim == 2 else x[None, :], order="C")
-        _sosfilt(self._sos, rows, self._zi)
-        out: FloatArray = rows.T if x.ndim == 2 else rows[0]
+            zi0 = sosfilt_zi(sos)  # (n_sections, 2), unit-input steady state
+            if x.ndim == 2:
+                zi0 = zi0[:, :, None] * np.ones(x.shape[1])
+            self._zi = zi0 * x[0] if self._initial == "steady" else np.zeros_like(zi0)
+        y, self._zi = sosfilt(sos, x, axis=0, zi=self._zi)
+        out: FloatArray = np.asarray(y, dtype=np.float64)
         return out
 
 
