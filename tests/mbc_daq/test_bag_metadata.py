@@ -4,6 +4,7 @@ PyYAML (an independent parser); the one "is this a bag?" predicate.
 
 from __future__ import annotations
 
+import json
 import textwrap
 from pathlib import Path
 from typing import Any
@@ -175,6 +176,30 @@ def test_yaml_emitter_round_trips_through_an_independent_parser(tree: Any) -> No
 @given(st.one_of(_trees, st.dictionaries(utf8_text(max_size=30), _trees, max_size=3)))
 def test_emitting_by_shape_is_emitting_the_whole_tree(tree: Any) -> None:
     assert dump_yaml_by_shape(tree) == dump_yaml(tree)
+
+
+_indicator_led = st.tuples(
+    st.sampled_from("#,[]{}&*!|>'\"%@`"),
+    st.text(st.one_of(st.characters(), st.sampled_from('"\\\x00\x07\x85\xa0\u2028\ufeff: ')))
+).map("".join)
+"""Strings the metadata emitter writes itself, double-quoted (any character, lone surrogates
+and astral ones included, the escapes' characters often): a bag's descriptor JSON is one."""
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(_indicator_led, st.dictionaries(utf8_text(max_size=8),
+                                                 st.lists(_indicator_led, max_size=3),
+                                                 max_size=3)))
+def test_an_indicator_led_string_is_written_as_the_emitter_writes_it(tree: Any) -> None:
+    assert dump_yaml_by_shape({"k": tree}) == dump_yaml({"k": tree})
+
+
+def test_a_descriptor_json_is_written_as_the_emitter_writes_it() -> None:
+    """The custom_data value the emitter is spared: JSON with quotes and escaped quotes."""
+    inner = json.dumps({"arm": "{\"x\": [1.5, -0.0]}", "path": "C:\\bags", "t": "é\n"})
+    value = json.dumps({"trial_id": "L363-M1", "arm_definition": inner})
+    assert dump_yaml_by_shape({"custom_data": {"mbc_trial": value}}) == \
+        dump_yaml({"custom_data": {"mbc_trial": value}})
 
 
 @pytest.mark.parametrize("tree", [

@@ -9,8 +9,8 @@ the file reads like one rosbag2 wrote and any YAML parser reads it back to the s
 That emitter is pure Python (≈ 13 ms for a sweep bag's 12 kB, twice: the MCAP metadata
 record and metadata.yaml), so a bag's metadata is emitted once (metadata.yaml is the record's
 text under its key) and by shape (:func:`dump_yaml_by_shape`: the layout of the bags' common
-shape once, each scalar's text once per value): ≈ 3.5 ms a bag, most of it the trial
-descriptor's string, the same text.
+shape once, each scalar's text once per value, a string led by an indicator — the trial
+descriptor's JSON — written double-quoted without the emitter): ≈ 0.3 ms a bag, the same text.
 """
 
 from __future__ import annotations
@@ -361,12 +361,50 @@ def _layout(shape: Shape) -> list[str] | None:
     return parts[0::2]
 
 
-@functools.lru_cache(maxsize=512)
 def _scalar_text(kind: str, value: Any) -> str | None:
     """A scalar's text as a mapping's value (its type's name keeps True apart from 1); None
-    if it were not one line."""
+    if it were not one line. A string that starts with an indicator is written here, without
+    the emitter (a bag's descriptor JSON: ≈ 10 kB, new every trial, ≈ 3 ms through PyYAML's
+    character-by-character analysis and writer)."""
+    if kind == "str" and value[:1] in _LEADING_INDICATORS:
+        return _double_quoted(value)
+    return _emitted_scalar_text(kind, value)
+
+
+@functools.lru_cache(maxsize=512)
+def _emitted_scalar_text(kind: str, value: Any) -> str | None:
     text = dump_yaml({"k": value})
     return text[3:] if text.startswith("k: ") and "\n" not in text else None
+
+
+_LEADING_INDICATORS = frozenset("#,[]{}&*!|>'\"%@`")
+"""First characters that make PyYAML's analysis (Emitter.analyze_scalar) refuse a plain
+scalar, whatever follows: such a string is quoted, single quotes being double ones in the
+yaml-cpp layout (_YamlCppLayoutDumper.choose_scalar_style), so always double-quoted."""
+_UNPRINTABLE = re.compile(r"[^\x20-\x7e]")
+"""What Emitter.write_double_quoted escapes besides '"' and '\\' (allow_unicode=False):
+everything outside printable ASCII."""
+_ESCAPES: dict[str, str] = yaml.emitter.Emitter.ESCAPE_REPLACEMENTS
+
+
+def _escape(match: re.Match[str]) -> str:
+    ch = match.group()
+    short = _ESCAPES.get(ch)
+    if short is not None:
+        return "\\" + short
+    code = ord(ch)
+    return f"\\x{code:02X}" if code <= 0xFF else \
+        f"\\u{code:04X}" if code <= 0xFFFF else f"\\U{code:08X}"
+
+
+def _double_quoted(text: str) -> str:
+    """What Emitter.write_double_quoted writes for ``text`` with the unbounded width of
+    dump_yaml (never a line break): '"' and '\\' escaped by a backslash, every other
+    character outside printable ASCII by its escape, in C but for those few."""
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"')
+    if _UNPRINTABLE.search(escaped):
+        escaped = _UNPRINTABLE.sub(_escape, escaped)
+    return f'"{escaped}"'
 
 
 # -- parsing helpers ------------------------------------------------------------------------
