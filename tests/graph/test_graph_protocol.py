@@ -15,6 +15,8 @@ from hypothesis import strategies as st
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.arm_files import paper_arm
+from mbc_plant.rig_cdr_encoders import diagnostic_status_cdr
+from mbc_plant.rig_node import decode_trial_message
 from mbc_plant.sim_time import (
     SimTimeError,
     cdr_stamp_ns,
@@ -30,6 +32,7 @@ from mbc_plant.trial_descriptor import (
     TrialDescriptor,
     abort_status,
     descriptor_from_status,
+    descriptor_to_cdr,
     descriptor_to_status,
     is_abort,
 )
@@ -136,6 +139,31 @@ def test_descriptor_round_trips_exactly_through_the_message(
     wire = deserialize_message(serialize_message(descriptor_to_status(d)), DiagnosticStatus)
     assert descriptor_from_status(wire) == d
     assert not is_abort(wire)
+    # the server's bytes: the message's, padding zeroed, as the nodes decode them
+    data = descriptor_to_cdr(d)
+    assert data == diagnostic_status_cdr(descriptor_to_status(d))
+    status, decoded = decode_trial_message(data)
+    assert decoded == d and status.values == wire.values
+
+
+def test_the_rig_nodes_decode_a_trial_message_once_per_bytes() -> None:
+    """The three nodes of a composed graph get one decoding of the same bytes (it is only
+    read); an abort has no descriptor, a bad one its error, an undecodable message raises
+    every time."""
+    d = _descriptor(trial_id="L363-M1-rz1-z0.1-rc0")
+    data = descriptor_to_cdr(d)
+    first, again = decode_trial_message(data), decode_trial_message(bytes(bytearray(data)))
+    assert first[1] == d and again[0] is first[0] and again[1] is first[1]
+    other = decode_trial_message(descriptor_to_cdr(dataclasses.replace(d, noise_seed=7)))
+    assert isinstance(other[1], TrialDescriptor) and other[1].noise_seed == 7
+    abort = diagnostic_status_cdr(abort_status(trial_id="t", sweep_id="s", reason="r"))
+    assert decode_trial_message(abort)[1] is None
+    bad = diagnostic_status_cdr(descriptor_to_status(d)).replace(b"descriptor_version",
+                                                                 b"descriptor_versioX")
+    assert isinstance(decode_trial_message(bad)[1], DescriptorError)
+    for _ in range(2):
+        with pytest.raises(RuntimeError, match="failed to deserialize"):
+            decode_trial_message(b"\x00\x01\x00\x00\xff")
 
 
 @pytest.mark.parametrize(("edit", "needle"), [

@@ -11,6 +11,7 @@ refused run's ticks.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Iterator
@@ -20,13 +21,21 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu
 
 from mbc_daq import glink_node
 from mbc_daq.glink_node import GLinkNode
+from mbc_daq.imu_msgs import (
+    ZERO_COVARIANCE,
+    covariance_diagonal,
+    glink_config,
+    prepare_imu,
+    reading_variance_mps2_sq,
+)
 from mbc_plant import rig_topics as rt
 from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.arm_model import arm_to_json
-from mbc_plant.rig_cdr_encoders import sensor_truth_encoder
+from mbc_plant.rig_cdr_encoders import imu_encoder, sensor_truth_encoder
 from mbc_plant.rig_node import TrialState
 from mbc_plant.rig_reports import GLinkProgress
 from mbc_plant.sim_time import NS_PER_S, tick_ns_table
@@ -173,3 +182,29 @@ def test_a_refused_tick_faults_after_the_runs_before_its_run(fed: Fed, batch: in
                           f"accel_mps2 has non-finite values in ticks {start}…{end}"]
     # what the ticks before that run published, one tick per callback, and nothing more
     assert fed.published == [message for message, tick in clean if tick < start]
+
+
+def _expected_imu(covariance: tuple[float, ...], values: tuple[Any, ...]) -> bytes:
+    template = Imu()
+    prepare_imu(template, frame_id=rt.GLINK_FRAME, linear_covariance=covariance)
+    return imu_encoder(template).encode(*values)
+
+
+def test_each_trial_publishes_its_own_covariance(fed: Fed) -> None:
+    """The Imu encoders are kept per covariance across trials: a trial of other noise gets
+    its own covariance, a trial of the first trial's noise that one again, and the filtered
+    stream all zeros."""
+    node = fed.node
+    values = (12, 345, 0.5, -0.0, 9.81)
+    quiet = _descriptor()
+    noisy = dataclasses.replace(quiet, noise_rms_mg=quiet.noise_rms_mg * 3.0)
+    published = []
+    for d in (quiet, noisy, quiet):
+        node.prepare_trial(d, b"")
+        variance = reading_variance_mps2_sq(glink_config(d))
+        assert node._imu_encoder is not None and node._filtered_encoder is not None
+        got = node._imu_encoder.encode(*values)
+        assert got == _expected_imu(covariance_diagonal(variance), values)
+        assert node._filtered_encoder.encode(*values) == _expected_imu(ZERO_COVARIANCE, values)
+        published.append(got)
+    assert published[0] == published[2] != published[1]

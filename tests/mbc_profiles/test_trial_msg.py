@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from mbc_daq.core.analysis import ReferenceRule, rule_from_json
 from mbc_plant.arm_files import paper_arm
+from mbc_plant.core.arm_model import arm_to_json
 from mbc_plant.trial_descriptor import DescriptorError, TrialDescriptor
 from mbc_profiles.core.doe import Trial, make_defined_trial, make_trial
 from mbc_profiles.core.families import MoveTask
@@ -88,6 +89,24 @@ def test_the_arms_reference_rule_travels() -> None:
         desc = TrialDescriptor.from_json(_descriptor(trial, rule).to_json())
         assert rule_from_json(desc.reference_rule, where="d") == rule
     assert _descriptor(trial).reference_rule == "{}"  # unstated: the paper's rule
+
+
+def test_each_arm_is_described_by_its_own_definition_text() -> None:
+    """The definition texts are written once per arm and task object: an equal arm that
+    writes other text (a ply at -0.0 degrees) still gets its own."""
+    arm = paper_arm("L363")
+    g = arm.geometry
+    ply = g.plies[0]
+    turned = dataclasses.replace(arm, geometry=dataclasses.replace(
+        g, plies=(dataclasses.replace(ply, angle_deg=-ply.angle_deg), *g.plies[1:])))
+    assert ply.angle_deg == 0.0 and turned == arm
+    trial = make_trial("L363", "M2", {"r_n": 1.0}, task=TASK)
+    texts = [build_descriptor(trial, arm=a, task=None, settings=SETTINGS, sweep_id="s",
+                              trial_index=0, bag_dir=Path("/tmp/b"),
+                              progress_every_ticks=50).arm_definition
+             for a in (arm, turned, arm, turned)]
+    assert texts == [arm_to_json(arm), arm_to_json(turned)] * 2 and texts[0] != texts[1]
+    assert TrialDescriptor.from_json(_descriptor(trial).to_json()).arm_model == arm
 
 
 def test_a_descriptor_that_does_not_rebuild_its_trial_is_refused() -> None:

@@ -40,6 +40,7 @@ from rclpy.clock import Clock, ClockType
 
 from mbc_daq.analyzer_result import LiveReductions, live_residual, trial_result
 from mbc_daq.bag import MessageDefinitionSource, Rosbag2McapWriter
+from mbc_daq.bag.qos import qos_description
 from mbc_daq.bag.writer import COMPRESSIONS
 from mbc_daq.core.recorder import ProgressMark, RecordingError, StreamLayout, TrialRecorder
 from mbc_daq.offline.descriptor import live_custom_data
@@ -139,6 +140,9 @@ class AnalyzerNode(RigNode):
         self._overwrite: bool = self.params[OVERWRITE.name]
         self._heartbeat_s = heartbeat_s = float(self.params[HEARTBEAT_S.name])
         self._definitions = MessageDefinitionSource()
+        # every bag's topics with the profiles their publishers offer, described once
+        self._bag_topics = tuple((spec.name, spec.type_name, qos_description(spec.qos()))
+                                 for spec in rt.RECORDED_TOPICS)
         self._trial: _Trial | None = None
         self._reductions = LiveReductions()
         self.last_result: TrialResult | None = None
@@ -172,8 +176,8 @@ class AnalyzerNode(RigNode):
             Path(descriptor.bag_dir), compression=self._compression,  # type: ignore[arg-type]
             definitions=self._definitions, overwrite=self._overwrite, fsync=self._fsync)
         try:
-            for spec in rt.RECORDED_TOPICS:
-                writer.add_topic(spec.name, spec.type_name, qos=spec.qos())
+            for name, type_name, offered in self._bag_topics:
+                writer.add_topic(name, type_name, qos=offered)
         except BaseException:
             writer.abort()
             raise
@@ -341,7 +345,7 @@ class AnalyzerNode(RigNode):
         self.last_result = result
         self._trial = None
         self._progress_pub.publish(self._progress(trial).to_cdr())
-        self._result_pub.publish(result.to_msg())
+        self._result_pub.publish(result.to_cdr())
 
 
 def main(args: Sequence[str] | None = None) -> int:

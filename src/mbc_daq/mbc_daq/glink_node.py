@@ -27,6 +27,7 @@ the noise generator (seeded with the trial's seed).
 
 from __future__ import annotations
 
+import struct
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -109,9 +110,10 @@ class GLinkNode(RigNode):
         self._truth_sub = self.create_subscription(AccelStamped, rt.relative(rt.SENSOR_TRUTH),
                                                    self._on_truth, qos, raw=True)
         # Per-sample messages go out as CDR bytes (mbc_plant.rig_cdr_encoders: same bytes);
-        # the Imu encoders carry the trial's covariances, so prepare_trial builds them.
+        # the Imu encoders carry the trial's covariances, so prepare_trial picks them.
         self._imu_encoder: CdrEncoder | None = None
         self._filtered_encoder: CdrEncoder | None = None
+        self._imu_encoders: dict[bytes, CdrEncoder] = {}
         self._timeref_encoder = time_reference_encoder(
             frame_id=rt.GLINK_FRAME, source=rt.TIME_REFERENCE_SOURCE)
         self.finish_init()
@@ -127,16 +129,25 @@ class GLinkNode(RigNode):
             self._designs[key] = design
         self._glink = GLink(config=config)
         self._filter = CausalButterworth(design=design, initial="steady")
-        imu, filtered = Imu(), Imu()
-        prepare_imu(imu, frame_id=rt.GLINK_FRAME,
-                    linear_covariance=covariance_diagonal(reading_variance_mps2_sq(config)))
-        prepare_imu(filtered, frame_id=rt.GLINK_FRAME, linear_covariance=ZERO_COVARIANCE)
-        self._imu_encoder = imu_encoder(imu)
-        self._filtered_encoder = imu_encoder(filtered)
+        self._imu_encoder = self._imu_encoder_of(
+            covariance_diagonal(reading_variance_mps2_sq(config)))
+        self._filtered_encoder = self._imu_encoder_of(ZERO_COVARIANCE)
         self._next_tick = 0
         self._n_ticks = descriptor.n_ticks
         self._every = descriptor.progress_every_ticks
         self._tick_ns = tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz)
+
+    def _imu_encoder_of(self, linear_covariance: tuple[float, ...]) -> CdrEncoder:
+        """The Imu encoder of a linear acceleration covariance, built (and checked against
+        rclpy's serializer, ≈ 0.35 ms) once per covariance: the same for every trial of a
+        sweep's DAQ settings."""
+        key = struct.pack(f"<{len(linear_covariance)}d", *linear_covariance)  # the bits
+        encoder = self._imu_encoders.get(key)
+        if encoder is None:
+            imu = Imu()
+            prepare_imu(imu, frame_id=rt.GLINK_FRAME, linear_covariance=linear_covariance)
+            encoder = self._imu_encoders[key] = imu_encoder(imu)
+        return encoder
 
     def reset_to_rest(self) -> None:
         if self._glink is not None:

@@ -86,6 +86,22 @@ class Endpoint:
         return f"{self.label} has {have} of {self.needed} matched ({self.who})"
 
 
+@functools.lru_cache(maxsize=4)
+def decode_trial_message(cdr_bytes: bytes
+                         ) -> tuple[DiagnosticStatus, TrialDescriptor | DescriptorError | None]:
+    """A /mbc/trial message's bytes deserialized, and its descriptor (None for an abort, the
+    DescriptorError of a bad one). The message and the descriptor are only read, never
+    changed, so the rig nodes of one process share one decoding of the same bytes (≈ 0.6 ms
+    each otherwise); an undecodable message raises, every time."""
+    status = deserialize_message(cdr_bytes, DiagnosticStatus)
+    if is_abort(status):
+        return status, None
+    try:
+        return status, descriptor_from_status(status)
+    except DescriptorError as err:
+        return status, err
+
+
 def publisher_endpoint(publisher: Any, spec: rt.TopicSpec) -> Endpoint:
     """A publisher that needs one matched subscription per protocol subscriber."""
     return Endpoint(f"publisher {spec.name}", publisher.get_subscription_count,
@@ -266,18 +282,18 @@ class RigNode(ShutdownSafeNode):
     def _publish_ready(self, level: int, message_detail: str = "") -> None:
         self._ready_pub.publish(ReadyReport(node=self.get_name(), trial_id=self.trial_id,
                                             sweep_id=self._sweep_id(), level=level,
-                                            detail=message_detail).to_msg())
+                                            detail=message_detail).to_cdr())
 
     def _sweep_id(self) -> str:
         return "" if self.trial is None else self.trial.sweep_id
 
     def _on_trial_bytes(self, cdr_bytes: bytes) -> None:
         try:
-            status = deserialize_message(cdr_bytes, DiagnosticStatus)
+            status, decoded = decode_trial_message(cdr_bytes)
         except Exception as err:  # a foreign publisher on /mbc/trial
             self.publish_diagnostic(LEVEL_ERROR, f"{rt.TRIAL}: undecodable message: {err}")
             return
-        if is_abort(status):
+        if decoded is None:
             if self.trial is not None and status.name == self.trial.trial_id and \
                     self.state in (TrialState.PREPARING, TrialState.RUNNING):
                 self._cancel_match_wait()
@@ -293,13 +309,12 @@ class RigNode(ShutdownSafeNode):
             self._cancel_match_wait()
             self.stop_trial(f"superseded by trial {status.name}")
         self._stray_reported = False
-        try:
-            descriptor = descriptor_from_status(status)
-        except DescriptorError as err:
+        if isinstance(decoded, DescriptorError):
             self.trial = None
             self.state = TrialState.FAULTED
-            self._publish_ready_error(str(status.name), f"bad trial descriptor: {err}")
+            self._publish_ready_error(str(status.name), f"bad trial descriptor: {decoded}")
             return
+        descriptor = decoded
         self.trial = descriptor
         try:
             self.prepare_trial(descriptor, cdr_bytes)
@@ -316,7 +331,7 @@ class RigNode(ShutdownSafeNode):
     def _publish_ready_error(self, trial_id: str, reason: str) -> None:
         self._ready_pub.publish(ReadyReport(node=self.get_name(), trial_id=trial_id,
                                             sweep_id="", level=LEVEL_ERROR,
-                                            detail=reason).to_msg())
+                                            detail=reason).to_cdr())
 
     def _check_matches(self) -> None:
         if self.state is not TrialState.PREPARING:

@@ -27,6 +27,7 @@ from typing import Any
 
 from mbc_plant.core.arm_model import ArmModel, ArmModelError, arm_from_json
 from mbc_plant.core.rig import AnalogOutput, HarmonicDrive, Rig, ServoDrive
+from mbc_plant.rig_cdr import DiagnosticFields, encode_diagnostic_status
 
 DESCRIPTOR_VERSION = 3
 """2: the arm and task definitions travel (arm_definition, task_definition; issue 11).
@@ -143,7 +144,7 @@ class TrialDescriptor:
     def arm_model(self) -> ArmModel:
         """The arm, parsed from arm_definition (DescriptorError naming the field)."""
         try:
-            return arm_from_json(self.arm_definition, source="descriptor arm_definition")
+            return _arm_of_definition(self.arm_definition)
         except ArmModelError as err:
             raise DescriptorError(str(err)) from None
 
@@ -248,6 +249,13 @@ class TrialDescriptor:
         return cls.from_mapping(data)
 
 
+@functools.lru_cache(maxsize=16)
+def _arm_of_definition(text: str) -> ArmModel:
+    """An arm_definition parsed (an ArmModel is immutable): every trial of an arm carries the
+    same text, which the sweep's plan and each node would otherwise validate anew (≈ 0.3 ms)."""
+    return arm_from_json(text, source="descriptor arm_definition")
+
+
 def json_object(descriptor: TrialDescriptor, name: str) -> dict[str, Any]:
     """The field ``name`` of a descriptor parsed as a JSON object (DescriptorError naming it)."""
     try:
@@ -336,11 +344,27 @@ def status_pairs(status: Any) -> list[tuple[str, str]]:
     return [(str(kv.key), str(kv.value)) for kv in status.values]
 
 
+def _descriptor_fields(descriptor: TrialDescriptor) -> DiagnosticFields:
+    return DiagnosticFields(level=LEVEL_OK, name=descriptor.trial_id,
+                            message=f"trial {descriptor.trial_id}",
+                            hardware_id=descriptor.sweep_id,
+                            values=tuple(descriptor.to_key_values()))
+
+
 def descriptor_to_status(descriptor: TrialDescriptor) -> Any:
     """The /mbc/trial message of a descriptor (level OK)."""
-    return diagnostic_status(level=LEVEL_OK, name=descriptor.trial_id,
-                             message=f"trial {descriptor.trial_id}",
-                             hardware_id=descriptor.sweep_id, pairs=descriptor.to_key_values())
+    f = _descriptor_fields(descriptor)
+    return diagnostic_status(level=f.level, name=f.name, message=f.message,
+                             hardware_id=f.hardware_id, pairs=f.values)
+
+
+def descriptor_to_cdr(descriptor: TrialDescriptor) -> bytes:
+    """The serialized :func:`descriptor_to_status` (rclpy's bytes, padding zeroed:
+    mbc_plant.rig_cdr.encode_diagnostic_status), without building the message's ≈ 50
+    KeyValue objects first."""
+    f = _descriptor_fields(descriptor)
+    return encode_diagnostic_status(level=f.level, name=f.name, message=f.message,
+                                    hardware_id=f.hardware_id, values=f.values)
 
 
 def abort_status(*, trial_id: str, sweep_id: str, reason: str) -> Any:

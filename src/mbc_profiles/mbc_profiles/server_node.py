@@ -44,6 +44,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from mbc_plant import rig_topics as rt
+from mbc_plant.rig_cdr import CdrCodecError, DiagnosticFields, decode_diagnostic_status
 from mbc_plant.rig_cdr_encoders import diagnostic_status_cdr
 from mbc_plant.rig_node import ShutdownSafeNode, rig_node_kwargs, startup_line
 from mbc_plant.rig_reports import AnalyzerProgress, ReadyReport, ReportError, TrialResult
@@ -57,7 +58,7 @@ from mbc_plant.trial_descriptor import (
     LEVEL_ERROR,
     LEVEL_OK,
     abort_status,
-    descriptor_to_status,
+    descriptor_to_cdr,
     status_level,
 )
 from mbc_profiles.core.command import CommandStream
@@ -139,12 +140,13 @@ class ProfileServer(ShutdownSafeNode):
         self._clock_pub = self.create_publisher(ClockMsg, rel(rt.CLOCK), stream)
         self._command_pub = self.create_publisher(Vector3Stamped, rel(rt.SPEED_COMMAND), stream)
         self._reference_pub = self.create_publisher(JointState, rel(rt.REFERENCE), stream)
+        # the reports as bytes, decoded by mbc_plant.rig_reports (no message objects)
         self._ready_sub = self.create_subscription(DiagnosticStatus, rel(rt.READY),
-                                                   self._on_ready, event)
+                                                   self._on_ready, event, raw=True)
         self._progress_sub = self.create_subscription(
             DiagnosticStatus, rel(rt.ANALYZER_PROGRESS), self._on_progress, event, raw=True)
         self._result_sub = self.create_subscription(DiagnosticStatus, rel(rt.TRIAL_RESULT),
-                                                    self._on_result, event)
+                                                    self._on_result, event, raw=True)
         self._diag_sub = self.create_subscription(DiagnosticArray, rel(rt.DIAGNOSTICS),
                                                   self._on_diagnostics, event)
         self._reset_srv = self.create_service(Trigger, "~/reset", self._on_reset)
@@ -224,8 +226,7 @@ class ProfileServer(ShutdownSafeNode):
         if self.state is ServerState.WAIT_GRAPH:
             missing = self._graph_missing()
             if not missing:
-                self._trial_pub.publish(diagnostic_status_cdr(
-                    descriptor_to_status(self._job.descriptor)))
+                self._trial_pub.publish(descriptor_to_cdr(self._job.descriptor))
                 self.state = ServerState.WAIT_READY
                 self._last_event = now
         elif self.state is ServerState.WAIT_MATCH and not self._ticks.unmatched():
@@ -268,13 +269,25 @@ class ProfileServer(ShutdownSafeNode):
             self._progress, published=self._next_tick, progress_every=self.progress_every,
             n_ticks=self._job.descriptor.n_ticks if self._job else 0)
 
-    def _on_ready(self, status: DiagnosticStatus) -> None:
+    def _decoded(self, topic: str, data: bytes) -> DiagnosticFields | None:
+        """A report's fields; None, the trial failed, when its bytes are not a
+        DiagnosticStatus."""
+        try:
+            return decode_diagnostic_status(data)
+        except CdrCodecError as err:
+            self._fail(f"{topic}: {err}")
+            return None
+
+    def _on_ready(self, data: bytes) -> None:
         job = self._job
-        if job is None or status.message != job.descriptor.trial_id or \
+        if job is None:
+            return
+        status = self._decoded(rt.READY, data)
+        if status is None or status.message != job.descriptor.trial_id or \
                 status.name not in self.ready_nodes:
             return
         try:
-            ready = ReadyReport.from_msg(status)
+            ready = ReadyReport.from_fields(status)
         except ReportError as err:
             self._fail(str(err))
             return
@@ -310,9 +323,12 @@ class ProfileServer(ShutdownSafeNode):
             if self.state is ServerState.RUNNING and not self.real_time:
                 self._pump()
 
-    def _on_result(self, status: DiagnosticStatus) -> None:
+    def _on_result(self, data: bytes) -> None:
         job = self._job
-        if job is None or status.name != job.descriptor.trial_id or \
+        if job is None:
+            return
+        status = self._decoded(rt.TRIAL_RESULT, data)
+        if status is None or status.name != job.descriptor.trial_id or \
                 status.hardware_id != job.descriptor.sweep_id:
             return
         if self.state not in (ServerState.RUNNING, ServerState.WAIT_RESULT):
@@ -322,7 +338,7 @@ class ProfileServer(ShutdownSafeNode):
                        f"{job.descriptor.n_ticks} ticks")
             return
         try:
-            result = TrialResult.from_msg(status)
+            result = TrialResult.from_fields(status)
         except ReportError as err:
             self._fail(str(err))
             return

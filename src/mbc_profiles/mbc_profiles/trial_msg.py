@@ -12,7 +12,9 @@ through the family registry: a family of parameters from ``params``, a trajector
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from mbc_daq.core.analysis import ReferenceRule, rule_to_mapping
 from mbc_plant.core.arm_model import ArmModel, arm_to_json
@@ -54,8 +56,8 @@ def build_descriptor(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None
         filter_order=settings.filter_order,
         plant_calibrate_f1_hz=settings.plant_target_hz(arm),
         plant_n_modes=settings.n_modes, plant_n_elements=settings.n_elements,
-        arm_definition=arm_to_json(arm),
-        task_definition=_json({} if task is None else task_to_mapping(task)),
+        arm_definition=_text_of(arm, arm_to_json),
+        task_definition="{}" if task is None else _text_of(task, _task_json),
         bag_dir=str(bag_dir), rig=rig,
         profile_definition=_json({} if trial.definition is None else trial.definition),
         reference_rule=_json({} if reference is None else rule_to_mapping(reference)))
@@ -63,6 +65,32 @@ def build_descriptor(trial: Trial, *, arm: ArmModel, task: TaskDefinition | None
 
 def _json(value: object) -> str:
     return json.dumps(value, allow_nan=False, separators=(",", ":"))
+
+
+def _task_json(task: TaskDefinition) -> str:
+    return _json(task_to_mapping(task))
+
+
+_T = TypeVar("_T")
+_TEXTS: dict[tuple[int, Callable[..., str]], tuple[object, str]] = {}
+"""The definition text of each arm and task a sweep's trials were described with, by the
+object's identity (kept alive here, so the id stays its own): every trial of an arm carries
+the same text, ≈ 0.35 ms to write. Not by equality: an arm equal to another (0.0 == -0.0)
+may still write other text."""
+_TEXTS_MAX = 64
+
+
+def _text_of(value: _T, write: Callable[[_T], str]) -> str:
+    """``write(value)`` of an immutable value, written once per object."""
+    key = (id(value), write)
+    hit = _TEXTS.get(key)
+    if hit is not None and hit[0] is value:
+        return hit[1]
+    if len(_TEXTS) >= _TEXTS_MAX:
+        _TEXTS.clear()
+    text = write(value)
+    _TEXTS[key] = (value, text)
+    return text
 
 
 def trial_from_descriptor(descriptor: TrialDescriptor) -> Trial:
