@@ -363,9 +363,11 @@ def _layout(shape: Shape) -> list[str] | None:
 
 def _scalar_text(kind: str, value: Any) -> str | None:
     """A scalar's text as a mapping's value (its type's name keeps True apart from 1); None
-    if it were not one line. A string that starts with an indicator is written here, without
-    the emitter (a bag's descriptor JSON: ≈ 10 kB, new every trial, ≈ 3 ms through PyYAML's
-    character-by-character analysis and writer)."""
+    if it were not one line. An integer and a string that starts with an indicator are written
+    here, without the emitter (a bag's counts and times, and its descriptor JSON: ≈ 4 kB, new
+    every trial, ≈ 3 ms through PyYAML's character-by-character analysis and writer)."""
+    if kind == "int":  # SafeRepresenter.represent_int: str(value), plain (it resolves as int)
+        return str(value)
     if kind == "str" and value[:1] in _LEADING_INDICATORS:
         return _double_quoted(value)
     return _emitted_scalar_text(kind, value)
