@@ -169,16 +169,17 @@ class TrialRecorder:
     ``report`` after each watermark advance of at least M ticks (read :attr:`reported_tick`
     and the counts), ``complete`` once, after the last write."""
 
-    def __init__(self, *, layout: StreamLayout, tick_ns: Sequence[int],
+    def __init__(self, *, layout: StreamLayout,
+                 tick_ns: Sequence[int] | npt.NDArray[np.int64],
                  progress_every_ticks: int, descriptor_cdr: bytes,
                  stamps_ns: StampReader, first_samples: SampleReader,
                  write: BagWriter, report: Callable[[], None],
                  complete: Callable[[], None]) -> None:
         self.layout = layout
-        self.tick_ns = list(tick_ns)
-        """tick_ns(k) for every tick of the trial: its length is n_ticks."""
-        self._tick_table = np.array(self.tick_ns, dtype=np.int64)
-        self.n_ticks = len(self.tick_ns)
+        # tick_ns(k) for every tick of the trial (its length is n_ticks); never written: an
+        # int64 array is taken as it is (mbc_plant.sim_time.tick_ns_array, shared by trials)
+        self._tick_table = np.asarray(tick_ns, dtype=np.int64)
+        self.n_ticks = len(self._tick_table)
         self.progress_every_ticks = progress_every_ticks
         self._stamps_ns = stamps_ns
         self._first_samples = first_samples
@@ -225,7 +226,7 @@ class TrialRecorder:
         if n_known < len(stamps) or wrong.any():
             bad = int(wrong.argmax()) if wrong.any() else n_known
             i = start + bad
-            expected = self.tick_ns[i] if i < n_ticks else None
+            expected = int(self._tick_table[i]) if i < n_ticks else None
             fault = (bad, RecordingError(
                 f"{self.layout.topics[rank]}: message {i} stamped {int(stamps[bad])} ns, "
                 f"expected tick {i} of {n_ticks} at {expected} ns"))
@@ -340,7 +341,7 @@ class TrialRecorder:
             return
         recorded = min(last_tick, self.glink_tick)
         if self.glink_tick >= 0 and recorded - self.reported_tick >= self.progress_every_ticks:
-            self._flush(watermark_ns(self.tick_ns, glink_tick=self.glink_tick,
+            self._flush(watermark_ns(self._tick_table, glink_tick=self.glink_tick,
                                      last_tick=last_tick))
             self.reported_tick = recorded
             self._report()
@@ -413,13 +414,14 @@ def _joined(parts: list[npt.NDArray[_Scalar]], dtype: type[_Scalar]) -> npt.NDAr
     return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
 
 
-def watermark_ns(tick_ns: Sequence[int], *, glink_tick: int, last_tick: int) -> int:
+def watermark_ns(tick_ns: Sequence[int] | npt.NDArray[np.int64], *, glink_tick: int,
+                 last_tick: int) -> int:
     """Log time below which nothing can still arrive: samples of ticks after the last
     confirmed G-Link tick are stamped ≥ its time − margin; tick messages after the last
     complete tick at ≥ the next tick's time."""
-    watermark = tick_ns[glink_tick] - WATERMARK_MARGIN_NS
+    watermark = int(tick_ns[glink_tick]) - WATERMARK_MARGIN_NS
     if last_tick + 1 < len(tick_ns):
-        watermark = min(watermark, tick_ns[last_tick + 1])
+        watermark = min(watermark, int(tick_ns[last_tick + 1]))
     return watermark
 
 
