@@ -23,10 +23,12 @@ from hypothesis import strategies as st
 
 from mbc_daq.core.recorder import (
     WATERMARK_MARGIN_NS,
+    Pending,
     ProgressMark,
     RecordingError,
     StreamLayout,
     TrialRecorder,
+    object_array,
     watermark_ns,
 )
 
@@ -152,9 +154,9 @@ def new_recorder(trial: Trial, log: Log) -> TrialRecorder:
 
 
 def _rows(write: Callable[[list[BagMessage]], None]
-          ) -> Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64], list[bytes]], None]:
+          ) -> Callable[[npt.NDArray[np.uint16], npt.NDArray[np.int64], list[bytes]], None]:
     """The recorder's columns (ranks, log times, bytes) as (topic, bytes, log time) rows."""
-    def columns(ranks: npt.NDArray[np.int64], log_time_ns: npt.NDArray[np.int64],
+    def columns(ranks: npt.NDArray[np.uint16], log_time_ns: npt.NDArray[np.int64],
                 data: list[bytes]) -> None:
         assert len(ranks) == len(log_time_ns) == len(data)
         write([(LAYOUT.topics[rank], d, ns)
@@ -264,6 +266,44 @@ def test_one_message_per_call_and_whole_runs_give_the_same_bag() -> None:
     runs = interleave(trial, random.Random(3), max_run=50)
     assert [m for b in record(trial, one_by_one)[1].batches for m in b] == \
         [m for b in record(trial, runs)[1].batches for m in b] == trial.bag_order()
+
+
+_pool_steps = st.lists(st.one_of(
+    st.tuples(st.just("add"), st.integers(0, 3), st.lists(st.integers(-3, 12), max_size=8)),
+    st.tuples(st.just("take"), st.integers(-4, 14))), max_size=40)
+
+
+@settings(max_examples=300, deadline=None)
+@given(steps=_pool_steps)
+def test_the_pool_takes_in_bag_order_whatever_the_log_times(
+        steps: list[tuple[str, int, list[int]] | tuple[str, int]]) -> None:
+    """Runs of any log times (ties within and across topics, out of order on a topic) added
+    and taken at any watermarks: each take is every message below it, in (log time, rank,
+    index on the topic) order, then the rest at the end."""
+    pool = Pending()
+    pending: list[tuple[int, int, int]] = []  # (log time, rank, index) not yet taken
+    counts = [0] * 4
+
+    def check(taken: tuple[npt.NDArray[np.uint16], npt.NDArray[np.int64], list[bytes]],
+              expected: list[tuple[int, int, int]]) -> None:
+        ranks, log_time_ns, data = taken
+        assert list(zip(log_time_ns.tolist(), ranks.tolist(), data, strict=True)) == \
+            [(ns, rank, b"%d/%d" % (rank, index)) for ns, rank, index in sorted(expected)]
+
+    for step in steps:
+        if step[0] == "add":
+            _, rank, times = step
+            assert isinstance(times, list)
+            pool.add(rank, np.array(times, dtype=np.int64), object_array(
+                [b"%d/%d" % (rank, counts[rank] + k) for k in range(len(times))]))
+            pending += [(ns, rank, counts[rank] + k) for k, ns in enumerate(times)]
+            counts[rank] += len(times)
+        else:
+            below = [m for m in pending if m[0] < step[1]]
+            pending = [m for m in pending if m[0] >= step[1]]
+            check(pool.take_below(step[1]), below)
+    check(pool.take_below(None), pending)
+    check(pool.take_below(None), [])
 
 
 def test_the_watermark_waits_for_the_slowest_tick_topic_and_the_confirmed_glink_tick(

@@ -49,6 +49,9 @@ NEVER = sys.maxsize
 """A trigger no count reaches."""
 
 Int64Array = npt.NDArray[np.int64]
+RankArray = npt.NDArray[np.uint16]
+"""Topic ranks: 16 bits, so that the pool's sort by rank is numpy's radix sort."""
+MAX_TOPICS = 1 << 16
 ObjectArray = npt.NDArray[np.object_]
 StampReader = Callable[[Sequence[bytes]], Int64Array]
 """The stamps (ns) of a run of messages; raises for a run holding a message it cannot read,
@@ -56,12 +59,10 @@ the error that message alone raises."""
 SampleReader = Callable[[Sequence[bytes]], tuple[Int64Array, npt.NDArray[np.float64]]]
 """(stamps ns, the kept value of each sample) of a run of the first sample topic; raises like
 a StampReader."""
-BagWriter = Callable[[Int64Array, Int64Array, list[bytes]], None]
+BagWriter = Callable[[RankArray, Int64Array, list[bytes]], None]
 """Appends messages to the bag, in the order given: (topic rank of each, log times ns,
 serialized bytes)."""
 _Read = TypeVar("_Read")
-_RANK_SHIFT = 40
-"""A bag order key is rank << 40 | index on the topic (fewer than 2**40 messages a topic)."""
 _Scalar = TypeVar("_Scalar", bound=np.generic)
 
 
@@ -82,7 +83,8 @@ class StreamLayout:
     """The recorded topics and their roles (mbc_plant.rig_topics gives the rig's)."""
 
     topics: tuple[str, ...]
-    """Every recorded topic; the position is its rank, the bag order of equal log times."""
+    """Every recorded topic (fewer than MAX_TOPICS); the position is its rank, the bag order
+    of equal log times."""
     descriptor: str
     """The trial descriptor's topic (one message, log time 0)."""
     ticks: tuple[str, ...]
@@ -94,6 +96,10 @@ class StreamLayout:
     """The G-Link's progress (the sample counts that confirm a tick)."""
     status: str
     """The plant's status (one message, after the last tick)."""
+
+    def __post_init__(self) -> None:
+        if len(self.topics) > MAX_TOPICS:
+            raise ValueError(f"{len(self.topics)} topics: a layout holds at most {MAX_TOPICS}")
 
     def rank(self, topic: str) -> int:
         return self.topics.index(topic)
@@ -123,37 +129,37 @@ class Stream:
 
 class Pending:
     """The messages received and not yet written, of every topic, as runs of columns: log
-    times, bag order keys (rank, index on the topic) and bytes. Nothing is sorted on arrival;
-    :meth:`take_below` sorts the pool."""
+    times, topic ranks and bytes. Nothing is sorted on arrival; :meth:`take_below` sorts the
+    pool by (log time, rank) with a stable sort, which keeps a topic's messages of one log
+    time in pool order: their order on the topic (what a take leaves is in bag order, and a
+    topic's later messages are added after it), so the bag order needs no index column."""
 
     def __init__(self) -> None:
         self._log_time_ns: list[Int64Array] = []
-        self._key: list[Int64Array] = []
+        self._rank: list[RankArray] = []
         self._data: list[ObjectArray] = []
 
-    def add(self, rank: int, first_index: int, log_time_ns: Int64Array,
-            data: ObjectArray) -> None:
-        """Messages first_index, first_index + 1, … of the topic of this rank."""
+    def add(self, rank: int, log_time_ns: Int64Array, data: ObjectArray) -> None:
+        """The next messages of the topic of this rank, in their order on the topic."""
         self._log_time_ns.append(log_time_ns)
-        self._key.append(np.arange(first_index, first_index + len(data), dtype=np.int64)
-                         + (rank << _RANK_SHIFT))
+        self._rank.append(np.full(len(data), rank, dtype=np.uint16))
         self._data.append(data)
 
     def take_below(self, watermark_ns: int | None
-                   ) -> tuple[Int64Array, Int64Array, list[bytes]]:
+                   ) -> tuple[RankArray, Int64Array, list[bytes]]:
         """Take every message with log time < watermark (all if None), in bag order:
         (topic ranks, log times, bytes)."""
         if not self._data:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), []
-        log_time_ns, key, data = _one(self._log_time_ns), _one(self._key), _one(self._data)
-        order = np.lexsort((key, log_time_ns))
+            return np.zeros(0, dtype=np.uint16), np.zeros(0, dtype=np.int64), []
+        log_time_ns, rank, data = _one(self._log_time_ns), _one(self._rank), _one(self._data)
+        order = np.lexsort((rank, log_time_ns))  # stable: see the class docstring
         log_time_ns = log_time_ns[order]
         cut = len(order) if watermark_ns is None else \
             int(log_time_ns.searchsorted(watermark_ns))
         take, rest = order[:cut], order[cut:]
-        self._log_time_ns, self._key, self._data = \
-            ([log_time_ns[cut:]], [key[rest]], [data[rest]]) if len(rest) else ([], [], [])
-        return key[take] >> _RANK_SHIFT, log_time_ns[:cut], data[take].tolist()
+        self._log_time_ns, self._rank, self._data = \
+            ([log_time_ns[cut:]], [rank[rest]], [data[rest]]) if len(rest) else ([], [], [])
+        return rank[take], log_time_ns[:cut], data[take].tolist()
 
 
 def object_array(items: Sequence[bytes]) -> ObjectArray:
@@ -305,7 +311,7 @@ class TrialRecorder:
         return good
 
     def _append(self, stream: Stream, log_time_ns: Int64Array, data: ObjectArray) -> None:
-        self.pending.add(stream.rank, stream.count, log_time_ns, data)
+        self.pending.add(stream.rank, log_time_ns, data)
         stream.count += len(data)
 
     def _advance_or_fault(self, rank: int) -> None:
@@ -425,6 +431,6 @@ def watermark_ns(tick_ns: Sequence[int] | npt.NDArray[np.int64], *, glink_tick: 
     return watermark
 
 
-__all__ = ["NEVER", "WATERMARK_MARGIN_NS", "BagWriter", "Pending", "ProgressMark",
-           "RecordingError", "SampleReader", "StampReader", "StreamLayout", "TrialRecorder",
-           "object_array", "watermark_ns"]
+__all__ = ["MAX_TOPICS", "NEVER", "WATERMARK_MARGIN_NS", "BagWriter", "Pending",
+           "ProgressMark", "RankArray", "RecordingError", "SampleReader", "StampReader",
+           "StreamLayout", "TrialRecorder", "object_array", "watermark_ns"]
