@@ -4,11 +4,13 @@ A synthetic trial in the rig's shape: five tick topics (message i stamped tick i
 sample topics at a DAQ rate (a sample emitted at the tick that completes it), a progress
 every M ticks and at the last (with the samples emitted so far), one status at the end. The
 bytes carry their stamp (8 bytes) and an id, so the recorder's stamp readers are trivial.
-The reference for the progress reports is the watermark policy evaluated after every message.
+The reference for the progress reports is the watermark policy evaluated after every message;
+for the writes, a write before each report that is ``write_every`` ticks past the last one.
 """
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import random
 import struct
@@ -73,6 +75,8 @@ class Trial:
     tick_ns: list[int]
     every: int
     streams: dict[str, list[Message]]
+    write_every: int = 1
+    """The recorder's write_every_ticks."""
 
     def bag_order(self) -> list[BagMessage]:
         sent = [Message("trial", 0, 0, DESCRIPTOR),
@@ -81,7 +85,7 @@ class Trial:
         return [(m.topic, m.data, m.log_time_ns) for m in sent]
 
 
-def make_trial(*, n_ticks: int, every: int, rate_hz: float) -> Trial:
+def make_trial(*, n_ticks: int, every: int, rate_hz: float, write_every: int = 1) -> Trial:
     tick_ns = [round(k * NS_PER_S / 1000.0) for k in range(n_ticks)]
     streams: dict[str, list[Message]] = {t: [] for t in LAYOUT.topics[1:]}
 
@@ -102,7 +106,7 @@ def make_trial(*, n_ticks: int, every: int, rate_hz: float) -> Trial:
             add("progress", t_ns, ProgressMark(tick=k, n_samples=n_samples,
                                                final=k == n_ticks - 1))
     add("status", tick_ns[-1])
-    return Trial(tick_ns=tick_ns, every=every, streams=streams)
+    return Trial(tick_ns=tick_ns, every=every, streams=streams, write_every=write_every)
 
 
 @dataclass
@@ -112,6 +116,8 @@ class Log:
     batches: list[list[BagMessage]] = field(default_factory=list)
     reports: list[tuple[int, int, int]] = field(default_factory=list)
     """(arrival position, reported tick, messages written) of each report."""
+    writes: list[int] = field(default_factory=list)
+    """Reports made before each batch (the batch precedes the report of that index)."""
     completed_at: int | None = None
 
 
@@ -146,10 +152,15 @@ def new_recorder(trial: Trial, log: Log) -> TrialRecorder:
         log.completed_at = _received(recorder) - 1
         report()
 
+    def write(batch: list[BagMessage]) -> None:
+        log.batches.append(batch)
+        log.writes.append(len(log.reports))
+
     recorder = TrialRecorder(
         layout=LAYOUT, tick_ns=trial.tick_ns, progress_every_ticks=trial.every,
         descriptor_cdr=DESCRIPTOR, stamps_ns=_stamps_ns, first_samples=_first_samples,
-        write=_rows(log.batches.append), report=report, complete=complete)
+        write=_rows(write), report=report, complete=complete,
+        write_every_ticks=trial.write_every)
     return recorder
 
 
@@ -200,6 +211,17 @@ def reference_reports(trial: Trial, arrival: list[Message]) -> list[tuple[int, i
     raise AssertionError("the trial never completed")
 
 
+def reference_writes(trial: Trial, ticks: list[int]) -> list[int]:
+    """The reports (by index) that a write precedes, given the reported ticks: each
+    write_every ticks past the last write, and the final one."""
+    out, last = [], -1
+    for at, tick in enumerate(ticks[:-1]):
+        if tick - last >= trial.write_every:
+            out.append(at)
+            last = tick
+    return [*out, len(ticks) - 1]
+
+
 def interleave(trial: Trial, rng: random.Random, *, max_run: int) -> list[list[Message]]:
     """A random interleaving that keeps each topic's own order, in runs of up to max_run
     consecutive messages of one topic (progress and status: one message a call)."""
@@ -220,7 +242,8 @@ def _flat(arrival: list[list[Message]]) -> list[Message]:
 
 
 trials = st.builds(make_trial, n_ticks=st.integers(2, 60), every=st.integers(1, 12),
-                   rate_hz=st.sampled_from([617.0, 250.0, 1000.0, 1500.0]))
+                   rate_hz=st.sampled_from([617.0, 250.0, 1000.0, 1500.0]),
+                   write_every=st.sampled_from([1, 1, 2, 7, 25, 100]))
 
 
 @settings(max_examples=150, deadline=None)
@@ -238,6 +261,10 @@ def test_any_interleaving_writes_the_bag_order_and_reports_where_the_policy_does
     ticks = [tick for _, tick, _ in log.reports]
     assert ticks == sorted(ticks) and ticks[-1] == len(trial.tick_ns) - 1
     assert all(b - a >= trial.every for a, b in itertools.pairwise(ticks[:-1]))
+    assert log.writes == reference_writes(trial, ticks)
+    assert [w for _, _, w in log.reports] == \
+        [sum(map(len, log.batches[:bisect.bisect(log.writes, at)]))
+         for at in range(len(log.reports))]
 
 
 @settings(max_examples=100, deadline=None)
@@ -250,8 +277,9 @@ def test_nothing_is_written_at_or_above_the_watermark_before_the_end(trial: Tria
     _, log = record(trial, arrival)
     n_ticks = len(trial.tick_ns)
     bounds = []
-    for batch, (_, tick, _) in zip(log.batches[:-1], log.reports[:-1], strict=True):
+    for batch, at in zip(log.batches[:-1], log.writes[:-1], strict=True):
         # the report follows its flush; the watermark is at most the reported tick's time
+        tick = log.reports[at][1]
         bound = trial.tick_ns[min(tick + 1, n_ticks - 1)]
         assert all(ns < bound for _, _, ns in batch)
         bounds.append(bound)
@@ -268,15 +296,17 @@ def test_one_message_per_call_and_whole_runs_give_the_same_bag() -> None:
         [m for b in record(trial, runs)[1].batches for m in b] == trial.bag_order()
 
 
-_pool_steps = st.lists(st.one_of(
-    st.tuples(st.just("add"), st.integers(0, 3), st.lists(st.integers(-3, 12), max_size=8)),
-    st.tuples(st.just("take"), st.integers(-4, 14))), max_size=40)
+_pool_steps = st.lists(st.tuples(st.one_of(st.none(), st.integers(0, 3)),
+                                  st.lists(st.integers(-3, 12), max_size=8),
+                                  st.integers(-4, 14)), max_size=40)
+"""(rank, log times, watermark): add the log times' run to that topic, or for None take below
+the watermark."""
 
 
 @settings(max_examples=300, deadline=None)
 @given(steps=_pool_steps)
 def test_the_pool_takes_in_bag_order_whatever_the_log_times(
-        steps: list[tuple[str, int, list[int]] | tuple[str, int]]) -> None:
+        steps: list[tuple[int | None, list[int], int]]) -> None:
     """Runs of any log times (ties within and across topics, out of order on a topic) added
     and taken at any watermarks: each take is every message below it, in (log time, rank,
     index on the topic) order, then the rest at the end."""
@@ -290,18 +320,16 @@ def test_the_pool_takes_in_bag_order_whatever_the_log_times(
         assert list(zip(log_time_ns.tolist(), ranks.tolist(), data, strict=True)) == \
             [(ns, rank, b"%d/%d" % (rank, index)) for ns, rank, index in sorted(expected)]
 
-    for step in steps:
-        if step[0] == "add":
-            _, rank, times = step
-            assert isinstance(times, list)
+    for rank, times, watermark in steps:
+        if rank is not None:
             pool.add(rank, np.array(times, dtype=np.int64), object_array(
                 [b"%d/%d" % (rank, counts[rank] + k) for k in range(len(times))]))
             pending += [(ns, rank, counts[rank] + k) for k, ns in enumerate(times)]
             counts[rank] += len(times)
         else:
-            below = [m for m in pending if m[0] < step[1]]
-            pending = [m for m in pending if m[0] >= step[1]]
-            check(pool.take_below(step[1]), below)
+            below = [m for m in pending if m[0] < watermark]
+            pending = [m for m in pending if m[0] >= watermark]
+            check(pool.take_below(watermark), below)
     check(pool.take_below(None), pending)
     check(pool.take_below(None), [])
 

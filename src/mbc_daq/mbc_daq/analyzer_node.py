@@ -74,6 +74,11 @@ LAYOUT = StreamLayout(
     samples=(rt.GLINK_IMU, rt.GLINK_IMU_FILTERED, rt.GLINK_TIME_REFERENCE),
     progress=rt.GLINK_PROGRESS, status=rt.PLANT_STATUS)
 """The rig's recorded topics in their recorder roles (the first sample topic: the RMS axis)."""
+WRITE_EVERY_TICKS = 200
+"""The recorder's write_every_ticks: it flushes to the bag at the first progress report 200
+ticks past its last flush (and at the end), not at every report. The bag is the same for any
+spacing; each flush has a fixed cost (the pool's sort, the batch's columns: ≈ 60 numpy calls,
+docs/ARCHITECTURE.md "Performance")."""
 _RUNNING = TrialState.RUNNING
 
 
@@ -186,7 +191,7 @@ class AnalyzerNode(RigNode):
             progress_every_ticks=descriptor.progress_every_ticks, descriptor_cdr=cdr_bytes,
             stamps_ns=cdr_stamps_ns, first_samples=imu_bending_samples,
             write=functools.partial(writer.write_batch, TOPICS), report=self._publish_progress,
-            complete=self._finish)
+            complete=self._finish, write_every_ticks=WRITE_EVERY_TICKS)
         self._trial = _Trial(descriptor=descriptor, writer=writer, recorder=recorder)
 
     def reset_to_rest(self) -> None:

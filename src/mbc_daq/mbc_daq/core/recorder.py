@@ -30,6 +30,12 @@ where the watermark is re-evaluated; so it is on a progress or status message. A
 fault ends the trial after the messages before it were taken, exactly as if the run had come
 one message at a time. A flush sorts the pool once by (log time, rank, index) and takes what
 is below the watermark.
+
+Writing is decoupled from reporting: a report is due every M ticks of watermark advance (flow
+control), a flush only at a report where the watermark has advanced by ``write_every_ticks``
+since the last flush, and at the end. The bag is the same for any such spacing (the writer's
+file does not depend on how its messages are batched); fewer, larger flushes pay the fixed
+cost of a sort and a batch (≈ 60 numpy calls) less often.
 """
 
 from __future__ import annotations
@@ -171,22 +177,25 @@ def object_array(items: Sequence[bytes]) -> ObjectArray:
 
 class TrialRecorder:
     """One trial being recorded (module docstring). The callbacks run inside the call that
-    caused them: ``write`` with the messages to append in bag order (possibly none),
-    ``report`` after each watermark advance of at least M ticks (read :attr:`reported_tick`
-    and the counts), ``complete`` once, after the last write."""
+    caused them: ``report`` after each watermark advance of at least M ticks (read
+    :attr:`reported_tick` and the counts), ``write`` just before a report with the messages
+    to append in bag order (possibly none) when the watermark has advanced by at least
+    ``write_every_ticks`` since the last write (1: at every report), and at the end;
+    ``complete`` once, after the last write."""
 
     def __init__(self, *, layout: StreamLayout,
                  tick_ns: Sequence[int] | npt.NDArray[np.int64],
                  progress_every_ticks: int, descriptor_cdr: bytes,
                  stamps_ns: StampReader, first_samples: SampleReader,
                  write: BagWriter, report: Callable[[], None],
-                 complete: Callable[[], None]) -> None:
+                 complete: Callable[[], None], write_every_ticks: int = 1) -> None:
         self.layout = layout
         # tick_ns(k) for every tick of the trial (its length is n_ticks); never written: an
         # int64 array is taken as it is (mbc_plant.sim_time.tick_ns_array, shared by trials)
         self._tick_table = np.asarray(tick_ns, dtype=np.int64)
         self.n_ticks = len(self._tick_table)
         self.progress_every_ticks = progress_every_ticks
+        self.write_every_ticks = write_every_ticks
         self._stamps_ns = stamps_ns
         self._first_samples = first_samples
         self._write, self._report, self._complete = write, report, complete
@@ -200,6 +209,8 @@ class TrialRecorder:
         self.final: ProgressMark | None = None
         self.has_status = False
         self.reported_tick = -1
+        self.written_tick = -1
+        """The recorded tick at the last write (−1: none yet)."""
         self.written = 0
         self.done = False
         self.pending = Pending()
@@ -333,8 +344,9 @@ class TrialRecorder:
     # -- watermark, flow control, completion ---------------------------------------------------
 
     def _advance(self) -> None:
-        """Confirm G-Link progress, then complete the trial or flush up to the watermark when
-        it has moved by M ticks; then the triggers for the next evaluation."""
+        """Confirm G-Link progress, then complete the trial or, when the watermark has moved
+        by M ticks, report (after a flush up to it if it has moved by write_every_ticks since
+        the last one); then the triggers for the next evaluation."""
         n_sample = min(stream.count for stream in self._samples)
         while self.unconfirmed and self.unconfirmed[0].n_samples <= n_sample:
             mark = self.unconfirmed.popleft()
@@ -347,8 +359,10 @@ class TrialRecorder:
             return
         recorded = min(last_tick, self.glink_tick)
         if self.glink_tick >= 0 and recorded - self.reported_tick >= self.progress_every_ticks:
-            self._flush(watermark_ns(self._tick_table, glink_tick=self.glink_tick,
-                                     last_tick=last_tick))
+            if recorded - self.written_tick >= self.write_every_ticks:
+                self._flush(watermark_ns(self._tick_table, glink_tick=self.glink_tick,
+                                         last_tick=last_tick))
+                self.written_tick = recorded
             self.reported_tick = recorded
             self._report()
         self._set_triggers()
@@ -368,7 +382,7 @@ class TrialRecorder:
             raise RecordingError("; ".join(problems))
         self._flush(None)
         self.done = True
-        self.reported_tick = self.n_ticks - 1
+        self.reported_tick = self.written_tick = self.n_ticks - 1
         self._complete()
 
     def _flush(self, watermark: int | None) -> None:
