@@ -46,6 +46,7 @@ from rclpy.serialization import deserialize_message
 
 from benchmarks._common import BenchmarkError
 from benchmarks.batch import subset_request
+from mbc_daq.analyzer_node import WRITE_EVERY_TICKS
 from mbc_daq.bag import MessageDefinitionSource, Rosbag2McapWriter, iter_bag_messages
 from mbc_daq.bag.metadata import dump_yaml
 from mbc_daq.bag.qos import offered_profiles
@@ -56,9 +57,9 @@ from mbc_plant import rig_topics as rt
 from mbc_profiles.sweep.graph import run_graph_sweep
 
 REPETITIONS = 5
-BATCH_MESSAGES = 350
-"""Messages a write_batch call gets: about what the recorder hands over at each progress
-(50 ticks × ≈ 7 recorded messages)."""
+BATCH_MESSAGES = 7 * WRITE_EVERY_TICKS
+"""Messages a write_batch call gets: about what the recorder hands over at each write
+(the analyzer's WRITE_EVERY_TICKS × ≈ 7 recorded messages a tick)."""
 
 Encode = Callable[..., bytes]
 
