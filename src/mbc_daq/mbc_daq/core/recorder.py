@@ -33,8 +33,9 @@ is below the watermark.
 
 Writing is decoupled from reporting: a report is due every M ticks of watermark advance (flow
 control), a flush only at a report where the watermark has advanced by ``write_every_ticks``
-since the last flush, and at the end. The bag is the same for any such spacing (the writer's
-file does not depend on how its messages are batched); fewer, larger flushes pay the fixed
+since the last flush, and at the end. A complete bag is the same for any such spacing (the
+writer's file does not depend on how its messages are batched; a trial that faults leaves in
+its incomplete bag what was flushed before the fault); fewer, larger flushes pay the fixed
 cost of a sort and a batch (≈ 60 numpy calls) less often.
 """
 
