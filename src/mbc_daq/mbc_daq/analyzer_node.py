@@ -91,6 +91,20 @@ def imu_bending_samples(messages: Sequence[bytes]
     return stamps, accel[:, 0].copy()
 
 
+def trial_recorder(descriptor: TrialDescriptor, cdr_bytes: bytes, writer: Rosbag2McapWriter,
+                   *, report: Callable[[], None], complete: Callable[[], None]
+                   ) -> TrialRecorder:
+    """The recorder of a trial as the node wires it: the rig's layout and stamp readers, the
+    trial's tick table and M, writing into ``writer`` every WRITE_EVERY_TICKS
+    (benchmarks.recorder replays a bag through it)."""
+    return TrialRecorder(
+        layout=LAYOUT, tick_ns=tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz),
+        progress_every_ticks=descriptor.progress_every_ticks, descriptor_cdr=cdr_bytes,
+        stamps_ns=cdr_stamps_ns, first_samples=imu_bending_samples,
+        write=functools.partial(writer.write_batch, TOPICS), report=report, complete=complete,
+        write_every_ticks=WRITE_EVERY_TICKS)
+
+
 COMPRESSION = ParamSpec(
     name="compression", default="zstd", choices=COMPRESSIONS, read_only=True,
     description="MCAP chunk compression of the bags (rosbag2's default is none).")
@@ -186,12 +200,8 @@ class AnalyzerNode(RigNode):
         except BaseException:
             writer.abort()
             raise
-        recorder = TrialRecorder(
-            layout=LAYOUT, tick_ns=tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz),
-            progress_every_ticks=descriptor.progress_every_ticks, descriptor_cdr=cdr_bytes,
-            stamps_ns=cdr_stamps_ns, first_samples=imu_bending_samples,
-            write=functools.partial(writer.write_batch, TOPICS), report=self._publish_progress,
-            complete=self._finish, write_every_ticks=WRITE_EVERY_TICKS)
+        recorder = trial_recorder(descriptor, cdr_bytes, writer, report=self._publish_progress,
+                                  complete=self._finish)
         self._trial = _Trial(descriptor=descriptor, writer=writer, recorder=recorder)
 
     def reset_to_rest(self) -> None:
