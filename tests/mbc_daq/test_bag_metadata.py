@@ -30,7 +30,7 @@ from mbc_daq.bag.metadata import (
     dump_yaml_by_shape,
 )
 from tests.mbc_daq._bags import JAZZY, Recorded
-from tests.strategies import utf8_text
+from tests.strategies import utf8_characters, utf8_text
 
 V9_KEYS = [
     "version", "storage_identifier", "duration", "starting_time", "message_count",
@@ -180,10 +180,12 @@ def test_emitting_by_shape_is_emitting_the_whole_tree(tree: Any) -> None:
 
 _indicator_led = st.tuples(
     st.sampled_from("#,[]{}&*!|>'\"%@`"),
-    st.text(st.one_of(st.characters(), st.sampled_from('"\\\x00\x07\x85\xa0\u2028\ufeff: ')))
+    st.lists(st.one_of(utf8_characters(),
+                       st.sampled_from('"\\\x00\x07\x85\xa0\u2028\ufeff: '))).map("".join)
 ).map("".join)
-"""Strings the metadata emitter writes itself, double-quoted (any character, lone surrogates
-and astral ones included, the escapes' characters often): a bag's descriptor JSON is one."""
+"""Strings the metadata emitter writes itself, double-quoted (any character UTF-8 can encode
+— what a metadata.yaml can hold —, astral ones included, the escapes' characters often): a
+bag's descriptor JSON is one."""
 
 
 @settings(max_examples=300, deadline=None)
