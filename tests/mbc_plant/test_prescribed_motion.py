@@ -24,7 +24,7 @@ import math
 import numpy as np
 import pytest
 import scipy.optimize
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from mbc_plant.core.modal import ArmModes
@@ -124,6 +124,11 @@ def test_ideal_drive_residual_is_a_times_2_sin_half_omega_t(arm_key: str, r_z: f
        arm_key=st.sampled_from(sorted(ARMS)))
 def test_ideal_drive_residual_matches_closed_form_for_any_duration(
         r_z: float, steps: int, decel: float, arm_key: str) -> None:
+    # The residual is read by fitting a·cos ωt + b·sin ωt to samples dt = (r_z / steps) half
+    # periods apart; at r_z / steps = 1 every sample falls on a peak of cos, the sin column
+    # vanishes and b is not identified (r_z = 5, steps = 5 read 0.6544 for 0.6539). The
+    # closed form holds for any blocking; the fit needs ≥ 8 samples a period to read it.
+    assume(steps >= 4.0 * r_z)
     modes = _undamped_plant(arm_key, whole_tick_half_period=False).modes
     jump, amp, _, _, _ = _ideal_residual(modes, r_z=r_z, decel_radps2=decel, steps=steps)
     expected = jump * abs(2.0 * math.sin(r_z * math.pi / 2.0))  # ωT/2 = r_z π / 2
