@@ -92,3 +92,27 @@ def test_the_matrices_are_built_once_per_model_object() -> None:
     other = dataclasses.replace(model)
     assert matrices_of(other) is not matrices_of(model)
     np.testing.assert_array_equal(matrices_of(other).tick, matrices_of(model).tick)
+
+
+@settings(max_examples=25)
+@given(segments=st.lists(_segment, min_size=1, max_size=8),
+       blocks=st.lists(st.integers(1, 400), min_size=1, max_size=12),
+       max_torque_nm=st.sampled_from([1.9, 0.3, 0.05]))
+def test_the_linear_run_carried_from_step_to_step_gives_the_per_tick_bits(
+        segments: list[tuple[int, float]], blocks: list[int], max_torque_nm: float) -> None:
+    """The run length goes on doubling from one step to the next (and restarts at a clamped
+    tick and at reset): stepping in any blocks, saturating or not, is the per-tick loop."""
+    model = _plant(max_torque_nm)
+    command = np.concatenate([np.full(n, volts) for n, volts in segments])
+    plant = DrivePlant(model)
+    plant.step(command[::-1])  # a history, then reset: the next trial starts afresh
+    plant.reset()
+    parts, at = [], 0
+    for size in blocks * (1 + command.size // sum(blocks)):
+        if at >= command.size:
+            break
+        parts.append(plant.step(command[at:at + size]))
+        at += size
+    got = PlantOutputs(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                          for f in dataclasses.fields(PlantOutputs)})
+    _assert_identical(got, _reference(model, command))

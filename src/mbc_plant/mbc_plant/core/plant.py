@@ -48,6 +48,8 @@ BoolArray = NDArray[np.bool_]
 
 MAX_LINEAR_RUN = 512
 """Ticks taken as the linear map before their torques are checked (see DrivePlant.step)."""
+FIRST_LINEAR_RUN = 1
+"""The linear run's length after a reset or a tick on the clamped path (then it doubles)."""
 
 
 class PlantInputError(ValueError):
@@ -172,6 +174,11 @@ class DrivePlant:
     """The model's precomputed maps (matrices_of; plant_lockstep steps trials with them)."""
     _z: FloatArray = field(init=False, repr=False)
     _tick: int = field(init=False, default=0)
+    _linear_run: int = field(init=False, repr=False, default=FIRST_LINEAR_RUN)
+    """Ticks the next linear run takes before its torques are checked: it doubles up to
+    MAX_LINEAR_RUN while no tick saturates and carries over from one step to the next, so
+    a graph's run of ≈ 190 ticks is one run, not the eight of a doubling from 1 each call
+    (any run length gives the same bits: each tick is the same product)."""
 
     def __post_init__(self) -> None:
         self.matrices = matrices_of(self.model)
@@ -181,6 +188,7 @@ class DrivePlant:
         """At rest at θ = 0 with the speed loop's integrator cleared."""
         self._z = np.zeros(self.matrices.dim_z)
         self._tick = 0
+        self._linear_run = FIRST_LINEAR_RUN
 
     @property
     def tick(self) -> int:
@@ -196,7 +204,7 @@ class DrivePlant:
         the motor's limit on the clamped path resumes (see _run_linear).
         """
         v = np.asarray(command_v, dtype=float).ravel()
-        if not np.all(np.isfinite(v)):
+        if not np.isfinite(v).all():
             bad = int(np.flatnonzero(~np.isfinite(v))[0])
             raise PlantInputError(f"command_v[{bad}] = {v[bad]} is not a finite voltage")
         m = self.matrices
@@ -212,7 +220,7 @@ class DrivePlant:
         torque0 = np.empty(n_ticks)
         saturated = np.zeros(n_ticks, dtype=bool)
         k = 0
-        chunk = 1
+        chunk = self._linear_run
         while k < n_ticks:
             end = min(n_ticks, k + chunk)
             first_bad = self._run_linear(rows, torque0, k, end)
@@ -226,7 +234,8 @@ class DrivePlant:
             rows[first_bad + 1, :dim_z] = z_next
             rows[first_bad + 1, dim_z] = v[first_bad + 1] if first_bad + 1 < n_ticks else 0.0
             k = first_bad + 1
-            chunk = 1
+            chunk = FIRST_LINEAR_RUN
+        self._linear_run = chunk
         self._z = rows[n_ticks, :dim_z].copy()
         self._tick += n_ticks
         return self.outputs(rows[:n_ticks, :dim_z], torque0, saturated)
@@ -321,7 +330,8 @@ def _rows_dot(x: FloatArray, w: FloatArray) -> FloatArray:
     matrix product over a block of ticks can differ in the last bit from the same ticks
     stepped in other blocks; an elementwise product summed along its last axis cannot."""
     product = x * w if w.ndim == 1 else x[:, None, :] * w[None, :, :]
-    return np.asarray(np.sum(product, axis=-1), dtype=np.float64)
+    out: FloatArray = np.add.reduce(product, axis=-1)  # np.sum's own reduction, no wrapper
+    return out
 
 
 def simulate(model: PlantModel, command_v: FloatArray) -> PlantOutputs:
