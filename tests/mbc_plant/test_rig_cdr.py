@@ -299,3 +299,34 @@ def test_diagnostic_status_decode_refuses_what_encode_cannot_write() -> None:
     huge = empty[:-4] + struct.pack("<I", 2**31)  # the KeyValue count, past the data
     with pytest.raises(cdr.CdrCodecError, match="too short for 2147483648 KeyValues"):
         cdr.decode_diagnostic_status(huge)
+
+
+def _strict_or_error(data: bytes) -> cdr.DiagnosticFields | str:
+    try:
+        return cdr._decode_diagnostic_status_strictly(data)
+    except cdr.CdrCodecError as err:
+        return str(err)
+
+
+@given(diag_fields, st.data())
+def test_diagnostic_status_read_at_once_is_the_strict_reader(f: cdr.DiagnosticFields,
+                                                             data: st.DataObject) -> None:
+    """The at-once reader gives the strict reader's fields for what it accepts and leaves
+    everything else (the strict reader's errors) to it: on rig-written bytes, then on the
+    same bytes with a byte changed (a length, a NUL, UTF-8, padding), cut or extended."""
+    good = _encode(f)
+    assert cdr._decode_diagnostic_status_at_once(good) == f == cdr.decode_diagnostic_status(good)
+    at = data.draw(st.integers(min_value=0, max_value=len(good) - 1))
+    byte = data.draw(st.sampled_from([0, 1, 0x80, 0xC3, 0xFF, good[at] ^ 1, good[at] + 4 & 255]))
+    tail = data.draw(st.binary(max_size=6))
+    for bad in (good[:at] + bytes([byte]) + good[at + 1:], good[:at], good + tail):
+        strict = _strict_or_error(bad)
+        at_once = cdr._decode_diagnostic_status_at_once(bad)
+        assert at_once is None or at_once == strict
+        if isinstance(strict, str):
+            assert at_once is None
+            with pytest.raises(cdr.CdrCodecError) as raised:
+                cdr.decode_diagnostic_status(bad)
+            assert str(raised.value) == strict
+        else:
+            assert cdr.decode_diagnostic_status(bad) == strict

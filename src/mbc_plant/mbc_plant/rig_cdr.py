@@ -311,6 +311,64 @@ def decode_diagnostic_status(data: bytes) -> DiagnosticFields:
     writes: CdrCodecError for truncated data, a string without its NUL or holding one (rclpy
     would cut it there), invalid UTF-8, or more than alignment padding after the message."""
     data = bytes(data)
+    fields = _decode_diagnostic_status_at_once(data)
+    return fields if fields is not None else _decode_diagnostic_status_strictly(data)
+
+
+def _decode_diagnostic_status_at_once(data: bytes) -> DiagnosticFields | None:
+    """decode_diagnostic_status of bytes it accepts, or None: the strings are cut out by
+    their lengths alone and what the strict reader checks string by string is checked once
+    on all of them (each one's NUL where its length puts it and no other, the UTF-8 of their
+    concatenation, the message's end); anything else goes to the strict reader, which names
+    what it refuses. A report's 20–40 strings cost ≈ 1 µs each string by string."""
+    if data[:2] != _CDR_LE:
+        return None
+    unpack = _U32.unpack_from
+    pieces: list[bytes] = []  # each string's bytes and its NUL, as its length says
+    lengths: list[int] = []  # each string's length without the NUL
+    at = (ENCAPSULATION_BYTES + 1 + 3) & ~3  # after the level octet, 4-aligned
+    try:
+        for _ in range(3):  # name, message, hardware_id
+            (n,) = unpack(data, at)
+            at += 4
+            pieces.append(data[at:at + n])
+            lengths.append(n - 1)
+            end = at + n
+            at = (end + 3) & ~3
+        (n_values,) = unpack(data, at)
+        at += 4
+        end = at
+        if n_values * 10 > len(data) - at:
+            return None
+        for _ in range(2 * n_values):
+            (n,) = unpack(data, at)
+            at += 4
+            pieces.append(data[at:at + n])
+            lengths.append(n - 1)
+            end = at + n
+            at = (end + 3) & ~3
+    except struct.error:  # a length past the data
+        return None
+    if not 0 <= len(data) - end < 4:
+        return None
+    joined = b"".join(pieces)
+    lengths.append(0)  # after the last NUL
+    # the NULs exactly at the pieces' ends (none missing, none inside, no piece cut short)
+    if list(map(len, joined.split(b"\x00"))) != lengths:
+        return None
+    try:
+        # UTF-8 never has a NUL byte inside a character, so the whole decodes iff each does
+        texts = joined.decode().split("\x00")
+    except UnicodeDecodeError:
+        return None
+    return DiagnosticFields(level=data[ENCAPSULATION_BYTES], name=texts[0], message=texts[1],
+                            hardware_id=texts[2],
+                            values=tuple(zip(texts[3:-1:2], texts[4:-1:2], strict=True)))
+
+
+def _decode_diagnostic_status_strictly(data: bytes) -> DiagnosticFields:
+    """decode_diagnostic_status string by string, each checked as it is read: the reference
+    of the at-once reader, and what raises the error for bytes that reader does not take."""
     end = len(data)
     if end < ENCAPSULATION_BYTES + 1:
         raise CdrCodecError(f"serialized DiagnosticStatus of {end} bytes is too short")

@@ -35,7 +35,9 @@ module level, so plain-data modules (mbc_profiles.sweep.plan) can hold a TrialRe
 
 from __future__ import annotations
 
+import functools
 import json
+import operator
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, Self, TypeVar
@@ -82,14 +84,6 @@ class ValueCodec(Generic[T]):
     decode: Callable[[str], T]
 
 
-def _decode_int(text: str) -> int:
-    return int(text)
-
-
-def _decode_float(text: str) -> float:
-    return float(text)
-
-
 def _encode_float(value: float) -> str:
     return repr(float(value))  # float(): a numpy scalar's repr is "np.float64(…)"
 
@@ -125,8 +119,8 @@ def optional(codec: ValueCodec[T]) -> ValueCodec[T | None]:
     return ValueCodec(encode, decode)
 
 
-INT: ValueCodec[int] = ValueCodec(lambda v: str(int(v)), _decode_int)
-FLOAT: ValueCodec[float] = ValueCodec(_encode_float, _decode_float)
+INT: ValueCodec[int] = ValueCodec(lambda v: str(int(v)), int)
+FLOAT: ValueCodec[float] = ValueCodec(_encode_float, float)
 TEXT: ValueCodec[str] = ValueCodec(str, str)
 FLAG: ValueCodec[bool] = ValueCodec(lambda v: FLAG_TRUE if v else FLAG_FALSE, _decode_flag)
 RESULT_STATUS: ValueCodec[bool] = ValueCodec(
@@ -182,12 +176,23 @@ class KeyValueReport(DiagnosticReport):
     """(attribute, key, codec) of each value, in wire order."""
 
     def value_pairs(self) -> tuple[tuple[str, str], ...]:
-        return tuple((key, codec.encode(getattr(self, attr)))
-                     for attr, key, codec in self.VALUES)
+        wire = _wire_layout(type(self))
+        return tuple(zip(wire.keys, map(operator.call, wire.encoders, wire.get(self)),
+                         strict=True))
 
     @classmethod
     def decode_values(cls, pairs: Iterable[tuple[str, str]], *, sender: str) -> dict[str, Any]:
         """The attributes of VALUES from a message's pairs (strict: see the module)."""
+        pairs = tuple(pairs)
+        wire = _wire_layout(cls)
+        if tuple(map(_KEY, pairs)) == wire.keys:
+            # the keys as written, in VALUES's order (every report the rig sends): each
+            # value decoded by position; what does not parse is named by the loop below
+            try:
+                return dict(zip(wire.attrs, map(operator.call, wire.decoders,
+                                                map(_VALUE, pairs)), strict=True))
+            except (ValueError, TypeError):
+                pass
         where = f"{cls.REPORT} from {sender!r}"
         text = unique_pairs(pairs, where=where)
         out: dict[str, Any] = {}
@@ -202,6 +207,34 @@ class KeyValueReport(DiagnosticReport):
         if text:
             raise ReportError(f"{where}: unknown key(s) {', '.join(sorted(text))}")
         return out
+
+
+_KEY = operator.itemgetter(0)
+_VALUE = operator.itemgetter(1)
+
+
+@dataclass(frozen=True)
+class _WireLayout:
+    """A KeyValueReport's VALUES as columns, in the wire order: what its values are encoded
+    and decoded with, by position, without a Python loop over VALUES."""
+
+    keys: tuple[str, ...]
+    attrs: tuple[str, ...]
+    get: Callable[[Any], tuple[Any, ...]]
+    """The attributes' values."""
+    encoders: tuple[Callable[[Any], str], ...]
+    decoders: tuple[Callable[[str], Any], ...]
+
+
+@functools.cache
+def _wire_layout(report: type[KeyValueReport]) -> _WireLayout:
+    attrs = tuple(attr for attr, _, _ in report.VALUES)
+    # attrgetter of two or more names gives a tuple; of one, the value itself
+    get: Callable[[Any], tuple[Any, ...]] = operator.attrgetter(*attrs) if len(attrs) > 1 \
+        else lambda report: tuple(getattr(report, attr) for attr in attrs)
+    return _WireLayout(keys=tuple(key for _, key, _ in report.VALUES), attrs=attrs, get=get,
+                       encoders=tuple(codec.encode for _, _, codec in report.VALUES),
+                       decoders=tuple(codec.decode for _, _, codec in report.VALUES))
 
 
 def unique_pairs(pairs: Iterable[tuple[str, str]], *, where: str) -> dict[str, str]:
