@@ -1,5 +1,6 @@
-"""server_ticks: a block of the command goes out as rclpy's bytes of the three tick messages,
-stamped t_k, and the unmatched tick topics are named."""
+"""server_ticks: a trial's command, encoded when it is loaded, goes out a slice of ticks at a
+time as rclpy's bytes of the three tick messages, stamped t_k, and the unmatched tick topics
+are named."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from sensor_msgs.msg import JointState
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
 from mbc_plant.sim_time import tick_stamps
-from mbc_profiles.core.command import CommandBlock, CommandStream
+from mbc_profiles.core.command import CommandBlock, command_batch
 from mbc_profiles.paper_design import paper_doe
 from mbc_profiles.server_ticks import TickPublisher
 from tests.ros_harness import RosTestGraph
@@ -20,14 +21,13 @@ from tests.ros_harness import RosTestGraph
 pytestmark = pytest.mark.ros
 
 
-def _block_of_a_trial(n: int) -> tuple[CommandStream, CommandBlock]:
+def _command_of_a_trial() -> CommandBlock:
     trial = next(t for t in paper_doe(arms=["L363"]))
-    stream = CommandStream(trial.profile, rig=Rig(), t_r_s=0.5)
-    stream.step(3)  # a block that does not start at tick 0
-    return stream, stream.step(n)
+    return command_batch(trial.profile, rig=Rig(), t_r_s=0.5)
 
 
-def test_a_block_is_published_as_the_three_tick_messages(ros_graph: RosTestGraph) -> None:
+def test_a_slice_of_the_loaded_trial_is_published_as_the_three_tick_messages(
+        ros_graph: RosTestGraph) -> None:
     server = ros_graph.create_node("server_ticks_test")
     listener = ros_graph.create_node("listener")
     got: dict[str, list[bytes]] = {rt.CLOCK: [], rt.SPEED_COMMAND: [], rt.REFERENCE: []}
@@ -42,25 +42,32 @@ def test_a_block_is_published_as_the_three_tick_messages(ros_graph: RosTestGraph
     ros_graph.spin_until(lambda: all(p.get_subscription_count() == 1
                                      for p in publishers.values()),
                          timeout_s=10.0, what="the listener matched")
-    stream, block = _block_of_a_trial(5)
-    stamps = tick_stamps(stream.n_ticks, Rig().control_rate_hz)
-    ticks.publish(block, stamps)
+    command = _command_of_a_trial()
+    stamps = tick_stamps(len(command), Rig().control_rate_hz)
+    ticks.load(command, stamps)
+    assert ticks.n_ticks == len(command)
+    ticks.publish(3, 8)  # a slice that does not start at tick 0
+    ticks.publish(8, 8)  # nothing
     ros_graph.spin_until(lambda: all(len(v) == 5 for v in got.values()), timeout_s=10.0,
                          what="5 ticks on each topic")
-    for i, k in enumerate(block.tick.tolist()):
+    for i, k in enumerate(range(3, 8)):
         sec, nanosec = int(stamps[0][k]), int(stamps[1][k])
         clock = deserialize_message(got[rt.CLOCK][i], Clock)
         assert (clock.clock.sec, clock.clock.nanosec) == (sec, nanosec)
-        command = deserialize_message(got[rt.SPEED_COMMAND][i], Vector3Stamped)
-        assert command.header.frame_id == rt.COMMAND_FRAME
-        assert (command.header.stamp.sec, command.header.stamp.nanosec) == (sec, nanosec)
-        assert (command.vector.x, command.vector.y, command.vector.z) == (
-            block.volts_v[i], float(block.dac_code[i]), float(k))
+        command_msg = deserialize_message(got[rt.SPEED_COMMAND][i], Vector3Stamped)
+        assert command_msg.header.frame_id == rt.COMMAND_FRAME
+        assert (command_msg.header.stamp.sec, command_msg.header.stamp.nanosec) == \
+            (sec, nanosec)
+        assert (command_msg.vector.x, command_msg.vector.y, command_msg.vector.z) == (
+            command.volts_v[k], float(command.dac_code[k]), float(k))
         reference = deserialize_message(got[rt.REFERENCE][i], JointState)
         assert reference.name == [rt.JOINT_NAME]
         assert (list(reference.position), list(reference.velocity), list(reference.effort)) \
-            == ([block.theta_rad[i]], [block.omega_radps[i]], [])
-    assert block.tick.tolist() == [3, 4, 5, 6, 7]
+            == ([command.theta_rad[k]], [command.omega_radps[k]], [])
+    with pytest.raises(IndexError, match="not ticks of the loaded trial"):
+        ticks.publish(len(command) - 1, len(command) + 1)
+    with pytest.raises(IndexError):
+        ticks.publish(5, 4)
 
 
 def test_unmatched_names_each_tick_topic_short_of_its_subscribers(

@@ -1,6 +1,6 @@
 """`ros2 run mbc_profiles server`: the profile server, the myRIO's clock (docs/ARCHITECTURE.md).
 
-A thin adapter around mbc_profiles.core.command.CommandStream. For each trial it
+A thin adapter around mbc_profiles.core.command.command_batch. For each trial it
 
 1. waits until its /mbc/ready, progress and result subscriptions are matched to the nodes
    (``ready_nodes``), then publishes the trial descriptor on ``/mbc/trial``;
@@ -61,7 +61,7 @@ from mbc_plant.trial_descriptor import (
     descriptor_to_cdr,
     status_level,
 )
-from mbc_profiles.core.command import CommandStream
+from mbc_profiles.core.command import command_batch
 from mbc_profiles.server_diagnosis import (
     absent_nodes_text,
     ready_wait_diagnosis,
@@ -157,7 +157,6 @@ class ProfileServer(ShutdownSafeNode):
         self.state = ServerState.IDLE
         self._job: TrialJob | None = None
         self._future: Future | None = None
-        self._stream: CommandStream | None = None
         self._timer: Any = None
         self._pace_timer: Any = None
         self._ready: dict[str, tuple[int, str]] = {}
@@ -193,10 +192,12 @@ class ProfileServer(ShutdownSafeNode):
         self._future = Future()
         # the move the descriptor describes, rebuilt (what every node and bag can rebuild)
         trial = trial_from_descriptor(job.descriptor)
-        self._stream = CommandStream(trial.profile, rig=job.rig, t_r_s=job.t_r_s)
-        if self._stream.n_ticks != job.descriptor.n_ticks:
+        command = command_batch(trial.profile, rig=job.rig, t_r_s=job.t_r_s)
+        if len(command) != job.descriptor.n_ticks:
             raise ValueError(f"descriptor n_ticks = {job.descriptor.n_ticks} but the command "
-                             f"has {self._stream.n_ticks} ticks")
+                             f"has {len(command)} ticks")
+        self._ticks.load(command, tick_stamps(job.descriptor.n_ticks,
+                                              job.descriptor.control_rate_hz))
         self._ready = {}
         self._progress = None
         self._next_tick = 0
@@ -368,8 +369,8 @@ class ProfileServer(ShutdownSafeNode):
 
     def _pump(self, max_ticks: int | None = None) -> None:
         """Publish every tick the window allows (at most max_ticks)."""
-        job, stream = self._job, self._stream
-        assert job is not None and stream is not None
+        job = self._job
+        assert job is not None
         n_ticks = job.descriptor.n_ticks
         limit = min(n_ticks, self._acked_tick + 1 + self.window)
         if max_ticks is not None:
@@ -378,8 +379,7 @@ class ProfileServer(ShutdownSafeNode):
         if count <= 0:
             return
         start = time.perf_counter()
-        self._ticks.publish(stream.step(count), tick_stamps(job.descriptor.n_ticks,
-                                                             job.descriptor.control_rate_hz))
+        self._ticks.publish(self._next_tick, limit)
         self._next_tick = limit
         self.tick_wall_s += time.perf_counter() - start
         if self._next_tick == n_ticks:
@@ -417,7 +417,6 @@ class ProfileServer(ShutdownSafeNode):
         future = self._future
         self.state = ServerState.IDLE
         self._job = None
-        self._stream = None
         self._future = None
         if future is not None and not future.done():
             future.set_result(outcome)

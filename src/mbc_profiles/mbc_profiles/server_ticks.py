@@ -6,6 +6,12 @@ Tick k of a trial is ``/clock`` (t_k), ``/mbc/speed_command`` (Vector3Stamped, f
 by mbc_plant.rig_cdr_encoders (rclpy's bytes, padding zeroed). The server node
 (mbc_profiles.server_node) creates the publishers and decides how many ticks flow control
 allows; this class writes them.
+
+A trial's command is known when it starts (mbc_profiles.core.command.command_batch), so its
+ticks are encoded then, one ``encode_many`` per topic over the whole trial, and each pump of
+≈ M ticks only publishes its slice: an encode_many costs ≈ 4–7 µs before its first message,
+three of them per pump ≈ 0.3–0.4 µs per tick at M = 50 (the per-message work, ≈ 0.2 µs per
+tick, is the same either way).
 """
 
 from __future__ import annotations
@@ -19,8 +25,9 @@ from mbc_profiles.core.command import CommandBlock
 
 
 class TickPublisher:
-    """``publish(block, stamps)``: every tick of a CommandBlock on the three tick topics,
-    each its own message (the block's messages encoded in one ``encode_many`` per topic)."""
+    """``load(command, stamps)`` encodes every tick of a trial's command on the three tick
+    topics, each its own message (one ``encode_many`` per topic); ``publish(start, stop)``
+    publishes ticks start … stop − 1 of it, tick by tick."""
 
     def __init__(self, *, clock: Publisher, command: Publisher, reference: Publisher) -> None:
         self._publishers = ((clock, rt.CLOCK), (command, rt.SPEED_COMMAND),
@@ -32,20 +39,34 @@ class TickPublisher:
         self._command_encoder = speed_command_encoder(frame_id=rt.COMMAND_FRAME)
         self._reference_encoder = joint_state_encoder(
             joint_name=rt.JOINT_NAME, fields=("position", "velocity"))
+        self._messages: tuple[tuple[bytes, bytes, bytes], ...] = ()
 
-    def publish(self, block: CommandBlock, stamps: StampArrays) -> None:
-        """Ticks block.tick[0] … block.tick[-1], tick k stamped (sec[k], nanosec[k]) of
-        ``stamps`` (mbc_plant.sim_time.tick_stamps)."""
-        sec, nanosec = (s[block.tick] for s in stamps)
+    def load(self, command: CommandBlock, stamps: StampArrays) -> None:
+        """Encode the trial's ticks: tick k is ``command``'s k-th (command.tick = 0 … n − 1),
+        stamped (sec[k], nanosec[k]) of ``stamps`` (mbc_plant.sim_time.tick_stamps)."""
+        sec, nanosec = (s[command.tick] for s in stamps)
         clocks = self._clock_encoder.encode_many(sec, nanosec)
-        commands = self._command_encoder.encode_many(sec, nanosec, block.volts_v,
-                                                     block.dac_code, block.tick)
-        references = self._reference_encoder.encode_many(sec, nanosec, block.theta_rad,
-                                                         block.omega_radps)
+        commands = self._command_encoder.encode_many(sec, nanosec, command.volts_v,
+                                                     command.dac_code, command.tick)
+        references = self._reference_encoder.encode_many(sec, nanosec, command.theta_rad,
+                                                         command.omega_radps)
+        self._messages = tuple(zip(clocks, commands, references, strict=True))
+
+    @property
+    def n_ticks(self) -> int:
+        """Ticks of the loaded trial."""
+        return len(self._messages)
+
+    def publish(self, start: int, stop: int) -> None:
+        """Ticks start … stop − 1 of the loaded trial, each tick's clock, command and
+        reference in this order."""
+        if not 0 <= start <= stop <= len(self._messages):
+            raise IndexError(f"ticks {start} … {stop - 1} are not ticks of the loaded trial "
+                             f"(0 … {len(self._messages) - 1})")
         # the hot loop of the whole graph: bound methods held in locals
         publish_clock, publish_command = self._publish_clock, self._publish_command
         publish_reference = self._publish_reference
-        for clock, command, reference in zip(clocks, commands, references, strict=True):
+        for clock, command, reference in self._messages[start:stop]:
             publish_clock(clock)  # tick by tick, the three topics in this order
             publish_command(command)
             publish_reference(reference)
