@@ -154,6 +154,7 @@ class AnalyzerNode(RigNode):
 
     def __init__(self, *, node_name: str = rt.ANALYZER, **node_kwargs: Any) -> None:
         super().__init__(node_name, parameters=EXECUTABLE.parameters, **node_kwargs)
+        self._node_name = self.get_name()  # fixed at construction; rclpy asks rcl every time
         self._compression: str = self.params[COMPRESSION.name]
         self._fsync: bool = self.params[FSYNC.name]
         self._overwrite: bool = self.params[OVERWRITE.name]
@@ -317,7 +318,7 @@ class AnalyzerNode(RigNode):
         recorder, d = trial.recorder, trial.descriptor
         count = recorder.count
         return AnalyzerProgress(
-            node=self.get_name(), trial_id=d.trial_id, sweep_id=d.sweep_id,
+            node=self._node_name, trial_id=d.trial_id, sweep_id=d.sweep_id,
             tick=recorder.reported_tick, n_ticks=recorder.n_ticks,
             glink_tick=recorder.glink_tick, written=recorder.written,
             clock=count(rt.CLOCK), commands=count(rt.SPEED_COMMAND),

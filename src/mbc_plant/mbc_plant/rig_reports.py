@@ -35,7 +35,6 @@ module level, so plain-data modules (mbc_profiles.sweep.plan) can hold a TrialRe
 
 from __future__ import annotations
 
-import functools
 import json
 import operator
 from collections.abc import Callable, Iterable
@@ -226,8 +225,18 @@ class _WireLayout:
     decoders: tuple[Callable[[str], Any], ...]
 
 
-@functools.cache
+_WIRE_LAYOUTS: dict[type[KeyValueReport], _WireLayout] = {}
+
+
 def _wire_layout(report: type[KeyValueReport]) -> _WireLayout:
+    """The report's _WireLayout, built at its first use."""
+    wire = _WIRE_LAYOUTS.get(report)
+    if wire is None:
+        wire = _WIRE_LAYOUTS[report] = _build_wire_layout(report)
+    return wire
+
+
+def _build_wire_layout(report: type[KeyValueReport]) -> _WireLayout:
     attrs = tuple(attr for attr, _, _ in report.VALUES)
     # attrgetter of two or more names gives a tuple; of one, the value itself
     get: Callable[[Any], tuple[Any, ...]] = operator.attrgetter(*attrs) if len(attrs) > 1 \
