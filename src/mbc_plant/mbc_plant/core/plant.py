@@ -262,11 +262,11 @@ class DrivePlant:
             flat[slot] = v
         torques = rows[start + 1: end + 1, dim_z: dim_z + m.substeps].copy()
         torques[:, 0] = t0
-        within = np.max(np.abs(torques), axis=1) <= m.t_max_nm
+        within = np.abs(torques).max(axis=1) <= m.t_max_nm
         torque0[start:end] = t0
         if bool(within.all()):
             return None
-        return start + int(np.argmin(within))
+        return start + int(within.argmin())
 
     def clamped_tick(self, z: FloatArray, v: float) -> tuple[FloatArray, float]:
         """One control period update by update, torque clamped, integrator held while
