@@ -1,4 +1,5 @@
-"""myRIO command: voltage mapping, 12-bit quantisation, rig limits, streaming = batch."""
+"""myRIO command: voltage mapping, 12-bit quantisation, rig limits, a slice of the trial = its
+ticks evaluated alone."""
 
 from __future__ import annotations
 
@@ -15,7 +16,6 @@ from mbc_plant.core.rig import AnalogOutput, Rig, ServoDrive
 from mbc_profiles.core.command import (
     CommandBlock,
     CommandError,
-    CommandStream,
     check_rig_limits,
     code_to_volts,
     command_batch,
@@ -207,19 +207,7 @@ def test_rig_check_keeps_duration_reasons_and_validates_arguments() -> None:
         check_rig_limits(_reference(), j_load_kgm2=0.0, dynamic_load_factor=0.5)
 
 
-# --------------------------------------------------------------------------- streaming
-
-
-def _concat(blocks: list[CommandBlock]) -> CommandBlock:
-    return CommandBlock(*(np.concatenate([getattr(b, f.name) for b in blocks])
-                          for f in dataclasses.fields(CommandBlock)))
-
-
-def _assert_identical(a: CommandBlock, b: CommandBlock) -> None:
-    for f in dataclasses.fields(CommandBlock):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        assert x.dtype == y.dtype, f.name
-        np.testing.assert_array_equal(x, y, err_msg=f.name)
+# --------------------------------------------------------------------------- the trial's command
 
 
 def test_batch_trial_ticks_and_zero_order_hold() -> None:
@@ -254,70 +242,32 @@ def test_l500_tick_count_and_control_rate() -> None:
     assert len(b) == 751 and b.t_s[1] == 0.002  # (1 + 0.5) · 500 + 1
 
 
-@pytest.mark.parametrize("block", [1, 7, 64, 333, 1000, 3999, 4000, 10_000])
-def test_streaming_equals_batch(block: int) -> None:
-    d = modification_2(theta_m_rad=1.0471975511965976, t_m_s=1.0, f1_hz=6.839, r_n=1.5)
-    batch = command_batch(d)
-    stream = CommandStream(d)
-    blocks = []
-    while not stream.done:
-        blocks.append(stream.step(block))
-    assert stream.tick == stream.n_ticks == 4001 and stream.remaining == 0
-    assert all(len(b) == block for b in blocks[:-1])
-    _assert_identical(_concat(blocks), batch)
-    assert len(stream.step(block)) == 0  # nothing after the end
-
-
-@settings(max_examples=25, deadline=None)
-@given(st.lists(st.integers(min_value=0, max_value=900), min_size=1, max_size=30))
-def test_streaming_equals_batch_for_any_blocking(sizes: list[int]) -> None:
-    d = _reference("L500")
-    batch = command_batch(d, t_r_s=0.5)
-    stream = CommandStream(d, t_r_s=0.5)
-    blocks = [stream.step(n) for n in sizes]
-    blocks.append(stream.step(stream.remaining))
-    _assert_identical(_concat(blocks), batch)
-
-
 _DEFAULT_FEASIBLE = [t for t in paper_doe() if t.profile.feasible]
 
 
 @pytest.mark.parametrize("family", sorted({t.family for t in _DEFAULT_FEASIBLE}))
-def test_a_streamed_block_is_bit_for_bit_the_block_evaluated_alone(family: str) -> None:
-    """The stream slices the trial evaluated once; the server evaluated each block on its
-    own before (and the bags hold those values): the same bits for every trial of each
+def test_a_slice_of_the_trial_is_bit_for_bit_the_block_evaluated_alone(family: str) -> None:
+    """The server publishes slices of the trial evaluated once; it evaluated each block on
+    its own before (and the bags hold those values): the same bits for every trial of each
     family of the default design, in blocks of random sizes (numpy's SIMD loops and their
     scalar tails must agree wherever a block starts)."""
     rng = np.random.default_rng(sum(map(ord, family)))
+    rig = Rig()
     for trial in (t for t in _DEFAULT_FEASIBLE if t.family == family):
-        stream = CommandStream(trial.profile)
-        while not stream.done:
-            k0 = stream.tick
-            got = stream.step(int(rng.integers(1, 400)))
-            alone = block_evaluated_alone(trial.profile, stream.rig, k0, stream.tick)
+        whole = command_batch(trial.profile, rig=rig)
+        k0 = 0
+        while k0 < len(whole):
+            k1 = min(len(whole), k0 + int(rng.integers(1, 400)))
+            alone = block_evaluated_alone(trial.profile, rig, k0, k1)
             for f in dataclasses.fields(CommandBlock):
-                x, y = getattr(got, f.name), getattr(alone, f.name)
+                x, y = getattr(whole, f.name)[k0:k1], getattr(alone, f.name)
                 assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), (trial.trial_id,
                                                                            f.name, k0)
+            k0 = k1
 
 
-def test_streamed_blocks_are_read_only() -> None:
-    """Slices of the one evaluation: writing into one would change the later blocks."""
-    block = CommandStream(_reference()).step(5)
-    with pytest.raises(ValueError, match="read-only"):
-        block.omega_radps[0] = 1.0
-
-
-def test_stream_reset_and_bad_arguments() -> None:
-    stream = CommandStream(_reference())
-    first = stream.step(10)
-    stream.reset()
-    assert stream.tick == 0
-    _assert_identical(stream.step(10), first)
-    for bad in (-1, 1.5, True):
-        with pytest.raises(CommandError, match="n_ticks"):
-            stream.step(bad)  # type: ignore[arg-type]
+def test_bad_arguments() -> None:
     with pytest.raises(CommandError, match="t_r_s"):
-        CommandStream(_reference(), t_r_s=-0.1)
+        command_batch(_reference(), t_r_s=-0.1)
     with pytest.raises(InfeasibleProfileError):
-        CommandStream(modification_2(theta_m_rad=1.3, t_m_s=1.5, f1_hz=4.173, r_n=8.0))
+        command_batch(modification_2(theta_m_rad=1.3, t_m_s=1.5, f1_hz=4.173, r_n=8.0))

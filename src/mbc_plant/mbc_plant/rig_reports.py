@@ -240,7 +240,7 @@ def _build_wire_layout(report: type[KeyValueReport]) -> _WireLayout:
     attrs = tuple(attr for attr, _, _ in report.VALUES)
     # attrgetter of two or more names gives a tuple; of one, the value itself
     get: Callable[[Any], tuple[Any, ...]] = operator.attrgetter(*attrs) if len(attrs) > 1 \
-        else lambda report: tuple(getattr(report, attr) for attr in attrs)
+        else lambda obj: tuple(getattr(obj, attr) for attr in attrs)
     return _WireLayout(keys=tuple(key for _, key, _ in report.VALUES), attrs=attrs, get=get,
                        encoders=tuple(codec.encode for _, _, codec in report.VALUES),
                        decoders=tuple(codec.decode for _, _, codec in report.VALUES))

@@ -27,14 +27,15 @@ the joint (including sensor and hub; supplied by the plant core) and k the
 a flexible load under a step in acceleration). The elastic arm is not simulated
 here: the plant enforces the real torque limits at run time.
 
-:class:`CommandStream` emits the command at the control rate f_c: tick k is at
+:func:`command_batch` gives the command at the control rate f_c: tick k is at
 t_k = k / f_c (from the integer k, no accumulated sum) and carries the quantised
 voltage of ω(t_k), held over [t_k, t_k+1) (zero-order hold), for
 k = 0 … round((t_m + t_r) f_c) inclusive: the last tick sits at t_m + t_r, so the
 record (and every sensor sample before t_m + t_r, which the G-Link emits once the
 following tick exists) covers the whole residual window. Every value is an
-element-wise function of k, so any blocking gives bit-identical results to
-:func:`command_batch`.
+element-wise function of k, so a slice of the trial is bit for bit the same ticks
+evaluated on their own (the profile server evaluated each flow-control block alone before
+its bags were recorded; it now encodes the whole trial at its start).
 """
 
 from __future__ import annotations
@@ -256,69 +257,8 @@ def _block(design: MotionProfile, rig: Rig, k0: int, k1: int) -> CommandBlock:
                         volts_v=volts, dac_code=codes)
 
 
-class CommandStream:
-    """Streaming speed command of one trial; its state is the next tick index."""
-
-    def __init__(self, design: MotionProfile, *, rig: Rig | None = None,
-                 t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> None:
-        self._design = design
-        self._rig = rig if rig is not None else Rig()
-        self._n_ticks = _command_ticks(design, self._rig, t_r_s)
-        self._tick = 0
-        # The whole trial evaluated once, each step a slice (read-only views): per block the
-        # profile's segment selection and ufunc calls cost more than the arithmetic, and the
-        # values are elementwise, so a slice is bit for bit the block evaluated alone
-        # (tests/mbc_profiles/test_profiles_command.py checks every family of the default
-        # design).
-        self._whole = _block(design, self._rig, 0, self._n_ticks)
-        for array in vars(self._whole).values():
-            array.flags.writeable = False
-
-    @property
-    def design(self) -> MotionProfile:
-        return self._design
-
-    @property
-    def rig(self) -> Rig:
-        return self._rig
-
-    @property
-    def n_ticks(self) -> int:
-        """Total ticks of the trial."""
-        return self._n_ticks
-
-    @property
-    def tick(self) -> int:
-        """Index of the next tick ``step`` will return."""
-        return self._tick
-
-    @property
-    def remaining(self) -> int:
-        return self._n_ticks - self._tick
-
-    @property
-    def done(self) -> bool:
-        return self._tick >= self._n_ticks
-
-    def step(self, n_ticks: int) -> CommandBlock:
-        """The next n_ticks ticks (fewer at the end of the trial, none once done)."""
-        if isinstance(n_ticks, bool) or not isinstance(n_ticks, int | np.integer) or n_ticks < 0:
-            raise CommandError(f"n_ticks = {n_ticks!r} must be an integer ≥ 0")
-        k0 = self._tick
-        k1 = min(k0 + int(n_ticks), self._n_ticks)
-        self._tick = k1
-        w = self._whole
-        return CommandBlock(tick=w.tick[k0:k1], t_s=w.t_s[k0:k1],
-                            omega_radps=w.omega_radps[k0:k1], theta_rad=w.theta_rad[k0:k1],
-                            volts_v=w.volts_v[k0:k1], dac_code=w.dac_code[k0:k1])
-
-    def reset(self) -> None:
-        """Back to tick 0."""
-        self._tick = 0
-
-
 def command_batch(design: MotionProfile, *, rig: Rig | None = None,
                   t_r_s: float = DEFAULT_RESIDUAL_TIME_S) -> CommandBlock:
-    """The whole trial's command at once; equals any blocking of :class:`CommandStream`."""
+    """The whole trial's command at once (ticks 0 … trial_tick_count − 1)."""
     r = rig if rig is not None else Rig()
     return _block(design, r, 0, _command_ticks(design, r, t_r_s))
