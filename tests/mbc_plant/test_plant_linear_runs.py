@@ -7,6 +7,7 @@ batched form must give the same bits for every output, however saturation is sca
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 
@@ -116,3 +117,18 @@ def test_the_linear_run_carried_from_step_to_step_gives_the_per_tick_bits(
     got = PlantOutputs(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
                           for f in dataclasses.fields(PlantOutputs)})
     _assert_identical(got, _reference(model, command))
+
+
+def test_a_copied_plant_steps_as_the_original() -> None:
+    """The work buffer's row views are rebuilt for a copy (they would not alias a copied
+    buffer): a plant copied mid-trial, shallow or deep, goes on with the same bits."""
+    model = _plant(0.3)
+    command = np.clip(np.cumsum(np.random.default_rng(3).normal(0.0, 0.2, 900)), -10.0, 10.0)
+    command[[350, 600]] = [9.995, -10.0]  # saturating ticks after the copy
+    plant = DrivePlant(model)
+    plant.step(command[:300])
+    twins = [copy.copy(plant), copy.deepcopy(plant)]
+    want = plant.step(command[300:550])  # shorter than the first step: the same buffer
+    assert want.torque_saturated.any()
+    for twin in twins:
+        _assert_identical(twin.step(command[300:550]), want)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -179,10 +180,39 @@ class DrivePlant:
     MAX_LINEAR_RUN while no tick saturates and carries over from one step to the next, so
     a graph's run of ≈ 190 ticks is one run, not the eight of a doubling from 1 each call
     (any run length gives the same bits: each tick is the same product)."""
+    _rows: FloatArray = field(init=False, repr=False, compare=False)
+    """The steps' work buffer (see step), kept from one step to the next with a view of each
+    row's product input and output made once: making two row views costs ≈ 0.2 µs, a
+    quarter of a tick's product."""
+    _inputs: list[FloatArray] = field(init=False, repr=False, compare=False)
+    """_rows[k, : dim_z + 1] for each k: the product input [z_k, V_k] of tick k."""
+    _outputs: list[FloatArray] = field(init=False, repr=False, compare=False)
+    """_rows[k + 1, : dim_z + substeps] for each k: what tick k's product writes."""
 
     def __post_init__(self) -> None:
         self.matrices = matrices_of(self.model)
+        self._grow_rows(0)
         self.reset()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The row views alias the work buffer, which a copy or a pickle would not keep
+        # (each view would become an array of its own): a copy builds its own buffer.
+        state = dict(self.__dict__)
+        for name in ("_rows", "_inputs", "_outputs"):
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._grow_rows(0)
+
+    def _grow_rows(self, n_ticks: int) -> None:
+        """A work buffer for n_ticks ticks (and at least twice the previous one's)."""
+        m = self.matrices
+        width = m.dim_z + m.substeps
+        self._rows = np.zeros((n_ticks + 1, width))
+        self._inputs = list(self._rows[:-1, : m.dim_z + 1])
+        self._outputs = list(self._rows[1:, :width])
 
     def reset(self) -> None:
         """At rest at θ = 0 with the speed loop's integrator cleared."""
@@ -213,8 +243,10 @@ class DrivePlant:
         # Row k: [z_k, V_k, T1_{k-1}, T2_{k-1}, ...]; tick k reads row k[: dim_z + 1] and
         # writes [z_{k+1}, T0_k, T1_k, ...] over row k + 1, whose V slot (holding T0_k
         # after the product) is then given back V_{k+1}.
-        width = dim_z + m.substeps
-        rows = np.zeros((n_ticks + 1, width))
+        if self._rows.shape[0] <= n_ticks:
+            self._grow_rows(max(n_ticks, 2 * (self._rows.shape[0] - 1)))
+        rows = self._rows[: n_ticks + 1]
+        rows.fill(0.0)  # as a new buffer would be: the step's only input is z and v
         rows[0, :dim_z] = self._z
         rows[:n_ticks, dim_z] = v
         torque0 = np.empty(n_ticks)
@@ -242,16 +274,17 @@ class DrivePlant:
 
     def _run_linear(self, rows: FloatArray, torque0: FloatArray, start: int,
                     end: int) -> int | None:
-        """Ticks start … end − 1 as the unclamped linear map; the first whose torques
-        exceed the limit (its successors' rows are then garbage), or None."""
+        """Ticks start … end − 1 as the unclamped linear map on ``rows`` (the work buffer's
+        first rows); the first whose torques exceed the limit (its successors' rows are then
+        garbage), or None."""
         m = self.matrices
         dim_z = m.dim_z
         width = rows.shape[1]
         product = m.tick.dot
-        flat = memoryview(rows.reshape(-1).data)
+        flat = memoryview(self._rows.reshape(-1).data)
         v_next = rows[start + 1: end + 1, dim_z].tolist()
-        inputs = rows[start:end, : dim_z + 1]
-        outputs = rows[start + 1: end + 1, : dim_z + m.substeps]
+        inputs = self._inputs[start:end]
+        outputs = self._outputs[start:end]
         first_slot = (start + 1) * width + dim_z  # the V slot of row start + 1
         slots = range(first_slot, first_slot + (end - start) * width, width)
         t0: list[float] = []
