@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +49,8 @@ BoolArray = NDArray[np.bool_]
 
 MAX_LINEAR_RUN = 512
 """Ticks taken as the linear map before their torques are checked (see DrivePlant.step)."""
+FIRST_LINEAR_RUN = 1
+"""The linear run's length after a reset or a tick on the clamped path (then it doubles)."""
 
 
 class PlantInputError(ValueError):
@@ -172,15 +175,50 @@ class DrivePlant:
     """The model's precomputed maps (matrices_of; plant_lockstep steps trials with them)."""
     _z: FloatArray = field(init=False, repr=False)
     _tick: int = field(init=False, default=0)
+    _linear_run: int = field(init=False, repr=False, default=FIRST_LINEAR_RUN)
+    """Ticks the next linear run takes before its torques are checked: it doubles up to
+    MAX_LINEAR_RUN while no tick saturates and carries over from one step to the next, so
+    a graph's run of ≈ 190 ticks is one run, not the eight of a doubling from 1 each call
+    (any run length gives the same bits: each tick is the same product)."""
+    _rows: FloatArray = field(init=False, repr=False, compare=False)
+    """The steps' work buffer (see step), kept from one step to the next with a view of each
+    row's product input and output made once: making two row views costs ≈ 0.2 µs, a
+    quarter of a tick's product."""
+    _inputs: list[FloatArray] = field(init=False, repr=False, compare=False)
+    """_rows[k, : dim_z + 1] for each k: the product input [z_k, V_k] of tick k."""
+    _outputs: list[FloatArray] = field(init=False, repr=False, compare=False)
+    """_rows[k + 1, : dim_z + substeps] for each k: what tick k's product writes."""
 
     def __post_init__(self) -> None:
         self.matrices = matrices_of(self.model)
+        self._grow_rows(0)
         self.reset()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The row views alias the work buffer, which a copy or a pickle would not keep
+        # (each view would become an array of its own): a copy builds its own buffer.
+        state = dict(self.__dict__)
+        for name in ("_rows", "_inputs", "_outputs"):
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._grow_rows(0)
+
+    def _grow_rows(self, n_ticks: int) -> None:
+        """A work buffer for n_ticks ticks (and at least twice the previous one's)."""
+        m = self.matrices
+        width = m.dim_z + m.substeps
+        self._rows = np.zeros((n_ticks + 1, width))
+        self._inputs = list(self._rows[:-1, : m.dim_z + 1])
+        self._outputs = list(self._rows[1:, :width])
 
     def reset(self) -> None:
         """At rest at θ = 0 with the speed loop's integrator cleared."""
         self._z = np.zeros(self.matrices.dim_z)
         self._tick = 0
+        self._linear_run = FIRST_LINEAR_RUN
 
     @property
     def tick(self) -> int:
@@ -196,7 +234,7 @@ class DrivePlant:
         the motor's limit on the clamped path resumes (see _run_linear).
         """
         v = np.asarray(command_v, dtype=float).ravel()
-        if not np.all(np.isfinite(v)):
+        if not np.isfinite(v).all():
             bad = int(np.flatnonzero(~np.isfinite(v))[0])
             raise PlantInputError(f"command_v[{bad}] = {v[bad]} is not a finite voltage")
         m = self.matrices
@@ -205,14 +243,16 @@ class DrivePlant:
         # Row k: [z_k, V_k, T1_{k-1}, T2_{k-1}, ...]; tick k reads row k[: dim_z + 1] and
         # writes [z_{k+1}, T0_k, T1_k, ...] over row k + 1, whose V slot (holding T0_k
         # after the product) is then given back V_{k+1}.
-        width = dim_z + m.substeps
-        rows = np.zeros((n_ticks + 1, width))
+        if self._rows.shape[0] <= n_ticks:
+            self._grow_rows(max(n_ticks, 2 * (self._rows.shape[0] - 1)))
+        rows = self._rows[: n_ticks + 1]
+        rows.fill(0.0)  # as a new buffer would be: the step's only input is z and v
         rows[0, :dim_z] = self._z
         rows[:n_ticks, dim_z] = v
         torque0 = np.empty(n_ticks)
         saturated = np.zeros(n_ticks, dtype=bool)
         k = 0
-        chunk = 1
+        chunk = self._linear_run
         while k < n_ticks:
             end = min(n_ticks, k + chunk)
             first_bad = self._run_linear(rows, torque0, k, end)
@@ -226,23 +266,25 @@ class DrivePlant:
             rows[first_bad + 1, :dim_z] = z_next
             rows[first_bad + 1, dim_z] = v[first_bad + 1] if first_bad + 1 < n_ticks else 0.0
             k = first_bad + 1
-            chunk = 1
+            chunk = FIRST_LINEAR_RUN
+        self._linear_run = chunk
         self._z = rows[n_ticks, :dim_z].copy()
         self._tick += n_ticks
         return self.outputs(rows[:n_ticks, :dim_z], torque0, saturated)
 
     def _run_linear(self, rows: FloatArray, torque0: FloatArray, start: int,
                     end: int) -> int | None:
-        """Ticks start … end − 1 as the unclamped linear map; the first whose torques
-        exceed the limit (its successors' rows are then garbage), or None."""
+        """Ticks start … end − 1 as the unclamped linear map on ``rows`` (the work buffer's
+        first rows); the first whose torques exceed the limit (its successors' rows are then
+        garbage), or None."""
         m = self.matrices
         dim_z = m.dim_z
         width = rows.shape[1]
         product = m.tick.dot
-        flat = memoryview(rows.reshape(-1).data)
+        flat = memoryview(self._rows.reshape(-1).data)
         v_next = rows[start + 1: end + 1, dim_z].tolist()
-        inputs = rows[start:end, : dim_z + 1]
-        outputs = rows[start + 1: end + 1, : dim_z + m.substeps]
+        inputs = self._inputs[start:end]
+        outputs = self._outputs[start:end]
         first_slot = (start + 1) * width + dim_z  # the V slot of row start + 1
         slots = range(first_slot, first_slot + (end - start) * width, width)
         t0: list[float] = []
@@ -253,11 +295,11 @@ class DrivePlant:
             flat[slot] = v
         torques = rows[start + 1: end + 1, dim_z: dim_z + m.substeps].copy()
         torques[:, 0] = t0
-        within = np.max(np.abs(torques), axis=1) <= m.t_max_nm
+        within = np.abs(torques).max(axis=1) <= m.t_max_nm
         torque0[start:end] = t0
         if bool(within.all()):
             return None
-        return start + int(np.argmin(within))
+        return start + int(within.argmin())
 
     def clamped_tick(self, z: FloatArray, v: float) -> tuple[FloatArray, float]:
         """One control period update by update, torque clamped, integrator held while
@@ -321,7 +363,8 @@ def _rows_dot(x: FloatArray, w: FloatArray) -> FloatArray:
     matrix product over a block of ticks can differ in the last bit from the same ticks
     stepped in other blocks; an elementwise product summed along its last axis cannot."""
     product = x * w if w.ndim == 1 else x[:, None, :] * w[None, :, :]
-    return np.asarray(np.sum(product, axis=-1), dtype=np.float64)
+    out: FloatArray = np.add.reduce(product, axis=-1)  # np.sum's own reduction, no wrapper
+    return out
 
 
 def simulate(model: PlantModel, command_v: FloatArray) -> PlantOutputs:
