@@ -4,28 +4,71 @@ are named."""
 
 from __future__ import annotations
 
+import itertools
+from typing import cast
+
 import pytest
 from geometry_msgs.msg import Vector3Stamped
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rclpy.publisher import Publisher
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.core.rig import Rig
+from mbc_plant.rig_cdr_encoders import clock_encoder, joint_state_encoder, speed_command_encoder
 from mbc_plant.sim_time import tick_stamps
 from mbc_profiles.core.command import CommandBlock, command_batch
 from mbc_profiles.paper_design import paper_doe
-from mbc_profiles.server_ticks import TickPublisher
+from mbc_profiles.server_ticks import ENCODE_BLOCK_TICKS, TickPublisher
 from tests.ros_harness import RosTestGraph
 
-pytestmark = pytest.mark.ros
 
-
-def _command_of_a_trial() -> CommandBlock:
+def _command_of_a_trial(t_r_s: float = 0.5) -> CommandBlock:
     trial = next(t for t in paper_doe(arms=["L363"]))
-    return command_batch(trial.profile, rig=Rig(), t_r_s=0.5)
+    return command_batch(trial.profile, rig=Rig(), t_r_s=t_r_s)
 
 
+class _Sent:
+    """A stand-in publisher: keeps what is published."""
+
+    def __init__(self) -> None:
+        self.messages: list[bytes] = []
+
+    def publish(self, message: bytes) -> None:
+        self.messages.append(message)
+
+
+COMMAND = _command_of_a_trial(t_r_s=3.0)
+STAMPS = tick_stamps(len(COMMAND), Rig().control_rate_hz)
+
+
+@settings(max_examples=25)
+@given(cuts=st.lists(st.integers(0, len(COMMAND)), max_size=12))
+def test_any_slicing_publishes_the_whole_trial_encoded_at_once(cuts: list[int]) -> None:
+    """Slices of any length, across the encoding blocks' edges, give each tick the bytes of
+    one encode_many over the whole trial, in order."""
+    assert len(COMMAND) > 2 * ENCODE_BLOCK_TICKS  # the trial spans several blocks
+    sent = [_Sent() for _ in range(3)]
+    ticks = TickPublisher(clock=cast(Publisher, sent[0]), command=cast(Publisher, sent[1]),
+                          reference=cast(Publisher, sent[2]))
+    ticks.load(COMMAND, STAMPS)
+    edges = [0, *sorted(cuts), len(COMMAND)]
+    for start, stop in itertools.pairwise(edges):
+        ticks.publish(start, stop)
+    sec, nanosec = STAMPS
+    assert sent[0].messages == list(clock_encoder().encode_many(sec, nanosec))
+    assert sent[1].messages == list(speed_command_encoder(
+        frame_id=rt.COMMAND_FRAME).encode_many(sec, nanosec, COMMAND.volts_v,
+                                               COMMAND.dac_code, COMMAND.tick))
+    assert sent[2].messages == list(joint_state_encoder(
+        joint_name=rt.JOINT_NAME, fields=("position", "velocity")).encode_many(
+        sec, nanosec, COMMAND.theta_rad, COMMAND.omega_radps))
+
+
+@pytest.mark.ros
 def test_a_slice_of_the_loaded_trial_is_published_as_the_three_tick_messages(
         ros_graph: RosTestGraph) -> None:
     server = ros_graph.create_node("server_ticks_test")
@@ -70,6 +113,7 @@ def test_a_slice_of_the_loaded_trial_is_published_as_the_three_tick_messages(
         ticks.publish(5, 4)
 
 
+@pytest.mark.ros
 def test_unmatched_names_each_tick_topic_short_of_its_subscribers(
         ros_graph: RosTestGraph) -> None:
     server = ros_graph.create_node("server_ticks_test")
