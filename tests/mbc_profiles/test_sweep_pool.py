@@ -6,6 +6,7 @@ tests/graph/test_graph_jobs.py.)"""
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import sys
@@ -71,6 +72,19 @@ def test_a_worker_ending_by_itself_died_even_with_the_stops_exit_status() -> Non
     process.join()
     process.terminate()  # already dead: not a stop
     assert (process.exitcode, process.stopped, process.died) == (EXIT_TERMINATED, False, True)
+
+
+def test_a_worker_whose_task_loop_returns_exits_at_once_without_the_teardown(
+        tmp_path: Path) -> None:
+    """The pool closing: the loop returns and the process ends with status 0 without the
+    interpreter's exit (an atexit handler the loop registered never runs)."""
+    trace = tmp_path / "atexit-ran"
+    context = _TrackingContext()
+    process = context.Process(target=atexit.register, args=(os.mkdir, str(trace)))
+    process.start()
+    process.join()
+    assert (process.exitcode, process.died) == (0, True)
+    assert not trace.exists()
 
 
 def test_the_pool_takes_its_queued_trials_beyond_one_per_worker() -> None:

@@ -44,6 +44,7 @@ from mbc_profiles.sweep.worker_graph import (
     EXIT_TERMINATED,
     StartReport,
     compose_worker_graph,
+    exit_idle,
     run_trial,
 )
 
@@ -90,6 +91,12 @@ class WorkerProcess(multiprocessing.context.SpawnProcess):
         code = self.exitcode
         return code is not None and not (
             self.stopped and code in (EXIT_TERMINATED, -signal.SIGTERM))
+
+    def run(self) -> None:
+        """The pool's task loop; once it returns (the pool is closing) the process ends at
+        once, its graph closed (:func:`~mbc_profiles.sweep.worker_graph.exit_idle`)."""
+        super().run()
+        exit_idle()
 
     def terminate(self) -> None:
         self.stopped = self.stopped or self.exitcode is None

@@ -31,6 +31,7 @@ import threading
 from dataclasses import dataclass
 from multiprocessing.queues import SimpleQueue
 from types import FrameType
+from typing import NoReturn
 
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
@@ -150,7 +151,7 @@ def _run(graph: _WorkerGraph, job: TrialJob) -> TrialOutcome:
         return graph.runner.run_job(job)
     except ExternalShutdownException as stopped:  # SIGTERM: the trial is no result
         if graph.exit_on_shutdown:
-            _exit_closed(graph)
+            _exit_closed(graph, EXIT_TERMINATED)
         raise RuntimeError("the worker's graph was shut down during the trial") from stopped
     except Exception as error:  # one trial's failure, reported as its outcome
         return TrialOutcome(trial_id=job.descriptor.trial_id, ok=False,
@@ -158,15 +159,27 @@ def _run(graph: _WorkerGraph, job: TrialJob) -> TrialOutcome:
     finally:
         graph.busy = False
         if graph.terminating:  # SIGTERM came as the trial ended: no more trials here
-            _exit_closed(graph)
+            _exit_closed(graph, EXIT_TERMINATED)
 
 
-def _exit_closed(graph: _WorkerGraph) -> None:
-    """Close the graph (its nodes end quietly on the shut-down context) and exit."""
-    graph.runner.close()
+def exit_idle() -> NoReturn:
+    """End a local pool worker whose pool is closing (its task loop has returned): close its
+    graph, if it composed one, and exit with status 0 at once.
+
+    The interpreter's own exit would then free every module (rclpy, numpy, scipy, …):
+    ≈ 0.35 s that the sweep waits for while it joins the pool, with nothing left to save
+    (every bag is closed, every result sent; stdout and stderr are flushed here)."""
+    _exit_closed(_GRAPH, 0)
+
+
+def _exit_closed(graph: _WorkerGraph | None, status: int) -> NoReturn:
+    """Close the graph (its nodes end quietly on a shut-down context) and exit."""
+    if graph is not None:
+        graph.runner.close()
+    sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(EXIT_TERMINATED)
+    os._exit(status)
 
 
 __all__ = ["EXIT_TERMINATED", "ParentGoneError", "StartReport", "compose_worker_graph",
-           "die_with_parent", "run_trial", "run_trial_lazily"]
+           "die_with_parent", "exit_idle", "run_trial", "run_trial_lazily"]
