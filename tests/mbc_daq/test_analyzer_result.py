@@ -4,13 +4,22 @@ table of this sweep's trials so far, and the result report carries every figure.
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import example, given
+from hypothesis import strategies as st
 
 from mbc_daq.analyzer_result import LiveReductions, live_residual, trial_result
-from mbc_daq.core.analysis import TrialMeasurement, reduction_table, residual_rms
+from mbc_daq.core.analysis import (
+    ReferenceRule,
+    TrialMeasurement,
+    reduction_table,
+    residual_rms,
+    rule_to_mapping,
+)
 from mbc_plant.arm_files import paper_arm
 from mbc_plant.core.arm_model import arm_to_json
 from mbc_plant.rig_reports import GLinkProgress, PlantStatus
@@ -96,6 +105,53 @@ def test_the_live_reduction_is_against_the_worse_reference_of_its_sweep() -> Non
     # a new sweep starts from scratch: no reference candidate has run in it
     fresh = trial("L363-M2-rn1", {"r_n": 1.0}, sweep="s2")
     assert reductions.add(fresh, rms_mps2=2.0, saturation_count=0) == (None, None)
+
+
+_IDS = ("a", "b", "c")
+_M1 = ReferenceRule(params=())
+_RULES = st.builds(ReferenceRule, family=st.sampled_from(("M1", "M2")),
+                   params=st.sampled_from(((), (("r_n", 1.0),), (("r_n", 2.0),))),
+                   named=st.sampled_from(((), ("b",), ("x",))), enabled=st.booleans(),
+                   strict_named=st.booleans())
+_ADDS = st.lists(st.tuples(
+    st.sampled_from(("L363", "L500")), st.sampled_from(_IDS), st.sampled_from(("M1", "M2")),
+    st.sampled_from((1.0, 2.0)),
+    st.one_of(st.none(), st.sampled_from((0.0, 0.25, 0.5, float("nan"), float("inf"))),
+              st.floats(0.0, 2.0)),
+    st.integers(0, 2), _RULES, st.sampled_from(("s1", "s1", "s1", "s2")),
+), max_size=25)
+
+
+@given(_ADDS)
+@example([  # a trial seen again becomes a candidate: at its first place, so it wins the tie
+    ("L363", "a", "M2", 1.0, 0.5, 0, _M1, "s1"), ("L363", "b", "M1", 1.0, 0.5, 0, _M1, "s1"),
+    ("L363", "a", "M1", 1.0, 0.5, 0, _M1, "s1")])
+def test_the_live_reduction_equals_the_table_of_every_trial_so_far(adds: list[tuple[
+        str, str, str, float, float | None, int, ReferenceRule, str]]) -> None:
+    """Trials seen again (the latest figures, at the first place), ties of RMS, no or
+    unusable RMS, saturation, rules that change, named and strict rules, new sweeps: the
+    reduction and reference of the whole table of the sweep's trials so far, by each arm's
+    latest rule."""
+    reductions = LiveReductions()
+    sweep: str | None = None
+    seen: dict[str, TrialMeasurement] = {}
+    rules: dict[str, ReferenceRule] = {}
+    for arm, name, family, rn, rms, saturated, rule, sweep_id in adds:
+        if sweep_id != sweep:
+            sweep, seen, rules = sweep_id, {}, {}
+        trial_id = f"{arm}-{name}"
+        d = dataclasses.replace(
+            _descriptor(trial_id, sweep_id=sweep_id, family=family, rn=rn), arm=arm,
+            arm_definition=arm_to_json(paper_arm(arm)),
+            reference_rule=json.dumps(rule_to_mapping(rule)))
+        got = reductions.add(d, rms_mps2=rms, saturation_count=saturated)
+        seen[trial_id] = TrialMeasurement(trial_id=trial_id, arm=arm, family=family,
+                                          params={"r_n": rn}, rms_mps2=rms,
+                                          saturation_count=saturated)
+        rules[arm] = rule
+        table = reduction_table(seen.values(), arm_rules=rules)
+        row = next(r for r in table.rows if r.trial_id == trial_id)
+        assert got == (row.reduction_pct, table.reference(arm).trial_id)
 
 
 def test_a_new_sweep_starts_the_reductions_over() -> None:

@@ -66,12 +66,17 @@ def live_residual(descriptor: TrialDescriptor, *, stamps_ns: npt.ArrayLike,
 class LiveReductions:
     """The trials of the current sweep seen so far, for their live reduction (SPEC §3, via
     mbc_daq.core.analysis.reduction_table). Provisional until every reference candidate has
-    run; in the paper's order they are each arm's first trials. A new sweep id starts over."""
+    run; in the paper's order they are each arm's first trials. A new sweep id starts over.
+
+    A trial's reduction depends only on its own figures and its arm's reference, which
+    ``select_reference`` picks among the trials its rule may select
+    (``ReferenceRule.may_select``), so the table is made of those and the new trial alone:
+    the same figures as the table of every trial so far, at a cost that does not grow with
+    the sweep (that table was 0.7 ms a trial at 190 trials)."""
 
     def __init__(self) -> None:
         self._sweep_id: str | None = None
-        self._measurements: dict[str, TrialMeasurement] = {}
-        self._rules: dict[str, ReferenceRule] = {}
+        self._arms: dict[str, _ArmTrials] = {}
 
     @staticmethod
     def check(descriptor: TrialDescriptor) -> ReferenceRule:
@@ -85,15 +90,41 @@ class LiveReductions:
         d = descriptor
         if d.sweep_id != self._sweep_id:
             self._sweep_id = d.sweep_id
-            self._measurements = {}
-            self._rules = {}
-        self._measurements[d.trial_id] = TrialMeasurement(
+            self._arms = {}
+        rule = self.check(d)
+        arm = self._arms.get(d.arm)
+        if arm is None:
+            arm = self._arms[d.arm] = _ArmTrials(rule=rule)
+        elif arm.rule != rule:  # the arm's latest rule decides, as for the whole table
+            arm.rule = rule
+            arm.candidates = {k: m for k, m in arm.trials.items() if rule.may_select(m)}
+        measurement = TrialMeasurement(
             trial_id=d.trial_id, arm=d.arm, family=d.family, params=dict(d.params),
             rms_mps2=rms_mps2, saturation_count=saturation_count)
-        self._rules[d.arm] = self.check(d)
-        report = reduction_table(self._measurements.values(), arm_rules=self._rules)
+        seen = d.trial_id in arm.trials
+        arm.trials[d.trial_id] = measurement  # a trial seen again keeps its place
+        if not rule.may_select(measurement):
+            arm.candidates.pop(d.trial_id, None)
+        elif seen and d.trial_id not in arm.candidates:  # a candidate now: at its place
+            arm.candidates = {k: m for k, m in arm.trials.items() if rule.may_select(m)}
+        else:
+            arm.candidates[d.trial_id] = measurement
+        items = list(arm.candidates.values())
+        if d.trial_id not in arm.candidates:
+            items.append(measurement)
+        report = reduction_table(items, arm_rules={d.arm: rule})
         row = next(r for r in report.rows if r.trial_id == d.trial_id)
         return row.reduction_pct, report.reference(d.arm).trial_id
+
+
+@dataclass
+class _ArmTrials:
+    """One arm's trials of the sweep so far (by id, in order of first arrival), and those of
+    them its current rule may select as its reference."""
+
+    rule: ReferenceRule
+    trials: dict[str, TrialMeasurement] = dataclasses.field(default_factory=dict)
+    candidates: dict[str, TrialMeasurement] = dataclasses.field(default_factory=dict)
 
 
 def trial_result(descriptor: TrialDescriptor, *, ok: bool, reason: str,

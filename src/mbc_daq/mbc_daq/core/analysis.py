@@ -260,6 +260,12 @@ class ReferenceRule:
     family rule, also when the named trial is not among the trials (an infeasible trial
     leaves no bag)."""
 
+    def may_select(self, trial: TrialLike) -> bool:
+        """Whether :func:`select_reference` can take this trial into account: named, or
+        matching the rule. Its choice over any trials is its choice over those of them for
+        which this holds (in the same order)."""
+        return trial.trial_id in self.named or self.matches(trial)
+
     def matches(self, trial: TrialLike) -> bool:
         if not self.enabled:
             return False
