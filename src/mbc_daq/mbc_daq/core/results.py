@@ -226,13 +226,16 @@ class SummaryEncoder:
     their JSON texts do (-0.0 and 0.0; 1, 1.0 and True). Only new or changed values are
     encoded: 2.4 ms at 190 trials instead of to_json's 16–25 ms (``json.dumps`` indents in
     pure Python), which once per trial is quadratic over a sweep, on the sweep process's
-    core while its workers run."""
+    core while its workers run. A value given again as the same object (a growing sweep's
+    unchanged rows: mbc_profiles.core.records.summarise's ``rows_seen``) is not even
+    ``repr``'d again: values are taken as immutable (frozen records, whose mappings nobody
+    changes in place)."""
 
     def __init__(self) -> None:
-        self._fields: dict[str, tuple[str, str]] = {}
-        """field name → (repr of its value, its text)."""
-        self._records: dict[str, tuple[str, str]] = {}
-        """trial id → (repr of the record, its text)."""
+        self._fields: dict[str, tuple[Any, str, str]] = {}
+        """field name → (its value, the value's repr, its text)."""
+        self._records: dict[str, tuple[Any, str, str]] = {}
+        """trial id → (the record, its repr, its text)."""
 
     def encode(self, summary: SweepSummary) -> str:
         fields = []
@@ -250,14 +253,17 @@ class SummaryEncoder:
         return "[\n    " + ",\n    ".join(texts) + "\n  ]"
 
     @staticmethod
-    def _cached(known: dict[str, tuple[str, str]], name: str, value: Any, indent: str, *,
-                keep: dict[str, tuple[str, str]] | None = None) -> str:
-        key = repr(value)
+    def _cached(known: dict[str, tuple[Any, str, str]], name: str, value: Any, indent: str,
+                *, keep: dict[str, tuple[Any, str, str]] | None = None) -> str:
         entry = known.get(name)
-        if entry is None or entry[0] != key:
-            entry = (key, _field_text(value, indent))
+        if entry is None or entry[0] is not value:
+            key = repr(value)
+            if entry is None or entry[1] != key:
+                entry = (value, key, _field_text(value, indent))
+            else:
+                entry = (value, key, entry[2])
         (known if keep is None else keep)[name] = entry
-        return entry[1]
+        return entry[2]
 
 
 def metrics_from_mapping(data: Any, *, where: str = "residual_metrics") -> ResidualMetrics:

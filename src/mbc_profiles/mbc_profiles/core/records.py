@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Collection, Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, MutableMapping, Sequence
 from typing import Any
 
 from mbc_daq.core.analysis import (
     REST_FAMILY,
     WITHIN_NOISE_FACTOR,
     ReferenceRule,
+    TrialReduction,
     reduction_table,
     within_noise,
 )
@@ -126,6 +127,26 @@ def _note(note: str, added: str, noise: str = "") -> str:
     return "; ".join(n for n in (added, note, noise) if n)
 
 
+def _summary_row(record: TrialRecord, reduction: TrialReduction, *, note: str,
+                 rows_seen: MutableMapping[str, tuple[TrialRecord, TrialRecord]] | None,
+                 ) -> TrialRecord:
+    """The record with its reduction's figures and note (summarise's ``rows_seen``)."""
+    seen = None if rows_seen is None else rows_seen.get(record.trial_id)
+    if seen is not None and seen[0] is record:
+        row = seen[1]
+        # repr: 0.0 and -0.0 are equal but differ in summary.json
+        if (repr(row.reduction_pct) == repr(reduction.reduction_pct)
+                and row.comparable == reduction.comparable
+                and row.is_reference == reduction.is_reference and row.note == note):
+            return row
+    row = dataclasses.replace(record, reduction_pct=reduction.reduction_pct,
+                              comparable=reduction.comparable,
+                              is_reference=reduction.is_reference, note=note)
+    if rows_seen is not None:
+        rows_seen[record.trial_id] = (record, row)
+    return row
+
+
 def sensor_floors(records: Iterable[TrialRecord]) -> dict[str, TrialRecord]:
     """Each arm's no-motion trial (family REST) that has an RMS: its sensor floor."""
     return {r.arm: r for r in records if r.family == REST_FAMILY and r.has_rms}
@@ -149,26 +170,29 @@ def summarise(records: Sequence[TrialRecord], *, settings: SweepSettings,
               missing_trials: Iterable[str] = (), reference: ReferenceRule | None = None,
               arm_rules: Mapping[str, ReferenceRule] | None = None,
               added_reference_ids: Collection[str] = (),
-              plant_variants: Mapping[str, Mapping[str, Any]] | None = None) -> SweepSummary:
+              plant_variants: Mapping[str, Mapping[str, Any]] | None = None,
+              rows_seen: MutableMapping[str, tuple[TrialRecord, TrialRecord]] | None = None,
+              ) -> SweepSummary:
     """Attach references and reduction ratios (per arm) and the per-arm facts.
 
     ``reference``: the rule of every arm without one in ``arm_rules`` (default: the
     paper's); ``added_reference_ids``: the reference candidates the sweep ran although its
     request left them out (their note says so); ``plant_variants``: which arms are plant
-    variants of which (``extra["plant_variants"]``, written only when there are any)."""
+    variants of which (``extra["plant_variants"]``, written only when there are any).
+
+    ``rows_seen`` (trial id → (record, its row), kept by the caller between summaries of a
+    growing sweep, updated here): a row whose record is the same object and whose figures
+    are the same as last time is the same row object again, which
+    ``mbc_daq.core.results.SummaryEncoder`` then need not encode or even ``repr`` again."""
     report = reduction_table(records, rule=reference, arm_rules=arm_rules)
     rule_of = {r.arm: (arm_rules or {}).get(r.arm, reference or ReferenceRule())
                for r in records}
     by_id = {row.trial_id: row for row in report.rows}
     floors = sensor_floors(records)
-    rows = tuple(dataclasses.replace(r, reduction_pct=by_id[r.trial_id].reduction_pct,
-                                     comparable=by_id[r.trial_id].comparable,
-                                     is_reference=by_id[r.trial_id].is_reference,
-                                     note=_note(by_id[r.trial_id].note,
-                                                added_reference_note(rule_of[r.arm])
-                                                if r.trial_id in added_reference_ids else "",
-                                                within_noise_note(r, floors.get(r.arm))))
-                 for r in records)
+    rows = tuple(_summary_row(r, by_id[r.trial_id], note=_note(
+        by_id[r.trial_id].note,
+        added_reference_note(rule_of[r.arm]) if r.trial_id in added_reference_ids else "",
+        within_noise_note(r, floors.get(r.arm))), rows_seen=rows_seen) for r in records)
     summaries = []
     for arm_key, plant in plants.items():
         arm, task = arms[arm_key], tasks[arm_key]

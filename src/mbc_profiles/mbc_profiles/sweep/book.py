@@ -43,6 +43,9 @@ class SweepBook:
         self._plant_variants = plant_variants_extra(request)
         self._software = software_versions()
         self._identity = request_identity(request)
+        self._rows_seen: dict[str, tuple[TrialRecord, TrialRecord]] = {}
+        """The last summary's rows (summarise's ``rows_seen``): the same row objects again
+        where nothing changed, so a checkpoint encodes only the new ones."""
 
     def add(self, index: int, record: TrialRecord) -> None:
         trial = self.trials[index]
@@ -69,7 +72,7 @@ class SweepBook:
                             engine="graph", software=self._software, missing_trials=missing,
                             arm_rules=self._arm_rules,
                             added_reference_ids=self._added_reference_ids,
-                            plant_variants=self._plant_variants)
+                            plant_variants=self._plant_variants, rows_seen=self._rows_seen)
         return dataclasses.replace(summary, extra={**summary.extra,
                                                    "request": copy.deepcopy(self._identity)})
 
