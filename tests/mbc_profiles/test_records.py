@@ -47,7 +47,7 @@ def test_rows_seen_gives_the_same_summary_and_keeps_the_unchanged_rows(
     previous: dict[str, tuple[TrialRecord, TrialRecord]] = {}
     for i in range(n):
         redo: int | None = None
-        if records and data.draw(st.booleans()):
+        if len(records) > 0 and data.draw(st.booleans()):
             redo = data.draw(st.integers(0, len(records) - 1))
         if redo is None:
             records.append(data.draw(record(f"t{i}")))
