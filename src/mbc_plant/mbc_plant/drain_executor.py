@@ -28,17 +28,27 @@ order; only the interleaving of different topics differs from the other executor
 rig's results and bags do not depend on it (mbc_daq.core.recorder orders what it records).
 Coroutine callbacks and callbacks of a callback group that cannot run now are left to the
 base executor's path.
+
+What a round needs of each subscription (its handle and take function, message type, raw,
+round limit, callback group, whether its callback is a coroutine and wants the MessageInfo)
+is derived once and kept until the executor's nodes or their subscriptions change:
+``add_node`` / ``remove_node`` here, and rclpy wakes a node's executor (``wake``) whenever
+an entity of the node is created or destroyed. A callback replaced through its property is
+seen at the next round. A subscription destroyed by a callback of the round is skipped
+(InvalidHandle) as before the cache.
 """
 
 from __future__ import annotations
 
 import inspect
 import time
+from collections.abc import Callable
 from typing import Any
 
 from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor, TimeoutObject
+from rclpy.node import Node
 from rclpy.subscription import Subscription
 
 POLL_S = 0.005
@@ -51,45 +61,86 @@ ROUND_LIMIT = 1000
 _WITH_INFO = Subscription.CallbackType.WithMessageInfo
 
 
+class _Drained:
+    """What a take round needs of one subscription, derived when the round's list is built
+    (the callback's part again whenever the callback is replaced)."""
+
+    __slots__ = ("can_execute", "callback", "coroutine", "handle", "limit", "msg_type", "raw",
+                 "subscription", "with_info")
+
+    def __init__(self, subscription: Subscription) -> None:
+        self.subscription = subscription
+        self.handle: Any = subscription.handle
+        self.msg_type: Any = subscription.msg_type
+        self.raw: bool = subscription.raw
+        self.limit: int = subscription.qos_profile.depth or ROUND_LIMIT
+        self.can_execute: Callable[[Any], bool] = subscription.callback_group.can_execute
+        self.callback: Callable[..., Any] = subscription.callback
+        self.coroutine = inspect.iscoroutinefunction(self.callback)
+        self.with_info = subscription._callback_type is _WITH_INFO
+
+    def refresh_callback(self) -> None:
+        self.callback = self.subscription.callback
+        self.coroutine = inspect.iscoroutinefunction(self.callback)
+        self.with_info = self.subscription._callback_type is _WITH_INFO
+
+
 class DrainingExecutor(SingleThreadedExecutor):
     """SingleThreadedExecutor whose ``spin_once`` first drains every subscription in loops."""
 
     def __init__(self, *, context: Context | None = None) -> None:
         super().__init__(context=context)
         self._last_poll = time.monotonic()
-        self._coroutine_callbacks: dict[int, bool] = {}
+        self._drained: list[_Drained] = []
+        self._drained_stale = True
+
+    def add_node(self, node: Node) -> bool:
+        added = super().add_node(node)
+        self._drained_stale = True
+        return added
+
+    def remove_node(self, node: Node) -> None:
+        super().remove_node(node)
+        self._drained_stale = True
+
+    def wake(self) -> None:
+        # rclpy calls this when an entity of one of the nodes is created or destroyed
+        self._drained_stale = True
+        super().wake()
+
+    def _drained_subscriptions(self) -> list[_Drained]:
+        if self._drained_stale:
+            self._drained_stale = False  # before reading: a change meanwhile marks it again
+            self._drained = [_Drained(sub) for node in self.get_nodes()
+                             for sub in node.subscriptions]
+        return self._drained
 
     def _take_round(self) -> int:
         """Take every message queued on every subscription and run its callback: the number
         of messages dispatched."""
         dispatched = 0
-        is_coroutine = self._coroutine_callbacks
-        for node in self.get_nodes():
-            for sub in node.subscriptions:
-                callback = sub.callback
-                key = id(callback)
-                coroutine = is_coroutine.get(key)
-                if coroutine is None:
-                    coroutine = is_coroutine[key] = inspect.iscoroutinefunction(callback)
-                if coroutine or sub._executor_event or \
-                        not sub.callback_group.can_execute(sub):
-                    continue
-                try:
-                    handle = sub.handle
-                    with handle:
-                        take, msg_type, raw = handle.take_message, sub.msg_type, sub.raw
-                        with_info = sub._callback_type is _WITH_INFO
-                        for _ in range(sub.qos_profile.depth or ROUND_LIMIT):
-                            got = take(msg_type, raw)
-                            if got is None:
-                                break
-                            dispatched += 1
-                            if with_info:
-                                callback(*got)
-                            else:
-                                callback(got[0])
-                except InvalidHandle:  # destroyed by a callback of this round
-                    continue
+        for entry in self._drained_subscriptions():
+            sub = entry.subscription
+            if sub.callback is not entry.callback:
+                entry.refresh_callback()
+            if entry.coroutine or sub._executor_event or not entry.can_execute(sub):
+                continue
+            callback, take, msg_type, raw = (entry.callback, entry.handle.take_message,
+                                             entry.msg_type, entry.raw)
+            with_info = entry.with_info
+            try:
+                with entry.handle:
+                    for _ in range(entry.limit):
+                        got = take(msg_type, raw)
+                        if got is None:
+                            break
+                        dispatched += 1
+                        if with_info:
+                            callback(*got)
+                        else:
+                            callback(got[0])
+            except InvalidHandle:  # destroyed by a callback of this round
+                continue
         return dispatched
 
     def _spin_once_impl(self, timeout_sec: float | TimeoutObject | None = None,

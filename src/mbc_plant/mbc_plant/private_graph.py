@@ -17,12 +17,18 @@ refuses any other RMW implementation rather than trusting it.
 
 A **public** context (the opt-in ``observe_domain``, ``external_nodes``, the standalone nodes)
 is initialised from the caller's environment, exactly as ``rclpy.init`` would.
+
+:func:`is_private` tells which contexts :func:`init_context` made private: in a private graph
+every endpoint that can ever match belongs to the process, so the rig's nodes leave out the
+QoS-event handlers a public graph needs (mbc_plant.rig_node.ShutdownSafeNode,
+docs/ARCHITECTURE.md "Performance").
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import weakref
 from collections.abc import Iterator, Sequence
 
 import rclpy
@@ -36,6 +42,10 @@ PRIVATE_RMW = "rmw_fastrtps_cpp"
 """The one RMW implementation whose ``OFF`` discovery range the isolation test checks."""
 DISCOVERY_PEER_ENVS = ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER")
 """Removed while a private context initialises: nothing to announce to, nobody to ask."""
+
+
+_PRIVATE_CONTEXTS: weakref.WeakSet[Context] = weakref.WeakSet()
+"""The contexts whose last :func:`init_context` was private."""
 
 
 class PrivateGraphError(RuntimeError):
@@ -92,8 +102,19 @@ def init_context(*, private: bool, context: Context | None = None,
         check_private_rmw()
         with _private_discovery_environment():
             rclpy.init(args=init_args, context=context, domain_id=domain_id, **kwargs)
-    return context if context is not None else rclpy.get_default_context()
+    initialised = context if context is not None else rclpy.get_default_context()
+    if private:
+        _PRIVATE_CONTEXTS.add(initialised)
+    else:
+        _PRIVATE_CONTEXTS.discard(initialised)
+    return initialised
+
+
+def is_private(context: Context) -> bool:
+    """Whether ``context`` was last initialised private by :func:`init_context` (a context
+    initialised any other way, e.g. by ``rclpy.init``, is not)."""
+    return context in _PRIVATE_CONTEXTS
 
 
 __all__ = ["DISCOVERY_RANGE_ENV", "PRIVATE_DISCOVERY_RANGE", "PRIVATE_RMW", "PrivateGraphError",
-           "check_private_rmw", "init_context"]
+           "check_private_rmw", "init_context", "is_private"]

@@ -32,6 +32,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions, get_current_signal_handlers_options
@@ -39,6 +40,7 @@ from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
 from mbc_plant import rig_topics as rt
+from mbc_plant.private_graph import is_private
 from mbc_plant.rig_reports import ReadyReport
 from mbc_plant.ros_params import ParamSpec, declare_all, reject_undeclared_overrides
 from mbc_plant.trial_descriptor import (
@@ -141,6 +143,14 @@ class ShutdownSafeNode(Node):
     KeyboardInterrupt) raised after the context is no longer ok ends the callback without a
     result (the trial in progress is not one anyway); any other exception propagates as
     before.
+
+    In a private graph (mbc_plant.private_graph.is_private of the node's context) its
+    publishers and subscriptions get no QoS-event handlers unless the caller passes
+    ``event_callbacks``: rclpy's defaults (an incompatible-QoS and an incompatible-type
+    warning per endpoint) would be two waitables per endpoint in every pass over the
+    executor's wait set, and there no endpoint but the process's own can ever match
+    (docs/ARCHITECTURE.md "Performance"; tests/mbc_plant/test_rig_qos.py checks that the
+    rig's own endpoints are compatible). Public graphs keep them.
     """
 
     def _quiet_after_shutdown(self, callback: Callable[..., Any]) -> Callable[..., Any]:
@@ -165,8 +175,16 @@ class ShutdownSafeNode(Node):
 
         return guarded
 
+    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any,
+                         **kwargs: Any) -> Any:
+        if kwargs.get("event_callbacks") is None and is_private(self.context):
+            kwargs["event_callbacks"] = PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
                             qos_profile: Any, **kwargs: Any) -> Any:
+        if kwargs.get("event_callbacks") is None and is_private(self.context):
+            kwargs["event_callbacks"] = SubscriptionEventCallbacks(use_default_callbacks=False)
         return super().create_subscription(msg_type, topic,
                                            self._quiet_after_shutdown(callback), qos_profile,
                                            **kwargs)
