@@ -45,6 +45,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor, TimeoutObject
@@ -59,14 +60,17 @@ ROUND_LIMIT = 1000
 """Most messages a round takes from a subscription whose QoS gives no depth (keep all)."""
 
 _WITH_INFO = Subscription.CallbackType.WithMessageInfo
+_WHOLE_GROUPS = (MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup)
+"""rclpy's callback groups, whose ``can_execute`` answers for the group, not per entity, and
+changes only when the base executor begins or ends a callback: asked once per round."""
 
 
 class _Drained:
     """What a take round needs of one subscription, derived when the round's list is built
     (the callback's part again whenever the callback is replaced)."""
 
-    __slots__ = ("can_execute", "callback", "coroutine", "handle", "limit", "msg_type", "raw",
-                 "subscription", "with_info")
+    __slots__ = ("can_execute", "callback", "coroutine", "group_key", "handle", "limit",
+                 "msg_type", "raw", "subscription", "with_info")
 
     def __init__(self, subscription: Subscription) -> None:
         self.subscription = subscription
@@ -74,7 +78,9 @@ class _Drained:
         self.msg_type: Any = subscription.msg_type
         self.raw: bool = subscription.raw
         self.limit: int = subscription.qos_profile.depth or ROUND_LIMIT
-        self.can_execute: Callable[[Any], bool] = subscription.callback_group.can_execute
+        group = subscription.callback_group
+        self.can_execute: Callable[[Any], bool] = group.can_execute
+        self.group_key: int | None = id(group) if type(group) in _WHOLE_GROUPS else None
         self.callback: Callable[..., Any] = subscription.callback
         self.coroutine = inspect.iscoroutinefunction(self.callback)
         self.with_info = subscription._callback_type is _WITH_INFO
@@ -92,7 +98,9 @@ class DrainingExecutor(SingleThreadedExecutor):
         super().__init__(context=context)
         self._last_poll = time.monotonic()
         self._drained: list[_Drained] = []
+        self._drained_by_id: dict[int, _Drained] = {}
         self._drained_stale = True
+        self._polling = False
 
     def add_node(self, node: Node) -> bool:
         added = super().add_node(node)
@@ -113,17 +121,33 @@ class DrainingExecutor(SingleThreadedExecutor):
             self._drained_stale = False  # before reading: a change meanwhile marks it again
             self._drained = [_Drained(sub) for node in self.get_nodes()
                              for sub in node.subscriptions]
+            self._drained_by_id = {id(entry.subscription): entry for entry in self._drained}
         return self._drained
+
+    def can_execute(self, entity: Any) -> bool:
+        if self._polling:  # the rounds take these subscriptions' messages themselves
+            entry = self._drained_by_id.get(id(entity))
+            if entry is not None and entry.subscription is entity and not entry.coroutine:
+                return False
+        return super().can_execute(entity)
 
     def _take_round(self) -> int:
         """Take every message queued on every subscription and run its callback: the number
         of messages dispatched."""
         dispatched = 0
+        group_can_execute: dict[int, bool] = {}
         for entry in self._drained_subscriptions():
             sub = entry.subscription
             if sub.callback is not entry.callback:
                 entry.refresh_callback()
-            if entry.coroutine or sub._executor_event or not entry.can_execute(sub):
+            if entry.coroutine or sub._executor_event:
+                continue
+            key = entry.group_key
+            if key is None:
+                can_execute = entry.can_execute(sub)
+            elif (can_execute := group_can_execute.get(key)) is None:
+                can_execute = group_can_execute[key] = entry.can_execute(sub)
+            if not can_execute:
                 continue
             callback, take, msg_type, raw = (entry.callback, entry.handle.take_message,
                                              entry.msg_type, entry.raw)
@@ -149,7 +173,15 @@ class DrainingExecutor(SingleThreadedExecutor):
             now = time.monotonic()
             if now - self._last_poll < POLL_S:
                 return
-            timeout_sec = 0.0  # messages keep coming: look at the rest without blocking
+            # messages keep coming: look at the rest without blocking, and without the
+            # subscriptions, which the next round takes from
+            self._last_poll = time.monotonic()
+            self._polling = True
+            try:
+                super()._spin_once_impl(0.0, wait_condition)
+            finally:
+                self._polling = False
+            return
         self._last_poll = time.monotonic()
         super()._spin_once_impl(timeout_sec, wait_condition)
 
