@@ -350,3 +350,41 @@ def test_every_node_of_a_composed_graph_answers_parameter_requests() -> None:
         finally:
             runner.executor.remove_node(probe)
             probe.destroy_node()
+
+
+@pytest.mark.ros
+def test_a_private_graphs_own_endpoints_match_without_qos_event_handlers() -> None:
+    """A composed private graph's nodes have no QoS-event handlers (mbc_plant.rig_node), so
+    nothing would warn of an incompatible pair: every publisher and subscription on one topic,
+    with the QoS the middleware gives them (system defaults resolved), have one type and
+    compatible QoS, and every protocol pair of rig_topics is among them."""
+    from rclpy.event_handler import EventHandler
+    from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+    from mbc_profiles.sweep.runner import GraphRunner
+
+    with GraphRunner() as runner:
+        nodes = runner.owned_nodes
+        assert [w for n in nodes for w in n.waitables if isinstance(w, EventHandler)] == []
+        topics = {p.topic_name for n in nodes for p in n.publishers} | {
+            s.topic_name for n in nodes for s in n.subscriptions}
+        observer = nodes[0]
+        pairs: set[tuple[str, str, str]] = set()
+        for topic in sorted(topics):
+            publishers = observer.get_publishers_info_by_topic(topic)
+            subscriptions = observer.get_subscriptions_info_by_topic(topic)
+            for publisher in publishers:
+                for subscription in subscriptions:
+                    where = (topic, publisher.node_name, subscription.node_name)
+                    assert publisher.topic_type == subscription.topic_type, where
+                    compatibility, reason = qos_check_compatible(publisher.qos_profile,
+                                                                 subscription.qos_profile)
+                    assert compatibility == QoSCompatibility.OK, (where, reason)
+                    pairs.add(where)
+        rig_nodes = (rt.PLANT, rt.GLINK, rt.ANALYZER)
+        for spec in rt.RIG_TOPICS:
+            senders = rig_nodes if spec.publisher in ("any node", ", ".join(rig_nodes)) \
+                else (spec.publisher,)
+            for sender in senders:
+                for receiver in spec.subscribers:
+                    assert (spec.name, sender, receiver) in pairs, (spec.name, sender, receiver)

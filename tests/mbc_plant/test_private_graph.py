@@ -48,6 +48,16 @@ def test_the_environment_is_restored_after_a_private_init(
     assert "ROS_DISCOVERY_SERVER" not in os.environ
 
 
+def test_is_private_names_the_contexts_a_private_init_made(contexts: list[Context],
+                                                          ros_domain_id: int) -> None:
+    private = _context(private=True, domain_id=ros_domain_id)
+    public = _context(private=False, domain_id=ros_domain_id)
+    contexts.extend([private, public])
+    assert private_graph.is_private(private)
+    assert not private_graph.is_private(public)
+    assert not private_graph.is_private(Context())  # never initialised
+
+
 def test_another_rmw_is_refused_naming_the_variable(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(private_graph, "get_rmw_implementation_identifier",
                         lambda: "rmw_cyclonedds_cpp")

@@ -105,3 +105,63 @@ def test_a_fault_after_shutdown_is_not_reported(context: Any) -> None:
         assert node.state is TrialState.FAULTED
     finally:
         node.destroy_node()
+
+
+def _event_handlers(node: Any) -> list[Any]:
+    from rclpy.event_handler import EventHandler
+
+    return [w for w in node.waitables if isinstance(w, EventHandler)]
+
+
+def test_endpoints_keep_rclpys_qos_event_handlers_outside_a_private_graph(context: Any) -> None:
+    """A context initialised by rclpy.init (or init_context public) is not private: the
+    incompatible-QoS and incompatible-type handlers of every endpoint stay."""
+    from std_msgs.msg import Float64
+
+    from mbc_plant.rig_node import ShutdownSafeNode
+
+    node = ShutdownSafeNode("public_events", context=context)
+    try:
+        before = len(_event_handlers(node))  # /parameter_events' publisher has its two
+        assert before == 2
+        node.create_publisher(Float64, "/x", 10)
+        node.create_subscription(Float64, "/x", lambda msg: None, 10)
+        assert len(_event_handlers(node)) == before + 4
+    finally:
+        node.destroy_node()
+
+
+def test_a_private_graph_leaves_out_the_default_qos_event_handlers(ros_domain_id: int) -> None:
+    """In a private context a ShutdownSafeNode's endpoints get no default event handlers (its
+    /parameter_events publisher neither); callbacks the caller asks for are created, and a
+    plain rclpy Node on the same context keeps rclpy's defaults."""
+    from rclpy.context import Context
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Float64
+
+    from mbc_plant.private_graph import init_context
+    from mbc_plant.rig_node import ShutdownSafeNode
+
+    private = init_context(private=True, context=Context(), args=[], domain_id=ros_domain_id,
+                           signal_handler_options=SignalHandlerOptions.NO)
+    node = ShutdownSafeNode("private_events", context=private)
+    plain = Node("plain_events", context=private)
+    try:
+        node.create_publisher(Float64, "/x", 10)
+        node.create_subscription(Float64, "/x", lambda msg: None, 10)
+        assert _event_handlers(node) == []
+        node.create_publisher(Float64, "/y", 10, event_callbacks=PublisherEventCallbacks(
+            incompatible_qos=lambda event: None, use_default_callbacks=False))
+        node.create_subscription(Float64, "/y", lambda msg: None, 10,
+                                 event_callbacks=SubscriptionEventCallbacks(
+                                     matched=lambda event: None))
+        # the publisher's own incompatible_qos; the subscription's matched and rclpy's two
+        assert len(_event_handlers(node)) == 1 + 3
+        plain.create_subscription(Float64, "/x", lambda msg: None, 10)
+        assert len(_event_handlers(plain)) == 2 + 2
+    finally:
+        plain.destroy_node()
+        node.destroy_node()
+        private.try_shutdown()

@@ -45,7 +45,7 @@ DISCOVERY_PEER_ENVS = ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER")
 
 
 _PRIVATE_CONTEXTS: weakref.WeakSet[Context] = weakref.WeakSet()
-"""The contexts whose last :func:`init_context` was private."""
+"""The contexts :func:`init_context` initialised private."""
 
 
 class PrivateGraphError(RuntimeError):
@@ -103,16 +103,14 @@ def init_context(*, private: bool, context: Context | None = None,
         with _private_discovery_environment():
             rclpy.init(args=init_args, context=context, domain_id=domain_id, **kwargs)
     initialised = context if context is not None else rclpy.get_default_context()
-    if private:
+    if private:  # a Context is initialised once only
         _PRIVATE_CONTEXTS.add(initialised)
-    else:
-        _PRIVATE_CONTEXTS.discard(initialised)
     return initialised
 
 
 def is_private(context: Context) -> bool:
-    """Whether ``context`` was last initialised private by :func:`init_context` (a context
-    initialised any other way, e.g. by ``rclpy.init``, is not)."""
+    """Whether :func:`init_context` initialised ``context`` private (a context initialised
+    any other way, e.g. by ``rclpy.init``, is not)."""
     return context in _PRIVATE_CONTEXTS
 
 
