@@ -8,6 +8,7 @@ import time
 from typing import Any
 
 import pytest
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -155,3 +156,154 @@ def test_a_node_removed_is_no_longer_drained(ros_graph: RosTestGraph, drain: Any
     pub.publish(Int64(data=1))
     spin_for(drain, 0.05)
     assert got == []
+
+
+def test_subscriptions_created_and_destroyed_between_spins_are_seen(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    node = ros_graph.create_node("changing")
+    got: dict[str, list[int]] = {"a": [], "b": []}
+    pubs = {name: node.create_publisher(Int64, name, QOS) for name in got}
+    sub_a = node.create_subscription(Int64, "a", lambda m: got["a"].append(m.data), QOS)
+    drain.add_node(node)
+    assert spin_until(drain, _matched((pubs["a"], sub_a)), timeout_s=10.0).done
+    pubs["a"].publish(Int64(data=1))
+    drain.spin_once(timeout_sec=1.0)
+    assert got == {"a": [1], "b": []}
+    sub_b = node.create_subscription(Int64, "b", lambda m: got["b"].append(m.data), QOS)
+    assert spin_until(drain, _matched((pubs["b"], sub_b)), timeout_s=10.0).done
+    for k in range(5):
+        pubs["b"].publish(Int64(data=k))
+    drain.spin_once(timeout_sec=1.0)  # taken by one round (the base path takes one a spin)
+    assert got == {"a": [1], "b": [0, 1, 2, 3, 4]}
+    node.destroy_subscription(sub_a)
+    pubs["a"].publish(Int64(data=3))
+    pubs["b"].publish(Int64(data=5))
+    spin_for(drain, 0.05)
+    assert got == {"a": [1], "b": [0, 1, 2, 3, 4, 5]}
+
+
+def test_a_subscription_destroyed_or_created_by_a_callback_of_the_round(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    """The round goes on past a subscription an earlier callback destroyed (its messages are
+    not taken); one an earlier callback created is taken from by a later round."""
+    node = ros_graph.create_node("rebuilt")
+    got: dict[str, list[int]] = {"first": [], "second": [], "third": []}
+    pubs = {name: node.create_publisher(Int64, name, QOS) for name in got}
+    made: list[Any] = []
+
+    def first(msg: Any) -> None:
+        got["first"].append(msg.data)
+        node.destroy_subscription(second_sub)
+        made.append(node.create_subscription(Int64, "third",
+                                             lambda m: got["third"].append(m.data), QOS))
+
+    first_sub = node.create_subscription(Int64, "first", first, QOS)
+    second_sub = node.create_subscription(Int64, "second",
+                                          lambda m: got["second"].append(m.data), QOS)
+    drain.add_node(node)
+    assert spin_until(drain, _matched((pubs["first"], first_sub), (pubs["second"], second_sub)),
+                      timeout_s=10.0).done
+    pubs["second"].publish(Int64(data=2))
+    pubs["first"].publish(Int64(data=1))
+    drain.spin_once(timeout_sec=1.0)
+    assert got == {"first": [1], "second": [], "third": []}
+    [third_sub] = made
+    assert spin_until(drain, _matched((pubs["third"], third_sub)), timeout_s=10.0).done
+    for k in range(5):
+        pubs["third"].publish(Int64(data=k))
+    drain.spin_once(timeout_sec=1.0)  # one round
+    assert got == {"first": [1], "second": [], "third": [0, 1, 2, 3, 4]}
+
+
+def test_a_replaced_callback_is_called_from_the_next_round(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    node = ros_graph.create_node("replaced")
+    old: list[int] = []
+    new: list[tuple[int, int]] = []
+    pub = node.create_publisher(Int64, "r", QOS)
+    sub = node.create_subscription(Int64, "r", lambda m: old.append(m.data), QOS)
+    drain.add_node(node)
+    assert spin_until(drain, _matched((pub, sub)), timeout_s=10.0).done
+    pub.publish(Int64(data=1))
+    drain.spin_once(timeout_sec=1.0)
+
+    def with_info(msg: Any, info: Any) -> None:  # a callback of the other signature
+        new.append((msg.data, info["publication_sequence_number"]))
+
+    sub.callback = with_info
+    pub.publish(Int64(data=2))
+    drain.spin_once(timeout_sec=1.0)
+    assert old == [1]
+    assert [data for data, _ in new] == [2]
+
+
+class _RefusingGroup(ReentrantCallbackGroup):
+    """A callback group of the caller's own, which answers per entity."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.refused: Any = None
+
+    def can_execute(self, entity: Any) -> bool:
+        return entity is not self.refused
+
+
+def test_a_callback_group_that_cannot_execute_is_skipped_until_it_can(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    node = ros_graph.create_node("grouped")
+    exclusive = MutuallyExclusiveCallbackGroup()
+    own = _RefusingGroup()
+    got: dict[str, list[int]] = {"x": [], "y": [], "z": []}
+    pubs = {name: node.create_publisher(Int64, name, QOS) for name in got}
+    subs = {name: node.create_subscription(
+        Int64, name, lambda m, name=name: got[name].append(m.data), QOS, callback_group=group)
+        for name, group in (("x", exclusive), ("y", own), ("z", own))}
+    busy = node.create_timer(3600.0, lambda: None, callback_group=exclusive)
+    drain.add_node(node)
+    assert spin_until(drain, _matched(*((pubs[n], subs[n]) for n in got)),
+                      timeout_s=10.0).done
+    assert exclusive.beginning_execution(busy)  # as while a coroutine of the group awaits
+    own.refused = subs["y"]
+    for k, name in enumerate(got):
+        pubs[name].publish(Int64(data=k))
+    spin_for(drain, 0.05)
+    assert got == {"x": [], "y": [], "z": [2]}  # the own group asked per subscription
+    exclusive.ending_execution(busy)
+    own.refused = None
+    spin_for(drain, 0.05)
+    assert got == {"x": [0], "y": [1], "z": [2]}
+
+
+def test_coroutine_callbacks_are_served_while_rounds_keep_taking(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    """A coroutine callback goes the base executor's way, also through the passes between
+    busy rounds, which leave out only the subscriptions the rounds take from."""
+    node = ros_graph.create_node("awaiting")
+    ping_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    ping = node.create_publisher(Int64, "ping", ping_qos)
+
+    def echo(msg: Any) -> None:  # never idle
+        ping.publish(Int64(data=msg.data + 1))
+
+    echo_sub = node.create_subscription(Int64, "ping", echo, ping_qos)
+    awaited: list[int] = []
+
+    async def on_async(msg: Any) -> None:
+        awaited.append(msg.data)
+
+    async_pub = node.create_publisher(Int64, "async", QOS)
+    async_sub = node.create_subscription(Int64, "async", on_async, QOS)
+    seen_in_poll: list[tuple[bool, bool]] = []
+    node.create_timer(0.01, lambda: seen_in_poll.append(  # its own group: the node's is free
+        (drain.can_execute(echo_sub), drain.can_execute(async_sub))),
+        callback_group=ReentrantCallbackGroup())
+    drain.add_node(node)
+    assert spin_until(drain, _matched((ping, echo_sub), (async_pub, async_sub)),
+                      timeout_s=10.0).done
+    ping.publish(Int64(data=0))
+    for k in range(5):
+        async_pub.publish(Int64(data=k))
+    spin_for(drain, 0.3)
+    assert awaited == list(range(5))
+    assert seen_in_poll and set(seen_in_poll) == {(False, True)}
+    assert drain.can_execute(echo_sub)  # outside a poll the base executor may wait on it
