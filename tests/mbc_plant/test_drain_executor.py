@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Callable
 from typing import Any
 
 import pytest
@@ -30,6 +31,13 @@ def drain(ros_graph: RosTestGraph) -> Any:
     executor = DrainingExecutor(context=ros_graph.context)
     yield executor
     executor.shutdown(timeout_sec=1.0)
+
+
+def _collect(into: list[int]) -> Callable[[Any], None]:
+    def collect(msg: Any) -> None:
+        into.append(msg.data)
+
+    return collect
 
 
 def _matched(*pairs: tuple[Any, Any]) -> Any:
@@ -163,13 +171,13 @@ def test_subscriptions_created_and_destroyed_between_spins_are_seen(
     node = ros_graph.create_node("changing")
     got: dict[str, list[int]] = {"a": [], "b": []}
     pubs = {name: node.create_publisher(Int64, name, QOS) for name in got}
-    sub_a = node.create_subscription(Int64, "a", lambda m: got["a"].append(m.data), QOS)
+    sub_a = node.create_subscription(Int64, "a", _collect(got["a"]), QOS)
     drain.add_node(node)
     assert spin_until(drain, _matched((pubs["a"], sub_a)), timeout_s=10.0).done
     pubs["a"].publish(Int64(data=1))
     drain.spin_once(timeout_sec=1.0)
     assert got == {"a": [1], "b": []}
-    sub_b = node.create_subscription(Int64, "b", lambda m: got["b"].append(m.data), QOS)
+    sub_b = node.create_subscription(Int64, "b", _collect(got["b"]), QOS)
     assert spin_until(drain, _matched((pubs["b"], sub_b)), timeout_s=10.0).done
     for k in range(5):
         pubs["b"].publish(Int64(data=k))
@@ -195,11 +203,11 @@ def test_a_subscription_destroyed_or_created_by_a_callback_of_the_round(
         got["first"].append(msg.data)
         node.destroy_subscription(second_sub)
         made.append(node.create_subscription(Int64, "third",
-                                             lambda m: got["third"].append(m.data), QOS))
+                                             _collect(got["third"]), QOS))
 
     first_sub = node.create_subscription(Int64, "first", first, QOS)
     second_sub = node.create_subscription(Int64, "second",
-                                          lambda m: got["second"].append(m.data), QOS)
+                                          _collect(got["second"]), QOS)
     drain.add_node(node)
     assert spin_until(drain, _matched((pubs["first"], first_sub), (pubs["second"], second_sub)),
                       timeout_s=10.0).done
@@ -221,7 +229,7 @@ def test_a_replaced_callback_is_called_from_the_next_round(
     old: list[int] = []
     new: list[tuple[int, int]] = []
     pub = node.create_publisher(Int64, "r", QOS)
-    sub = node.create_subscription(Int64, "r", lambda m: old.append(m.data), QOS)
+    sub = node.create_subscription(Int64, "r", _collect(old), QOS)
     drain.add_node(node)
     assert spin_until(drain, _matched((pub, sub)), timeout_s=10.0).done
     pub.publish(Int64(data=1))
@@ -255,9 +263,9 @@ def test_a_callback_group_that_cannot_execute_is_skipped_until_it_can(
     own = _RefusingGroup()
     got: dict[str, list[int]] = {"x": [], "y": [], "z": []}
     pubs = {name: node.create_publisher(Int64, name, QOS) for name in got}
-    subs = {name: node.create_subscription(
-        Int64, name, lambda m, name=name: got[name].append(m.data), QOS, callback_group=group)
-        for name, group in (("x", exclusive), ("y", own), ("z", own))}
+    subs = {name: node.create_subscription(Int64, name, _collect(got[name]), QOS,
+                                           callback_group=group)
+            for name, group in (("x", exclusive), ("y", own), ("z", own))}
     busy = node.create_timer(3600.0, lambda: None, callback_group=exclusive)
     drain.add_node(node)
     assert spin_until(drain, _matched(*((pubs[n], subs[n]) for n in got)),
@@ -292,7 +300,8 @@ def test_coroutine_callbacks_are_served_while_rounds_keep_taking(
         awaited.append(msg.data)
 
     async_pub = node.create_publisher(Int64, "async", QOS)
-    async_sub = node.create_subscription(Int64, "async", on_async, QOS)
+    async_sub = node.create_subscription(Int64, "async", on_async,  # type: ignore[arg-type]
+                                         QOS)
     seen_in_poll: list[tuple[bool, bool]] = []
     node.create_timer(0.01, lambda: seen_in_poll.append(  # its own group: the node's is free
         (drain.can_execute(echo_sub), drain.can_execute(async_sub))),

@@ -69,7 +69,7 @@ class _Drained:
     """What a take round needs of one subscription, derived when the round's list is built
     (the callback's part again whenever the callback is replaced)."""
 
-    __slots__ = ("can_execute", "callback", "coroutine", "group_key", "handle", "limit",
+    __slots__ = ("callback", "can_execute", "coroutine", "group_key", "handle", "limit",
                  "msg_type", "raw", "subscription", "with_info")
 
     def __init__(self, subscription: Subscription) -> None:
@@ -145,8 +145,11 @@ class DrainingExecutor(SingleThreadedExecutor):
             key = entry.group_key
             if key is None:
                 can_execute = entry.can_execute(sub)
-            elif (can_execute := group_can_execute.get(key)) is None:
-                can_execute = group_can_execute[key] = entry.can_execute(sub)
+            else:
+                known = group_can_execute.get(key)
+                if known is None:
+                    known = group_can_execute[key] = entry.can_execute(sub)
+                can_execute = known
             if not can_execute:
                 continue
             callback, take, msg_type, raw = (entry.callback, entry.handle.take_message,
