@@ -316,3 +316,36 @@ def test_coroutine_callbacks_are_served_while_rounds_keep_taking(
     assert awaited == list(range(5))
     assert seen_in_poll and set(seen_in_poll) == {(False, True)}
     assert drain.can_execute(echo_sub)  # outside a poll the base executor may wait on it
+
+
+def test_a_round_visits_the_nodes_in_the_order_they_were_added(
+        ros_graph: RosTestGraph, drain: Any) -> None:
+    """Not rclpy's set order, which changes with the process: the sweep adds its nodes in the
+    data flow's order, so one round carries messages down the whole chain."""
+    names = [f"n{k}" for k in range(6)]
+    nodes = {name: ros_graph.create_node(name) for name in names}
+    calls: list[str] = []
+
+    def calling(name: str) -> Callable[[Any], None]:
+        return lambda msg: calls.append(name)
+
+    pubs, subs = {}, {}
+    for name, node in nodes.items():
+        pubs[name] = node.create_publisher(Int64, f"t_{name}", QOS)
+        subs[name] = node.create_subscription(Int64, f"t_{name}", calling(name), QOS)
+    order = ["n3", "n0", "n5", "n1", "n4", "n2"]
+    for name in order:
+        drain.add_node(nodes[name])
+    assert spin_until(drain, _matched(*((pubs[n], subs[n]) for n in names)),
+                      timeout_s=10.0).done
+    for name in names:
+        pubs[name].publish(Int64(data=0))
+    drain.spin_once(timeout_sec=1.0)
+    assert calls == order
+    drain.remove_node(nodes["n3"])
+    drain.add_node(nodes["n3"])  # added again: now the last
+    calls.clear()
+    for name in names:
+        pubs[name].publish(Int64(data=1))
+    drain.spin_once(timeout_sec=1.0)
+    assert calls == [*order[1:], "n3"]

@@ -2,7 +2,8 @@
 
 rclpy's SingleThreadedExecutor rebuilds its wait set from every entity of every node each time
 it waits — in a composed rig graph 19 subscriptions, 32 services (the parameter services and
-``~/reset``), 84 QoS-event waitables, timers and guard conditions, all in Python — and it
+``~/reset``), timers and guard conditions (and, in a public graph, 84 QoS-event waitables:
+mbc_plant.rig_node), all in Python — and it
 dispatches one callback per wait through a Task, triggering its guard condition twice per
 callback, so the next wait returns at once and rebuilds again. The EventsExecutor, written in
 C++, has no wait set, but it wakes once per message, also for the messages a queued run has
@@ -12,7 +13,9 @@ In the rig's simulated lock-step every message is published from a callback of t
 thread and Fast DDS delivers it into the subscribers' queues before ``publish`` returns, so
 after a callback the work to do is simply what is queued. :class:`DrainingExecutor`
 therefore, on each ``spin_once``, first runs a *take round*: for every subscription of its
-nodes, in node order, it takes messages in a loop (``take_message`` until the queue is
+nodes, in the order the nodes were added (not rclpy's set order, which changes with the
+process: the sweep adds server, plant, G-Link and analyzer in the data flow's order, so one
+round carries a run of ticks down the whole chain), it takes messages in a loop (``take_message`` until the queue is
 empty, at most the subscription's history depth per round, so a callback that feeds its
 own topic cannot hold the round) and calls the subscription's callback with each, as
 rclpy's executors do (raw bytes for a raw subscription, with the MessageInfo when the
@@ -21,7 +24,9 @@ takes nothing does it wait, through the SingleThreadedExecutor's own machinery, 
 wait set: timers, services (``ros2 param`` on every node), guard conditions, waitables, tasks
 and subscriptions, with the caller's timeout. While rounds keep finding messages, a
 non-blocking pass over that wait set still runs at least every :data:`POLL_S`, so timers and
-service requests are served during a long trial too.
+service requests are served during a long trial too; that pass leaves out the subscriptions
+the rounds take from (``can_execute`` is False for them while it gathers), since the next
+round takes their messages anyway.
 
 Each message is still taken and handed to its callback on its own, per topic in arrival
 order; only the interleaving of different topics differs from the other executors, and the
@@ -35,7 +40,8 @@ is derived once and kept until the executor's nodes or their subscriptions chang
 ``add_node`` / ``remove_node`` here, and rclpy wakes a node's executor (``wake``) whenever
 an entity of the node is created or destroyed. A callback replaced through its property is
 seen at the next round. A subscription destroyed by a callback of the round is skipped
-(InvalidHandle) as before the cache.
+(InvalidHandle) as before the cache. rclpy's own callback groups answer ``can_execute`` for
+the whole group, so each is asked once per round; any other group per subscription.
 """
 
 from __future__ import annotations
@@ -97,6 +103,7 @@ class DrainingExecutor(SingleThreadedExecutor):
     def __init__(self, *, context: Context | None = None) -> None:
         super().__init__(context=context)
         self._last_poll = time.monotonic()
+        self._added: list[Node] = []
         self._drained: list[_Drained] = []
         self._drained_by_id: dict[int, _Drained] = {}
         self._drained_stale = True
@@ -104,11 +111,15 @@ class DrainingExecutor(SingleThreadedExecutor):
 
     def add_node(self, node: Node) -> bool:
         added = super().add_node(node)
+        if added:
+            self._added.append(node)
         self._drained_stale = True
         return added
 
     def remove_node(self, node: Node) -> None:
         super().remove_node(node)
+        if node in self._added:
+            self._added.remove(node)
         self._drained_stale = True
 
     def wake(self) -> None:
@@ -119,7 +130,8 @@ class DrainingExecutor(SingleThreadedExecutor):
     def _drained_subscriptions(self) -> list[_Drained]:
         if self._drained_stale:
             self._drained_stale = False  # before reading: a change meanwhile marks it again
-            self._drained = [_Drained(sub) for node in self.get_nodes()
+            nodes = set(self.get_nodes())  # empty after shutdown
+            self._drained = [_Drained(sub) for node in self._added if node in nodes
                              for sub in node.subscriptions]
             self._drained_by_id = {id(entry.subscription): entry for entry in self._drained}
         return self._drained
