@@ -15,11 +15,11 @@ after a callback the work to do is simply what is queued. :class:`DrainingExecut
 therefore, on each ``spin_once``, first runs a *take round*: for every subscription of its
 nodes, in the order the nodes were added (not rclpy's set order, which changes with the
 process: the sweep adds server, plant, G-Link and analyzer in the data flow's order, so one
-round carries a run of ticks down the whole chain), it takes messages in a loop (``take_message`` until the queue is
-empty, at most the subscription's history depth per round, so a callback that feeds its
-own topic cannot hold the round) and calls the subscription's callback with each, as
-rclpy's executors do (raw bytes for a raw subscription, with the MessageInfo when the
-callback asks for it). Only when a round
+round carries a run of ticks down the whole chain), it takes messages in a loop
+(``take_message`` until the queue is empty, at most the subscription's history depth per
+round, so a callback that feeds its own topic cannot hold the round) and calls the
+subscription's callback with each, as rclpy's executors do (raw bytes for a raw
+subscription, with the MessageInfo when the callback asks for it). Only when a round
 takes nothing does it wait, through the SingleThreadedExecutor's own machinery, on the whole
 wait set: timers, services (``ros2 param`` on every node), guard conditions, waitables, tasks
 and subscriptions, with the caller's timeout. While rounds keep finding messages, a
