@@ -30,6 +30,9 @@ Two variants, each on a context and nodes of its own, run one after the other:
 - `typed`: the server, plant and glink publish and take Python message objects, one message
   per callback: what a plain rclpy chain with message objects costs.
 
+The nodes are mbc_plant.rig_node.PrivateGraphNode, as the rig's: in the private context
+(the default) their endpoints have no default QoS-event handlers either.
+
 Progress reports (one per M ticks) are DiagnosticStatus objects in both. Left out, as
 once-per-trial messages: the descriptor, ready reports, the plant status and the result.
 
@@ -52,7 +55,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from rclpy.context import Context
-from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, TimeReference
@@ -67,6 +69,7 @@ from mbc_plant.rig_cdr_encoders import (
     speed_command_encoder,
     time_reference_encoder,
 )
+from mbc_plant.rig_node import PrivateGraphNode
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import NS_PER_S, split_ns, tick_ns_table
 from mbc_plant.spin import spin_until
@@ -145,7 +148,9 @@ class _Chain:
                  progress_every: int) -> None:
         self.n_ticks, self.window, self.progress_every = n_ticks, window, progress_every
         self.stream, event = rt.stream_qos(), rt.event_qos()
-        self.nodes = [Node(name, context=context) for name in
+        # endpoints made as the rig's nodes make them (no default QoS-event handlers in a
+        # private context): the floor's wait set is the graph's, less its services
+        self.nodes = [PrivateGraphNode(name, context=context) for name in
                       ("bench_server", "bench_plant", "bench_glink", "bench_analyzer")]
         server, _plant, glink, analyzer = self.nodes
         # server: the analyzer's progress releases the next ticks

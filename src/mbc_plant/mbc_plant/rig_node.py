@@ -132,7 +132,32 @@ def startup_line(node: Node, role: str, parameters: Mapping[str, object]) -> str
             + ", ".join(f"{name}={value!r}" for name, value in values.items()))
 
 
-class ShutdownSafeNode(Node):
+class PrivateGraphNode(Node):
+    """A Node whose publishers and subscriptions in a private graph
+    (mbc_plant.private_graph.is_private of the node's context) get no QoS-event handlers
+    unless the caller passes ``event_callbacks``.
+
+    rclpy's defaults (an incompatible-QoS and an incompatible-type warning per endpoint)
+    would be two waitables per endpoint in every pass over the executor's wait set, and there
+    no endpoint but the process's own can ever match (docs/ARCHITECTURE.md "Performance";
+    tests/graph/test_graph_protocol.py checks that the rig's own endpoints are compatible).
+    Public graphs keep them. The rig's nodes (:class:`ShutdownSafeNode`) and the transport
+    floor's (benchmarks.floor) are made this way alike."""
+
+    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any,
+                         **kwargs: Any) -> Any:
+        if kwargs.get("event_callbacks") is None and is_private(self.context):
+            kwargs["event_callbacks"] = PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                            qos_profile: Any, **kwargs: Any) -> Any:
+        if kwargs.get("event_callbacks") is None and is_private(self.context):
+            kwargs["event_callbacks"] = SubscriptionEventCallbacks(use_default_callbacks=False)
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+
+class ShutdownSafeNode(PrivateGraphNode):
     """A Node whose callbacks end quietly when the context shut down under them.
 
     Ctrl-C or SIGTERM makes rclpy's signal handler shut the context down from another thread,
@@ -144,13 +169,7 @@ class ShutdownSafeNode(Node):
     result (the trial in progress is not one anyway); any other exception propagates as
     before.
 
-    In a private graph (mbc_plant.private_graph.is_private of the node's context) its
-    publishers and subscriptions get no QoS-event handlers unless the caller passes
-    ``event_callbacks``: rclpy's defaults (an incompatible-QoS and an incompatible-type
-    warning per endpoint) would be two waitables per endpoint in every pass over the
-    executor's wait set, and there no endpoint but the process's own can ever match
-    (docs/ARCHITECTURE.md "Performance"; tests/mbc_plant/test_rig_qos.py checks that the
-    rig's own endpoints are compatible). Public graphs keep them.
+    Its endpoints follow :class:`PrivateGraphNode`.
     """
 
     def _quiet_after_shutdown(self, callback: Callable[..., Any]) -> Callable[..., Any]:
@@ -175,16 +194,8 @@ class ShutdownSafeNode(Node):
 
         return guarded
 
-    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any,
-                         **kwargs: Any) -> Any:
-        if kwargs.get("event_callbacks") is None and is_private(self.context):
-            kwargs["event_callbacks"] = PublisherEventCallbacks(use_default_callbacks=False)
-        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
-
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
                             qos_profile: Any, **kwargs: Any) -> Any:
-        if kwargs.get("event_callbacks") is None and is_private(self.context):
-            kwargs["event_callbacks"] = SubscriptionEventCallbacks(use_default_callbacks=False)
         return super().create_subscription(msg_type, topic,
                                            self._quiet_after_shutdown(callback), qos_profile,
                                            **kwargs)
