@@ -14,9 +14,12 @@ QUICK_GRAPH_TRIALS trials: min / median / max µs per tick, so a target is judge
 median; with --quick the graph figure is the first of them); graph_executors (the first
 EXECUTOR_TRIALS trials through the same graph on each executor: DrainingExecutor,
 EventsExecutor, SingleThreadedExecutor); the transport floor on each executor
-(benchmarks.floor) and the real-time timer error on each (benchmarks.realtime). The graph's
-ratio to the lowest raw floor of rclpy's own two executors (issue 16) is printed beside the
-others. Printed as figures and ratios; written to benchmarks/results/<UTC timestamp>.json
+(benchmarks.floor), FLOOR_REPETITIONS times each: ``floor`` holds the run with the median raw
+figure, floor_spread the min / median / max (the SingleThreadedExecutor's floor alone moved
+between 63 and 107 µs per tick in six runs of one quiet hour, so a ratio to one run of it
+says little); and the real-time timer error on each (benchmarks.realtime). The graph's
+ratio to the lowest (median) raw floor of rclpy's own two executors (issue 16) is printed
+beside the others. Printed as figures and ratios; written to benchmarks/results/<UTC timestamp>.json
 and benchmarks/results/latest.json.
 """
 
@@ -49,9 +52,11 @@ JOBS = 2
 JOBS_REPETITIONS = 3
 """graph_jobs: runs of the jobs=2 figure; the wall-time targets are judged on their median
 (issue 16: one run's spread on this machine is several seconds)."""
+FLOOR_REPETITIONS = 3
+"""floor: runs on each executor; the ratios use the run with the median raw figure."""
 TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_spread", "graph_jobs",
             "graph_jobs_spread", "analyze", "identify", "bag_writer", "graph_executors", "floor",
-            "realtime", "ratios", "targets")
+            "floor_spread", "realtime", "ratios", "targets")
 
 
 def _module(name: str, *args: str, timeout_s: float) -> dict[str, Any]:
@@ -67,6 +72,14 @@ def _module(name: str, *args: str, timeout_s: float) -> dict[str, Any]:
 
 def _ratio(a: float | None, b: float | None) -> float | None:
     return None if a is None or b is None or b == 0 else a / b
+
+
+def median_run(runs: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    """The run whose ``key`` is the median of the runs' (the lower middle one of an even
+    count): a whole run, so its other figures stay those of one run."""
+    if not runs:
+        raise BenchmarkError("the median run of no runs")
+    return sorted(runs, key=lambda run: run[key])[(len(runs) - 1) // 2]
 
 
 def spread(values: list[float]) -> dict[str, float]:
@@ -101,6 +114,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
                     "spread_repetitions": args.spread_repetitions,
                     "jobs_repetitions": args.jobs_repetitions,
                     "batch_trials": args.batch_trials or "all", "floor_ticks": args.floor_ticks,
+                    "floor_repetitions": args.floor_repetitions,
                     "rt_seconds": args.rt_seconds,
                     "bag_writer_repetitions": args.bag_writer_repetitions,
                     "bag_writer_messages": args.bag_writer_messages or "all"},
@@ -153,12 +167,20 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         print(f"graph executors ({kind}) ...", file=sys.stderr, flush=True)
         out["graph_executors"][kind] = _module("graph", "--trials", str(executor_trials),
                                                "--executor", kind, *d, timeout_s=3600)
-    out["floor"] = {}
+    out["floor"], out["floor_spread"] = {}, {}
     out["realtime"] = {}
     for kind in EXECUTOR_KINDS:
-        print(f"floor ({kind}) ...", file=sys.stderr, flush=True)
-        out["floor"][kind] = _module("floor", "--ticks", str(args.floor_ticks),
-                                     "--executor", kind, *d, timeout_s=600)
+        floor_runs = []
+        for k in range(args.floor_repetitions):
+            print(f"floor ({kind}, {k + 1} of {args.floor_repetitions}) ...", file=sys.stderr,
+                  flush=True)
+            floor_runs.append(_module("floor", "--ticks", str(args.floor_ticks),
+                                      "--executor", kind, *d, timeout_s=600))
+        out["floor"][kind] = median_run(floor_runs, "us_per_tick")
+        out["floor_spread"][kind] = {
+            "repetitions": len(floor_runs),
+            "us_per_tick": spread([run["us_per_tick"] for run in floor_runs]),
+            "cpu_us_per_tick": spread([run["cpu_us_per_tick"] for run in floor_runs])}
         print(f"realtime ({kind}) ...", file=sys.stderr, flush=True)
         out["realtime"][kind] = _module("realtime", "--seconds", str(args.rt_seconds),
                                         "--executor", kind, *d, timeout_s=600 + args.rt_seconds)
@@ -306,8 +328,11 @@ def render(res: dict[str, Any]) -> str:
                      f"({e['ok_trials']} ok), jobs 1: wall {e['wall_s']:.1f} s, "
                      f"{e['us_per_tick'] or nan:.1f} µs per tick")
     for kind in EXECUTOR_KINDS:
-        lines.append(f"floor   {kind:6s} {f[kind]['ticks']} ticks: raw (the graph's I/O) "
-                     f"{f[kind]['us_per_tick']:.1f} µs per tick (CPU "
+        fs = res["floor_spread"][kind]
+        lines.append(f"floor   {kind:6s} {f[kind]['ticks']} ticks × {fs['repetitions']}: raw "
+                     f"(the graph's I/O) min {fs['us_per_tick']['min']:.1f} / median "
+                     f"{f[kind]['us_per_tick']:.1f} / max {fs['us_per_tick']['max']:.1f} µs "
+                     f"per tick (the median run: CPU "
                      f"{f[kind]['cpu_us_per_tick']:.1f}), typed messages "
                      f"{f[kind]['typed_us_per_tick']:.1f} µs (typed/raw "
                      f"{f[kind]['typed_over_raw']:.2f}×)")
@@ -359,6 +384,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="graph_jobs: repetitions of the jobs=2 figure (default "
                         f"{JOBS_REPETITIONS}; its targets are judged on the median wall time)")
     parser.add_argument("--floor-ticks", type=int, default=20_000)
+    parser.add_argument("--floor-repetitions", type=int, default=FLOOR_REPETITIONS,
+                        help="floor: runs on each executor (default "
+                        f"{FLOOR_REPETITIONS}; the ratios use the median run)")
     parser.add_argument("--rt-seconds", type=float, default=10.0)
     parser.add_argument("--bag-writer-repetitions", type=int, default=REPETITIONS,
                         help=f"bag_writer: repetitions of each way (default {REPETITIONS})")
@@ -366,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="bag_writer: the bag's first N messages only (0: all)")
     parser.add_argument("--output-dir", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)
-    for option in ("spread_repetitions", "jobs_repetitions"):
+    for option in ("spread_repetitions", "jobs_repetitions", "floor_repetitions"):
         if getattr(args, option) < 1:
             parser.error(f"--{option.replace('_', '-')} {getattr(args, option)}: need at "
                          "least 1")

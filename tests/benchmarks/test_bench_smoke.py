@@ -12,11 +12,18 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.run import TOP_KEYS
+from benchmarks.run import TOP_KEYS, median_run
 
 ROOT = Path(__file__).resolve().parents[2]
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_median_run_is_a_whole_run_at_the_median() -> None:
+    runs = [{"us": 3.0, "cpu": 30.0}, {"us": 1.0, "cpu": 10.0}, {"us": 2.0, "cpu": 20.0}]
+    assert median_run(runs, "us") == {"us": 2.0, "cpu": 20.0}
+    assert median_run(runs[:2], "us") == {"us": 1.0, "cpu": 10.0}  # the lower middle one
+    assert median_run(runs[:1], "us") is runs[0]
 
 
 def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
@@ -24,7 +31,7 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
         [sys.executable, "-m", "benchmarks.run", "--graph-trials", "1", "--batch-trials", "2",
          "--floor-ticks", "300", "--rt-seconds", "0.3", "--bag-writer-repetitions", "1",
          "--bag-writer-messages", "300", "--spread-repetitions", "2", "--jobs-repetitions", "2",
-         "--output-dir", str(tmp_path)],
+         "--floor-repetitions", "2", "--output-dir", str(tmp_path)],
         cwd=ROOT, capture_output=True, text=True, timeout=240, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     latest = json.loads((tmp_path / "latest.json").read_text())
@@ -42,6 +49,11 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     for kind in ("drain", "events", "single"):
         floor = latest["floor"][kind]
         assert floor["ticks"] == 300 and floor["us_per_tick"] > 0.0
+        # of two runs the floor is the lower middle one: the spread's min
+        floor_spread = latest["floor_spread"][kind]
+        assert floor_spread["repetitions"] == 2
+        assert floor["us_per_tick"] == floor_spread["us_per_tick"]["min"] \
+            <= floor_spread["us_per_tick"]["median"] <= floor_spread["us_per_tick"]["max"]
         # 617 samples per 1000 ticks: sample j needs tick floor(j·1000/617) + 1 ≤ 299.
         assert floor["samples"] == 185
         rt = latest["realtime"][kind]
