@@ -323,30 +323,16 @@ def _decode_diagnostic_status_at_once(data: bytes) -> DiagnosticFields | None:
     what it refuses. A report's 20–40 strings cost ≈ 1 µs each string by string."""
     if data[:2] != _CDR_LE:
         return None
-    unpack = _U32.unpack_from
     pieces: list[bytes] = []  # each string's bytes and its NUL, as its length says
     lengths: list[int] = []  # each string's length without the NUL
     at = (ENCAPSULATION_BYTES + 1 + 3) & ~3  # after the level octet, 4-aligned
     try:
-        for _ in range(3):  # name, message, hardware_id
-            (n,) = unpack(data, at)
-            at += 4
-            pieces.append(data[at:at + n])
-            lengths.append(n - 1)
-            end = at + n
-            at = (end + 3) & ~3
-        (n_values,) = unpack(data, at)
+        at, _ = _cut_strings(data, at, 3, pieces, lengths)  # name, message, hardware_id
+        (n_values,) = _U32.unpack_from(data, at)
         at += 4
-        end = at
         if n_values * 10 > len(data) - at:
             return None
-        for _ in range(2 * n_values):
-            (n,) = unpack(data, at)
-            at += 4
-            pieces.append(data[at:at + n])
-            lengths.append(n - 1)
-            end = at + n
-            at = (end + 3) & ~3
+        at, end = _cut_strings(data, at, 2 * n_values, pieces, lengths)
     except struct.error:  # a length past the data
         return None
     if not 0 <= len(data) - end < 4:
@@ -364,6 +350,24 @@ def _decode_diagnostic_status_at_once(data: bytes) -> DiagnosticFields | None:
     return DiagnosticFields(level=data[ENCAPSULATION_BYTES], name=texts[0], message=texts[1],
                             hardware_id=texts[2],
                             values=tuple(zip(texts[3:-1:2], texts[4:-1:2], strict=True)))
+
+
+def _cut_strings(data: bytes, at: int, count: int, pieces: list[bytes],
+                 lengths: list[int]) -> tuple[int, int]:
+    """Cut ``count`` CDR strings from ``at`` by their lengths alone, appending each one's
+    bytes (with its NUL, as its length says) to ``pieces`` and its length without the NUL to
+    ``lengths``: (the 4-aligned offset after them, the end of the last, or ``at`` for none).
+    struct.error for a length past the data."""
+    unpack = _U32.unpack_from
+    end = at
+    for _ in range(count):
+        (n,) = unpack(data, at)
+        at += 4
+        pieces.append(data[at:at + n])
+        lengths.append(n - 1)
+        end = at + n
+        at = (end + 3) & ~3
+    return at, end
 
 
 def _decode_diagnostic_status_strictly(data: bytes) -> DiagnosticFields:
