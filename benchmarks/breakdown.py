@@ -2,11 +2,13 @@
 publishing, by wrapping them (docs/ARCHITECTURE.md "Performance").
 
 Runs the first N trials of the default design through ``run_graph_sweep`` (jobs=1) with every
-subscription callback of the graph's nodes and ``Publisher.publish`` timed. A callback's time
-excludes the publishes it makes; publishing includes Fast DDS's delivery into the subscribers'
-queues; what is left of the wall time is the executor's own work (waking, dispatching, taking
-for the events whose message a queued run already took) and the sweep's between trials. The
-wrappers add ≈ 0.3 µs per call, so the total runs a little slower than ``benchmarks.graph``.
+subscription callback of the graph's nodes and every publish timed (``Publisher.publish`` and
+the raw publishes of mbc_plant.ros_publish.raw_publishers, in every module that uses it). A
+callback's time excludes the publishes it makes; publishing includes Fast DDS's delivery into
+the subscribers' queues; what is left of the wall time is the executor's own work (waking,
+dispatching, taking for the events whose message a queued run already took) and the sweep's
+between trials. The wrappers add ≈ 0.3 µs per call, so the total runs a little slower than
+``benchmarks.graph``.
 
     .venv/bin/python -m benchmarks.breakdown --trials 12
 """
@@ -15,9 +17,12 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import json
+import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +30,7 @@ import rclpy.publisher
 
 from benchmarks._common import EXECUTOR_KINDS
 from benchmarks.batch import subset_request
+from mbc_plant import ros_publish
 from mbc_profiles.sweep import runner
 from mbc_profiles.sweep.executors import EXECUTOR_DEFAULT
 from mbc_profiles.sweep.graph import run_graph_sweep
@@ -45,6 +51,18 @@ def run(*, trials: int, executor: str = EXECUTOR_DEFAULT,
         original_publish(self, msg)
         publish_s[0] += clock() - start
 
+    def timed_publish(raw: ros_publish.RawPublish) -> ros_publish.RawPublish:
+        def publish(data: bytes) -> None:
+            start = clock()
+            raw(data)
+            publish_s[0] += clock() - start
+        return publish
+
+    @contextlib.contextmanager
+    def timed_raw_publishers(*publishers: Any) -> Iterator[tuple[ros_publish.RawPublish, ...]]:
+        with original_raw_publishers(*publishers) as raws:
+            yield tuple(timed_publish(raw) for raw in raws)
+
     def init(self: runner.GraphRunner, *args: Any, **kwargs: Any) -> None:
         original_init(self, *args, **kwargs)
         for node in self._nodes:
@@ -62,8 +80,13 @@ def run(*, trials: int, executor: str = EXECUTOR_DEFAULT,
                 calls[key] += 1
         return timed
 
+    original_raw_publishers = ros_publish.raw_publishers
+    users = [module for module in list(sys.modules.values())
+             if getattr(module, "raw_publishers", None) is original_raw_publishers]
     rclpy.publisher.Publisher.publish = publish  # type: ignore[method-assign]
     runner.GraphRunner.__init__ = init  # type: ignore[method-assign]
+    for module in users:
+        module.raw_publishers = timed_raw_publishers  # type: ignore[attr-defined]
     try:
         with tempfile.TemporaryDirectory(prefix="mbc-bench-breakdown-") as out:
             start = clock()
@@ -75,6 +98,8 @@ def run(*, trials: int, executor: str = EXECUTOR_DEFAULT,
     finally:
         rclpy.publisher.Publisher.publish = original_publish  # type: ignore[method-assign]
         runner.GraphRunner.__init__ = original_init  # type: ignore[method-assign]
+        for module in users:
+            module.raw_publishers = original_raw_publishers  # type: ignore[attr-defined]
     ticks = int(summary.extra.get("ticks_run") or 0)
 
     def per_tick(seconds: float) -> float:

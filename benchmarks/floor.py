@@ -15,18 +15,20 @@ the graph (docs/ARCHITECTURE.md), no physics and no recording. Four nodes, one e
   messages are all in (every tick topic through R, the progress of R and every sample it
   completes), advances: every M ticks and at the last tick, as the graph's analyzer does.
 
-Two variants, each on a context and nodes of its own, run one after the other:
+Three variants, each on a context and nodes of its own, run one after the other:
 
 - `raw` (the figure, us_per_tick: what the graph's nodes do): the per-tick streams are
-  published as CDR bytes (``Publisher.publish(bytes)``) made by mbc_plant.rig_cdr_encoders
-  and taken raw; the plant and the glink take every message already queued on their tick
-  subscription in one callback (mbc_plant.ros_take.take_queued) and publish each tick's
-  messages, samples and progress in the order tick-by-tick processing would; the analyzer
-  takes the messages queued on each topic in one callback too, as mbc_daq.analyzer_node does.
-  The bytes of the
-  whole trial, every tick and sample with its own correct stamp, are encoded before timing
-  starts: the timed loop encodes and decodes nothing (making the bytes is the graph's work,
-  not transport).
+  published as CDR bytes made by mbc_plant.rig_cdr_encoders, each message on its own, a
+  callback's run of them through the publishers' handles (mbc_plant.ros_publish.
+  raw_publishers), and taken raw; the plant and the glink take every message already queued
+  on their tick subscription in one callback (mbc_plant.ros_take.take_queued) and publish
+  each tick's messages, samples and progress in the order tick-by-tick processing would; the
+  analyzer takes the messages queued on each topic in one callback too, as
+  mbc_daq.analyzer_node does. The bytes of the whole trial, every tick and sample with its
+  own correct stamp, are encoded before timing starts: the timed loop encodes and decodes
+  nothing (making the bytes is the graph's work, not transport).
+- `publish`: `raw` with every message through rclpy's ``Publisher.publish(bytes)``
+  (publish_us_per_tick, publish_over_raw): what the handles save.
 - `typed`: the server, plant and glink publish and take Python message objects, one message
   per callback: what a plain rclpy chain with message objects costs.
 
@@ -46,6 +48,7 @@ dropped messages would be a wrong floor.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 from collections.abc import Sequence
@@ -70,6 +73,7 @@ from mbc_plant.rig_cdr_encoders import (
     time_reference_encoder,
 )
 from mbc_plant.rig_node import PrivateGraphNode
+from mbc_plant.ros_publish import RawPublish, raw_publishers
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import NS_PER_S, split_ns, tick_ns_table
 from mbc_plant.spin import spin_until
@@ -78,8 +82,9 @@ SAMPLE_RATE_HZ = 617
 CONTROL_RATE_HZ = 1000
 GRAVITY_MPS2 = 9.80665
 
-VARIANTS = ("raw", "typed")
-"""`raw`: CDR bytes and drained takes, as the graph's nodes; `typed`: message objects."""
+VARIANTS = ("raw", "publish", "typed")
+"""`raw`: CDR bytes, published through the handles and drained takes, as the graph's nodes;
+`publish`: the same through ``Publisher.publish``; `typed`: message objects."""
 
 TICK_TOPICS = (rt.CLOCK, rt.SPEED_COMMAND, rt.REFERENCE, rt.JOINT_STATES, rt.SENSOR_TRUTH)
 SAMPLE_TOPICS = (rt.GLINK_IMU, rt.GLINK_IMU_FILTERED, rt.GLINK_TIME_REFERENCE)
@@ -389,26 +394,32 @@ class _RawChain(_Chain):
         self.plant_tick = self.glink_tick = 0
         self.plant_callbacks = self.glink_callbacks = 0
 
+    def _publishing(self, *publishers: Publisher
+                    ) -> contextlib.AbstractContextManager[tuple[RawPublish, ...]]:
+        """The graph's nodes' way of publishing a run of bytes (mbc_plant.ros_publish)."""
+        return raw_publishers(*publishers)
+
     def pump(self) -> None:
         limit = self._limit()
         b = self.bytes
         clock, command, reference = b.clock, b.command, b.reference
-        publish_clock, publish_command = self.clock_pub.publish, self.command_pub.publish
-        publish_reference = self.reference_pub.publish
-        for k in range(self.next_tick, limit):
-            publish_clock(clock[k])
-            publish_command(command[k])
-            publish_reference(reference[k])
+        with self._publishing(self.clock_pub, self.command_pub, self.reference_pub) as (
+                publish_clock, publish_command, publish_reference):
+            for k in range(self.next_tick, limit):
+                publish_clock(clock[k])
+                publish_command(command[k])
+                publish_reference(reference[k])
         self.next_tick = max(self.next_tick, limit)
 
     def _on_command(self, _data: bytes) -> None:
         k0 = self.plant_tick
         run = 1 + len(take_queued(self.command_sub, limit=max(self.n_ticks - k0 - 1, 0)))
         joint, truth = self.bytes.joint, self.bytes.truth
-        publish_joint, publish_truth = self.joint_pub.publish, self.truth_pub.publish
-        for k in range(k0, k0 + run):
-            publish_joint(joint[k])
-            publish_truth(truth[k])
+        with self._publishing(self.joint_pub, self.truth_pub) as (publish_joint,
+                                                                 publish_truth):
+            for k in range(k0, k0 + run):
+                publish_joint(joint[k])
+                publish_truth(truth[k])
         self.plant_tick = k0 + run
         self.plant_callbacks += 1
 
@@ -417,19 +428,19 @@ class _RawChain(_Chain):
         run = 1 + len(take_queued(self.truth_sub, limit=max(self.n_ticks - k0 - 1, 0)))
         b = self.bytes
         imu, filtered, timeref, through = b.imu, b.filtered, b.time_reference, b.samples_through
-        publish_imu, publish_filtered = self.imu_pub.publish, self.filtered_pub.publish
-        publish_timeref = self.timeref_pub.publish
         every, last = self.progress_every, self.n_ticks - 1
         j = self.samples_sent
-        for k in range(k0, k0 + run):
-            end = through[k]
-            for i in range(j, end):
-                publish_imu(imu[i])
-                publish_filtered(filtered[i])
-                publish_timeref(timeref[i])
-            j = end
-            if (k + 1) % every == 0 or k == last:
-                self._glink_progress(k)
+        with self._publishing(self.imu_pub, self.filtered_pub, self.timeref_pub) as (
+                publish_imu, publish_filtered, publish_timeref):
+            for k in range(k0, k0 + run):
+                end = through[k]
+                for i in range(j, end):
+                    publish_imu(imu[i])
+                    publish_filtered(filtered[i])
+                    publish_timeref(timeref[i])
+                j = end
+                if (k + 1) % every == 0 or k == last:
+                    self._glink_progress(k)
         self.samples_sent = j
         self.glink_tick = k0 + run
         self.glink_callbacks += 1
@@ -439,7 +450,17 @@ class _RawChain(_Chain):
                 "glink_callbacks": self.glink_callbacks}
 
 
-_CHAINS: dict[str, type[_Chain]] = {"raw": _RawChain, "typed": _TypedChain}
+class _PublishChain(_RawChain):
+    """The raw chain publishing each message through ``Publisher.publish(bytes)``: what the
+    graph's own way of publishing (mbc_plant.ros_publish) saves."""
+
+    def _publishing(self, *publishers: Publisher
+                    ) -> contextlib.AbstractContextManager[tuple[RawPublish, ...]]:
+        return contextlib.nullcontext(tuple(publisher.publish for publisher in publishers))
+
+
+_CHAINS: dict[str, type[_Chain]] = {"raw": _RawChain, "publish": _PublishChain,
+                                    "typed": _TypedChain}
 
 
 def _check_options(*, variant: str, n_ticks: int, executor: str, window: int,
@@ -501,13 +522,17 @@ def run(*, variant: str = "raw", n_ticks: int = 20_000, executor: str = "events"
 
 def measure(*, n_ticks: int = 20_000, executor: str = "events",
             domain_id: int | None = None, **options: Any) -> dict[str, Any]:
-    """Both variants, raw then typed, on one domain; the raw one is the figure."""
+    """Every variant, one after the other (VARIANTS' order), on one domain; the raw one is
+    the figure."""
     variants = {v: run(variant=v, n_ticks=n_ticks, executor=executor, domain_id=domain_id,
                        **options) for v in VARIANTS}
-    raw, typed = variants["raw"], variants["typed"]
+    raw, publish, typed = variants["raw"], variants["publish"], variants["typed"]
     return {"executor": executor, "ticks": n_ticks, "variant": "raw",
             "us_per_tick": raw["us_per_tick"], "wall_s": raw["wall_s"],
-            "cpu_us_per_tick": raw["cpu_us_per_tick"], "typed_us_per_tick": typed["us_per_tick"],
+            "cpu_us_per_tick": raw["cpu_us_per_tick"],
+            "publish_us_per_tick": publish["us_per_tick"],
+            "publish_over_raw": publish["us_per_tick"] / raw["us_per_tick"],
+            "typed_us_per_tick": typed["us_per_tick"],
             "typed_cpu_us_per_tick": typed["cpu_us_per_tick"],
             "typed_over_raw": typed["us_per_tick"] / raw["us_per_tick"],
             "samples": raw["samples"], "window": raw["window"],

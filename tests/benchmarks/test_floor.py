@@ -77,7 +77,7 @@ def test_pre_encoded_messages_carry_their_own_stamps_and_values() -> None:
 
 @pytest.mark.ros
 @pytest.mark.parametrize("executor", ["events", "single"])
-def test_both_variants_deliver_every_message(executor: str) -> None:
+def test_every_variant_delivers_every_message(executor: str) -> None:
     # Odd sizes: the last tick is not a multiple of M, windows refill many times.
     n_ticks, window, every = 137, 20, 7
     out = floor.measure(n_ticks=n_ticks, executor=executor,  # private, like the sweep
@@ -94,8 +94,10 @@ def test_both_variants_deliver_every_message(executor: str) -> None:
         # progress tick, always the last one).
         assert 137 // window <= result["analyzer_reports"] <= len(
             floor.progress_ticks(n_ticks, every))
-    raw = out["variants"]["raw"]
-    assert 1 <= raw["plant_callbacks"] <= n_ticks and 1 <= raw["glink_callbacks"] <= n_ticks
+    for variant in ("raw", "publish"):
+        result = out["variants"][variant]
+        assert 1 <= result["plant_callbacks"] <= n_ticks
+        assert 1 <= result["glink_callbacks"] <= n_ticks
 
 
 class _DropsOneReference(floor._RawChain):
@@ -130,6 +132,7 @@ def test_main_prints_one_json_line_with_a_public_domain(ros_domain_id: int,
     assert len(lines) == 1
     out = json.loads(lines[0])
     assert out["executor"] == "events" and out["ticks"] == 60 and out["variant"] == "raw"
-    assert set(out["variants"]) == {"raw", "typed"}
+    assert set(out["variants"]) == {"raw", "publish", "typed"}
     assert out["us_per_tick"] > 0.0 and out["typed_us_per_tick"] > 0.0
+    assert out["publish_us_per_tick"] == out["variants"]["publish"]["us_per_tick"]
     assert out["samples"] == floor.samples_through(59)

@@ -11,6 +11,7 @@ refused run's ticks.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from collections import deque
@@ -85,11 +86,16 @@ class Fed:
         self.faults: list[str] = []
         self._tick = 0
         self._queued: deque[bytes] = deque()
-        for pub, topic in ((node._imu_pub, rt.GLINK_IMU),
-                           (node._filtered_pub, rt.GLINK_IMU_FILTERED),
-                           (node._timeref_pub, rt.GLINK_TIME_REFERENCE),
-                           (node._progress_pub, rt.GLINK_PROGRESS)):
-            monkeypatch.setattr(pub, "publish", self._recorder(topic))
+        samples = {node._imu_pub: self._recorder(rt.GLINK_IMU),
+                   node._filtered_pub: self._recorder(rt.GLINK_IMU_FILTERED),
+                   node._timeref_pub: self._recorder(rt.GLINK_TIME_REFERENCE)}
+
+        @contextlib.contextmanager
+        def raw_publishers(*publishers: Any) -> Iterator[tuple[Any, ...]]:
+            yield tuple(samples[publisher] for publisher in publishers)
+
+        monkeypatch.setattr(glink_node, "raw_publishers", raw_publishers)
+        monkeypatch.setattr(node._progress_pub, "publish", self._recorder(rt.GLINK_PROGRESS))
         monkeypatch.setattr(node._diag_pub, "publish", self._on_diagnostic)
         monkeypatch.setattr(glink_node, "take_queued", self._take_queued)
 

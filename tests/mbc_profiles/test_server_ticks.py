@@ -32,12 +32,25 @@ def _command_of_a_trial(t_r_s: float = 0.5) -> CommandBlock:
 
 
 class _Sent:
-    """A stand-in publisher: keeps what is published."""
+    """A stand-in publisher and its handle (mbc_plant.ros_publish): keeps what is published
+    while the handle is held."""
 
     def __init__(self) -> None:
         self.messages: list[bytes] = []
+        self.held = 0
 
-    def publish(self, message: bytes) -> None:
+    @property
+    def handle(self) -> _Sent:
+        return self
+
+    def __enter__(self) -> None:
+        self.held += 1
+
+    def __exit__(self, *exc: object) -> None:
+        self.held -= 1
+
+    def publish_raw(self, message: bytes) -> None:
+        assert self.held, "published through a handle not held"
         self.messages.append(message)
 
 

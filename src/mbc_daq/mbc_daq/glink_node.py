@@ -65,6 +65,7 @@ from mbc_plant.rig_node import (
 )
 from mbc_plant.rig_reports import GLinkProgress
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
+from mbc_plant.ros_publish import raw_publishers
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import stamps_of_seconds, tick_ns_array, ticks_in_sequence
 from mbc_plant.trial_descriptor import TrialDescriptor
@@ -248,12 +249,12 @@ class GLinkNode(RigNode):
 
     def _publish_samples(self, messages: Sequence[tuple[bytes, bytes, bytes]], start: int,
                          stop: int) -> None:
-        publish_imu, publish_filtered = self._imu_pub.publish, self._filtered_pub.publish
-        publish_timeref = self._timeref_pub.publish
-        for imu, filtered_imu, timeref in messages[start:stop]:
-            publish_imu(imu)  # sample by sample, as before: the subscribers' arrival order
-            publish_filtered(filtered_imu)
-            publish_timeref(timeref)
+        with raw_publishers(self._imu_pub, self._filtered_pub, self._timeref_pub) as (
+                publish_imu, publish_filtered, publish_timeref):
+            for imu, filtered_imu, timeref in messages[start:stop]:
+                publish_imu(imu)  # sample by sample, as before: the subscribers' arrival order
+                publish_filtered(filtered_imu)
+                publish_timeref(timeref)
 
     def _publish_progress(self, tick: int, *, n_samples: int, saturation: Sequence[int],
                           final: bool) -> None:

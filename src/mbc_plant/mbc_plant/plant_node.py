@@ -47,6 +47,7 @@ from mbc_plant.rig_node import (
 )
 from mbc_plant.rig_reports import PlantStatus
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
+from mbc_plant.ros_publish import raw_publishers
 from mbc_plant.ros_take import take_queued
 from mbc_plant.sim_time import StampArrays, tick_ns_array, tick_stamps, ticks_in_sequence
 from mbc_plant.trial_descriptor import TrialDescriptor
@@ -182,10 +183,11 @@ class PlantNode(RigNode):
                                                  out.joint_speed_radps, gear_nm)
         truths = self._truth_encoder.encode_many(sec, nanosec, force[:, 0], force[:, 1],
                                                  force[:, 2], 0.0, 0.0, out.joint_accel_radps2)
-        publish_joint, publish_truth = self._joint_pub.publish, self._truth_pub.publish
-        for joint, truth in zip(joints, truths, strict=True):  # tick by tick, as received
-            publish_joint(joint)
-            publish_truth(truth)
+        with raw_publishers(self._joint_pub, self._truth_pub) as (publish_joint,
+                                                                   publish_truth):
+            for joint, truth in zip(joints, truths, strict=True):  # tick by tick, as received
+                publish_joint(joint)
+                publish_truth(truth)
         self._peak_motor_nm = max(self._peak_motor_nm, float(np.abs(out.motor_torque_nm).max()))
         self._peak_gearbox_nm = max(self._peak_gearbox_nm, float(np.abs(gear_nm).max()))
         self._saturated_ticks += int(np.count_nonzero(out.torque_saturated))

@@ -21,6 +21,7 @@ from rclpy.publisher import Publisher
 
 from mbc_plant import rig_topics as rt
 from mbc_plant.rig_cdr_encoders import clock_encoder, joint_state_encoder, speed_command_encoder
+from mbc_plant.ros_publish import raw_publishers
 from mbc_plant.sim_time import StampArrays
 from mbc_profiles.core.command import CommandBlock
 
@@ -36,9 +37,6 @@ class TickPublisher:
     def __init__(self, *, clock: Publisher, command: Publisher, reference: Publisher) -> None:
         self._publishers = ((clock, rt.CLOCK), (command, rt.SPEED_COMMAND),
                             (reference, rt.REFERENCE))
-        self._publish_clock = clock.publish
-        self._publish_command = command.publish
-        self._publish_reference = reference.publish
         self._clock_encoder = clock_encoder()
         self._command_encoder = speed_command_encoder(frame_id=rt.COMMAND_FRAME)
         self._reference_encoder = joint_state_encoder(
@@ -83,20 +81,20 @@ class TickPublisher:
         if not 0 <= start <= stop <= self.n_ticks:
             raise IndexError(f"ticks {start} … {stop - 1} are not ticks of the loaded trial "
                              f"(0 … {self.n_ticks - 1})")
-        # the hot loop of the whole graph: bound methods held in locals
-        publish_clock, publish_command = self._publish_clock, self._publish_command
-        publish_reference = self._publish_reference
-        while start < stop:
-            offset = start - self._block_start
-            if not 0 <= offset < len(self._block):
-                self._encode(start)
-                offset = 0
-            end = min(stop, self._block_start + len(self._block))
-            for clock, command, reference in self._block[offset:offset + end - start]:
-                publish_clock(clock)  # tick by tick, the three topics in this order
-                publish_command(command)
-                publish_reference(reference)
-            start = end
+        # the hot loop of the whole graph
+        with raw_publishers(*(publisher for publisher, _ in self._publishers)) as (
+                publish_clock, publish_command, publish_reference):
+            while start < stop:
+                offset = start - self._block_start
+                if not 0 <= offset < len(self._block):
+                    self._encode(start)
+                    offset = 0
+                end = min(stop, self._block_start + len(self._block))
+                for clock, command, reference in self._block[offset:offset + end - start]:
+                    publish_clock(clock)  # tick by tick, the three topics in this order
+                    publish_command(command)
+                    publish_reference(reference)
+                start = end
 
     def unmatched(self) -> list[str]:
         """Each tick topic with fewer matched subscriptions than rig_topics says it has."""
