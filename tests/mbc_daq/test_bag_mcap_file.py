@@ -4,8 +4,10 @@ writer writes for the same records, and the reader reads what mcap.reader reads.
 
 from __future__ import annotations
 
+import errno
 import io
 import struct
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -102,65 +104,116 @@ _op = st.one_of(
 )
 
 
-def _assert_same_as_library(ops: list[tuple[Any, ...]], compression: Compression,
-                            chunk_size: int, batch: int = 1) -> None:
-    """Our writer given the messages one by one (batch 1), or consecutive messages in
-    batches of up to ``batch`` (add_messages), writes the library's bytes."""
-    ours, theirs = io.BytesIO(), io.BytesIO()
-    mine = McapFileWriter(ours, profile="ros2", library="test", chunk_size_bytes=chunk_size,
-                          compression=compression)
-    library = _library_writer(theirs, chunk_size=chunk_size, compression=compression)
-    library.start(profile="ros2", library="test")
-    n_schemas = n_channels = 0
-    waiting: list[tuple[int, int, int, int, bytes]] = []
+_Message = tuple[int, int, int, int, bytes]  # channel id, log time, publish time, sequence, data
 
-    def add_waiting() -> None:
-        if waiting:
-            columns = list(zip(*waiting, strict=True))
+
+def _records(ops: list[tuple[Any, ...]], batch: int) -> list[tuple[Any, ...]]:
+    """The ops as records to add: schemas, channels and metadata as they are (the schema of a
+    channel the last one before it), messages on channel 1 + k mod the channels so far (none
+    before the first), consecutive ones in ("messages", [...]) batches of up to ``batch``."""
+    out: list[tuple[Any, ...]] = []
+    n_schemas = n_channels = 0
+    for op in ops:
+        if op[0] == "schema":
+            n_schemas += 1
+            out.append(op)
+        elif op[0] == "channel":
+            n_channels += 1
+            out.append((*op, n_schemas))
+        elif op[0] == "metadata":
+            out.append(op)
+        elif n_channels:
+            _, channel, log_ns, pub_ns, sequence, data = op
+            message: _Message = (1 + channel % n_channels, log_ns, pub_ns, sequence, data)
+            if out and out[-1][0] == "messages" and len(out[-1][1]) < batch:
+                out[-1][1].append(message)
+            else:
+                out.append(("messages", [message]))
+    return out
+
+
+def _ours(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
+          batch: int = 1, *, background: bool = False) -> bytes:
+    """What McapFileWriter writes for the ops, the messages one by one (batch 1) or in
+    batches of up to ``batch`` (add_messages), on the caller's thread or its own."""
+    out = io.BytesIO()
+    mine = McapFileWriter(out, profile="ros2", library="test", chunk_size_bytes=chunk_size,
+                          compression=compression, background=background)
+    n_schemas = n_channels = 0
+    for record in _records(ops, batch):
+        if record[0] == "schema":
+            n_schemas += 1
+            assert mine.add_schema(name=record[1], encoding="ros2msg", data=record[2]) == \
+                n_schemas
+        elif record[0] == "channel":
+            n_channels += 1
+            assert mine.add_channel(topic=record[1], message_encoding="cdr",
+                                    schema_id=record[3], metadata=record[2]) == n_channels
+        elif record[0] == "metadata":
+            mine.add_metadata(record[1], record[2])
+        elif batch == 1:
+            [(channel_id, log_ns, pub_ns, sequence, data)] = record[1]
+            mine.add_message(channel_id, log_ns, pub_ns, sequence, data)
+        else:
+            columns = list(zip(*record[1], strict=True))
             mine.add_messages(np.array(columns[0]), np.array(columns[1], dtype=np.uint64),
                               np.array(columns[2], dtype=np.uint64), np.array(columns[3]),
                               list(columns[4]))
-            waiting.clear()
-
-    for op in ops:
-        if op[0] != "message" or len(waiting) == batch:
-            add_waiting()
-        if op[0] == "schema":
-            n_schemas += 1
-            assert mine.add_schema(name=op[1], encoding="ros2msg", data=op[2]) == \
-                library.register_schema(op[1], "ros2msg", op[2]) == n_schemas
-        elif op[0] == "channel":
-            n_channels += 1
-            assert mine.add_channel(topic=op[1], message_encoding="cdr", schema_id=n_schemas,
-                                    metadata=op[2]) == \
-                library.register_channel(op[1], "cdr", n_schemas, op[2]) == n_channels
-        elif op[0] == "metadata":
-            mine.add_metadata(op[1], op[2])
-            library.add_metadata(op[1], op[2])
-        elif n_channels:
-            _, channel, log_ns, pub_ns, sequence, data = op
-            channel_id = 1 + channel % n_channels
-            if batch == 1:
-                mine.add_message(channel_id, log_ns, pub_ns, sequence, data)
-            else:
-                waiting.append((channel_id, log_ns, pub_ns, sequence, data))
-            library.add_message(channel_id, log_ns, data, pub_ns, sequence)
-    add_waiting()
     mine.finish()
+    return out.getvalue()
+
+
+def _theirs(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int) -> bytes:
+    """What the mcap library's writer writes for the ops."""
+    out = io.BytesIO()
+    library = _library_writer(out, chunk_size=chunk_size, compression=compression)
+    library.start(profile="ros2", library="test")
+    for record in _records(ops, batch=1):
+        if record[0] == "schema":
+            library.register_schema(record[1], "ros2msg", record[2])
+        elif record[0] == "channel":
+            library.register_channel(record[1], "cdr", record[3], record[2])
+        elif record[0] == "metadata":
+            library.add_metadata(record[1], record[2])
+        else:
+            [(channel_id, log_ns, pub_ns, sequence, data)] = record[1]
+            library.add_message(channel_id, log_ns, data, pub_ns, sequence)
     library.finish()  # type: ignore[no-untyped-call,unused-ignore]
-    assert ours.getvalue() == theirs.getvalue()
+    return out.getvalue()
+
+
+def _assert_same_as_library(ops: list[tuple[Any, ...]], compression: Compression,
+                            chunk_size: int, batch: int = 1, *,
+                            background: bool = False) -> None:
+    assert _ours(ops, compression, chunk_size, batch, background=background) == \
+        _theirs(ops, compression, chunk_size)
 
 
 @settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow])
 @given(ops=st.lists(_op, max_size=120), compression=st.sampled_from(["zstd", "lz4", "none"]),
-       chunk_size=st.integers(1, 6000), batch=st.sampled_from([1, 2, 7, 1000]))
+       chunk_size=st.integers(1, 6000), batch=st.sampled_from([1, 2, 7, 1000]),
+       background=st.booleans())
 def test_mcap_file_writer_writes_what_the_mcap_library_writes(
         ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
-        batch: int) -> None:
+        batch: int, background: bool) -> None:
     """Random interleavings of schemas, channels, messages (any log time order, channels
     with and without messages, several chunks, one chunk closing several times within a
-    batch) and metadata records, the messages one by one or in batches."""
-    _assert_same_as_library(ops, compression, chunk_size, batch)
+    batch) and metadata records, the messages one by one or in batches, written on the
+    caller's thread or the writer's own."""
+    _assert_same_as_library(ops, compression, chunk_size, batch, background=background)
+
+
+@settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow])
+@given(ops=st.lists(_op, max_size=200), compression=st.sampled_from(["zstd", "lz4", "none"]),
+       chunk_size=st.integers(1, 3000), batch=st.sampled_from([1, 3, 50, 1000]))
+def test_the_background_writer_writes_what_the_synchronous_writer_writes(
+        ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
+        batch: int) -> None:
+    """Chunks compressed, checksummed and written on the writer's thread (several queued
+    behind each other when the chunks are small), metadata records between them: every
+    offset in the summary and every byte as the caller's thread writes them."""
+    assert _ours(ops, compression, chunk_size, batch, background=True) == \
+        _ours(ops, compression, chunk_size, batch, background=False)
 
 
 @pytest.mark.parametrize("compression", ["zstd", "none"])
@@ -254,3 +307,67 @@ def test_mcap_file_writer_time_range_and_count_cover_open_and_closed_chunks() ->
         writer.add_message(1, log_ns, log_ns, 1, bytes(40))
     assert writer.time_range_ns() == (7, 900) and writer.message_count == 4
 
+
+
+class _FullDisk(io.BytesIO):
+    """A stream that takes ``room`` bytes, then fails as a full disk does."""
+
+    def __init__(self, room: int) -> None:
+        super().__init__()
+        self.room = room
+
+    def write(self, data: Any) -> int:
+        if self.tell() + len(data) > self.room:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super().write(data)
+
+
+def _fill(writer: McapFileWriter, batches: int) -> BaseException | None:
+    """Batches of 20 messages of 100 bytes (a 1 kB chunk closes at each), then finish; the
+    error one of them raised, or None."""
+    try:
+        writer.add_channel(topic="/a", message_encoding="cdr", schema_id=0, metadata={})
+        for k in range(batches):
+            times = np.arange(20 * k, 20 * k + 20, dtype=np.uint64)
+            writer.add_messages(np.ones(20, dtype=np.uint16), times, times,
+                                np.arange(20), [bytes(100)] * 20)
+        writer.finish()
+    except (OSError, ValueError) as err:
+        return err
+    return None
+
+
+@pytest.mark.parametrize("background", [True, False])
+@pytest.mark.parametrize("room", [40, 1500, 9000, 30_000])
+def test_a_failing_write_raises_its_error_by_the_next_add_or_finish(
+        background: bool, room: int) -> None:
+    """A full disk at the first chunk, a later one or the summary: on the writer's thread
+    too the OSError itself reaches the caller (by finish at the latest), every add after it
+    raises it again, and close() then stops the thread without raising."""
+    before = threading.active_count()
+    stream = _FullDisk(room)
+    writer = McapFileWriter(stream, profile="", library="", chunk_size_bytes=1024,
+                            compression="none", background=background)
+    error = _fill(writer, batches=20)
+    assert isinstance(error, OSError) and error.errno == errno.ENOSPC
+    assert len(stream.getvalue()) <= room
+    times = np.zeros(1, dtype=np.uint64)
+    with pytest.raises(OSError) as again:
+        writer.add_messages(np.ones(1), times, times, np.ones(1), [b"x"])
+    assert again.value is error
+    assert writer.settle() is error
+    writer.close()
+    assert threading.active_count() == before
+
+
+def test_a_closed_stream_raises_the_same_error_on_the_writers_thread() -> None:
+    errors = []
+    for background in (True, False):
+        stream = io.BytesIO()
+        writer = McapFileWriter(stream, profile="", library="", chunk_size_bytes=1024,
+                                compression="zstd", background=background)
+        stream.close()
+        errors.append(_fill(writer, batches=3))
+        writer.close()
+    assert all(isinstance(e, ValueError) for e in errors)
+    assert len({str(e) for e in errors}) == 1

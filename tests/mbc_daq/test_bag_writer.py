@@ -6,7 +6,10 @@ implementation), mcap + mcap_ros2 (their own MCAP parser and ros2msg schema pars
 
 from __future__ import annotations
 
+import errno
+import io
 import itertools
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +40,7 @@ from mbc_daq.bag import (
     bag_is_complete,
     iter_bag_messages,
 )
+from mbc_daq.bag import writer as bag_writer
 from tests.mbc_daq._bags import (
     CLOCK,
     F64_ARRAY,
@@ -286,3 +290,99 @@ def test_uncompressed_bag_reads_in_rosbags(tmp_path: Path) -> None:
                            for c, _, raw in reader.messages()]
     assert [list(m.data) for m in msgs] == [[3.0, 4.0]] * 10
 
+
+
+class _FullDisk(io.BufferedWriter):
+    """A bag file on a disk that takes ``room`` more bytes, then fails."""
+
+    room = 0
+
+    def write(self, data: Any) -> int:
+        if self.tell() + len(data) > self.room:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super().write(data)
+
+
+def _full_disk_open(room: int) -> Any:
+    def opener(path: Path, mode: str) -> _FullDisk:
+        stream = _FullDisk(io.FileIO(path, mode.replace("b", "")))
+        stream.room = room
+        return stream
+    return opener
+
+
+def _record_until_error(bag: Rosbag2McapWriter, n_batches: int
+                        ) -> tuple[str, OSError | None]:
+    """Batches of 50 messages of 200 bytes (several 1 kB chunks each), then close, until a
+    call raises: (which call, its error), or ("closed", None)."""
+    bag.add_topic("/x", F64_ARRAY, qos=QosDescription())
+    for k in range(n_batches):
+        try:
+            bag.write_batch(("/x",), np.zeros(50, dtype=np.intp),
+                            np.arange(50 * k, 50 * k + 50, dtype=np.int64), [bytes(200)] * 50)
+        except OSError as err:
+            return "write_batch", err
+    try:
+        bag.close()
+    except OSError as err:
+        return "close", err
+    return "closed", None
+
+
+@pytest.mark.parametrize("background", [True, False])
+@pytest.mark.parametrize("short_by", [0.99, 0.5, 10])
+def test_a_full_disk_surfaces_as_the_oserror_of_write_batch_or_close(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, background: bool,
+        short_by: float) -> None:
+    """The recorder turns what write_batch raises into the trial's fault (an OSError:
+    "OSError: No space left on device"); with the chunks written on the bag's thread it is
+    still that OSError, from a later write_batch or from close, and abort() afterwards
+    raises nothing and leaves no metadata.yaml (close already did, if close raised).
+    ``short_by``: the disk lacks that share of the file (the first chunks fail) or that
+    many bytes (only the footer fails)."""
+    whole = Rosbag2McapWriter(tmp_path / "whole", chunk_size_bytes=1024, compression="none")
+    assert _record_until_error(whole, n_batches=10) == ("closed", None)
+    size = whole.mcap_path.stat().st_size
+    before = threading.active_count()
+    monkeypatch.setattr(bag_writer, "open", _full_disk_open(
+        size - int(short_by if short_by > 1 else short_by * size)), raising=False)
+    bag = Rosbag2McapWriter(tmp_path / "full", chunk_size_bytes=1024, compression="none",
+                            background=background)
+    where, error = _record_until_error(bag, n_batches=10)
+    assert isinstance(error, OSError) and error.errno == errno.ENOSPC
+    assert where == ("close" if short_by == 10 else "write_batch")
+    bag.abort()
+    assert not bag.is_open and not (tmp_path / "full" / "metadata.yaml").exists()
+    assert not bag_is_complete(tmp_path / "full")
+    with pytest.raises(BagClosedError):
+        bag.write("/x", b"", 0)
+    assert threading.active_count() == before
+
+
+def test_opening_closing_and_aborting_many_bags_leaves_no_thread(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    before = threading.active_count()
+    data = serialize_message(Float64MultiArray(data=[1.0] * 100))
+    for k in range(30):
+        with Rosbag2McapWriter(tmp_path / f"closed{k}", chunk_size_bytes=1024,
+                               background=True) as bag:
+            bag.add_topic("/x", F64_ARRAY, qos=QosDescription())
+            for t in range(k):
+                bag.write("/x", data, t)
+        aborted = Rosbag2McapWriter(tmp_path / f"aborted{k}", chunk_size_bytes=1024,
+                                    background=True)
+        aborted.add_topic("/x", F64_ARRAY, qos=QosDescription())
+        aborted.write_batch(("/x",), np.zeros(k, dtype=np.intp), np.arange(k),
+                            [data] * k)
+        aborted.abort()
+        assert [m.log_time_ns for m in iter_bag_messages(tmp_path / f"aborted{k}",
+                                                        require_complete=False)] == \
+            list(range(k))
+    with monkeypatch.context() as patched:
+        patched.setattr(bag_writer, "open", _full_disk_open(3000), raising=False)
+        for k in range(10):
+            full = Rosbag2McapWriter(tmp_path / f"full{k}", chunk_size_bytes=1024,
+                                     compression="none", background=True)
+            _record_until_error(full, n_batches=20)
+            full.abort()
+    assert threading.active_count() == before

@@ -11,5 +11,6 @@ analyzer:
     match_timeout_s: 10.0
     compression: zstd     # zstd | lz4 | none (rosbag2's own default is none)
     fsync: true           # fsync each bag before its metadata.yaml is written
+    write_thread: auto    # auto | on | off: each bag's chunks zstd'd and written on its own thread
     overwrite: false      # true: replace an existing bag in a trial's bag_dir
     heartbeat_s: 0.5      # progress heartbeat period (diagnosis of stalls only)

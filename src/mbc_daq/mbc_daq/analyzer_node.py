@@ -41,7 +41,7 @@ from rclpy.clock import Clock, ClockType
 from mbc_daq.analyzer_result import LiveReductions, live_residual, trial_result
 from mbc_daq.bag import MessageDefinitionSource, Rosbag2McapWriter
 from mbc_daq.bag.qos import qos_description
-from mbc_daq.bag.writer import COMPRESSIONS
+from mbc_daq.bag.writer import COMPRESSIONS, WRITE_THREAD_CHOICES, uses_write_thread
 from mbc_daq.core.recorder import ProgressMark, RecordingError, StreamLayout, TrialRecorder
 from mbc_daq.offline.descriptor import live_custom_data
 from mbc_plant import rig_topics as rt
@@ -111,6 +111,11 @@ COMPRESSION = ParamSpec(
 FSYNC = ParamSpec(
     name="fsync", default=True, read_only=True,
     description="fsync each bag before writing its metadata.yaml (crash safety).")
+WRITE_THREAD = ParamSpec(
+    name="write_thread", default="auto", choices=WRITE_THREAD_CHOICES, read_only=True,
+    description="Compress and write each bag's closed chunks on a thread of the bag's own "
+                "(the same bytes): on, off, or auto = on when the process may use more "
+                "than one core.")
 OVERWRITE = ParamSpec(
     name="overwrite", default=False, read_only=True,
     description="Replace an existing bag in a trial's bag_dir instead of failing.")
@@ -122,7 +127,8 @@ HEARTBEAT_S = ParamSpec(
 
 EXECUTABLE = Executable(
     package="mbc_daq", name="analyzer", node_name=rt.ANALYZER, params_file="daq.yaml",
-    parameters=(*RIG_NODE_PARAMETERS, COMPRESSION, FSYNC, OVERWRITE, HEARTBEAT_S),
+    parameters=(*RIG_NODE_PARAMETERS, COMPRESSION, FSYNC, WRITE_THREAD, OVERWRITE,
+                HEARTBEAT_S),
     example=("compression:=lz4", "overwrite:=true"),
     about=f"""The analyzer node alone: records every rig topic of a trial into a rosbag2 bag
     (MCAP storage) in the trial's bag_dir, knows the trial is complete by message counts,
@@ -157,6 +163,8 @@ class AnalyzerNode(RigNode):
         self._node_name = self.get_name()  # fixed at construction; rclpy asks rcl every time
         self._compression: str = self.params[COMPRESSION.name]
         self._fsync: bool = self.params[FSYNC.name]
+        self._write_thread: str = self.params[WRITE_THREAD.name]
+        self._background = uses_write_thread(self._write_thread)
         self._overwrite: bool = self.params[OVERWRITE.name]
         self._heartbeat_s = heartbeat_s = float(self.params[HEARTBEAT_S.name])
         self._definitions = MessageDefinitionSource()
@@ -186,7 +194,8 @@ class AnalyzerNode(RigNode):
 
     def startup_parameters(self) -> dict[str, object]:
         return {**super().startup_parameters(), "compression": self._compression,
-                "fsync": self._fsync, "overwrite": self._overwrite,
+                "fsync": self._fsync, "write_thread": f"{self._write_thread} "
+                f"({'on' if self._background else 'off'})", "overwrite": self._overwrite,
                 "heartbeat_s": self._heartbeat_s}
 
     def prepare_trial(self, descriptor: TrialDescriptor, cdr_bytes: bytes) -> None:
@@ -194,7 +203,8 @@ class AnalyzerNode(RigNode):
         self._reductions.check(descriptor)  # a bad reference rule: ready ERROR, not a fault
         writer = Rosbag2McapWriter(
             Path(descriptor.bag_dir), compression=self._compression,  # type: ignore[arg-type]
-            definitions=self._definitions, overwrite=self._overwrite, fsync=self._fsync)
+            definitions=self._definitions, overwrite=self._overwrite, fsync=self._fsync,
+            background=self._background)
         try:
             for name, type_name, offered in self._bag_topics:
                 writer.add_topic(name, type_name, qos=offered)

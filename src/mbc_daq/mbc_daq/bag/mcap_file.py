@@ -39,6 +39,7 @@ third module both depend on, for no reader's benefit.
 
 from __future__ import annotations
 
+import functools
 import mmap
 import os
 import struct
@@ -52,6 +53,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mbc_daq.bag.errors import BagFormatError
+from mbc_daq.core.write_queue import WriteQueue
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -169,12 +171,20 @@ class _ChunkIndex:
 class McapFileWriter:
     """Writes one MCAP file to ``stream`` (positioned at its start): header at construction,
     :meth:`finish` for the summary and footer. Records are numbered from 1 in the order
-    added; ``chunk_size_bytes`` bounds a chunk's uncompressed records as described above."""
+    added; ``chunk_size_bytes`` bounds a chunk's uncompressed records as described above.
+
+    ``background``: a closed chunk's compression, CRC and writes, and every record after it
+    (message indexes, metadata, data end, summary, footer), run in that order on a thread of
+    this writer's (:class:`mbc_daq.core.write_queue.WriteQueue`, at most two closed chunks
+    waiting), which :meth:`finish` and :meth:`close` stop; otherwise on the caller's thread.
+    The same bytes either way. A write that failed on the thread raises its own exception
+    (OSError, or ValueError for a closed stream) from the next add or :meth:`finish`; the
+    records added after it are not written."""
 
     def __init__(self, stream: IO[bytes], *, profile: str, library: str,
-                 chunk_size_bytes: int, compression: Compression) -> None:
-        self._compression_name, self._compress = _compressor(compression)
-        self._stream = stream
+                 chunk_size_bytes: int, compression: Compression,
+                 background: bool = False) -> None:
+        compression_name, compress = _compressor(compression)
         self._chunk_size = chunk_size_bytes
         self._chunk = bytearray()
         self._index: list[tuple[_U16Array, _U64Array, _I64Array]] = []
@@ -185,18 +195,20 @@ class McapFileWriter:
         self._channels: list[bytes] = []
         self._channel_counts: dict[int, int] = {}
         """Messages per channel of the closed chunks, in the order channels first had one."""
-        self._chunk_indexes: list[_ChunkIndex] = []
-        self._metadata_indexes: list[tuple[int, int, str]] = []
         self._start_ns: int | None = None
         self._end_ns = 0
         header = MAGIC + _record(OP_HEADER, _string(profile) + _string(library))
         stream.write(header)
-        self._offset = len(header)
+        self._file = _DataSection(stream, offset=len(header), compression_name=compression_name,
+                                  compress=compress)
+        """Where the records go: touched only by the queue's jobs (see _DataSection)."""
+        self._queue = WriteQueue(threaded=background, name="mcap-writer")
 
     # -- records -------------------------------------------------------------------------------
 
     def add_schema(self, *, name: str, encoding: str, data: bytes) -> int:
         """A schema record (into the open chunk); its id."""
+        self._queue.check()
         schema_id = len(self._schemas) + 1
         record = _record(OP_SCHEMA, _U16.pack(schema_id) + _string(name) + _string(encoding)
                          + _U32.pack(len(data)) + data)
@@ -207,6 +219,7 @@ class McapFileWriter:
     def add_channel(self, *, topic: str, message_encoding: str, schema_id: int,
                     metadata: Mapping[str, str]) -> int:
         """A channel record (into the open chunk); its id."""
+        self._queue.check()
         channel_id = len(self._channels) + 1
         record = _record(OP_CHANNEL, _U16.pack(channel_id) + _U16.pack(schema_id)
                          + _string(topic) + _string(message_encoding) + _map(metadata))
@@ -228,6 +241,7 @@ class McapFileWriter:
         channel ``channel_ids[k]`` (the hot path: one numpy pass per batch), each field an
         integer its record field holds (the caller checks). The same bytes as adding them
         one by one: a chunk closes right after the record that takes it past the size."""
+        self._queue.check()
         n = len(data)
         if n == 0:
             return
@@ -261,41 +275,39 @@ class McapFileWriter:
                 self._close_chunk()
 
     def add_metadata(self, name: str, entries: Mapping[str, str]) -> None:
-        """A metadata record, written at once where the data section stands (the open chunk
+        """A metadata record, written where the data section stands (the open chunk
         follows it), and indexed in the summary."""
         record = _record(OP_METADATA, _string(name) + _map(entries))
-        self._metadata_indexes.append((self._offset, len(record), name))
-        self._write(record)
+        self._queue.submit(functools.partial(self._file.write_metadata, record, name))
 
     def finish(self) -> None:
-        """Close the open chunk, then data end, summary, footer and the closing magic."""
-        self._close_chunk()
-        self._write(_record(OP_DATA_END, _U32.pack(0)))
-        summary_start = self._offset
-        summary = bytearray()
-        groups: list[tuple[int, int, int]] = []
+        """Close the open chunk, then data end, summary, footer and the closing magic;
+        returns when every record is written and the thread is stopped, raising the
+        exception of a write that failed."""
+        try:
+            self._close_chunk()
+            counts = dict(self._channel_counts)
+            self._queue.submit(functools.partial(
+                self._file.write_summary, tuple(self._schemas), tuple(self._channels), counts,
+                0 if self._start_ns is None else self._start_ns, self._end_ns))
+            self._queue.drain()
+        finally:
+            self._queue.close()
 
-        def group(opcode: int, records: list[bytes]) -> None:
-            start = len(summary)
-            for record in records:
-                summary.extend(record)
-            groups.append((opcode, summary_start + start, len(summary) - start))
+    def settle(self) -> BaseException | None:
+        """Wait for the records added so far to be written; the exception of a write that
+        failed (not raised), or None."""
+        try:
+            self._queue.drain()
+        except BaseException as err:  # what the failed job raised: returned, as documented
+            return err
+        return None
 
-        group(OP_SCHEMA, self._schemas)
-        group(OP_CHANNEL, self._channels)
-        group(OP_STATISTICS, [self._statistics()])
-        group(OP_CHUNK_INDEX, [_chunk_index_record(c, self._compression_name)
-                               for c in self._chunk_indexes])
-        group(OP_ATTACHMENT_INDEX, [])
-        group(OP_METADATA_INDEX, [
-            _record(OP_METADATA_INDEX, _U64.pack(offset) + _U64.pack(length) + _string(name))
-            for offset, length, name in self._metadata_indexes])
-        summary_offset_start = summary_start + len(summary)
-        for opcode, start, length in groups:
-            summary += _SUMMARY_OFFSET.pack(OP_SUMMARY_OFFSET, 17, opcode, start, length)
-        footer_head = _FOOTER_HEAD.pack(OP_FOOTER, 20, summary_start, summary_offset_start)
-        crc = zlib.crc32(footer_head, zlib.crc32(summary))
-        self._write(bytes(summary) + footer_head + _U32.pack(crc) + MAGIC)
+    def close(self) -> None:
+        """Stop writing: wait for the writes queued (none after one that failed) and stop
+        the thread, raising nothing; without :meth:`finish` first the file has no summary.
+        Idempotent."""
+        self._queue.close()
 
     # -- what has been written -------------------------------------------------------------------
 
@@ -315,18 +327,16 @@ class McapFileWriter:
 
     # -- internals -----------------------------------------------------------------------------
 
-    def _write(self, data: bytes | bytearray) -> None:
-        self._stream.write(data)
-        self._offset += len(data)
-
     def _add_to_chunk(self, record: bytes) -> None:
         self._chunk += record
         if len(self._chunk) > self._chunk_size:
             self._close_chunk()
 
     def _close_chunk(self) -> None:
-        """Write the open chunk and its message indexes; a chunk without messages is dropped
-        (with any schema or channel records in it: they are repeated in the summary)."""
+        """Hand the open chunk and its message indexes to the queue; a chunk without
+        messages is dropped (with any schema or channel records in it: they are repeated in
+        the summary). What does not depend on where the chunk lands in the file (times,
+        counts, the message index records) is made here; the rest by the job."""
         if not self._index:
             return
         channel = np.concatenate([c for c, _, _ in self._index])
@@ -334,14 +344,6 @@ class McapFileWriter:
         at = np.concatenate([a for _, _, a in self._index])
         records = self._chunk  # compressed, checksummed and written as it is: no copy
         start_ns, end_ns = int(log.min()), int(log.max())
-        compressed = records if self._compress is None else self._compress(records)
-        name = self._compression_name
-        body_tail = _U32.pack(len(name)) + name + _U64.pack(len(compressed))
-        head = _CHUNK.pack(OP_CHUNK, 8 + 8 + 8 + 4 + len(body_tail) + len(compressed),
-                           start_ns, end_ns, len(records), zlib.crc32(records)) + body_tail
-        chunk_offset = self._offset
-        self._write(head)
-        self._write(compressed)
         # each channel's (log time, offset) pairs in the order added, the channels in the
         # order of their first message in the chunk
         by_channel = np.argsort(channel, kind="stable")
@@ -351,35 +353,103 @@ class McapFileWriter:
         ids, first, counts = np.unique(channel, return_index=True, return_counts=True)
         ends = np.cumsum(counts)
         message_indexes = bytearray()
-        offsets: list[tuple[int, int]] = []
+        offsets: list[tuple[int, int]] = []  # (channel, offset after the chunk)
         channel_counts = self._channel_counts
         for k in np.argsort(first).tolist():
             channel_id, count = int(ids[k]), int(counts[k])
-            offsets.append((channel_id, self._offset + len(message_indexes)))
+            offsets.append((channel_id, len(message_indexes)))
             message_indexes += _MESSAGE_INDEX.pack(OP_MESSAGE_INDEX, 6 + 16 * count,
                                                    channel_id, 16 * count)
             message_indexes += entries[ends[k] - count:ends[k]].tobytes()
             channel_counts[channel_id] = channel_counts.get(channel_id, 0) + count
-        self._write(bytes(message_indexes))
-        self._chunk_indexes.append(_ChunkIndex(
-            start_ns=start_ns, end_ns=end_ns, offset=chunk_offset,
-            length=len(head) + len(compressed), message_index_offsets=tuple(offsets),
-            message_index_length=len(message_indexes), compressed_size=len(compressed),
-            uncompressed_size=len(records)))
         self._start_ns = start_ns if self._start_ns is None else min(self._start_ns, start_ns)
         self._end_ns = max(self._end_ns, end_ns)
-        self._chunk = bytearray()
+        self._chunk = bytearray()  # the job owns the closed chunk's bytes from here
         self._index = []
         self._index_count = 0
+        self._queue.submit(functools.partial(self._file.write_chunk, records, start_ns, end_ns,
+                                             bytes(message_indexes), tuple(offsets)))
 
-    def _statistics(self) -> bytes:
-        counts = self._channel_counts
-        body = _STATISTICS.pack(
-            OP_STATISTICS, 8 + 2 + 4 * 4 + 8 + 8 + 4 + 10 * len(counts),
-            sum(counts.values()), len(self._schemas), len(self._channels), 0,
-            len(self._metadata_indexes), len(self._chunk_indexes),
-            0 if self._start_ns is None else self._start_ns, self._end_ns, 10 * len(counts))
-        return body + b"".join(_ID_U64.pack(cid, n) for cid, n in counts.items())
+
+class _DataSection:
+    """The file's side of McapFileWriter: the stream, the write offset and what the summary
+    indexes by offset (chunk and metadata indexes). Its methods are the write queue's jobs,
+    so they run one at a time in the order queued, and nothing else reads its state until
+    the queue has drained."""
+
+    def __init__(self, stream: IO[bytes], *, offset: int, compression_name: bytes,
+                 compress: Callable[[bytearray], bytes] | None) -> None:
+        self._stream = stream
+        self._offset = offset
+        self._compression_name = compression_name
+        self._compress = compress
+        self._chunk_indexes: list[_ChunkIndex] = []
+        self._metadata_indexes: list[tuple[int, int, str]] = []
+
+    def write_chunk(self, records: bytearray, start_ns: int, end_ns: int,
+                    message_indexes: bytes, offsets: tuple[tuple[int, int], ...]) -> None:
+        """A chunk record of these records, then its message indexes (``offsets``: each
+        channel's message index, from the end of the chunk)."""
+        compressed = records if self._compress is None else self._compress(records)
+        name = self._compression_name
+        body_tail = _U32.pack(len(name)) + name + _U64.pack(len(compressed))
+        head = _CHUNK.pack(OP_CHUNK, 8 + 8 + 8 + 4 + len(body_tail) + len(compressed),
+                           start_ns, end_ns, len(records), zlib.crc32(records)) + body_tail
+        chunk_offset = self._offset
+        self._write(head)
+        self._write(compressed)
+        index_offset = self._offset
+        self._write(message_indexes)
+        self._chunk_indexes.append(_ChunkIndex(
+            start_ns=start_ns, end_ns=end_ns, offset=chunk_offset,
+            length=len(head) + len(compressed),
+            message_index_offsets=tuple((cid, index_offset + at) for cid, at in offsets),
+            message_index_length=len(message_indexes), compressed_size=len(compressed),
+            uncompressed_size=len(records)))
+
+    def write_metadata(self, record: bytes, name: str) -> None:
+        self._metadata_indexes.append((self._offset, len(record), name))
+        self._write(record)
+
+    def write_summary(self, schemas: tuple[bytes, ...], channels: tuple[bytes, ...],
+                      channel_counts: Mapping[int, int], start_ns: int, end_ns: int) -> None:
+        """Data end, summary, footer and the closing magic."""
+        self._write(_record(OP_DATA_END, _U32.pack(0)))
+        summary_start = self._offset
+        summary = bytearray()
+        groups: list[tuple[int, int, int]] = []
+
+        def group(opcode: int, records: Sequence[bytes]) -> None:
+            start = len(summary)
+            for record in records:
+                summary.extend(record)
+            groups.append((opcode, summary_start + start, len(summary) - start))
+
+        statistics = _STATISTICS.pack(
+            OP_STATISTICS, 8 + 2 + 4 * 4 + 8 + 8 + 4 + 10 * len(channel_counts),
+            sum(channel_counts.values()), len(schemas), len(channels), 0,
+            len(self._metadata_indexes), len(self._chunk_indexes), start_ns, end_ns,
+            10 * len(channel_counts))
+        group(OP_SCHEMA, schemas)
+        group(OP_CHANNEL, channels)
+        group(OP_STATISTICS, [statistics + b"".join(
+            _ID_U64.pack(cid, n) for cid, n in channel_counts.items())])
+        group(OP_CHUNK_INDEX, [_chunk_index_record(c, self._compression_name)
+                               for c in self._chunk_indexes])
+        group(OP_ATTACHMENT_INDEX, [])
+        group(OP_METADATA_INDEX, [
+            _record(OP_METADATA_INDEX, _U64.pack(offset) + _U64.pack(length) + _string(name))
+            for offset, length, name in self._metadata_indexes])
+        summary_offset_start = summary_start + len(summary)
+        for opcode, start, length in groups:
+            summary += _SUMMARY_OFFSET.pack(OP_SUMMARY_OFFSET, 17, opcode, start, length)
+        footer_head = _FOOTER_HEAD.pack(OP_FOOTER, 20, summary_start, summary_offset_start)
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._write(bytes(summary) + footer_head + _U32.pack(crc) + MAGIC)
+
+    def _write(self, data: bytes | bytearray) -> None:
+        self._stream.write(data)
+        self._offset += len(data)
 
 
 # -- reading ---------------------------------------------------------------------------------

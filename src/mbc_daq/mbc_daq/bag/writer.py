@@ -78,6 +78,21 @@ DEFAULT_CHUNK_SIZE_BYTES = 768 * 1024
 ROSBAG2_METADATA_RECORD = "rosbag2"
 MAX_TIME_NS = (1 << 63) - 1
 COMPRESSIONS: tuple[Compression, ...] = ("zstd", "lz4", "none")
+WRITE_THREAD_CHOICES = ("auto", "on", "off")
+"""The analyzer's ``write_thread`` parameter: see :func:`uses_write_thread`."""
+
+
+def uses_write_thread(choice: str) -> bool:
+    """Whether bags are written with ``background=True`` for a ``write_thread`` choice:
+    ``on``, ``off``, or ``auto``: when this process may run on more than one core
+    (``os.sched_getaffinity``; on a single core the thread could only take turns with the
+    caller, for nothing)."""
+    if choice not in WRITE_THREAD_CHOICES:
+        raise ValueError(f"write_thread = {choice!r} must be one of "
+                         f"{', '.join(WRITE_THREAD_CHOICES)}")
+    if choice == "auto":
+        return len(os.sched_getaffinity(0)) > 1
+    return choice == "on"
 
 
 @dataclass
@@ -114,6 +129,7 @@ class Rosbag2McapWriter:
         ament_prefixes: Sequence[str | os.PathLike[str]] | None = None,
         overwrite: bool = False,
         fsync: bool = True,
+        background: bool = False,
     ) -> None:
         if compression not in COMPRESSIONS:
             raise ValueError(
@@ -139,7 +155,7 @@ class Rosbag2McapWriter:
         try:
             self._mcap = McapFileWriter(self._stream, profile=MCAP_PROFILE, library=LIBRARY,
                                         chunk_size_bytes=chunk_size_bytes,
-                                        compression=compression)
+                                        compression=compression, background=background)
         except BaseException:  # e.g. the zstandard/lz4 module is missing: leave no stray file
             self._stream.close()
             (self._bag_dir / self._file_name).unlink(missing_ok=True)
@@ -315,6 +331,7 @@ class Rosbag2McapWriter:
                     os.fsync(self._stream.fileno())
             except BaseException:
                 self._state = "aborted"
+                self._mcap.close()
                 self._stream.close()
                 raise
             self._stream.close()
@@ -329,15 +346,19 @@ class Rosbag2McapWriter:
         """Stop recording without metadata.yaml: the bag stays recognisably incomplete.
 
         The MCAP file is still finished (summary, footer) when possible, so its messages can
-        be inspected with MCAP tools.
+        be inspected with MCAP tools. After a write that failed (the error of an earlier
+        call, raised by a later one or not yet), nothing more is written and nothing is
+        raised: the file ends where the writes stopped. An error while finishing is raised.
         """
         with self._lock:
             if self._state != "open":
                 return
             self._state = "aborted"
             try:
-                self._mcap.finish()
+                if self._mcap.settle() is None:
+                    self._mcap.finish()
             finally:
+                self._mcap.close()
                 self._stream.close()
 
     def __enter__(self) -> Self:
