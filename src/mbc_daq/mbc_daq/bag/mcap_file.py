@@ -18,7 +18,15 @@ statistics, chunk indexes, an empty attachment index group, metadata indexes and
 offsets, with its CRC in the footer. tests/mbc_daq/test_bag_mcap_file.py compares the two
 writers' files for random messages.
 
-Not thread-safe: Rosbag2McapWriter serialises the calls.
+Threads. With ``background=True`` a closed chunk's zstd/lz4 compression, CRC and writes run on
+a thread of the writer's own (:class:`mbc_daq.core.write_queue.WriteQueue`), and so does every
+record written after it (message indexes, metadata records, data end, summary, footer), one
+job at a time in the order added: the caller's thread packs records and message indexes (what
+does not depend on where a chunk lands in the file), the job writes them and keeps the write
+offset, the chunk and metadata indexes (what does), and the summary is built from those by
+the last job. At most two closed chunks wait; :meth:`McapFileWriter.finish` returns once the
+file is written and the thread has ended. The calls themselves are not thread-safe:
+Rosbag2McapWriter serialises them.
 
 Reading. ``mcap.reader`` parses every record of every chunk it opens as a dataclass through a
 Python byte stream (~0.5 µs a field): re-analysing a sweep spent most of its time there, on

@@ -10,9 +10,16 @@ The bag is what ``ros2 bag record -s mcap`` (Jazzy) leaves behind:
 * ``<bag_dir>/metadata.yaml``: version 9, ``ros_distro: jazzy``.
 
 Crash safety: messages go to the MCAP file as chunks fill; ``close()`` writes the MCAP summary
-and footer, fsyncs the file and only then writes metadata.yaml (temporary file + atomic
-rename). A bag whose writer died therefore has no metadata.yaml and is reported incomplete by
-:func:`mbc_daq.bag.reader.bag_is_complete`.
+and footer, waits for every write, fsyncs the file and only then writes metadata.yaml
+(temporary file + atomic rename). A bag whose writer died therefore has no metadata.yaml and
+is reported incomplete by :func:`mbc_daq.bag.reader.bag_is_complete`.
+
+Threads: with ``background=True`` (the analyzer's ``write_thread`` parameter,
+:func:`uses_write_thread`) the closed chunks are compressed, checksummed and written on a
+thread of the bag's own, in order, the same bytes (:class:`~mbc_daq.bag.mcap_file.McapFileWriter`);
+``close()`` and ``abort()`` end it. A write that failed there (a full disk) raises its own
+OSError from the next ``write``/``write_batch``/``close``, as a synchronous write would have
+from the call that closed the chunk.
 
 The MCAP records are packed by :class:`mbc_daq.bag.mcap_file.McapFileWriter` (the same bytes
 as ``mcap.writer.Writer``, several times faster per message); :meth:`Rosbag2McapWriter.write_batch`
@@ -115,7 +122,8 @@ class Rosbag2McapWriter:
 
     Leaving the ``with`` block normally closes the bag (metadata.yaml written); leaving it with
     an exception aborts it (MCAP finished so its data stays readable, no metadata.yaml).
-    Thread-safe: one lock serialises add_topic/write/close.
+    Thread-safe: one lock serialises add_topic/write/close. ``background``: closed chunks
+    compressed and written on the bag's own thread (module doc, "Threads"); the same file.
     """
 
     def __init__(
