@@ -41,6 +41,7 @@ from mbc_daq.bag import (
     iter_bag_messages,
 )
 from mbc_daq.bag import writer as bag_writer
+from mbc_daq.bag.writer import uses_write_thread
 from tests.mbc_daq._bags import (
     CLOCK,
     F64_ARRAY,
@@ -386,3 +387,12 @@ def test_opening_closing_and_aborting_many_bags_leaves_no_thread(
             _record_until_error(full, n_batches=20)
             full.abort()
     assert threading.active_count() == before
+
+
+def test_write_thread_auto_means_more_than_one_core(monkeypatch: pytest.MonkeyPatch) -> None:
+    for cores, expected in (({0}, False), ({0, 1}, True), ({3, 5, 7}, True)):
+        monkeypatch.setattr(bag_writer.os, "sched_getaffinity", lambda _pid, c=cores: c)
+        assert uses_write_thread("auto") is expected
+        assert uses_write_thread("on") and not uses_write_thread("off")
+    with pytest.raises(ValueError, match="write_thread = 'yes'"):
+        uses_write_thread("yes")
