@@ -96,20 +96,19 @@ class WriteQueue:
         self._closed = True
         if self._pool is not None:
             self._pool.shutdown(wait=True)
-        for future in self._pending:
-            if self._error is None and future.exception() is not None:
-                self._error = future.exception()
+        while self._pending and self._error is None:
+            self._error = self._pending.popleft().exception()
         self._pending.clear()
 
     # -- internals -----------------------------------------------------------------------------
 
     def _wait_oldest(self) -> None:
-        future = self._pending.popleft()
-        try:
-            future.result()
-        except BaseException as err:
-            self._error = err
-            raise
+        # the job's own exception only: a KeyboardInterrupt while waiting leaves it queued
+        error = self._pending[0].exception()
+        self._pending.popleft()
+        if error is not None:
+            self._error = error
+            raise error
 
     def _run(self, job: Callable[[], None]) -> None:
         """A job on the worker thread, skipped after one that failed."""
