@@ -10,9 +10,16 @@ The bag is what ``ros2 bag record -s mcap`` (Jazzy) leaves behind:
 * ``<bag_dir>/metadata.yaml``: version 9, ``ros_distro: jazzy``.
 
 Crash safety: messages go to the MCAP file as chunks fill; ``close()`` writes the MCAP summary
-and footer, fsyncs the file and only then writes metadata.yaml (temporary file + atomic
-rename). A bag whose writer died therefore has no metadata.yaml and is reported incomplete by
-:func:`mbc_daq.bag.reader.bag_is_complete`.
+and footer, waits for every write, fsyncs the file and only then writes metadata.yaml
+(temporary file + atomic rename). A bag whose writer died therefore has no metadata.yaml and
+is reported incomplete by :func:`mbc_daq.bag.reader.bag_is_complete`.
+
+Threads: with ``background=True`` (the analyzer's ``write_thread`` parameter,
+:func:`uses_write_thread`) the closed chunks are compressed, checksummed and written on a
+thread of the bag's own, in order, the same bytes (:class:`~mbc_daq.bag.mcap_file.McapFileWriter`);
+``close()`` and ``abort()`` end it. A write that failed there (a full disk) raises its own
+OSError from the next ``write``/``write_batch``/``close``, as a synchronous write would have
+from the call that closed the chunk.
 
 The MCAP records are packed by :class:`mbc_daq.bag.mcap_file.McapFileWriter` (the same bytes
 as ``mcap.writer.Writer``, several times faster per message); :meth:`Rosbag2McapWriter.write_batch`
@@ -78,6 +85,21 @@ DEFAULT_CHUNK_SIZE_BYTES = 768 * 1024
 ROSBAG2_METADATA_RECORD = "rosbag2"
 MAX_TIME_NS = (1 << 63) - 1
 COMPRESSIONS: tuple[Compression, ...] = ("zstd", "lz4", "none")
+WRITE_THREAD_CHOICES = ("auto", "on", "off")
+"""The analyzer's ``write_thread`` parameter: see :func:`uses_write_thread`."""
+
+
+def uses_write_thread(choice: str) -> bool:
+    """Whether bags are written with ``background=True`` for a ``write_thread`` choice:
+    ``on``, ``off``, or ``auto``: when this process may run on more than one core
+    (``os.sched_getaffinity``; on a single core the thread could only take turns with the
+    caller, for nothing)."""
+    if choice not in WRITE_THREAD_CHOICES:
+        raise ValueError(f"write_thread = {choice!r} must be one of "
+                         f"{', '.join(WRITE_THREAD_CHOICES)}")
+    if choice == "auto":
+        return len(os.sched_getaffinity(0)) > 1
+    return choice == "on"
 
 
 @dataclass
@@ -100,7 +122,8 @@ class Rosbag2McapWriter:
 
     Leaving the ``with`` block normally closes the bag (metadata.yaml written); leaving it with
     an exception aborts it (MCAP finished so its data stays readable, no metadata.yaml).
-    Thread-safe: one lock serialises add_topic/write/close.
+    Thread-safe: one lock serialises add_topic/write/close. ``background``: closed chunks
+    compressed and written on the bag's own thread (module doc, "Threads"); the same file.
     """
 
     def __init__(
@@ -114,6 +137,7 @@ class Rosbag2McapWriter:
         ament_prefixes: Sequence[str | os.PathLike[str]] | None = None,
         overwrite: bool = False,
         fsync: bool = True,
+        background: bool = False,
     ) -> None:
         if compression not in COMPRESSIONS:
             raise ValueError(
@@ -139,7 +163,7 @@ class Rosbag2McapWriter:
         try:
             self._mcap = McapFileWriter(self._stream, profile=MCAP_PROFILE, library=LIBRARY,
                                         chunk_size_bytes=chunk_size_bytes,
-                                        compression=compression)
+                                        compression=compression, background=background)
         except BaseException:  # e.g. the zstandard/lz4 module is missing: leave no stray file
             self._stream.close()
             (self._bag_dir / self._file_name).unlink(missing_ok=True)
@@ -315,6 +339,7 @@ class Rosbag2McapWriter:
                     os.fsync(self._stream.fileno())
             except BaseException:
                 self._state = "aborted"
+                self._mcap.close()
                 self._stream.close()
                 raise
             self._stream.close()
@@ -329,15 +354,19 @@ class Rosbag2McapWriter:
         """Stop recording without metadata.yaml: the bag stays recognisably incomplete.
 
         The MCAP file is still finished (summary, footer) when possible, so its messages can
-        be inspected with MCAP tools.
+        be inspected with MCAP tools. After a write that failed (the error of an earlier
+        call, raised by a later one or not yet), nothing more is written and nothing is
+        raised: the file ends where the writes stopped. An error while finishing is raised.
         """
         with self._lock:
             if self._state != "open":
                 return
             self._state = "aborted"
             try:
-                self._mcap.finish()
+                if self._mcap.settle() is None:
+                    self._mcap.finish()
             finally:
+                self._mcap.close()
                 self._stream.close()
 
     def __enter__(self) -> Self:
