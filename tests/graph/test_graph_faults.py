@@ -63,6 +63,8 @@ class KillMidTrial:
         self.armed = False
         self._trial_started = False
         self.killed_at_seen: int | None = None
+        self.killed_at_s: float | None = None
+        """time.monotonic() of the kill."""
         self._nodes, self._name, self._after = nodes, name, after
         self._context = init_context(domain_id)
         self._node = Node("fault_killer", context=self._context)
@@ -92,6 +94,7 @@ class KillMidTrial:
         self.seen += 1
         if self.seen >= self._after and self.killed_at_seen is None:
             self._nodes.procs[self._name].kill()
+            self.killed_at_s = time.monotonic()
             self.killed_at_seen = self.seen
 
     def _spin(self) -> None:
@@ -144,16 +147,20 @@ def _warm_up_then_kill_the_plant(context: Context, nodes: NodeProcesses, domain_
                                  warm_up: Path, out: Path,
                                  on_failure: str) -> tuple[SweepSummary, float]:
     """A healthy sweep first (every endpoint discovered and matched, asserted), then a sweep
-    during whose first trial the plant is SIGKILLed; that sweep's summary and wall time."""
+    during whose first trial the plant is SIGKILLed; that sweep's summary and the seconds
+    from the kill to its end (what the failures cost, without the sweep's start: composing
+    and matching against the external nodes takes seconds of its own on a loaded machine)."""
     killer = KillMidTrial(nodes, rt.PLANT, domain_id=domain_id)
     try:
         _assert_runs(context, warm_up)
         killer.arm()
-        result = _sweep(context, out, on_failure=on_failure)
+        summary, elapsed = _sweep(context, out, on_failure=on_failure)
+        ended = time.monotonic()
     finally:
         killer.close()
-    assert killer.killed_at_seen is not None, killer.seen
-    return result
+    assert killer.killed_at_seen is not None and killer.killed_at_s is not None, killer.seen
+    print(f"sweep {elapsed:.2f} s, {ended - killer.killed_at_s:.2f} s of it after the kill")
+    return summary, ended - killer.killed_at_s
 
 
 def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
@@ -161,8 +168,8 @@ def test_plant_killed_mid_trial_fails_it_and_a_restarted_plant_rejoins(
     first, second = (t.trial_id for t in _request().trials())
 
     def bound_s(n_failed: int) -> float:
-        """No hang: each failed trial costs its timeout and the settle, plus the trials'
-        run time (~1 s each here) and slack for a loaded machine."""
+        """No hang: from the kill on, each failed trial costs its timeout and the settle,
+        plus the second trial's start and slack for a loaded machine."""
         return n_failed * (TIMEOUT_S + DEFAULT_SETTLE_S) + 8.0
 
     nodes = NodeProcesses(public_domain_id, log_dir=tmp_path)

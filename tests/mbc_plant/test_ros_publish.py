@@ -17,6 +17,7 @@ from mbc_plant import rig_topics as rt
 from mbc_plant.ros_publish import raw_publishers
 from mbc_plant.ros_take import take_queued
 from tests.ros_harness import ros_test_graph
+from tests.strategies import ros_text
 
 pytestmark = [pytest.mark.ros]
 
@@ -49,7 +50,7 @@ def two_topics(ros_domain_id: int) -> Any:
 
 
 @settings(max_examples=25, deadline=None)
-@given(texts=st.lists(st.tuples(st.text(max_size=40), st.text(max_size=40)), max_size=60))
+@given(texts=st.lists(st.tuples(ros_text(max_size=40), ros_text(max_size=40)), max_size=60))
 def test_raw_publishers_deliver_what_publish_delivers(two_topics: Any,
                                                       texts: list[tuple[str, str]]) -> None:
     _graph, publishers, subs = two_topics
