@@ -6,8 +6,8 @@ Python wrapper: entering and leaving the publisher's handle (two pybind11 calls 
 against destruction) and two ``isinstance`` checks, before it calls the handle's
 ``publish_raw``. :func:`raw_publishers` enters each publisher's handle once for the whole run
 and hands out the handles' ``publish_raw`` itself: the same rcl call per message, the same
-bytes on the wire and the same order, ≈ 2.5 µs less per message (``benchmarks.floor``
-measures both: its ``raw`` and ``publish`` variants).
+bytes on the wire and the same order, ≈ 1.2–1.5 µs less per message (``benchmarks.floor``
+measures both, its ``raw`` and ``publish`` variants: 8–11 µs per tick of ≈ 6.9 messages).
 
 Only for serialized messages (``bytes``), which every per-tick stream of the rig is
 (mbc_plant.rig_cdr_encoders); a message object still goes through ``Publisher.publish``.
