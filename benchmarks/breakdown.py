@@ -43,6 +43,7 @@ def run(*, trials: int, executor: str = EXECUTOR_DEFAULT,
     callback_s: dict[str, float] = collections.defaultdict(float)
     calls: collections.Counter[str] = collections.Counter()
     publish_s = [0.0]
+    publishes = [0]
     original_publish = rclpy.publisher.Publisher.publish
     original_init = runner.GraphRunner.__init__
 
@@ -50,12 +51,14 @@ def run(*, trials: int, executor: str = EXECUTOR_DEFAULT,
         start = clock()
         original_publish(self, msg)
         publish_s[0] += clock() - start
+        publishes[0] += 1
 
     def timed_publish(raw: ros_publish.RawPublish) -> ros_publish.RawPublish:
         def publish(data: bytes) -> None:
             start = clock()
             raw(data)
             publish_s[0] += clock() - start
+            publishes[0] += 1
         return publish
 
     @contextlib.contextmanager
@@ -109,7 +112,7 @@ def run(*, trials: int, executor: str = EXECUTOR_DEFAULT,
     rest_s = wall_s - sum(callback_s.values()) - publish_s[0]
     return {"trials": len(summary.trials), "ticks": ticks, "executor": executor,
             "wall_s": wall_s, "us_per_tick": per_tick(wall_s),
-            "publish_us_per_tick": per_tick(publish_s[0]),
+            "publish_us_per_tick": per_tick(publish_s[0]), "publishes": publishes[0],
             "callbacks_us_per_tick": per_tick(sum(callback_s.values())),
             "rest_us_per_tick": per_tick(rest_s), "callbacks": callbacks}
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from benchmarks import breakdown
+from mbc_plant import plant_node, ros_publish
 from mbc_plant import rig_topics as rt
 
 pytestmark = [pytest.mark.ros]
@@ -20,7 +21,11 @@ def test_the_breakdown_adds_up_and_names_every_node() -> None:
     for key in (f"{rt.PLANT} {rt.SPEED_COMMAND}", f"{rt.GLINK} {rt.SENSOR_TRUTH}",
                 f"{rt.ANALYZER} {rt.GLINK_IMU}", f"{rt.SERVER} {rt.ANALYZER_PROGRESS}"):
         assert res["callbacks"][key]["calls"] >= 1, key
+    # every message is timed, those published through held handles too: per tick a clock,
+    # command, reference, joint state and truth, per sample (617 of 1000 ticks) three more
+    assert res["publishes"] >= 5 * res["ticks"] + 3 * (617 * (res["ticks"] - 1) // 1000)
     # the wrappers are removed again: a later graph in this process is not timed
     from mbc_profiles.sweep.runner import GraphRunner
     assert GraphRunner.__init__.__name__ == "__init__"
+    assert plant_node.raw_publishers is ros_publish.raw_publishers
     assert "plant" in breakdown.render(res)
