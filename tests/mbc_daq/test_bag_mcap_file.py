@@ -133,14 +133,22 @@ def _records(ops: list[tuple[Any, ...]], batch: int) -> list[tuple[Any, ...]]:
 
 
 def _ours(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
-          batch: int = 1, *, background: bool = False) -> bytes:
+          batch: int = 1, *, background: bool = False, seal: bool = False) -> bytes:
     """What McapFileWriter writes for the ops, the messages one by one (batch 1) or in
-    batches of up to ``batch`` (add_messages), on the caller's thread or its own."""
+    batches of up to ``batch`` (add_messages), on the caller's thread or its own; ``seal``:
+    sealed after the last schema, channel or message, before the metadata records after
+    them (as the analyzer seals a bag before it adds the record holding the RMS)."""
     out = io.BytesIO()
     mine = McapFileWriter(out, profile="ros2", library="test", chunk_size_bytes=chunk_size,
                           compression=compression, background=background)
+    records = _records(ops, batch)
+    tail = len(records)  # the trailing metadata records start here
+    while tail and records[tail - 1][0] == "metadata":
+        tail -= 1
     n_schemas = n_channels = 0
-    for record in _records(ops, batch):
+    for k, record in enumerate(records):
+        if seal and k == tail:
+            mine.seal()
         if record[0] == "schema":
             n_schemas += 1
             assert mine.add_schema(name=record[1], encoding="ros2msg", data=record[2]) == \
@@ -159,6 +167,8 @@ def _ours(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
             mine.add_messages(np.array(columns[0]), np.array(columns[1], dtype=np.uint64),
                               np.array(columns[2], dtype=np.uint64), np.array(columns[3]),
                               list(columns[4]))
+    if seal and tail == len(records):
+        mine.seal()
     mine.finish()
     return out.getvalue()
 
@@ -184,23 +194,61 @@ def _theirs(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: in
 
 def _assert_same_as_library(ops: list[tuple[Any, ...]], compression: Compression,
                             chunk_size: int, batch: int = 1, *,
-                            background: bool = False) -> None:
-    assert _ours(ops, compression, chunk_size, batch, background=background) == \
+                            background: bool = False, seal: bool = False) -> None:
+    assert _ours(ops, compression, chunk_size, batch, background=background, seal=seal) == \
         _theirs(ops, compression, chunk_size)
 
 
 @settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow])
 @given(ops=st.lists(_op, max_size=120), compression=st.sampled_from(["zstd", "lz4", "none"]),
        chunk_size=st.integers(1, 6000), batch=st.sampled_from([1, 2, 7, 1000]),
-       background=st.booleans())
+       background=st.booleans(), seal=st.booleans())
 def test_mcap_file_writer_writes_what_the_mcap_library_writes(
         ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
-        batch: int, background: bool) -> None:
+        batch: int, background: bool, seal: bool) -> None:
     """Random interleavings of schemas, channels, messages (any log time order, channels
     with and without messages, several chunks, one chunk closing several times within a
     batch) and metadata records, the messages one by one or in batches, written on the
-    caller's thread or the writer's own."""
-    _assert_same_as_library(ops, compression, chunk_size, batch, background=background)
+    caller's thread or the writer's own, sealed before the trailing metadata or not."""
+    _assert_same_as_library(ops, compression, chunk_size, batch, background=background,
+                            seal=seal)
+
+
+@pytest.mark.parametrize("background", [False, True])
+def test_a_sealed_writer_refuses_more_records_and_still_finishes(background: bool) -> None:
+    """After seal no schema, channel or message may be added (RuntimeError, nothing
+    written); metadata still may, and finish writes the sealed chunk after it: every message
+    is read back."""
+    out = io.BytesIO()
+    writer = McapFileWriter(out, profile="ros2", library="test", chunk_size_bytes=1024,
+                            compression="zstd", background=background)
+    schema = writer.add_schema(name="std_msgs/msg/String", encoding="ros2msg", data=b"")
+    channel = writer.add_channel(topic="/a", message_encoding="cdr", schema_id=schema,
+                                 metadata={})
+    for k in range(30):
+        writer.add_message(channel, k, k, k + 1, bytes([k]) * 90)
+    writer.seal()
+    writer.seal()
+    for add in (lambda: writer.add_message(channel, 99, 99, 99, b"x"),
+                lambda: writer.add_schema(name="b", encoding="ros2msg", data=b""),
+                lambda: writer.add_channel(topic="/b", message_encoding="cdr",
+                                           schema_id=schema, metadata={})):
+        with pytest.raises(RuntimeError, match="sealed"):
+            add()
+    writer.add_metadata("rosbag2", {"k": "v"})
+    writer.finish()
+    assert writer.message_count == 30
+    reader = make_reader(io.BytesIO(out.getvalue()))
+    got = [(m.log_time, m.data) for _, _, m in reader.iter_messages()]
+    assert got == [(k, bytes([k]) * 90) for k in range(30)]
+    # the metadata record sits between the earlier chunks and the sealed one, as an
+    # unsealed writer's would: added before the open chunk was written
+    kinds = [type(r).__name__ for r in StreamReader(io.BytesIO(out.getvalue()),
+                                                    emit_chunks=True).records]
+    data_section = kinds[:kinds.index("DataEnd")]
+    assert data_section.count("Metadata") == 1
+    assert "Chunk" in data_section[:data_section.index("Metadata")]
+    assert data_section[data_section.index("Metadata") + 1] == "Chunk"
 
 
 @settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow])

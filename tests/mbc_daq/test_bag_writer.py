@@ -195,14 +195,17 @@ def test_writer_rejects_misuse_with_specific_errors(tmp_path: Path) -> None:
         bag.add_topic("/z", F64_ARRAY, qos=qos_profile(depth=1))
 
 
+@pytest.mark.parametrize("seal", [False, True])
 @pytest.mark.parametrize("cuts", [(), (1, 2, 900), (333, 334, 2000)])
 def test_write_batch_records_what_write_records(recorded: Recorded, tmp_path: Path,
-                                                cuts: tuple[int, ...]) -> None:
+                                                cuts: tuple[int, ...], seal: bool) -> None:
     """Columns in batches (of one message, several, the whole trial; a topic table in its
-    own order, with a topic the batch does not use) give write()'s bag byte for byte."""
+    own order, with a topic the batch does not use) give write()'s bag byte for byte; also
+    sealed after the last message and given its custom data only then, as the analyzer
+    does (the last chunk compressed on the bag's thread while it works out the RMS)."""
     bag_dir = tmp_path / "trial_m1_rz1"  # same name: same file names inside the MCAP
-    with Rosbag2McapWriter(bag_dir, chunk_size_bytes=16 * 1024,
-                           custom_data=recorded.custom_data) as bag:
+    with Rosbag2McapWriter(bag_dir, chunk_size_bytes=16 * 1024, background=seal,
+                           custom_data=None if seal else recorded.custom_data) as bag:
         bag.add_topic("/clock", CLOCK, qos=qos_profile(
             depth=1, history=HistoryPolicy.KEEP_LAST,
             durability=DurabilityPolicy.TRANSIENT_LOCAL, deadline=Infinite))
@@ -218,8 +221,35 @@ def test_write_batch_records_what_write_records(recorded: Recorded, tmp_path: Pa
             bag.write_batch(table, np.array([table.index(s.topic) for s in sent]),
                             np.array([s.log_time_ns for s in sent], dtype=np.int64),
                             [s.data for s in sent])
+        if seal:
+            bag.seal()
+            bag.seal()
+            last = recorded.sent[-1]
+            with pytest.raises(BagClosedError, match="sealed"):
+                bag.write(last.topic, last.data, last.log_time_ns)
+            with pytest.raises(BagClosedError, match="sealed"):
+                bag.write_batch(table, np.array([0]), np.array([1]), [last.data])
+            with pytest.raises(BagClosedError, match="sealed"):
+                bag.add_topic("/late", F64_ARRAY, qos=QosDescription())
+            bag.update_custom_data(recorded.custom_data)
     for name in ("trial_m1_rz1_0.mcap", "metadata.yaml"):
         assert (bag_dir / name).read_bytes() == (recorded.bag_dir / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("background", [False, True])
+def test_a_sealed_bag_aborted_keeps_every_message_without_metadata(
+        tmp_path: Path, background: bool) -> None:
+    data = serialize_message(Float64MultiArray(data=[1.0, 2.0]))
+    bag = Rosbag2McapWriter(tmp_path / "sealed", chunk_size_bytes=1024, background=background)
+    bag.add_topic("/x", F64_ARRAY, qos=QosDescription())
+    bag.write_batch(("/x",), np.zeros(100, dtype=np.intp), np.arange(100), [data] * 100)
+    bag.seal()
+    bag.abort()
+    assert not bag_is_complete(tmp_path / "sealed")
+    with (tmp_path / "sealed" / "sealed_0.mcap").open("rb") as f:
+        assert [m.log_time for _, _, m in make_reader(f).iter_messages()] == list(range(100))
+    with pytest.raises(BagClosedError, match="aborted"):
+        bag.seal()
 
 
 def test_write_batch_stops_at_the_first_invalid_message(tmp_path: Path) -> None:

@@ -26,6 +26,7 @@ server name the node that went silent if a trial stalls.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
 from collections.abc import Callable, Sequence
@@ -352,6 +353,10 @@ class AnalyzerNode(RigNode):
         assert trial is not None and trial.final is not None and trial.plant_status is not None
         self.trial_finished()
         d, final, recorder = trial.descriptor, trial.final, trial.recorder
+        # the last chunk compressed on the bag's thread while the RMS is worked out; a write
+        # that failed there is raised again by close() below, which fails the trial with it
+        with contextlib.suppress(Exception):
+            trial.writer.seal()
         residual = live_residual(d, stamps_ns=recorder.first_sample_stamps_ns(),
                                  values=recorder.first_sample_values())
         ok, reason = not residual.error, residual.error

@@ -164,6 +164,20 @@ def _compressor(compression: Compression
     raise ValueError(f"compression = {compression!r} must be one of zstd, lz4, none")
 
 
+@dataclass(eq=False)
+class _ClosedChunk:
+    """A closed chunk on its way to the file: its records and what was made of them where it
+    closed; ``packed`` (its compressed records and their CRC) once a job has made it."""
+
+    records: bytearray
+    start_ns: int
+    end_ns: int
+    message_indexes: bytes
+    offsets: tuple[tuple[int, int], ...]
+    """Each channel's message index, from the end of the chunk."""
+    packed: tuple[bytes | bytearray, int] | None = None
+
+
 @dataclass(frozen=True)
 class _ChunkIndex:
     start_ns: int
@@ -187,7 +201,11 @@ class McapFileWriter:
     waiting), which :meth:`finish` and :meth:`close` stop; otherwise on the caller's thread.
     The same bytes either way. A write that failed on the thread raises its own exception
     (OSError, or ValueError for a closed stream) from the next add or :meth:`finish`; the
-    records added after it are not written."""
+    records added after it are not written.
+
+    :meth:`seal` ends the messages ahead of :meth:`finish`: the open chunk's compression
+    starts then (on the thread, beside the caller's own work), the chunk is still written
+    where finish writes it, after any metadata added in between: the same file."""
 
     def __init__(self, stream: IO[bytes], *, profile: str, library: str,
                  chunk_size_bytes: int, compression: Compression,
@@ -211,12 +229,15 @@ class McapFileWriter:
                                   compress=compress)
         """Where the records go: touched only by the queue's jobs (see _DataSection)."""
         self._queue = WriteQueue(threaded=background, name="mcap-writer")
+        self._is_sealed = False
+        self._sealed: _ClosedChunk | None = None
+        """The chunk seal closed, until finish writes it."""
 
     # -- records -------------------------------------------------------------------------------
 
     def add_schema(self, *, name: str, encoding: str, data: bytes) -> int:
         """A schema record (into the open chunk); its id."""
-        self._queue.check()
+        self._require_unsealed()
         schema_id = len(self._schemas) + 1
         record = _record(OP_SCHEMA, _U16.pack(schema_id) + _string(name) + _string(encoding)
                          + _U32.pack(len(data)) + data)
@@ -227,7 +248,7 @@ class McapFileWriter:
     def add_channel(self, *, topic: str, message_encoding: str, schema_id: int,
                     metadata: Mapping[str, str]) -> int:
         """A channel record (into the open chunk); its id."""
-        self._queue.check()
+        self._require_unsealed()
         channel_id = len(self._channels) + 1
         record = _record(OP_CHANNEL, _U16.pack(channel_id) + _U16.pack(schema_id)
                          + _string(topic) + _string(message_encoding) + _map(metadata))
@@ -249,7 +270,7 @@ class McapFileWriter:
         channel ``channel_ids[k]`` (the hot path: one numpy pass per batch), each field an
         integer its record field holds (the caller checks). The same bytes as adding them
         one by one: a chunk closes right after the record that takes it past the size."""
-        self._queue.check()
+        self._require_unsealed()
         n = len(data)
         if n == 0:
             return
@@ -288,12 +309,31 @@ class McapFileWriter:
         record = _record(OP_METADATA, _string(name) + _map(entries))
         self._queue.submit(functools.partial(self._file.write_metadata, record, name))
 
+    def seal(self) -> None:
+        """No more schemas, channels or messages (RuntimeError after): the open chunk is
+        closed and its compression and CRC queued now, so that they run while the caller
+        does what :meth:`finish` must wait for (the analyzer: the trial's RMS, which the
+        metadata record holds). The chunk is written by finish, after the metadata added
+        before it, where an unsealed finish would write it: the same file. Idempotent;
+        nothing is queued for an empty chunk."""
+        self._queue.check()
+        if self._is_sealed:
+            return
+        self._is_sealed = True
+        self._sealed = self._cut_chunk()
+        if self._sealed is not None:
+            self._queue.submit(functools.partial(self._file.pack_chunk, self._sealed))
+
     def finish(self) -> None:
-        """Close the open chunk, then data end, summary, footer and the closing magic;
-        returns when every record is written and the thread is stopped, raising the
-        exception of a write that failed."""
+        """Close the open chunk (write the sealed one), then data end, summary, footer and
+        the closing magic; returns when every record is written and the thread is stopped,
+        raising the exception of a write that failed."""
         try:
-            self._close_chunk()
+            if self._sealed is not None:
+                sealed, self._sealed = self._sealed, None
+                self._queue.submit(functools.partial(self._file.write_chunk, sealed))
+            else:
+                self._close_chunk()
             counts = dict(self._channel_counts)
             self._queue.submit(functools.partial(
                 self._file.write_summary, tuple(self._schemas), tuple(self._channels), counts,
@@ -340,13 +380,25 @@ class McapFileWriter:
         if len(self._chunk) > self._chunk_size:
             self._close_chunk()
 
+    def _require_unsealed(self) -> None:
+        self._queue.check()
+        if self._is_sealed:
+            raise RuntimeError("the MCAP file is sealed: no records may be added before "
+                               "finish")
+
     def _close_chunk(self) -> None:
-        """Hand the open chunk and its message indexes to the queue; a chunk without
-        messages is dropped (with any schema or channel records in it: they are repeated in
+        """Hand the open chunk and its message indexes to the queue (see _cut_chunk)."""
+        closed = self._cut_chunk()
+        if closed is not None:
+            self._queue.submit(functools.partial(self._file.write_chunk, closed))
+
+    def _cut_chunk(self) -> _ClosedChunk | None:
+        """The open chunk closed, a new one opened; None for a chunk without messages,
+        which is dropped (with any schema or channel records in it: they are repeated in
         the summary). What does not depend on where the chunk lands in the file (times,
-        counts, the message index records) is made here; the rest by the job."""
+        counts, the message index records) is made here; the rest by the jobs."""
         if not self._index:
-            return
+            return None
         channel = np.concatenate([c for c, _, _ in self._index])
         log = np.concatenate([t for _, t, _ in self._index])
         at = np.concatenate([a for _, _, a in self._index])
@@ -372,11 +424,11 @@ class McapFileWriter:
             channel_counts[channel_id] = channel_counts.get(channel_id, 0) + count
         self._start_ns = start_ns if self._start_ns is None else min(self._start_ns, start_ns)
         self._end_ns = max(self._end_ns, end_ns)
-        self._chunk = bytearray()  # the job owns the closed chunk's bytes from here
+        self._chunk = bytearray()  # the jobs own the closed chunk's bytes from here
         self._index = []
         self._index_count = 0
-        self._queue.submit(functools.partial(self._file.write_chunk, records, start_ns, end_ns,
-                                             bytes(message_indexes), tuple(offsets)))
+        return _ClosedChunk(records=records, start_ns=start_ns, end_ns=end_ns,
+                            message_indexes=bytes(message_indexes), offsets=tuple(offsets))
 
 
 class _DataSection:
@@ -394,24 +446,33 @@ class _DataSection:
         self._chunk_indexes: list[_ChunkIndex] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
 
-    def write_chunk(self, records: bytearray, start_ns: int, end_ns: int,
-                    message_indexes: bytes, offsets: tuple[tuple[int, int], ...]) -> None:
-        """A chunk record of these records, then its message indexes (``offsets``: each
-        channel's message index, from the end of the chunk)."""
+    def pack_chunk(self, chunk: _ClosedChunk) -> None:
+        """The chunk's compressed records and their CRC (where it lands does not matter)."""
+        records = chunk.records
         compressed = records if self._compress is None else self._compress(records)
+        chunk.packed = (compressed, zlib.crc32(records))
+
+    def write_chunk(self, chunk: _ClosedChunk) -> None:
+        """A chunk record of the chunk's records (packed now unless already), then its
+        message indexes."""
+        if chunk.packed is None:
+            self.pack_chunk(chunk)
+        assert chunk.packed is not None
+        compressed, crc = chunk.packed
+        records, message_indexes = chunk.records, chunk.message_indexes
         name = self._compression_name
         body_tail = _U32.pack(len(name)) + name + _U64.pack(len(compressed))
         head = _CHUNK.pack(OP_CHUNK, 8 + 8 + 8 + 4 + len(body_tail) + len(compressed),
-                           start_ns, end_ns, len(records), zlib.crc32(records)) + body_tail
+                           chunk.start_ns, chunk.end_ns, len(records), crc) + body_tail
         chunk_offset = self._offset
         self._write(head)
         self._write(compressed)
         index_offset = self._offset
         self._write(message_indexes)
         self._chunk_indexes.append(_ChunkIndex(
-            start_ns=start_ns, end_ns=end_ns, offset=chunk_offset,
+            start_ns=chunk.start_ns, end_ns=chunk.end_ns, offset=chunk_offset,
             length=len(head) + len(compressed),
-            message_index_offsets=tuple((cid, index_offset + at) for cid, at in offsets),
+            message_index_offsets=tuple((cid, index_offset + at) for cid, at in chunk.offsets),
             message_index_length=len(message_indexes), compressed_size=len(compressed),
             uncompressed_size=len(records)))
 

@@ -171,6 +171,7 @@ class Rosbag2McapWriter:
         self._schema_ids: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
         self._state: Literal["open", "closed", "aborted"] = "open"
+        self._sealed = False
         self._metadata: BagMetadata | None = None
 
     # -- properties --------------------------------------------------------------------------
@@ -230,7 +231,7 @@ class Rosbag2McapWriter:
                              f"{SERIALIZATION_FORMAT!r} is supported (ROS 2 rmw CDR bytes)")
         profiles = offered_profiles(qos)
         with self._lock:
-            self._require_open()
+            self._require_writable()
             definition = self._definitions.definition(TypeName.parse(type_name).full)
             if name in self._topics:
                 raise DuplicateTopicError(f"topic {name!r} was already added to this bag")
@@ -264,7 +265,7 @@ class Rosbag2McapWriter:
             _timestamp("publish_time_ns", publish_time_ns)
         data = cdr_bytes if isinstance(cdr_bytes, bytes) else bytes(cdr_bytes)
         with self._lock:
-            self._require_open()
+            self._require_writable()
             entry = self._topics.get(topic)
             if entry is None:
                 raise self._unknown_topic(topic)
@@ -291,7 +292,7 @@ class Rosbag2McapWriter:
             raise IndexError(f"topic indexes of {len(topics)} topics must be in "
                              f"[0, {len(topics)})")
         with self._lock:
-            self._require_open()
+            self._require_writable()
             entries = [self._topics.get(topic) for topic in topics]
             stop, refused = _first_invalid(index, times, topics, entries)
             if stop:
@@ -318,6 +319,17 @@ class Rosbag2McapWriter:
         for entry, count in zip(entries, counts.tolist(), strict=True):
             if count and entry is not None:
                 entry.message_count += count
+
+    def seal(self) -> None:
+        """No more topics or messages (BagClosedError after): the last chunk's compression
+        starts now, on the bag's thread when it has one, so that it runs while the caller
+        works out what :meth:`close` records (update_custom_data: the analyzer's RMS).
+        close() then writes the same file as without it. Idempotent; BagClosedError after
+        close or abort."""
+        with self._lock:
+            self._require_open()
+            self._sealed = True
+            self._mcap.seal()
 
     def close(self) -> BagMetadata:
         """Finish the MCAP file, make it durable, then write metadata.yaml atomically.
@@ -385,6 +397,12 @@ class Rosbag2McapWriter:
         if self._state != "open":
             raise BagClosedError(
                 f"bag {self._bag_dir} is {self._state}; open a new Rosbag2McapWriter")
+
+    def _require_writable(self) -> None:
+        self._require_open()
+        if self._sealed:
+            raise BagClosedError(f"bag {self._bag_dir} is sealed: close() it, or open a new "
+                                 "Rosbag2McapWriter")
 
     def _unknown_topic(self, topic: str) -> UnknownTopicError:
         return UnknownTopicError(f"topic {topic!r} was not added; call add_topic first (known: "
