@@ -545,7 +545,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--ticks", type=int, default=20_000)
     parser.add_argument("--executor", choices=EXECUTOR_KINDS, default="events")
     parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--raw-only", action="store_true",
+                        help="the raw variant alone (the figure; make bench pairs it with "
+                        "each repetition of the quick graph)")
     args = parser.parse_args(argv)
+    if args.raw_only:
+        print(json.dumps(run(variant="raw", n_ticks=args.ticks, executor=args.executor,
+                             domain_id=args.domain_id)))
+        return
     print(json.dumps(measure(n_ticks=args.ticks, executor=args.executor,
                              domain_id=args.domain_id)))
 

@@ -11,7 +11,11 @@ summed over the parent and its workers), repeated JOBS_REPETITIONS times as grap
 and by the mcap package's mcap_ros2 / mcap writers, µs per message and the ratios);
 graph_spread (SPREAD_REPETITIONS repetitions of the quick graph figure, the first
 QUICK_GRAPH_TRIALS trials: min / median / max µs per tick, so a target is judged on the
-median; with --quick the graph figure is the first of them); graph_executors (the first
+median; with --quick the graph figure is the first of them); graph_paired (each of those
+repetitions followed at once by a raw floor run on each of rclpy's two executors, and the
+repetition's ratio to the lower of that pair: the host here has slow phases of tens of
+seconds that no guest counter shows, which move a graph run and a floor run minutes apart
+by different factors; a pair shares its phase); graph_executors (the first
 EXECUTOR_TRIALS trials through the same graph on each executor: DrainingExecutor,
 EventsExecutor, SingleThreadedExecutor); the transport floor on each executor
 (benchmarks.floor), FLOOR_REPETITIONS times each: ``floor`` holds the run with the median raw
@@ -54,7 +58,8 @@ JOBS_REPETITIONS = 3
 (issue 16: one run's spread on this machine is several seconds)."""
 FLOOR_REPETITIONS = 3
 """floor: runs on each executor; the ratios use the run with the median raw figure."""
-TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_spread", "graph_jobs",
+TOP_KEYS = ("created_utc", "machine", "options", "batch", "graph", "graph_spread",
+            "graph_paired", "graph_jobs",
             "graph_jobs_spread", "analyze", "identify", "bag_writer", "graph_executors", "floor",
             "floor_spread", "realtime", "ratios", "targets")
 
@@ -87,6 +92,17 @@ def spread(values: list[float]) -> dict[str, float]:
     if not values:
         raise BenchmarkError("a spread of no values")
     return {"min": min(values), "median": statistics.median(values), "max": max(values)}
+
+
+def paired_ratios(graphs: list[dict[str, Any]], floors: list[dict[str, float]], *,
+                  key: str) -> list[float]:
+    """Each graph run's ``key`` over the lowest raw floor measured right after it (floors[i]:
+    µs per tick by executor kind, rclpy's own two), one ratio per pair."""
+    if len(graphs) != len(floors) or not graphs:
+        raise BenchmarkError(f"{len(graphs)} graph runs and {len(floors)} floor pairs: need "
+                             "one pair per run")
+    return [graph[key] / min(floor[k] for k in ROS_FLOOR_KINDS)
+            for graph, floor in zip(graphs, floors, strict=True)]
 
 
 def lowest_floor(floor: dict[str, dict[str, Any]]) -> tuple[str, float]:
@@ -125,10 +141,30 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
     out["graph"] = _module("graph", "--trials", str(graph_trials), *d, timeout_s=3600)
     # the quick figure repeated (the graph figure is the first when it is the quick one)
     runs = [out["graph"]] if graph_trials == spread_trials else []
+    pair_floors: list[dict[str, float]] = []
+
+    def pair_floor() -> None:
+        print(f"floor pair ({', '.join(ROS_FLOOR_KINDS)}, raw) ...", file=sys.stderr,
+              flush=True)
+        pair_floors.append({kind: _module("floor", "--ticks", str(args.floor_ticks),
+                                          "--executor", kind, "--raw-only", *d,
+                                          timeout_s=600)["us_per_tick"]
+                            for kind in ROS_FLOOR_KINDS})
+    if runs:
+        pair_floor()
     while len(runs) < args.spread_repetitions:
         print(f"graph spread ({len(runs) + 1} of {args.spread_repetitions}) ...",
               file=sys.stderr, flush=True)
         runs.append(_module("graph", "--trials", str(spread_trials), *d, timeout_s=3600))
+        pair_floor()
+    paired = {key: paired_ratios(runs, pair_floors, key=key)
+              for key in ("us_per_tick", "trials_us_per_tick")}
+    out["graph_paired"] = {
+        "repetitions": len(runs), "floors_us_per_tick_runs": pair_floors,
+        "over_lowest_runs": paired["us_per_tick"],
+        "trials_over_lowest_runs": paired["trials_us_per_tick"],
+        "over_lowest": spread(paired["us_per_tick"]),
+        "trials_over_lowest": spread(paired["trials_us_per_tick"])}
     out["graph_spread"] = {
         "trials": spread_trials, "repetitions": len(runs), "executor": runs[0]["executor"],
         "us_per_tick_runs": [r["us_per_tick"] for r in runs],
@@ -202,6 +238,11 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         # the same over the trials' span (the graph composed, as the floor is timed)
         "graph_trials_median_over_lowest_floor": _ratio(
             out["graph_spread"]["trials_us_per_tick"]["median"], low_floor),
+        # the same as the median of each repetition over the floors run right after it
+        "graph_paired_median_over_lowest_floor":
+            out["graph_paired"]["over_lowest"]["median"],
+        "graph_trials_paired_median_over_lowest_floor":
+            out["graph_paired"]["trials_over_lowest"]["median"],
         "graph_over_lowest_floor": _ratio(graph["us_per_tick"], low_floor),
         "graph_trials_over_lowest_floor": _ratio(graph["trials_us_per_tick"], low_floor),
         "graph_over_floor": _ratio(graph["us_per_tick"], graph_floor),
@@ -238,6 +279,10 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
             (out["ratios"]["graph_median_over_lowest_floor"] or 1e9) <= 1.3,
         "graph_trials_median_over_lowest_floor_le_1_3":
             (out["ratios"]["graph_trials_median_over_lowest_floor"] or 1e9) <= 1.3,
+        "graph_paired_median_over_lowest_floor_le_1_3":
+            out["ratios"]["graph_paired_median_over_lowest_floor"] <= 1.3,
+        "graph_trials_paired_median_over_lowest_floor_le_1_3":
+            out["ratios"]["graph_trials_paired_median_over_lowest_floor"] <= 1.3,
         "graph_over_floor_le_1_3": (out["ratios"]["graph_over_floor"] or 1e9) <= 1.3,
         "graph_peak_rss_le_400mb": graph["peak_rss_mb"] <= 400.0,
         # jobs > 1: the memory the process tree takes (Σ PSS: shared library pages once)
@@ -287,6 +332,16 @@ def render(res: dict[str, Any]) -> str:
                  f"{s['trials_us_per_tick']['median']:.1f} / max "
                  f"{s['trials_us_per_tick']['max']:.1f}; median / lowest floor "
                  f"{q['graph_trials_median_over_lowest_floor']:.2f}×")
+    pr = res["graph_paired"]
+    lines.append(f"graph   paired: each of the {pr['repetitions']} followed by rclpy's raw "
+                 "floors (lowest of each pair: " + ", ".join(
+                     f"{min(pair.values()):.1f}" for pair in pr["floors_us_per_tick_runs"])
+                 + f" µs per tick): over its pair's lowest, whole call min "
+                 f"{pr['over_lowest']['min']:.2f} / median {pr['over_lowest']['median']:.2f} "
+                 f"/ max {pr['over_lowest']['max']:.2f}×, trials' span min "
+                 f"{pr['trials_over_lowest']['min']:.2f} / median "
+                 f"{pr['trials_over_lowest']['median']:.2f} / max "
+                 f"{pr['trials_over_lowest']['max']:.2f}×")
     j = res["graph_jobs"]
     lines.append(f"graph   {j['trials']} trials ({j['ok_trials']} ok{subset}), jobs "
                  f"{j['jobs']}, executor {j['executor']}: wall {j['wall_s']:.1f} s, "

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.run import TOP_KEYS, median_run
+from benchmarks._common import BenchmarkError
+from benchmarks.run import TOP_KEYS, median_run, paired_ratios
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -24,6 +25,17 @@ def test_median_run_is_a_whole_run_at_the_median() -> None:
     assert median_run(runs, "us") == {"us": 2.0, "cpu": 20.0}
     assert median_run(runs[:2], "us") == {"us": 1.0, "cpu": 10.0}  # the lower middle one
     assert median_run(runs[:1], "us") is runs[0]
+
+
+def test_each_run_is_divided_by_the_lower_floor_of_its_own_pair() -> None:
+    graphs = [{"us": 70.0}, {"us": 90.0}, {"us": 60.0}]
+    floors = [{"single": 50.0, "events": 100.0}, {"single": 75.0, "events": 60.0},
+              {"single": 48.0, "events": 120.0, "drain": 1.0}]  # drain is not rclpy's
+    assert paired_ratios(graphs, floors, key="us") == [1.4, 1.5, 1.25]
+    with pytest.raises(BenchmarkError, match="one pair per run"):
+        paired_ratios(graphs, floors[:2], key="us")
+    with pytest.raises(BenchmarkError):
+        paired_ratios([], [], key="us")
 
 
 def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
@@ -95,6 +107,18 @@ def test_the_suite_writes_every_figure(tmp_path: Path) -> None:
     assert spread["trials_us_per_tick_runs"][0] == graph["trials_us_per_tick"]
     assert latest["ratios"]["graph_trials_median_over_lowest_floor"] == pytest.approx(
         spread["trials_us_per_tick"]["median"] / lowest)
+    # each spread run paired with the raw floors run right after it (rclpy's two)
+    paired = latest["graph_paired"]
+    assert paired["repetitions"] == 2 and len(paired["floors_us_per_tick_runs"]) == 2
+    for k, pair in enumerate(paired["floors_us_per_tick_runs"]):
+        assert set(pair) == {"events", "single"} and min(pair.values()) > 0.0
+        for key, ratios in (("us_per_tick", "over_lowest_runs"),
+                            ("trials_us_per_tick", "trials_over_lowest_runs")):
+            assert paired[ratios][k] == pytest.approx(
+                spread[f"{key}_runs"][k] / min(pair.values()))
+    assert latest["ratios"]["graph_trials_paired_median_over_lowest_floor"] == \
+        paired["trials_over_lowest"]["median"] == pytest.approx(
+            sum(paired["trials_over_lowest_runs"]) / 2)
     assert latest["graph_jobs"]["trials_us_per_tick"] is None  # workers compose concurrently
     jobs_spread = latest["graph_jobs_spread"]  # the jobs=2 figure and one more run of it
     assert (jobs_spread["trials"], jobs_spread["repetitions"]) == (1, 2)
