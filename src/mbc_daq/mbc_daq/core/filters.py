@@ -28,7 +28,9 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import butter, sosfilt, sosfilt_zi, sosfiltfilt
+from scipy.signal import butter, sosfilt_zi, sosfiltfilt
+
+from mbc_daq.core.iir_kernels import sos_state_layout, sosfilt_rows
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -98,6 +100,7 @@ class CausalButterworth:
             raise FilterConfigError(f"initial = {initial!r} must be 'zero' or 'steady'")
         self._design = design
         self._initial: InitialState = initial
+        self._sos = design.sos  # the kernel's writable buffer, once
         self.reset()
 
     def reset(self) -> None:
@@ -121,16 +124,16 @@ class CausalButterworth:
                 f"{self._channel_shape}; call reset() to change it")
         if x.shape[0] == 0:
             return x.copy()
-        sos = self._design.sos
         if self._zi is None:
             self._channel_shape = x.shape[1:]
-            zi0 = sosfilt_zi(sos)  # (n_sections, 2), unit-input steady state
+            zi0 = sosfilt_zi(self._sos)  # (n_sections, 2), unit-input steady state
             if x.ndim == 2:
                 zi0 = zi0[:, :, None] * np.ones(x.shape[1])
-            self._zi = zi0 * x[0] if self._initial == "steady" else np.zeros_like(zi0)
-        y, self._zi = sosfilt(sos, x, axis=0, zi=self._zi)
-        out: FloatArray = np.asarray(y, dtype=np.float64)
-        return out
+            zi = zi0 * x[0] if self._initial == "steady" else np.zeros_like(zi0)
+            self._zi = sos_state_layout(zi)
+        # sosfilt(sos, x, axis=0, zi=...) without its wrapper: the state stays in the
+        # kernel's layout from block to block
+        return sosfilt_rows(self._sos, x, self._zi)
 
 
 def causal_lowpass(x: npt.ArrayLike, *, design: ButterworthDesign,

@@ -61,8 +61,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import lfilter
 
+from mbc_daq.core.iir_kernels import lfilter_axis0
 from mbc_plant.core.constants import STANDARD_GRAVITY_MPS2
 from mbc_plant.core.rig import Rig
 
@@ -376,9 +376,8 @@ class GLink:
         if self._zi is None:
             # Steady state at the first tick's value: z = (1 − b0)·u_0.
             self._zi = ((1.0 - self._b[0]) * u[0])[None, :]
-        y, self._zi = lfilter(self._b, self._a, u, axis=0, zi=self._zi)
-        out: FloatArray = np.asarray(y, dtype=np.float64)
-        return out
+        y, self._zi = lfilter_axis0(self._b, self._a, u, self._zi)  # lfilter's own kernel
+        return y
 
     def step(self, accel_mps2: npt.ArrayLike) -> GLinkSamples:
         """Consume the next ticks' specific force (n×3, m/s²); return the samples they complete."""
