@@ -3,6 +3,7 @@ noise, quantisation and streaming = batch (issue 3 items 4 and 6)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from fractions import Fraction
 from typing import Any
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.signal import lsim
+from scipy.signal import lfilter, lsim
 
 from mbc_daq.core.glink import (
     GLINK_SAMPLE_RATES_HZ,
@@ -20,12 +21,15 @@ from mbc_daq.core.glink import (
     GLinkConfigError,
     GLinkInputError,
     GLinkSamples,
+    SampleGrid,
     anti_alias_coefficients,
     glink_batch,
     mg_to_mps2,
     mps2_to_mg,
     quantise,
     sample_instants_s,
+    samples_until,
+    sensor_clock_s,
 )
 from mbc_plant.core.constants import STANDARD_GRAVITY_MPS2 as G
 from tests.strategies import float64_bits
@@ -504,3 +508,118 @@ def test_a_refused_block_changes_no_state(good: int, bad_at: int, value: float) 
 def test_sample_instants_function_matches_emitted_instants() -> None:
     out = glink_batch(_stream_truth(), config=STREAM_CFG)
     np.testing.assert_array_equal(sample_instants_s(out.index, config=STREAM_CFG), out.t_true_s)
+
+
+# --- the sample grid: what a step computed per block, once -----------------------------------
+
+class _PerBlockGLink:
+    """The G-Link as it was before the SampleGrid: each step computes its samples' numbers,
+    instants, ticks and weights from an arange over its own estimate, and filters with
+    scipy's public lfilter (the reference the grid and the kernel call must give the bits
+    of)."""
+
+    def __init__(self, cfg: GLinkConfig) -> None:
+        self.cfg = cfg
+        self.b = self.a = None
+        if cfg.anti_alias_enabled:
+            assert cfg.anti_alias_hz is not None
+            b0, b1, e = anti_alias_coefficients(corner_hz=cfg.anti_alias_hz,
+                                                control_rate_hz=cfg.control_rate_hz)
+            self.b, self.a = np.array([b0, b1]), np.array([1.0, -e])
+        self.n_ticks = self.next_j = 0
+        self.zi: np.ndarray | None = None
+        self.y_last = np.zeros(3)
+        self.rng = np.random.default_rng(cfg.seed)
+
+    def step(self, u: np.ndarray) -> GLinkSamples:
+        cfg, fc = self.cfg, self.cfg.control_rate_hz
+        if u.shape[0] == 0:
+            return GLinkSamples.empty()
+        y = u
+        if self.b is not None:
+            if self.zi is None:
+                self.zi = ((1.0 - self.b[0]) * u[0])[None, :]
+            y, self.zi = lfilter(self.b, self.a, u, axis=0, zi=self.zi)
+        k0 = self.n_ticks
+        ext, base = (np.concatenate((self.y_last[None, :], y)), k0 - 1) if k0 else (y, 0)
+        self.n_ticks += u.shape[0]
+        self.y_last = y[-1].copy()
+        k_last = self.n_ticks - 1
+        j_end = math.floor((k_last / fc - cfg.start_offset_s) * cfg.true_rate_hz) + 3
+        if j_end <= self.next_j:
+            return GLinkSamples.empty()
+        j = np.arange(self.next_j, j_end, dtype=np.int64)
+        t = sample_instants_s(j, config=cfg)
+        p = t * fc
+        k = np.floor(p)
+        m = int(np.searchsorted(k, float(k_last) - 1.0, side="right"))
+        if m == 0:
+            return GLinkSamples.empty()
+        j, t, p, k = j[:m], t[:m], p[:m], k[:m]
+        k_int = k.astype(np.int64)
+        idx = k_int - base
+        analog = ext[idx] + (p - k)[:, None] * (ext[idx + 1] - ext[idx])
+        fs = cfg.full_scale_mps2
+        sat = np.abs(analog) > fs
+        value = np.clip(analog, -fs, fs)
+        if cfg.noise_rms_mg > 0.0:
+            value = value + cfg.noise_rms_mps2 * self.rng.standard_normal((m, 3))
+        code, reading = quantise(value, config=cfg)
+        self.next_j += m
+        return GLinkSamples(index=j, tick=k_int + 1, t_true_s=t,
+                            t_sensor_s=sensor_clock_s(j, config=cfg),
+                            accel_analog_mps2=analog, accel_mps2=reading, code=code,
+                            saturated=sat)
+
+
+@given(rate=st.sampled_from(GLINK_SAMPLE_RATES_HZ),
+       control_rate=st.sampled_from([250.0, 1000.0, 1234.5]),
+       offset=st.floats(0.0, 0.05), ppm=st.floats(-500.0, 500.0),
+       corner=st.sampled_from([None, 35.0, 500.0]), noise=st.sampled_from([0.0, 1.5]),
+       n=st.integers(0, 900), cuts=st.lists(st.integers(0, 900), max_size=10),
+       grid_ticks=st.sampled_from([None, 0, 1, 50, 2000]), seed=st.integers(0, 2**16))
+@settings(max_examples=120, deadline=None)
+def test_steps_on_the_grid_are_the_per_block_computation_bit_for_bit(
+        rate: float, control_rate: float, offset: float, ppm: float, corner: float | None,
+        noise: float, n: int, cuts: list[int], grid_ticks: int | None, seed: int) -> None:
+    """Any blocking, a grid made ahead for any length (or grown by the steps), every field
+    and the saturation counts as the per-block computation gives them."""
+    cfg = GLinkConfig(sample_rate_hz=rate, control_rate_hz=control_rate, start_offset_s=offset,
+                      clock_drift_ppm=ppm, anti_alias_hz=corner, noise_rms_mg=noise,
+                      range_g=2.0, seed=seed)
+    rng = np.random.default_rng(seed)
+    truth = rng.normal(scale=15.0, size=(n, 3))
+    glink, reference = GLink(config=cfg), _PerBlockGLink(cfg)
+    if grid_ticks is not None:
+        grid = glink.sample_grid(grid_ticks)
+        assert len(grid) >= samples_until(grid_ticks, config=cfg)
+    edges = sorted({0, n, *(c for c in cuts if c < n)})
+    for a, b in itertools.pairwise(edges):
+        assert_same(glink.step(truth[a:b]), reference.step(truth[a:b]))
+    assert glink.n_samples == reference.next_j
+
+
+@given(rate=st.sampled_from(GLINK_SAMPLE_RATES_HZ), offset=st.floats(0.0, 0.05),
+       ppm=st.floats(-500.0, 500.0), n=st.integers(0, 3000), longer=st.integers(0, 3000))
+@settings(max_examples=60, deadline=None)
+def test_sample_grid_is_the_elementwise_formulas_and_bounds_the_samples(
+        rate: float, offset: float, ppm: float, n: int, longer: int) -> None:
+    cfg = clean(sample_rate_hz=rate, start_offset_s=offset, clock_drift_ppm=ppm)
+    stop = samples_until(n, config=cfg)
+    grid = SampleGrid.of(stop, config=cfg)
+    j = np.arange(stop, dtype=np.int64)
+    t = sample_instants_s(j, config=cfg)
+    k = np.floor(t * cfg.control_rate_hz)
+    for got, want in ((grid.index, j), (grid.t_true_s, t), (grid.floor_tick, k),
+                      (grid.t_sensor_s, sensor_clock_s(j, config=cfg)),
+                      (grid.base_tick, k.astype(np.int64)),
+                      (grid.weight[:, 0], t * cfg.control_rate_hz - k),
+                      (grid.tick, k.astype(np.int64) + 1)):
+        assert got.tobytes() == want.tobytes()
+        assert not got.flags.writeable
+    # a longer grid has this one as its prefix (elementwise: the length changes no bits)
+    long = SampleGrid.of(stop + longer, config=cfg)
+    assert long.t_true_s[:stop].tobytes() == grid.t_true_s.tobytes()
+    assert long.weight[:stop].tobytes() == grid.weight.tobytes()
+    # every sample of n ticks is numbered below the bound
+    assert len(glink_batch(np.zeros((n, 3)), config=cfg)) <= stop

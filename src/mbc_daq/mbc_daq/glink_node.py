@@ -67,7 +67,7 @@ from mbc_plant.rig_reports import GLinkProgress
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_publish import raw_publishers
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import stamps_of_seconds, tick_ns_array, ticks_in_sequence
+from mbc_plant.sim_time import StampArrays, stamps_of_seconds, tick_ns_array, ticks_in_sequence
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 EXECUTABLE = Executable(
@@ -83,6 +83,8 @@ EXECUTABLE = Executable(
     plant` and `ros2 run mbc_daq analyzer` on the same ROS_DOMAIN_ID, driven by `ros2 run
     mbc_profiles sweep --ros-args -p external_nodes:=true` or `ros2 run mbc_profiles
     server`.""")
+
+_NO_STAMPS: StampArrays = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint32))
 
 
 class GLinkNode(RigNode):
@@ -100,6 +102,8 @@ class GLinkNode(RigNode):
         self._n_ticks = 0
         self._every = 1
         self._tick_ns: npt.NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self._true_stamps: StampArrays = _NO_STAMPS
+        self._sensor_stamps: StampArrays = _NO_STAMPS
 
         qos = rt.stream_qos()
         self._imu_pub = self.create_publisher(Imu, rt.relative(rt.GLINK_IMU), qos)
@@ -137,6 +141,11 @@ class GLinkNode(RigNode):
         self._n_ticks = descriptor.n_ticks
         self._every = descriptor.progress_every_ticks
         self._tick_ns = tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz)
+        # The stamps of every sample the trial can emit, once: they depend on the
+        # configuration alone (stamps_of_seconds is elementwise: the same integers)
+        grid = self._glink.sample_grid(descriptor.n_ticks)
+        self._true_stamps = stamps_of_seconds(grid.t_true_s)
+        self._sensor_stamps = stamps_of_seconds(grid.t_sensor_s)
 
     def _imu_encoder_of(self, linear_covariance: tuple[float, ...]) -> CdrEncoder:
         """The Imu encoder of a linear acceleration covariance, built (and checked against
@@ -238,13 +247,15 @@ class GLinkNode(RigNode):
         """Each sample's imu, imu_filtered and time_reference message, in sample order."""
         assert self._imu_encoder is not None and self._filtered_encoder is not None
         readings = samples.accel_mps2
-        sec, nanosec = stamps_of_seconds(samples.t_true_s)
+        j0 = int(samples.index[0])
+        j1 = j0 + len(samples)
+        sec, nanosec = (s[j0:j1] for s in self._true_stamps)
         imus = self._imu_encoder.encode_many(sec, nanosec, readings[:, 0], readings[:, 1],
                                              readings[:, 2])
         filtereds = self._filtered_encoder.encode_many(sec, nanosec, filtered[:, 0],
                                                        filtered[:, 1], filtered[:, 2])
         timerefs = self._timeref_encoder.encode_many(
-            sec, nanosec, *stamps_of_seconds(samples.t_sensor_s))
+            sec, nanosec, *(s[j0:j1] for s in self._sensor_stamps))
         return tuple(zip(imus, filtereds, timerefs, strict=True))
 
     def _publish_samples(self, messages: Sequence[tuple[bytes, bytes, bytes]], start: int,

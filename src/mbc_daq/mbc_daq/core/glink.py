@@ -258,7 +258,8 @@ class GLinkSamples:
     t_true_s: aligned PC instant t_j; t_sensor_s: sensor
     clock τ_j; accel_analog_mps2: anti-aliased, interpolated truth before
     saturation, noise and quantisation (for diagnostics); accel_mps2: the
-    quantised reading; code: ADC codes; saturated: per-axis clip flags.
+    quantised reading; code: ADC codes; saturated: per-axis clip flags. A step's index,
+    tick and times are read-only views of the G-Link's SampleGrid.
     """
 
     index: npt.NDArray[np.int64]
@@ -309,6 +310,54 @@ class GLinkSamples:
             saturated=np.concatenate([p.saturated for p in parts]))
 
 
+@dataclass(frozen=True, eq=False)
+class SampleGrid:
+    """Where samples 0 … n − 1 fall, which depends on the configuration alone: the sample
+    number j, its true instant t_j and sensor-clock time τ_j, the tick k = floor(t_j·f_c)
+    before it (as the float the search uses and as an integer), the interpolation weight
+    t_j·f_c − k and the tick whose arrival emits it, k + 1. Read-only arrays, each element
+    the same operations on the same values as a step's (elementwise, so the same bits
+    whatever the grid's length)."""
+
+    index: npt.NDArray[np.int64]
+    t_true_s: FloatArray
+    t_sensor_s: FloatArray
+    floor_tick: FloatArray
+    """k = floor(t_j·f_c), float."""
+    base_tick: npt.NDArray[np.int64]
+    """k as an integer."""
+    weight: FloatArray
+    """(n, 1): t_j·f_c − k, a column to scale the three axes."""
+    tick: npt.NDArray[np.int64]
+    """k + 1: the tick that emits the sample."""
+
+    def __len__(self) -> int:
+        return int(self.index.shape[0])
+
+    @staticmethod
+    def of(n_samples: int, *, config: GLinkConfig) -> SampleGrid:
+        j = np.arange(max(n_samples, 0), dtype=np.int64)
+        t = sample_instants_s(j, config=config)
+        p = t * config.control_rate_hz
+        k = np.floor(p)
+        k_int = k.astype(np.int64)
+        grid = SampleGrid(index=j, t_true_s=t, t_sensor_s=sensor_clock_s(j, config=config),
+                          floor_tick=k, base_tick=k_int, weight=(p - k)[:, None],
+                          tick=k_int + 1)
+        for array in (j, t, grid.t_sensor_s, k, k_int, grid.weight, grid.tick):
+            array.flags.writeable = False
+        return grid
+
+
+def samples_until(n_ticks: int, *, config: GLinkConfig) -> int:
+    """A bound on the samples ticks 0 … n_ticks − 1 emit (what a step's search starts from):
+    every sample such a step can emit has a smaller number."""
+    if n_ticks <= 0:
+        return 0
+    return max(math.floor(((n_ticks - 1) / config.control_rate_hz - config.start_offset_s)
+                          * config.true_rate_hz) + 3, 0)
+
+
 class GLink:
     """Streaming G-Link: feed truth blocks at the control ticks, get sensor samples.
 
@@ -331,9 +380,9 @@ class GLink:
             self._a = np.array([1.0])
         # The config is frozen: what step needs of it is derived once (its properties
         # recompute each time), the same floats.
-        self._true_rate_hz = cfg.true_rate_hz
         self._full_scale_mps2 = cfg.full_scale_mps2
         self._noise_rms_mps2 = cfg.noise_rms_mps2 if cfg.noise_rms_mg > 0.0 else None
+        self._grid = SampleGrid.of(0, config=cfg)
         self.reset()
 
     def reset(self) -> None:
@@ -348,6 +397,15 @@ class GLink:
     @property
     def config(self) -> GLinkConfig:
         return self._config
+
+    def sample_grid(self, n_ticks: int) -> SampleGrid:
+        """The grid of (at least) every sample ticks 0 … n_ticks − 1 can emit; steps read
+        their samples' instants and weights from it, so a caller that knows the trial's
+        length makes it once (it grows, doubling, when a step needs more)."""
+        stop = samples_until(n_ticks, config=self._config)
+        if stop > len(self._grid):
+            self._grid = SampleGrid.of(max(stop, 2 * len(self._grid)), config=self._config)
+        return self._grid
 
     @property
     def n_ticks(self) -> int:
@@ -395,7 +453,6 @@ class GLink:
                 f"accel_mps2 has non-finite values in ticks {self._n_ticks}…"
                 f"{self._n_ticks + u.shape[0] - 1}")
         cfg = self._config
-        fc = cfg.control_rate_hz
         y = self._filter(u)
         k0 = self._n_ticks
         if k0 > 0:
@@ -409,28 +466,25 @@ class GLink:
         k_last = self._n_ticks - 1
 
         # Samples j ≥ next_j with floor(t_j·f_c) + 1 ≤ k_last; estimate, then select exactly.
-        j_end = math.floor((k_last / fc - cfg.start_offset_s) * self._true_rate_hz) + 3
-        if j_end <= self._next_j:
+        j0 = self._next_j
+        j_end = samples_until(self._n_ticks, config=cfg)
+        if j_end <= j0:
             return GLinkSamples.empty()
-        j = np.arange(self._next_j, j_end, dtype=np.int64)
-        t = sample_instants_s(j, config=cfg)
-        p = t * fc
-        k = np.floor(p)
+        grid = self._grid if j_end <= len(self._grid) else self.sample_grid(self._n_ticks)
         # a prefix, k + 1 ≤ k_last: t_j is rounded monotonically, so k never decreases with j
-        m = int(np.searchsorted(k, float(k_last) - 1.0, side="right"))
+        m = int(grid.floor_tick[j0:j_end].searchsorted(float(k_last) - 1.0, side="right"))
         if m == 0:
             return GLinkSamples.empty()
-        j, t, p, k = j[:m], t[:m], p[:m], k[:m]
-        k_int = k.astype(np.int64)
-        idx = k_int - base
-        w = (p - k)[:, None]
+        j1 = j0 + m
+        idx = grid.base_tick[j0:j1] - base
+        w = grid.weight[j0:j1]
         lo = ext.take(idx, axis=0)  # = ext[idx], without fancy indexing's overhead
         hi = ext.take(idx + 1, axis=0)
         analog = lo + w * (hi - lo)
 
         fs = self._full_scale_mps2
         sat = np.abs(analog) > fs
-        self._sat_counts += sat.sum(axis=0)
+        self._sat_counts += np.add.reduce(sat, axis=0)  # np.sum's reduction, no wrapper
         # np.clip's own definition, min(max(a, −fs), fs), without its Python wrapper
         value = np.minimum(np.maximum(analog, -fs), fs)
         if self._noise_rms_mps2 is not None:
@@ -438,10 +492,11 @@ class GLink:
             noise *= self._noise_rms_mps2
             value += noise  # value + rms·draw, as one expression would, in place
         code, reading = quantise(value, config=cfg)
-        self._next_j += m
+        self._next_j = j1
         return GLinkSamples(
-            index=j, tick=k_int + 1, t_true_s=t, t_sensor_s=sensor_clock_s(j, config=cfg),
-            accel_analog_mps2=analog, accel_mps2=reading, code=code, saturated=sat)
+            index=grid.index[j0:j1], tick=grid.tick[j0:j1], t_true_s=grid.t_true_s[j0:j1],
+            t_sensor_s=grid.t_sensor_s[j0:j1], accel_analog_mps2=analog, accel_mps2=reading,
+            code=code, saturated=sat)
 
 
 def glink_batch(accel_mps2: npt.ArrayLike, *, config: GLinkConfig | None = None
