@@ -10,14 +10,23 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import math
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mbc_plant.core.plant import DrivePlant, PlantModel, PlantOutputs, matrices_of
+from mbc_plant.core.constants import STANDARD_GRAVITY_MPS2
+from mbc_plant.core.plant import (
+    DrivePlant,
+    PlantModel,
+    PlantOutputs,
+    _weighted_sum,
+    matrices_of,
+)
 from mbc_plant.core.rig import Rig, ServoDrive
 from tests.paper import ARMS
+from tests.strategies import float64_bits
 
 
 @functools.cache
@@ -132,3 +141,108 @@ def test_a_copied_plant_steps_as_the_original() -> None:
     assert want.torque_saturated.any()
     for twin in twins:
         _assert_identical(twin.step(command[300:550]), want)
+
+
+# --- the outputs' sums: numpy's reduction, one call per term -----------------------------------
+
+def _reduce_rows_dot(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """What DrivePlant.outputs summed with before _weighted_sum: x @ wᵀ (or x @ w) as an
+    elementwise product reduced along its last axis by np.add.reduce."""
+    product = x * w if w.ndim == 1 else x[:, None, :] * w[None, :, :]
+    out: np.ndarray = np.add.reduce(product, axis=-1)
+    return out
+
+
+def _reference_outputs(plant: DrivePlant, states: np.ndarray, torque0: np.ndarray,
+                       saturated: np.ndarray) -> PlantOutputs:
+    """DrivePlant.outputs as it was computed before, row by row of the states."""
+    m, modes = plant.matrices, plant.model.modes
+    n = modes.n_modes
+    x = states[:, : m.dim_z - 1]
+    accel = _reduce_rows_dot(x, m.a[n + 1:]) + np.outer(torque0, m.b[n + 1:])
+    phi, eta, phi_dot = x[:, 0], x[:, 1: n + 1], x[:, n + 1]
+    phi_dd, eta_dd = accel[:, 0], accel[:, 1:]
+    xs = modes.sensor_position_m
+    elastic = _reduce_rows_dot(eta_dd, modes.sensor_shape)
+    twist = _reduce_rows_dot(eta, modes.root_shape)
+    specific = np.empty((states.shape[0], 3))
+    specific[:, 0] = xs * phi_dd + elastic
+    specific[:, 1] = xs * phi_dot**2
+    specific[:, 2] = STANDARD_GRAVITY_MPS2
+    return PlantOutputs(
+        joint_angle_rad=phi.copy(), joint_speed_radps=phi_dot.copy(),
+        joint_accel_radps2=phi_dd.copy(), arm_root_angle_rad=phi + twist,
+        motor_torque_nm=torque0, gearbox_torque_nm=-modes.joint_stiffness_nm_per_rad * twist,
+        sensor_specific_force_mps2=specific, sensor_elastic_accel_mps2=elastic,
+        sensor_deflection_m=_reduce_rows_dot(eta, modes.sensor_shape),
+        torque_saturated=saturated)
+
+
+def _bits(a: np.ndarray) -> tuple[tuple[int, ...], str, bytes]:
+    return a.shape, a.dtype.str, np.ascontiguousarray(a).tobytes()
+
+
+def _drawn(rng: np.random.Generator, shape: tuple[int, ...],
+           specials: list[tuple[int, float]]) -> np.ndarray:
+    """Values of every magnitude, a fifth of them ±0.0, with the drawn specials."""
+    out = rng.normal(size=shape) * 10.0 ** rng.integers(-30, 30, size=shape)
+    out[rng.random(shape) < 0.1] = -0.0
+    out[rng.random(shape) < 0.1] = 0.0
+    flat = out.reshape(-1)
+    for at, value in specials:
+        if flat.size:
+            flat[at % flat.size] = value
+    return out
+
+
+_SPECIALS = st.lists(st.tuples(st.integers(0, 10_000), float64_bits()), max_size=8)
+
+
+@settings(max_examples=200, deadline=None)
+@given(terms=st.one_of(st.integers(0, 20), st.sampled_from([24, 31, 32, 33, 127, 128, 129,
+                                                             140])),
+       n=st.integers(0, 30), outputs=st.sampled_from([None, 1, 3, 4]),
+       seed=st.integers(0, 2**16), specials=_SPECIALS, w_specials=_SPECIALS)
+def test_weighted_sum_is_numpys_reduction_bit_for_bit(terms: int, n: int, outputs: int | None,
+                                                      seed: int,
+                                                      specials: list[tuple[int, float]],
+                                                      w_specials: list[tuple[int, float]]
+                                                      ) -> None:
+    """Any number of terms (fewer than 8, 8 accumulators and a tail, past numpy's block of
+    128), any number of ticks, NaN payloads, ±inf, ±0.0 and subnormals."""
+    rng = np.random.default_rng(seed)
+    x = _drawn(rng, (n, terms), specials)
+    w = _drawn(rng, (terms,) if outputs is None else (outputs, terms), w_specials)
+    with np.errstate(all="ignore"):
+        want = _reduce_rows_dot(x, w)
+        got = _weighted_sum(np.ascontiguousarray(x.T), w)
+    assert _bits(got if outputs is None else got.T) == _bits(want)
+
+
+def test_numpys_reduction_order_is_the_pairwise_one() -> None:
+    """What _pairwise_sum reproduces, on values that tell the orders apart: fewer than 8
+    terms one after the other, 8 in accumulator pairs, and 0.0 as the start."""
+    big = 1e16  # 1e16 + 1 rounds back to 1e16 (ties to even), 1e16 + 2 does not
+    assert np.add.reduce(np.array([[big, 1.0, 1.0]]), axis=-1)[0] == big
+    assert np.add.reduce(np.array([[big] + [1.0] * 7]), axis=-1)[0] == big + 6.0
+    assert math.copysign(1.0, np.add.reduce(np.array([[-0.0] * 8]), axis=-1)[0]) == 1.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(0, 250), seed=st.integers(0, 2**16), specials=_SPECIALS,
+       modes=st.sampled_from([1, 2, 3, 5]))
+def test_outputs_are_the_per_row_reduction_bit_for_bit(n: int, seed: int,
+                                                       specials: list[tuple[int, float]],
+                                                       modes: int) -> None:
+    model = PlantModel.build(ARMS["L363"].geometry, calibrate_f1_hz=ARMS["L363"].plant_f1_hz,
+                             n_modes=modes) if modes != 3 else _plant(40.0)
+    plant = DrivePlant(model)
+    rng = np.random.default_rng(seed)
+    states = _drawn(rng, (n, plant.matrices.dim_z), specials)
+    torque0 = _drawn(rng, (n,), [])
+    saturated = rng.random(n) < 0.5
+    with np.errstate(all="ignore"):
+        got = plant.outputs(states, torque0, saturated)
+        want = _reference_outputs(plant, states, torque0, saturated)
+    for f in dataclasses.fields(PlantOutputs):
+        assert _bits(getattr(got, f.name)) == _bits(getattr(want, f.name)), f.name

@@ -328,42 +328,94 @@ class DrivePlant:
         m = self.matrices
         modes = self.model.modes
         n = modes.n_modes
-        x = states[:, : m.dim_z - 1]
-        # Accelerations (the lower half of ẋ = A x + b T), as right-hand limits.
-        accel = _rows_dot(x, m.a[n + 1:]) + np.outer(torque0, m.b[n + 1:])
-        phi = x[:, 0]
-        eta = x[:, 1: n + 1]
-        phi_dot = x[:, n + 1]
-        phi_dd = accel[:, 0]
-        eta_dd = accel[:, 1:]
+        # One row per state variable (a copy: states is the work buffer), so that every sum
+        # over the state is a few calls over whole rows (_weighted_sum).
+        x = states[:, : m.dim_z - 1].T.copy()
+        # Accelerations (the lower half of ẋ = A x + b T), as right-hand limits: the product
+        # with A, then np.outer(torque0, b) (its own definition: torque0[i]·b[j]) added.
+        accel = _weighted_sum(x, m.a[n + 1:])
+        accel += torque0[None, :] * m.b[n + 1:, None]
+        phi = x[0]
+        eta = x[1: n + 1]
+        phi_dot = x[n + 1]
+        phi_dd = accel[0]
         xs = modes.sensor_position_m
-        elastic = _rows_dot(eta_dd, modes.sensor_shape)
-        twist = _rows_dot(eta, modes.root_shape)
+        elastic = _weighted_sum(accel[1:], modes.sensor_shape)
+        twist = _weighted_sum(eta, modes.root_shape)
         specific = np.empty((states.shape[0], 3))
         specific[:, 0] = xs * phi_dd + elastic
         specific[:, 1] = xs * phi_dot**2
         specific[:, 2] = STANDARD_GRAVITY_MPS2
-        return PlantOutputs(
-            joint_angle_rad=phi.copy(),
-            joint_speed_radps=phi_dot.copy(),
-            joint_accel_radps2=phi_dd.copy(),
+        return PlantOutputs(  # rows of x and accel of their own: no field aliases another
+            joint_angle_rad=phi,
+            joint_speed_radps=phi_dot,
+            joint_accel_radps2=phi_dd,
             arm_root_angle_rad=phi + twist,
             motor_torque_nm=torque0,
             gearbox_torque_nm=-modes.joint_stiffness_nm_per_rad * twist,
             sensor_specific_force_mps2=specific,
             sensor_elastic_accel_mps2=elastic,
-            sensor_deflection_m=_rows_dot(eta, modes.sensor_shape),
+            sensor_deflection_m=_weighted_sum(eta, modes.sensor_shape),
             torque_saturated=saturated,
         )
 
 
-def _rows_dot(x: FloatArray, w: FloatArray) -> FloatArray:
-    """x @ wᵀ (w a matrix) or x @ w (w a vector), one row of x at a time, bit for bit the
-    same whatever the number of rows: BLAS picks its kernel by matrix shape, so a plain
-    matrix product over a block of ticks can differ in the last bit from the same ticks
-    stepped in other blocks; an elementwise product summed along its last axis cannot."""
-    product = x * w if w.ndim == 1 else x[:, None, :] * w[None, :, :]
-    out: FloatArray = np.add.reduce(product, axis=-1)  # np.sum's own reduction, no wrapper
+def _weighted_sum(rows: FloatArray, w: FloatArray) -> FloatArray:
+    """Σ_i rows[i] · w[i] (w a vector: one row out) or Σ_i rows[i] · w[:, i] (w a matrix:
+    one row per row of w), for ``rows`` one row per term (L × n): ``np.add.reduce(x * w,
+    axis=-1)`` or ``np.add.reduce(x[:, None, :] * w[None], axis=-1)`` of x = rowsᵀ, bit for
+    bit (the test compares them).
+
+    That reduction is what keeps the outputs the same bits whatever the number of ticks
+    (BLAS picks its kernel by matrix shape, so a plain matrix product over a block of ticks
+    can differ in the last bit from the same ticks stepped in other blocks; an elementwise
+    product summed along its last axis cannot), but along a short last axis it costs numpy a
+    loop per output element; here each product and each addition of numpy's order
+    (_pairwise_sum) is one call over whole rows."""
+    length = rows.shape[0]
+    if length == 0 or length > _PAIRWISE_BLOCK:  # not the rig's (2 modes … 2·(modes + 1))
+        x = np.ascontiguousarray(rows.T)  # the product's layout is the sum's order
+        if w.ndim == 1:
+            out: FloatArray = np.add.reduce(x * w, axis=-1)
+            return out
+        out = np.add.reduce(x[:, None, :] * w[None, :, :], axis=-1).T
+        return out
+    if w.ndim == 1:
+        return _pairwise_sum([rows[i] * w[i] for i in range(length)])
+    # every term rows[i] · w[:, i] at once, a (w rows × n) block per term, with the state's
+    # value first as in the product above; flat, so that the additions' loops are 1-D
+    n_out, n_ticks = w.shape[0], rows.shape[1]
+    product = rows[:, None, :] * w.T[:, :, None]
+    out = _pairwise_sum(list(product.reshape(length, n_out * n_ticks)))
+    return out.reshape(n_out, n_ticks)
+
+
+_PAIRWISE_BLOCK = 128
+"""numpy's PW_BLOCKSIZE: up to this many terms its pairwise sum uses 8 accumulators."""
+
+
+def _pairwise_sum(terms: list[FloatArray]) -> FloatArray:
+    """np.add.reduce's sum of 1 … _PAIRWISE_BLOCK terms, elementwise, in numpy's order (a
+    new array): the reduction starts from 0.0 and adds ``pairwise_sum`` of the terms —
+    fewer than 8 one after the other from 0.0, otherwise 8 accumulators (term j, then every
+    8th after it), joined ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), then the rest
+    one by one. Every sum of operands is the same IEEE addition in the same order, NaN
+    payloads and signed zeros included (0.0 + x is x except for x = −0.0, whose sum with
+    0.0 is 0.0 either way)."""
+    n = len(terms)
+    if n < 8:
+        acc = terms[0] + 0.0
+        for term in terms[1:]:
+            acc += term
+        return acc
+    whole = n - n % 8
+    r = list(terms[:8])
+    for i in range(8, whole, 8):
+        r = [r[j] + terms[i + j] for j in range(8)]
+    out = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for term in terms[whole:]:
+        out += term
+    out += 0.0  # the reduction's start; only turns an all −0.0 sum into 0.0
     return out
 
 
