@@ -179,7 +179,14 @@ def _reference_outputs(plant: DrivePlant, states: np.ndarray, torque0: np.ndarra
 
 
 def _bits(a: np.ndarray) -> tuple[tuple[int, ...], str, bytes]:
-    return a.shape, a.dtype.str, np.ascontiguousarray(a).tobytes()
+    """Shape, type and bytes, every NaN written as one NaN: which of two NaNs an addition
+    keeps depends on the lane numpy's SIMD loop gives it (x86 keeps the first operand's in
+    the vector body, its compiled tail may keep the other), so neither the reduction nor
+    the elementwise additions around it ever fixed a NaN's payload or sign."""
+    out = np.array(a)
+    if out.dtype.kind == "f":
+        out[np.isnan(out)] = np.nan
+    return out.shape, out.dtype.str, out.tobytes()
 
 
 def _drawn(rng: np.random.Generator, shape: tuple[int, ...],
@@ -209,7 +216,7 @@ def test_weighted_sum_is_numpys_reduction_bit_for_bit(terms: int, n: int, output
                                                       w_specials: list[tuple[int, float]]
                                                       ) -> None:
     """Any number of terms (fewer than 8, 8 accumulators and a tail, past numpy's block of
-    128), any number of ticks, NaN payloads, ±inf, ±0.0 and subnormals."""
+    128), any number of ticks, ±inf, ±0.0, subnormals and NaNs (see _bits)."""
     rng = np.random.default_rng(seed)
     x = _drawn(rng, (n, terms), specials)
     w = _drawn(rng, (terms,) if outputs is None else (outputs, terms), w_specials)

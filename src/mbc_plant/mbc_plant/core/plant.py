@@ -184,10 +184,14 @@ class DrivePlant:
     """The steps' work buffer (see step), kept from one step to the next with a view of each
     row's product input and output made once: making two row views costs ≈ 0.2 µs, a
     quarter of a tick's product."""
-    _inputs: list[FloatArray] = field(init=False, repr=False, compare=False)
-    """_rows[k, : dim_z + 1] for each k: the product input [z_k, V_k] of tick k."""
-    _outputs: list[FloatArray] = field(init=False, repr=False, compare=False)
-    """_rows[k + 1, : dim_z + substeps] for each k: what tick k's product writes."""
+    _ticks: list[tuple[FloatArray, FloatArray, int]] = field(init=False, repr=False,
+                                                             compare=False)
+    """For each tick k: the product input [z_k, V_k] (_rows[k, : dim_z + 1]), what its
+    product writes (_rows[k + 1, : dim_z + substeps]) and where _rows[k + 1, dim_z] sits in
+    the flat buffer (its T0_k, then V_{k+1})."""
+    _flat: memoryview = field(init=False, repr=False, compare=False)
+    """The work buffer's float64 as one flat memoryview (a slot read or written without
+    making an array)."""
 
     def __post_init__(self) -> None:
         self.matrices = matrices_of(self.model)
@@ -198,7 +202,7 @@ class DrivePlant:
         # The row views alias the work buffer, which a copy or a pickle would not keep
         # (each view would become an array of its own): a copy builds its own buffer.
         state = dict(self.__dict__)
-        for name in ("_rows", "_inputs", "_outputs"):
+        for name in ("_rows", "_ticks", "_flat"):
             del state[name]
         return state
 
@@ -211,8 +215,10 @@ class DrivePlant:
         m = self.matrices
         width = m.dim_z + m.substeps
         self._rows = np.zeros((n_ticks + 1, width))
-        self._inputs = list(self._rows[:-1, : m.dim_z + 1])
-        self._outputs = list(self._rows[1:, :width])
+        slots = range(width + m.dim_z, (n_ticks + 1) * width, width)
+        self._ticks = list(zip(self._rows[:-1, : m.dim_z + 1], self._rows[1:, :width], slots,
+                               strict=True))
+        self._flat = memoryview(self._rows.reshape(-1).data)
 
     def reset(self) -> None:
         """At rest at θ = 0 with the speed loop's integrator cleared."""
@@ -279,26 +285,25 @@ class DrivePlant:
         garbage), or None."""
         m = self.matrices
         dim_z = m.dim_z
-        width = rows.shape[1]
         product = m.tick.dot
-        flat = memoryview(self._rows.reshape(-1).data)
+        flat = self._flat
         v_next = rows[start + 1: end + 1, dim_z].tolist()
-        inputs = self._inputs[start:end]
-        outputs = self._outputs[start:end]
-        first_slot = (start + 1) * width + dim_z  # the V slot of row start + 1
-        slots = range(first_slot, first_slot + (end - start) * width, width)
         t0: list[float] = []
         keep = t0.append
-        for x, out, v, slot in zip(inputs, outputs, v_next, slots, strict=True):
+        for (x, out, slot), v in zip(self._ticks[start:end], v_next, strict=True):
             product(x, out)
             keep(flat[slot])
             flat[slot] = v
+        run = torque0[start:end]
+        run[:] = t0
         torques = rows[start + 1: end + 1, dim_z: dim_z + m.substeps].copy()
-        torques[:, 0] = t0
-        within = np.abs(torques).max(axis=1) <= m.t_max_nm
-        torque0[start:end] = t0
-        if bool(within.all()):
+        torques[:, 0] = run
+        magnitude = np.abs(torques)
+        # one maximum over the run first: ≤ the limit exactly when every tick's is (a NaN
+        # fails both); the ticks' own only to find the first that exceeds it
+        if np.maximum.reduce(magnitude, axis=None) <= m.t_max_nm:
             return None
+        within = np.maximum.reduce(magnitude, axis=1) <= m.t_max_nm
         return start + int(within.argmin())
 
     def clamped_tick(self, z: FloatArray, v: float) -> tuple[FloatArray, float]:
@@ -399,9 +404,10 @@ def _pairwise_sum(terms: list[FloatArray]) -> FloatArray:
     new array): the reduction starts from 0.0 and adds ``pairwise_sum`` of the terms —
     fewer than 8 one after the other from 0.0, otherwise 8 accumulators (term j, then every
     8th after it), joined ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), then the rest
-    one by one. Every sum of operands is the same IEEE addition in the same order, NaN
-    payloads and signed zeros included (0.0 + x is x except for x = −0.0, whose sum with
-    0.0 is 0.0 either way)."""
+    one by one. Every sum of operands is the same IEEE addition in the same order, signed
+    zeros included (0.0 + x is x except for x = −0.0, whose sum with 0.0 is 0.0 either
+    way); a NaN stays a NaN, but which of two NaNs an addition keeps depends on the lane
+    numpy's SIMD loop gives it, here as in any elementwise addition."""
     n = len(terms)
     if n < 8:
         acc = terms[0] + 0.0
