@@ -242,6 +242,31 @@ def test_diagnostic_status_encodes_as_rclpy_with_zero_padding(f: cdr.DiagnosticF
 
 
 @given(diag_fields)
+def test_a_diagnostic_status_encoder_writes_what_encode_writes(
+        f: cdr.DiagnosticFields) -> None:
+    """The envelope and keys fixed once, any values (none included) in the keys' order."""
+    encoder = cdr.DiagnosticStatusEncoder(level=f.level, name=f.name, message=f.message,
+                                          hardware_id=f.hardware_id,
+                                          keys=[key for key, _ in f.values])
+    assert encoder.encode([value for _, value in f.values]) == _encode(f)
+    with pytest.raises(cdr.CdrCodecError, match="values for"):
+        encoder.encode([value for _, value in f.values] + ["extra"])
+
+
+def test_a_diagnostic_status_encoder_refuses_what_encode_refuses() -> None:
+    with pytest.raises(cdr.CdrCodecError, match="NUL"):
+        cdr.DiagnosticStatusEncoder(level=0, name="n", message="m", hardware_id="h",
+                                    keys=["a\x00b"])
+    with pytest.raises(cdr.CdrCodecError, match="does not fit an octet"):
+        cdr.DiagnosticStatusEncoder(level=256, name="n", message="m", hardware_id="h",
+                                    keys=[])
+    encoder = cdr.DiagnosticStatusEncoder(level=0, name="n", message="m", hardware_id="h",
+                                          keys=["k"])
+    with pytest.raises(cdr.CdrCodecError, match="NUL"):
+        encoder.encode(["a\x00b"])
+
+
+@given(diag_fields)
 def test_diagnostic_status_decodes_as_rclpy(f: cdr.DiagnosticFields) -> None:
     for data in (_encode(f), bytes(serialize_message(_status(f)))):
         got = cdr.decode_diagnostic_status(data)

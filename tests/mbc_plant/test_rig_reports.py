@@ -230,3 +230,27 @@ def test_from_cdr_checks_what_from_msg_checks() -> None:
     with pytest.raises(ReportError, match=r"^plant status from 'glink': key 'n_ticks' is "
                                           r"missing"):
         PlantStatus.from_cdr(data)
+
+
+_NODE_REPORTS = (GLinkProgress, PlantStatus, AnalyzerProgress)
+
+
+@given(report=st.one_of(*(reports[cls] for cls in _NODE_REPORTS)))
+def test_a_node_reports_cdr_encoder_writes_its_to_cdr(report: Any) -> None:
+    """The envelope fixed once, the VALUES attributes as keywords: to_cdr's bytes."""
+    cls = type(report)
+    encode = cls.cdr_encoder(node=report.node, trial_id=report.trial_id,
+                             sweep_id=report.sweep_id)
+    values = {attr: getattr(report, attr) for attr, _, _ in cls.VALUES}
+    assert encode(**values) == report.to_cdr()
+    assert encode(**values) == encode(**dict(reversed(values.items())))  # keywords, any order
+
+
+def test_a_node_reports_cdr_encoder_takes_exactly_its_values() -> None:
+    encode = GLinkProgress.cdr_encoder(node="glink", trial_id="t", sweep_id="s")
+    values = dict(tick=1, n_samples=2, saturation_x=0, saturation_y=0, saturation_z=0,
+                  final=False)
+    with pytest.raises(TypeError, match="takes tick, n_samples"):
+        encode(**{k: v for k, v in values.items() if k != "final"})
+    with pytest.raises(TypeError, match="takes tick"):
+        encode(**values, extra=1)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import struct
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -104,6 +104,7 @@ class GLinkNode(RigNode):
         self._tick_ns: npt.NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self._true_stamps: StampArrays = _NO_STAMPS
         self._sensor_stamps: StampArrays = _NO_STAMPS
+        self._progress_cdr: Callable[..., bytes] | None = None
 
         qos = rt.stream_qos()
         self._imu_pub = self.create_publisher(Imu, rt.relative(rt.GLINK_IMU), qos)
@@ -146,6 +147,9 @@ class GLinkNode(RigNode):
         grid = self._glink.sample_grid(descriptor.n_ticks)
         self._true_stamps = stamps_of_seconds(grid.t_true_s)
         self._sensor_stamps = stamps_of_seconds(grid.t_sensor_s)
+        # GLinkProgress.to_cdr of this trial's envelope (node, trial, sweep), made once
+        self._progress_cdr = GLinkProgress.cdr_encoder(
+            node=self._node_name, trial_id=descriptor.trial_id, sweep_id=descriptor.sweep_id)
 
     def _imu_encoder_of(self, linear_covariance: tuple[float, ...]) -> CdrEncoder:
         """The Imu encoder of a linear acceleration covariance, built (and checked against
@@ -269,13 +273,11 @@ class GLinkNode(RigNode):
 
     def _publish_progress(self, tick: int, *, n_samples: int, saturation: Sequence[int],
                           final: bool) -> None:
-        assert self.trial is not None
+        assert self._progress_cdr is not None
         sx, sy, sz = saturation
-        progress = GLinkProgress(
-            node=self._node_name, trial_id=self.trial.trial_id, sweep_id=self.trial.sweep_id,
+        self._progress_pub.publish(self._progress_cdr(
             tick=tick, n_samples=n_samples, saturation_x=sx, saturation_y=sy,
-            saturation_z=sz, final=final)
-        self._progress_pub.publish(progress.to_cdr())
+            saturation_z=sz, final=final))
 
 
 def main(args: Sequence[str] | None = None) -> int:

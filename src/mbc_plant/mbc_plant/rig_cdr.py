@@ -268,19 +268,51 @@ def encode_diagnostic_status(*, level: int, name: str, message: str, hardware_id
     """The serialized DiagnosticStatus: rclpy's bytes with the alignment padding zeroed.
     CdrCodecError for a string holding NUL (a ROS string cannot: rclpy's serializer would cut
     it there) or a level outside an octet."""
+    head = _status_head(level=level, name=name, message=message, hardware_id=hardware_id,
+                        n_values=len(values))
+    return _status_bytes(head, [_string_chunk(key)[0] for key, _ in values],
+                         [value for _, value in values])
+
+
+class DiagnosticStatusEncoder:
+    """``encode_diagnostic_status`` with the level, name, message, hardware_id and keys
+    fixed: ``encode(values)`` takes the KeyValues' values only, in the keys' order (a report
+    sent every M ticks with one envelope; the same bytes, its fixed part made once)."""
+
+    def __init__(self, *, level: int, name: str, message: str, hardware_id: str,
+                 keys: Sequence[str]) -> None:
+        self._head = _status_head(level=level, name=name, message=message,
+                                  hardware_id=hardware_id, n_values=len(keys))
+        self._keys = [_string_chunk(key)[0] for key in keys]
+
+    def encode(self, values: Sequence[str]) -> bytes:
+        if len(values) != len(self._keys):
+            raise CdrCodecError(f"DiagnosticStatusEncoder: {len(values)} values for "
+                                f"{len(self._keys)} keys")
+        return _status_bytes(self._head, self._keys, values)
+
+
+def _status_head(*, level: int, name: str, message: str, hardware_id: str,
+                 n_values: int) -> bytes:
+    """Everything before the first KeyValue: encapsulation, level, the three strings (each
+    padded: the sequence length follows) and the number of KeyValues."""
     if not 0 <= level <= 255:
         raise CdrCodecError(f"DiagnosticStatus level {level} does not fit an octet")
     chunk = _string_chunk
-    parts = [_STATUS_HEADS[level], chunk(name)[0], chunk(message)[0]]
-    last, pad = chunk(hardware_id)
-    parts += (last, _U32.pack(len(values)))
-    if values:
-        for key, value in values:
-            parts.append(chunk(key)[0])
-            last, pad = chunk(value)
-            parts.append(last)
-    else:
-        pad = 0  # the message ends with the sequence length
+    return b"".join((_STATUS_HEADS[level], chunk(name)[0], chunk(message)[0],
+                     chunk(hardware_id)[0], _U32.pack(n_values)))
+
+
+def _status_bytes(head: bytes, keys: Sequence[bytes], values: Sequence[str]) -> bytes:
+    """The message: ``head``, then each key's string (``_string_chunk``) and its value's,
+    without the padding after the last value (the message ends there; with no KeyValues it
+    ends with their count)."""
+    parts = [head]
+    pad = 0
+    chunk = _string_chunk
+    for key, value in zip(keys, values, strict=True):
+        last, pad = chunk(value)
+        parts += (key, last)
     data = b"".join(parts)
     return data[:len(data) - pad] if pad else data
 

@@ -44,6 +44,7 @@ from typing import Any, ClassVar, Generic, Self, TypeVar
 from mbc_plant.rig_cdr import (
     CdrCodecError,
     DiagnosticFields,
+    DiagnosticStatusEncoder,
     decode_diagnostic_status,
     encode_diagnostic_status,
 )
@@ -314,6 +315,24 @@ class NodeReport(KeyValueReport):
     def to_fields(self) -> DiagnosticFields:
         return DiagnosticFields(level=LEVEL_OK, name=self.node, message=self.trial_id,
                                 hardware_id=self.sweep_id, values=self.value_pairs())
+
+    @classmethod
+    def cdr_encoder(cls, *, node: str, trial_id: str, sweep_id: str) -> Callable[..., bytes]:
+        """``to_cdr`` of the reports with this envelope, as a function of the VALUES
+        attributes (keywords): the same bytes, without making the report, its fields and
+        its pairs (what a node that reports every M ticks calls)."""
+        wire = _wire_layout(cls)
+        encoder = DiagnosticStatusEncoder(level=LEVEL_OK, name=node, message=trial_id,
+                                          hardware_id=sweep_id, keys=wire.keys)
+        encode, codecs, attrs = encoder.encode, wire.encoders, wire.attrs
+        names = set(attrs)
+
+        def to_cdr(**values: Any) -> bytes:
+            if values.keys() != names:
+                raise TypeError(f"{cls.__name__} encoder takes {', '.join(attrs)}; got "
+                                f"{', '.join(values)}")
+            return encode(tuple(map(operator.call, codecs, map(values.__getitem__, attrs))))
+        return to_cdr
 
     @classmethod
     def from_fields(cls, fields: DiagnosticFields) -> Self:
