@@ -85,6 +85,10 @@ EXECUTABLE = Executable(
     server`.""")
 
 _NO_STAMPS: StampArrays = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint32))
+SampleMessages = tuple[tuple[bytes, ...], tuple[bytes, ...], tuple[bytes, ...]]
+"""A step's samples as their imu, imu_filtered and time_reference messages (one tuple of
+each, in sample order)."""
+_NO_MESSAGES: SampleMessages = ((), (), ())
 
 
 class GLinkNode(RigNode):
@@ -229,7 +233,8 @@ class GLinkNode(RigNode):
             self.fault(f"G-Link step at ticks {k0}…{ends[-1]} failed: "
                        f"{type(err).__name__}: {err}")
             return False
-        messages = self._encode_samples(samples, filtered) if filtered is not None else ()
+        messages = (_NO_MESSAGES if filtered is None
+                    else self._encode_samples(samples, filtered))
         cuts, saturated = samples.emitted_by(ends)
         start = 0
         for end, cut, sat in zip(ends, cuts.tolist(), saturated.tolist(), strict=True):
@@ -246,9 +251,8 @@ class GLinkNode(RigNode):
             self.trial_finished()
         return True
 
-    def _encode_samples(self, samples: GLinkSamples, filtered: Any
-                        ) -> tuple[tuple[bytes, bytes, bytes], ...]:
-        """Each sample's imu, imu_filtered and time_reference message, in sample order."""
+    def _encode_samples(self, samples: GLinkSamples, filtered: Any) -> SampleMessages:
+        """The samples' imu, imu_filtered and time_reference messages, in sample order."""
         assert self._imu_encoder is not None and self._filtered_encoder is not None
         readings = samples.accel_mps2
         j0 = int(samples.index[0])
@@ -260,13 +264,14 @@ class GLinkNode(RigNode):
                                                        filtered[:, 1], filtered[:, 2])
         timerefs = self._timeref_encoder.encode_many(
             sec, nanosec, *(s[j0:j1] for s in self._sensor_stamps))
-        return tuple(zip(imus, filtereds, timerefs, strict=True))
+        return imus, filtereds, timerefs
 
-    def _publish_samples(self, messages: Sequence[tuple[bytes, bytes, bytes]], start: int,
-                         stop: int) -> None:
+    def _publish_samples(self, messages: SampleMessages, start: int, stop: int) -> None:
+        imus, filtereds, timerefs = messages
         with raw_publishers(self._imu_pub, self._filtered_pub, self._timeref_pub) as (
                 publish_imu, publish_filtered, publish_timeref):
-            for imu, filtered_imu, timeref in messages[start:stop]:
+            for imu, filtered_imu, timeref in zip(imus[start:stop], filtereds[start:stop],
+                                                  timerefs[start:stop], strict=True):
                 publish_imu(imu)  # sample by sample, as before: the subscribers' arrival order
                 publish_filtered(filtered_imu)
                 publish_timeref(timeref)

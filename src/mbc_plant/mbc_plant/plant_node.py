@@ -188,8 +188,10 @@ class PlantNode(RigNode):
             for joint, truth in zip(joints, truths, strict=True):  # tick by tick, as received
                 publish_joint(joint)
                 publish_truth(truth)
-        self._peak_motor_nm = max(self._peak_motor_nm, float(np.abs(out.motor_torque_nm).max()))
-        self._peak_gearbox_nm = max(self._peak_gearbox_nm, float(np.abs(gear_nm).max()))
+        # np.max's own reduction, without its Python wrapper
+        peak = np.maximum.reduce
+        self._peak_motor_nm = max(self._peak_motor_nm, float(peak(np.abs(out.motor_torque_nm))))
+        self._peak_gearbox_nm = max(self._peak_gearbox_nm, float(peak(np.abs(gear_nm))))
         self._saturated_ticks += int(np.count_nonzero(out.torque_saturated))
         self._next_tick = k0 + len(volts)
         if self._next_tick == self._n_ticks:

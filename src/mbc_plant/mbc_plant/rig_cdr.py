@@ -135,7 +135,8 @@ def _run(messages: Sequence[bytes], *, count: int,
     encapsulation: a rig stream), else ``one_decoder`` message by message (the scalar
     decoder then names what it refuses)."""
     n = len(messages)
-    if n and len(set(map(len, messages))) == 1:
+    # one length (a list's count: half a set's cost)
+    if n and list(map(len, messages)).count(len(messages[0])) == n:
         rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(n, len(messages[0]))
         try:
             return rows_decoder(rows)
@@ -165,7 +166,9 @@ def _doubles_after_header_rows(rows: npt.NDArray[np.uint8], *, skip: int, count:
                             f"{at + 8 * count})")
     records = np.ascontiguousarray(rows).view(_header_record(width, at, count))[:, 0]
     encapsulation, frame_len = records["encapsulation"], records["frame_len"]
-    if (encapsulation != encapsulation[0]).any() or (frame_len != frame_len[0]).any():
+    # count_nonzero: a C call, where .any() goes through numpy's Python reduction wrapper
+    if np.count_nonzero(encapsulation != encapsulation[0]) or np.count_nonzero(
+            frame_len != frame_len[0]):
         raise CdrCodecError("the messages differ in encapsulation or frame_id length")
     sec = records["sec"].astype(np.int64)
     nanosec = records["nanosec"].astype(np.int64)

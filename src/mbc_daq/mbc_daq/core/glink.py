@@ -279,9 +279,9 @@ class GLinkSamples:
         """For each of ``ticks``: how many of these samples had been emitted once it arrived
         (a prefix: they are in emission order), and how many of those saturated per axis
         (len(ticks) × 3). What steps ending at those ticks would have returned in all."""
-        n = np.searchsorted(self.tick, ticks, side="right")
+        n = self.tick.searchsorted(ticks, side="right")  # the methods: no Python wrapper
         saturated = np.zeros((len(self) + 1, N_AXES), dtype=np.int64)
-        np.cumsum(self.saturated, axis=0, out=saturated[1:])
+        self.saturated.cumsum(axis=0, out=saturated[1:])
         return n, saturated[n]
 
     @staticmethod
