@@ -189,12 +189,16 @@ class DrivePlant:
     """For each tick k: the product input [z_k, V_k] (_rows[k, : dim_z + 1]), what its
     product writes (_rows[k + 1, : dim_z + substeps]) and where _rows[k + 1, dim_z] sits in
     the flat buffer (its T0_k, then V_{k+1})."""
+    _eta_weights: FloatArray = field(init=False, repr=False, compare=False)
+    """(root_shape, sensor_shape) of the modes as the rows of one matrix (see outputs)."""
     _flat: memoryview = field(init=False, repr=False, compare=False)
     """The work buffer's float64 as one flat memoryview (a slot read or written without
     making an array)."""
 
     def __post_init__(self) -> None:
         self.matrices = matrices_of(self.model)
+        modes = self.model.modes
+        self._eta_weights = np.stack((modes.root_shape, modes.sensor_shape))
         self._grow_rows(0)
         self.reset()
 
@@ -346,7 +350,9 @@ class DrivePlant:
         phi_dd = accel[0]
         xs = modes.sensor_position_m
         elastic = _weighted_sum(accel[1:], modes.sensor_shape)
-        twist = _weighted_sum(eta, modes.root_shape)
+        # the root twist and the sensor deflection in one sum over the modes (each row's
+        # sum the same operations as its own: the matrix form is the rows' vector forms)
+        twist, deflection = _weighted_sum(eta, self._eta_weights)
         specific = np.empty((states.shape[0], 3))
         specific[:, 0] = xs * phi_dd + elastic
         specific[:, 1] = xs * phi_dot**2
@@ -360,7 +366,7 @@ class DrivePlant:
             gearbox_torque_nm=-modes.joint_stiffness_nm_per_rad * twist,
             sensor_specific_force_mps2=specific,
             sensor_elastic_accel_mps2=elastic,
-            sensor_deflection_m=_weighted_sum(eta, modes.sensor_shape),
+            sensor_deflection_m=deflection,
             torque_saturated=saturated,
         )
 
