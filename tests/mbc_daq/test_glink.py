@@ -474,6 +474,8 @@ def test_one_step_cut_by_emitted_by_is_the_steps_ending_at_those_ticks(
     ends = sorted({head + n - 1, *(head + c for c in cuts if c < n)})
     samples = one.step(truth[head:])
     got_n, got_sat = samples.emitted_by(ends)
+    # the same array whether any sample saturated (a cumulative sum) or none did (zeros)
+    assert (got_sat.shape, got_sat.dtype) == ((len(ends), 3), np.dtype(np.int64))
     n0, sat0 = runs.n_samples, np.array(runs.saturation_counts)
     parts, start = [], head
     for i, end in enumerate(ends):

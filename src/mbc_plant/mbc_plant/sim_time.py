@@ -105,8 +105,9 @@ def ticks_in_sequence(stamps_ns: npt.NDArray[np.int64], k0: int,
     wrong = stamps_ns[:n] != expected
     if numbers is not None:
         wrong |= numbers[:n] != np.arange(k0, k0 + n)
-    bad = np.flatnonzero(wrong)
-    return int(bad[0]) if bad.size else n
+    if not np.count_nonzero(wrong):  # the run in sequence, found by one C call
+        return n
+    return int(np.flatnonzero(wrong)[0])
 
 
 def _rate_ratio(control_rate_hz: float) -> tuple[int, int]:

@@ -280,6 +280,8 @@ class GLinkSamples:
         (a prefix: they are in emission order), and how many of those saturated per axis
         (len(ticks) × 3). What steps ending at those ticks would have returned in all."""
         n = self.tick.searchsorted(ticks, side="right")  # the methods: no Python wrapper
+        if not np.count_nonzero(self.saturated):  # the usual case: no count to accumulate
+            return n, np.zeros(np.shape(n) + (N_AXES,), dtype=np.int64)
         saturated = np.zeros((len(self) + 1, N_AXES), dtype=np.int64)
         self.saturated.cumsum(axis=0, out=saturated[1:])
         return n, saturated[n]
@@ -448,7 +450,7 @@ class GLink:
                 "with columns x (bending), y (toward joint), z (up)")
         if u.shape[0] == 0:
             return GLinkSamples.empty()
-        if not np.isfinite(u).all():
+        if np.count_nonzero(np.isfinite(u)) != u.size:  # one C call, where .all() has a wrapper
             raise GLinkInputError(
                 f"accel_mps2 has non-finite values in ticks {self._n_ticks}…"
                 f"{self._n_ticks + u.shape[0] - 1}")
@@ -479,12 +481,13 @@ class GLink:
         idx = grid.base_tick[j0:j1] - base
         w = grid.weight[j0:j1]
         lo = ext.take(idx, axis=0)  # = ext[idx], without fancy indexing's overhead
-        hi = ext.take(idx + 1, axis=0)
+        hi = ext[1:].take(idx, axis=0)  # = ext[idx + 1]
         analog = lo + w * (hi - lo)
 
         fs = self._full_scale_mps2
         sat = np.abs(analog) > fs
-        self._sat_counts += np.add.reduce(sat, axis=0)  # np.sum's reduction, no wrapper
+        if np.count_nonzero(sat):  # rare: a sum of booleans along an axis is not cheap
+            self._sat_counts += sat.sum(axis=0)
         # np.clip's own definition, min(max(a, −fs), fs), without its Python wrapper
         value = np.minimum(np.maximum(analog, -fs), fs)
         if self._noise_rms_mps2 is not None:

@@ -244,7 +244,7 @@ class DrivePlant:
         the motor's limit on the clamped path resumes (see _run_linear).
         """
         v = np.asarray(command_v, dtype=float).ravel()
-        if not np.isfinite(v).all():
+        if np.count_nonzero(np.isfinite(v)) != v.size:  # one C call, where .all() has a wrapper
             bad = int(np.flatnonzero(~np.isfinite(v))[0])
             raise PlantInputError(f"command_v[{bad}] = {v[bad]} is not a finite voltage")
         m = self.matrices
