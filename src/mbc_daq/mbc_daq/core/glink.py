@@ -281,7 +281,7 @@ class GLinkSamples:
         (len(ticks) × 3). What steps ending at those ticks would have returned in all."""
         n = self.tick.searchsorted(ticks, side="right")  # the methods: no Python wrapper
         if not np.count_nonzero(self.saturated):  # the usual case: no count to accumulate
-            return n, np.zeros(np.shape(n) + (N_AXES,), dtype=np.int64)
+            return n, np.zeros((*np.shape(n), N_AXES), dtype=np.int64)
         saturated = np.zeros((len(self) + 1, N_AXES), dtype=np.int64)
         self.saturated.cumsum(axis=0, out=saturated[1:])
         return n, saturated[n]
