@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import struct
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -67,7 +67,7 @@ from mbc_plant.rig_reports import GLinkProgress
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_publish import raw_publishers
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import stamps_of_seconds, tick_ns_array, ticks_in_sequence
+from mbc_plant.sim_time import StampArrays, stamps_of_seconds, tick_ns_array, ticks_in_sequence
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 EXECUTABLE = Executable(
@@ -83,6 +83,12 @@ EXECUTABLE = Executable(
     plant` and `ros2 run mbc_daq analyzer` on the same ROS_DOMAIN_ID, driven by `ros2 run
     mbc_profiles sweep --ros-args -p external_nodes:=true` or `ros2 run mbc_profiles
     server`.""")
+
+_NO_STAMPS: StampArrays = (np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.uint32))
+SampleMessages = tuple[tuple[bytes, ...], tuple[bytes, ...], tuple[bytes, ...]]
+"""A step's samples as their imu, imu_filtered and time_reference messages (one tuple of
+each, in sample order)."""
+_NO_MESSAGES: SampleMessages = ((), (), ())
 
 
 class GLinkNode(RigNode):
@@ -100,6 +106,9 @@ class GLinkNode(RigNode):
         self._n_ticks = 0
         self._every = 1
         self._tick_ns: npt.NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self._true_stamps: StampArrays = _NO_STAMPS
+        self._sensor_stamps: StampArrays = _NO_STAMPS
+        self._progress_cdr: Callable[..., bytes] | None = None
 
         qos = rt.stream_qos()
         self._imu_pub = self.create_publisher(Imu, rt.relative(rt.GLINK_IMU), qos)
@@ -137,6 +146,14 @@ class GLinkNode(RigNode):
         self._n_ticks = descriptor.n_ticks
         self._every = descriptor.progress_every_ticks
         self._tick_ns = tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz)
+        # The stamps of every sample the trial can emit, once: they depend on the
+        # configuration alone (stamps_of_seconds is elementwise: the same integers)
+        grid = self._glink.sample_grid(descriptor.n_ticks)
+        self._true_stamps = stamps_of_seconds(grid.t_true_s)
+        self._sensor_stamps = stamps_of_seconds(grid.t_sensor_s)
+        # GLinkProgress.to_cdr of this trial's envelope (node, trial, sweep), made once
+        self._progress_cdr = GLinkProgress.cdr_encoder(
+            node=self._node_name, trial_id=descriptor.trial_id, sweep_id=descriptor.sweep_id)
 
     def _imu_encoder_of(self, linear_covariance: tuple[float, ...]) -> CdrEncoder:
         """The Imu encoder of a linear acceleration covariance, built (and checked against
@@ -216,7 +233,8 @@ class GLinkNode(RigNode):
             self.fault(f"G-Link step at ticks {k0}…{ends[-1]} failed: "
                        f"{type(err).__name__}: {err}")
             return False
-        messages = self._encode_samples(samples, filtered) if filtered is not None else ()
+        messages = (_NO_MESSAGES if filtered is None
+                    else self._encode_samples(samples, filtered))
         cuts, saturated = samples.emitted_by(ends)
         start = 0
         for end, cut, sat in zip(ends, cuts.tolist(), saturated.tolist(), strict=True):
@@ -233,38 +251,38 @@ class GLinkNode(RigNode):
             self.trial_finished()
         return True
 
-    def _encode_samples(self, samples: GLinkSamples, filtered: Any
-                        ) -> tuple[tuple[bytes, bytes, bytes], ...]:
-        """Each sample's imu, imu_filtered and time_reference message, in sample order."""
+    def _encode_samples(self, samples: GLinkSamples, filtered: Any) -> SampleMessages:
+        """The samples' imu, imu_filtered and time_reference messages, in sample order."""
         assert self._imu_encoder is not None and self._filtered_encoder is not None
         readings = samples.accel_mps2
-        sec, nanosec = stamps_of_seconds(samples.t_true_s)
+        j0 = int(samples.index[0])
+        j1 = j0 + len(samples)
+        sec, nanosec = (s[j0:j1] for s in self._true_stamps)
         imus = self._imu_encoder.encode_many(sec, nanosec, readings[:, 0], readings[:, 1],
                                              readings[:, 2])
         filtereds = self._filtered_encoder.encode_many(sec, nanosec, filtered[:, 0],
                                                        filtered[:, 1], filtered[:, 2])
         timerefs = self._timeref_encoder.encode_many(
-            sec, nanosec, *stamps_of_seconds(samples.t_sensor_s))
-        return tuple(zip(imus, filtereds, timerefs, strict=True))
+            sec, nanosec, *(s[j0:j1] for s in self._sensor_stamps))
+        return imus, filtereds, timerefs
 
-    def _publish_samples(self, messages: Sequence[tuple[bytes, bytes, bytes]], start: int,
-                         stop: int) -> None:
+    def _publish_samples(self, messages: SampleMessages, start: int, stop: int) -> None:
+        imus, filtereds, timerefs = messages
         with raw_publishers(self._imu_pub, self._filtered_pub, self._timeref_pub) as (
                 publish_imu, publish_filtered, publish_timeref):
-            for imu, filtered_imu, timeref in messages[start:stop]:
+            for imu, filtered_imu, timeref in zip(imus[start:stop], filtereds[start:stop],
+                                                  timerefs[start:stop], strict=True):
                 publish_imu(imu)  # sample by sample, as before: the subscribers' arrival order
                 publish_filtered(filtered_imu)
                 publish_timeref(timeref)
 
     def _publish_progress(self, tick: int, *, n_samples: int, saturation: Sequence[int],
                           final: bool) -> None:
-        assert self.trial is not None
+        assert self._progress_cdr is not None
         sx, sy, sz = saturation
-        progress = GLinkProgress(
-            node=self._node_name, trial_id=self.trial.trial_id, sweep_id=self.trial.sweep_id,
+        self._progress_pub.publish(self._progress_cdr(
             tick=tick, n_samples=n_samples, saturation_x=sx, saturation_y=sy,
-            saturation_z=sz, final=final)
-        self._progress_pub.publish(progress.to_cdr())
+            saturation_z=sz, final=final))
 
 
 def main(args: Sequence[str] | None = None) -> int:

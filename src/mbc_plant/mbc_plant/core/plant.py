@@ -184,13 +184,21 @@ class DrivePlant:
     """The steps' work buffer (see step), kept from one step to the next with a view of each
     row's product input and output made once: making two row views costs ≈ 0.2 µs, a
     quarter of a tick's product."""
-    _inputs: list[FloatArray] = field(init=False, repr=False, compare=False)
-    """_rows[k, : dim_z + 1] for each k: the product input [z_k, V_k] of tick k."""
-    _outputs: list[FloatArray] = field(init=False, repr=False, compare=False)
-    """_rows[k + 1, : dim_z + substeps] for each k: what tick k's product writes."""
+    _ticks: list[tuple[FloatArray, FloatArray, int]] = field(init=False, repr=False,
+                                                             compare=False)
+    """For each tick k: the product input [z_k, V_k] (_rows[k, : dim_z + 1]), what its
+    product writes (_rows[k + 1, : dim_z + substeps]) and where _rows[k + 1, dim_z] sits in
+    the flat buffer (its T0_k, then V_{k+1})."""
+    _eta_weights: FloatArray = field(init=False, repr=False, compare=False)
+    """(root_shape, sensor_shape) of the modes as the rows of one matrix (see outputs)."""
+    _flat: memoryview = field(init=False, repr=False, compare=False)
+    """The work buffer's float64 as one flat memoryview (a slot read or written without
+    making an array)."""
 
     def __post_init__(self) -> None:
         self.matrices = matrices_of(self.model)
+        modes = self.model.modes
+        self._eta_weights = np.stack((modes.root_shape, modes.sensor_shape))
         self._grow_rows(0)
         self.reset()
 
@@ -198,7 +206,7 @@ class DrivePlant:
         # The row views alias the work buffer, which a copy or a pickle would not keep
         # (each view would become an array of its own): a copy builds its own buffer.
         state = dict(self.__dict__)
-        for name in ("_rows", "_inputs", "_outputs"):
+        for name in ("_rows", "_ticks", "_flat"):
             del state[name]
         return state
 
@@ -211,8 +219,10 @@ class DrivePlant:
         m = self.matrices
         width = m.dim_z + m.substeps
         self._rows = np.zeros((n_ticks + 1, width))
-        self._inputs = list(self._rows[:-1, : m.dim_z + 1])
-        self._outputs = list(self._rows[1:, :width])
+        slots = range(width + m.dim_z, (n_ticks + 1) * width, width)
+        self._ticks = list(zip(self._rows[:-1, : m.dim_z + 1], self._rows[1:, :width], slots,
+                               strict=True))
+        self._flat = memoryview(self._rows.reshape(-1).data)
 
     def reset(self) -> None:
         """At rest at θ = 0 with the speed loop's integrator cleared."""
@@ -234,7 +244,7 @@ class DrivePlant:
         the motor's limit on the clamped path resumes (see _run_linear).
         """
         v = np.asarray(command_v, dtype=float).ravel()
-        if not np.isfinite(v).all():
+        if np.count_nonzero(np.isfinite(v)) != v.size:  # one C call, where .all() has a wrapper
             bad = int(np.flatnonzero(~np.isfinite(v))[0])
             raise PlantInputError(f"command_v[{bad}] = {v[bad]} is not a finite voltage")
         m = self.matrices
@@ -279,26 +289,25 @@ class DrivePlant:
         garbage), or None."""
         m = self.matrices
         dim_z = m.dim_z
-        width = rows.shape[1]
         product = m.tick.dot
-        flat = memoryview(self._rows.reshape(-1).data)
+        flat = self._flat
         v_next = rows[start + 1: end + 1, dim_z].tolist()
-        inputs = self._inputs[start:end]
-        outputs = self._outputs[start:end]
-        first_slot = (start + 1) * width + dim_z  # the V slot of row start + 1
-        slots = range(first_slot, first_slot + (end - start) * width, width)
         t0: list[float] = []
         keep = t0.append
-        for x, out, v, slot in zip(inputs, outputs, v_next, slots, strict=True):
+        for (x, out, slot), v in zip(self._ticks[start:end], v_next, strict=True):
             product(x, out)
             keep(flat[slot])
             flat[slot] = v
+        run = torque0[start:end]
+        run[:] = t0
         torques = rows[start + 1: end + 1, dim_z: dim_z + m.substeps].copy()
-        torques[:, 0] = t0
-        within = np.abs(torques).max(axis=1) <= m.t_max_nm
-        torque0[start:end] = t0
-        if bool(within.all()):
+        torques[:, 0] = run
+        magnitude = np.abs(torques)
+        # one maximum over the run first: ≤ the limit exactly when every tick's is (a NaN
+        # fails both); the ticks' own only to find the first that exceeds it
+        if np.maximum.reduce(magnitude, axis=None) <= m.t_max_nm:
             return None
+        within = np.maximum.reduce(magnitude, axis=1) <= m.t_max_nm
         return start + int(within.argmin())
 
     def clamped_tick(self, z: FloatArray, v: float) -> tuple[FloatArray, float]:
@@ -328,42 +337,97 @@ class DrivePlant:
         m = self.matrices
         modes = self.model.modes
         n = modes.n_modes
-        x = states[:, : m.dim_z - 1]
-        # Accelerations (the lower half of ẋ = A x + b T), as right-hand limits.
-        accel = _rows_dot(x, m.a[n + 1:]) + np.outer(torque0, m.b[n + 1:])
-        phi = x[:, 0]
-        eta = x[:, 1: n + 1]
-        phi_dot = x[:, n + 1]
-        phi_dd = accel[:, 0]
-        eta_dd = accel[:, 1:]
+        # One row per state variable (a copy: states is the work buffer), so that every sum
+        # over the state is a few calls over whole rows (_weighted_sum).
+        x = states[:, : m.dim_z - 1].T.copy()
+        # Accelerations (the lower half of ẋ = A x + b T), as right-hand limits: the product
+        # with A, then np.outer(torque0, b) (its own definition: torque0[i]·b[j]) added.
+        accel = _weighted_sum(x, m.a[n + 1:])
+        accel += torque0[None, :] * m.b[n + 1:, None]
+        phi = x[0]
+        eta = x[1: n + 1]
+        phi_dot = x[n + 1]
+        phi_dd = accel[0]
         xs = modes.sensor_position_m
-        elastic = _rows_dot(eta_dd, modes.sensor_shape)
-        twist = _rows_dot(eta, modes.root_shape)
+        elastic = _weighted_sum(accel[1:], modes.sensor_shape)
+        # the root twist and the sensor deflection in one sum over the modes (each row's
+        # sum the same operations as its own: the matrix form is the rows' vector forms)
+        twist, deflection = _weighted_sum(eta, self._eta_weights)
         specific = np.empty((states.shape[0], 3))
         specific[:, 0] = xs * phi_dd + elastic
         specific[:, 1] = xs * phi_dot**2
         specific[:, 2] = STANDARD_GRAVITY_MPS2
-        return PlantOutputs(
-            joint_angle_rad=phi.copy(),
-            joint_speed_radps=phi_dot.copy(),
-            joint_accel_radps2=phi_dd.copy(),
+        return PlantOutputs(  # rows of x and accel of their own: no field aliases another
+            joint_angle_rad=phi,
+            joint_speed_radps=phi_dot,
+            joint_accel_radps2=phi_dd,
             arm_root_angle_rad=phi + twist,
             motor_torque_nm=torque0,
             gearbox_torque_nm=-modes.joint_stiffness_nm_per_rad * twist,
             sensor_specific_force_mps2=specific,
             sensor_elastic_accel_mps2=elastic,
-            sensor_deflection_m=_rows_dot(eta, modes.sensor_shape),
+            sensor_deflection_m=deflection,
             torque_saturated=saturated,
         )
 
 
-def _rows_dot(x: FloatArray, w: FloatArray) -> FloatArray:
-    """x @ wᵀ (w a matrix) or x @ w (w a vector), one row of x at a time, bit for bit the
-    same whatever the number of rows: BLAS picks its kernel by matrix shape, so a plain
-    matrix product over a block of ticks can differ in the last bit from the same ticks
-    stepped in other blocks; an elementwise product summed along its last axis cannot."""
-    product = x * w if w.ndim == 1 else x[:, None, :] * w[None, :, :]
-    out: FloatArray = np.add.reduce(product, axis=-1)  # np.sum's own reduction, no wrapper
+def _weighted_sum(rows: FloatArray, w: FloatArray) -> FloatArray:
+    """Σ_i rows[i] · w[i] (w a vector: one row out) or Σ_i rows[i] · w[:, i] (w a matrix:
+    one row per row of w), for ``rows`` one row per term (L × n): ``np.add.reduce(x * w,
+    axis=-1)`` or ``np.add.reduce(x[:, None, :] * w[None], axis=-1)`` of x = rowsᵀ, bit for
+    bit (the test compares them).
+
+    That reduction is what keeps the outputs the same bits whatever the number of ticks
+    (BLAS picks its kernel by matrix shape, so a plain matrix product over a block of ticks
+    can differ in the last bit from the same ticks stepped in other blocks; an elementwise
+    product summed along its last axis cannot), but along a short last axis it costs numpy a
+    loop per output element; here each product and each addition of numpy's order
+    (_pairwise_sum) is one call over whole rows."""
+    length = rows.shape[0]
+    if length == 0 or length > _PAIRWISE_BLOCK:  # not the rig's (2 modes … 2·(modes + 1))
+        x = np.ascontiguousarray(rows.T)  # the product's layout is the sum's order
+        if w.ndim == 1:
+            out: FloatArray = np.add.reduce(x * w, axis=-1)
+            return out
+        out = np.add.reduce(x[:, None, :] * w[None, :, :], axis=-1).T
+        return out
+    if w.ndim == 1:
+        return _pairwise_sum([rows[i] * w[i] for i in range(length)])
+    # every term rows[i] · w[:, i] at once, a (w rows × n) block per term, with the state's
+    # value first as in the product above; flat, so that the additions' loops are 1-D
+    n_out, n_ticks = w.shape[0], rows.shape[1]
+    product = rows[:, None, :] * w.T[:, :, None]
+    out = _pairwise_sum(list(product.reshape(length, n_out * n_ticks)))
+    return out.reshape(n_out, n_ticks)
+
+
+_PAIRWISE_BLOCK = 128
+"""numpy's PW_BLOCKSIZE: up to this many terms its pairwise sum uses 8 accumulators."""
+
+
+def _pairwise_sum(terms: list[FloatArray]) -> FloatArray:
+    """np.add.reduce's sum of 1 … _PAIRWISE_BLOCK terms, elementwise, in numpy's order (a
+    new array): the reduction starts from 0.0 and adds ``pairwise_sum`` of the terms —
+    fewer than 8 one after the other from 0.0, otherwise 8 accumulators (term j, then every
+    8th after it), joined ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), then the rest
+    one by one. Every sum of operands is the same IEEE addition in the same order, signed
+    zeros included (0.0 + x is x except for x = −0.0, whose sum with 0.0 is 0.0 either
+    way); a NaN stays a NaN, but which of two NaNs an addition keeps depends on the lane
+    numpy's SIMD loop gives it, here as in any elementwise addition."""
+    n = len(terms)
+    if n < 8:
+        acc = terms[0] + 0.0
+        for term in terms[1:]:
+            acc += term
+        return acc
+    whole = n - n % 8
+    r = list(terms[:8])
+    for i in range(8, whole, 8):
+        r = [r[j] + terms[i + j] for j in range(8)]
+    out = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for term in terms[whole:]:
+        out += term
+    out += 0.0  # the reduction's start; only turns an all −0.0 sum into 0.0
     return out
 
 
