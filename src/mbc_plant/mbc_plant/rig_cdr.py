@@ -135,7 +135,8 @@ def _run(messages: Sequence[bytes], *, count: int,
     encapsulation: a rig stream), else ``one_decoder`` message by message (the scalar
     decoder then names what it refuses)."""
     n = len(messages)
-    if n and len(set(map(len, messages))) == 1:
+    # one length: list.count, not a set (small ints compare by identity, ≈ 2× faster)
+    if n and list(map(len, messages)).count(len(messages[0])) == n:
         rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(n, len(messages[0]))
         try:
             return rows_decoder(rows)

@@ -139,17 +139,25 @@ class Pending:
     times, topic ranks and bytes. Nothing is sorted on arrival; :meth:`take_below` sorts the
     pool by (log time, rank) with a stable sort, which keeps a topic's messages of one log
     time in pool order: their order on the topic (what a take leaves is in bag order, and a
-    topic's later messages are added after it), so the bag order needs no index column."""
+    topic's later messages are added after it), so the bag order needs no index column.
+
+    A run's ranks are one value: kept as (rank, length) and made a column once per take (an
+    array per run cost as much as the take's sort)."""
 
     def __init__(self) -> None:
         self._log_time_ns: list[Int64Array] = []
-        self._rank: list[RankArray] = []
         self._data: list[ObjectArray] = []
+        self._left: RankArray = np.zeros(0, dtype=np.uint16)
+        """The ranks of what the last take left (the pool's first messages)."""
+        self._run_rank: list[int] = []
+        self._run_length: list[int] = []
+        """Each run added since, in order."""
 
     def add(self, rank: int, log_time_ns: Int64Array, data: ObjectArray) -> None:
         """The next messages of the topic of this rank, in their order on the topic."""
         self._log_time_ns.append(log_time_ns)
-        self._rank.append(np.full(len(data), rank, dtype=np.uint16))
+        self._run_rank.append(rank)
+        self._run_length.append(len(data))
         self._data.append(data)
 
     def take_below(self, watermark_ns: int | None
@@ -158,22 +166,24 @@ class Pending:
         (topic ranks, log times, bytes)."""
         if not self._data:
             return np.zeros(0, dtype=np.uint16), np.zeros(0, dtype=np.int64), []
-        log_time_ns, rank, data = _one(self._log_time_ns), _one(self._rank), _one(self._data)
+        log_time_ns, data = _one(self._log_time_ns), _one(self._data)
+        runs = np.array(self._run_rank, dtype=np.uint16).repeat(self._run_length)
+        rank = np.concatenate((self._left, runs)) if len(self._left) else runs
         order = np.lexsort((rank, log_time_ns))  # stable: see the class docstring
         log_time_ns = log_time_ns[order]
         cut = len(order) if watermark_ns is None else \
             int(log_time_ns.searchsorted(watermark_ns))
         take, rest = order[:cut], order[cut:]
-        self._log_time_ns, self._rank, self._data = \
-            ([log_time_ns[cut:]], [rank[rest]], [data[rest]]) if len(rest) else ([], [], [])
+        self._left = rank[rest]
+        self._log_time_ns, self._data = \
+            ([log_time_ns[cut:]], [data[rest]]) if len(rest) else ([], [])
+        self._run_rank, self._run_length = [], []
         return rank[take], log_time_ns[:cut], data[take].tolist()
 
 
 def object_array(items: Sequence[bytes]) -> ObjectArray:
     """A 1-D object array of the items (numpy would make a 2-D one of equal-length tuples)."""
-    out = np.empty(len(items), dtype=object)
-    out[:] = items
-    return out
+    return np.fromiter(items, dtype=object, count=len(items))
 
 
 class TrialRecorder:
@@ -240,8 +250,12 @@ class TrialRecorder:
         stamps, fault = _read_run(self._stamps_ns, messages)
         start, n_ticks = stream.count, self.n_ticks
         n_known = max(0, min(len(stamps), n_ticks - start))
-        wrong = stamps[:n_known] != self._tick_table[start:start + n_known]
-        if n_known < len(stamps) or wrong.any():
+        known, expected_ns = stamps[:n_known], self._tick_table[start:start + n_known]
+        # the bytes compared first (≈ 5× cheaper than a comparison and any()); they differ
+        # also for equal values of another dtype, which the comparison then clears
+        wrong = None if n_known == len(stamps) and known.tobytes() == expected_ns.tobytes() \
+            else known != expected_ns
+        if wrong is not None and (n_known < len(stamps) or wrong.any()):
             bad = int(wrong.argmax()) if wrong.any() else n_known
             i = start + bad
             expected = int(self._tick_table[i]) if i < n_ticks else None
