@@ -133,11 +133,13 @@ def _records(ops: list[tuple[Any, ...]], batch: int) -> list[tuple[Any, ...]]:
 
 
 def _ours(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
-          batch: int = 1, *, background: bool = False, seal: bool = False) -> bytes:
+          batch: int = 1, *, background: bool = False, seal: bool = False,
+          lengths: bool = False) -> bytes:
     """What McapFileWriter writes for the ops, the messages one by one (batch 1) or in
-    batches of up to ``batch`` (add_messages), on the caller's thread or its own; ``seal``:
-    sealed after the last schema, channel or message, before the metadata records after
-    them (as the analyzer seals a bag before it adds the record holding the RMS)."""
+    batches of up to ``batch`` (add_messages, given the messages' ``lengths`` or not), on
+    the caller's thread or its own; ``seal``: sealed after the last schema, channel or
+    message, before the metadata records after them (as the analyzer seals a bag before it
+    adds the record holding the RMS)."""
     out = io.BytesIO()
     mine = McapFileWriter(out, profile="ros2", library="test", chunk_size_bytes=chunk_size,
                           compression=compression, background=background)
@@ -166,7 +168,9 @@ def _ours(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
             columns = list(zip(*record[1], strict=True))
             mine.add_messages(np.array(columns[0]), np.array(columns[1], dtype=np.uint64),
                               np.array(columns[2], dtype=np.uint64), np.array(columns[3]),
-                              list(columns[4]))
+                              list(columns[4]), lengths=np.array(
+                                  [len(d) for d in columns[4]], dtype=np.int64)
+                              if lengths else None)
     if seal and tail == len(records):
         mine.seal()
     mine.finish()
@@ -193,25 +197,26 @@ def _theirs(ops: list[tuple[Any, ...]], compression: Compression, chunk_size: in
 
 
 def _assert_same_as_library(ops: list[tuple[Any, ...]], compression: Compression,
-                            chunk_size: int, batch: int = 1, *,
-                            background: bool = False, seal: bool = False) -> None:
-    assert _ours(ops, compression, chunk_size, batch, background=background, seal=seal) == \
-        _theirs(ops, compression, chunk_size)
+                            chunk_size: int, batch: int = 1, *, background: bool = False,
+                            seal: bool = False, lengths: bool = False) -> None:
+    assert _ours(ops, compression, chunk_size, batch, background=background, seal=seal,
+                 lengths=lengths) == _theirs(ops, compression, chunk_size)
 
 
 @settings(max_examples=100, suppress_health_check=[HealthCheck.too_slow])
 @given(ops=st.lists(_op, max_size=120), compression=st.sampled_from(["zstd", "lz4", "none"]),
        chunk_size=st.integers(1, 6000), batch=st.sampled_from([1, 2, 7, 1000]),
-       background=st.booleans(), seal=st.booleans())
+       background=st.booleans(), seal=st.booleans(), lengths=st.booleans())
 def test_mcap_file_writer_writes_what_the_mcap_library_writes(
         ops: list[tuple[Any, ...]], compression: Compression, chunk_size: int,
-        batch: int, background: bool, seal: bool) -> None:
+        batch: int, background: bool, seal: bool, lengths: bool) -> None:
     """Random interleavings of schemas, channels, messages (any log time order, channels
     with and without messages, several chunks, one chunk closing several times within a
-    batch) and metadata records, the messages one by one or in batches, written on the
-    caller's thread or the writer's own, sealed before the trailing metadata or not."""
+    batch) and metadata records, the messages one by one or in batches (their lengths
+    given or measured), written on the caller's thread or the writer's own, sealed before
+    the trailing metadata or not."""
     _assert_same_as_library(ops, compression, chunk_size, batch, background=background,
-                            seal=seal)
+                            seal=seal, lengths=lengths)
 
 
 @pytest.mark.parametrize("background", [False, True])

@@ -200,9 +200,10 @@ def test_writer_rejects_misuse_with_specific_errors(tmp_path: Path) -> None:
 def test_write_batch_records_what_write_records(recorded: Recorded, tmp_path: Path,
                                                 cuts: tuple[int, ...], seal: bool) -> None:
     """Columns in batches (of one message, several, the whole trial; a topic table in its
-    own order, with a topic the batch does not use) give write()'s bag byte for byte; also
-    sealed after the last message and given its custom data only then, as the analyzer
-    does (the last chunk compressed on the bag's thread while it works out the RMS)."""
+    own order, with a topic the batch does not use; the messages' lengths given to every
+    other batch, as the recorder gives them) give write()'s bag byte for byte; also sealed
+    after the last message and given its custom data only then, as the analyzer does (the
+    last chunk compressed on the bag's thread while it works out the RMS)."""
     bag_dir = tmp_path / "trial_m1_rz1"  # same name: same file names inside the MCAP
     with Rosbag2McapWriter(bag_dir, chunk_size_bytes=16 * 1024, background=seal,
                            custom_data=None if seal else recorded.custom_data) as bag:
@@ -216,11 +217,12 @@ def test_write_batch_records_what_write_records(recorded: Recorded, tmp_path: Pa
         table = ("/glink/imu", "/not/used", "/plant/joint_states", "/clock",
                  "/profile/command")
         bounds = [0, *cuts, len(recorded.sent)]
-        for start, stop in itertools.pairwise(bounds):
+        for k, (start, stop) in enumerate(itertools.pairwise(bounds)):
             sent = recorded.sent[start:stop]
             bag.write_batch(table, np.array([table.index(s.topic) for s in sent]),
                             np.array([s.log_time_ns for s in sent], dtype=np.int64),
-                            [s.data for s in sent])
+                            [s.data for s in sent], np.array([len(s.data) for s in sent],
+                                                             dtype=np.int64) if k % 2 else None)
         if seal:
             bag.seal()
             bag.seal()
@@ -257,8 +259,9 @@ def test_write_batch_stops_at_the_first_invalid_message(tmp_path: Path) -> None:
     bag = Rosbag2McapWriter(tmp_path / "many", compression="none")
     bag.add_topic("/x", F64_ARRAY, qos=QosDescription())
     topics = ("/x", "/nope")
-    with pytest.raises(UnknownTopicError, match="/nope"):
-        bag.write_batch(topics, [0, 1, 0], [1, 2, 3], [data] * 3)
+    with pytest.raises(UnknownTopicError, match="/nope"):  # given lengths: the same stop
+        bag.write_batch(topics, [0, 1, 0], [1, 2, 3], [data] * 3,
+                        np.full(3, len(data), dtype=np.int64))
     for bad_time in (-1, 1 << 63, 1.5):
         with pytest.raises(InvalidTimestampError):
             bag.write_batch(topics, [0, 0, 1], [4, bad_time, 5], [data] * 3)
@@ -270,6 +273,8 @@ def test_write_batch_stops_at_the_first_invalid_message(tmp_path: Path) -> None:
         bag.write_batch(topics, [2], [7], [data])
     with pytest.raises(ValueError, match="2 messages"):
         bag.write_batch(topics, [0], [7, 8], [data, data])
+    with pytest.raises(ValueError, match="1 messages need 1 lengths"):
+        bag.write_batch(topics, [0], [7], [data], np.full(2, len(data), dtype=np.int64))
     assert bag.close().message_count == 5
     assert [m.log_time_ns for m in iter_bag_messages(tmp_path / "many")] == [1, 1, 4, 4, 4]
 

@@ -51,13 +51,17 @@ def _stamp_ns(data: bytes) -> int:
     return int(_STAMP.unpack_from(data)[0])
 
 
-def _stamps_ns(messages: Sequence[bytes]) -> npt.NDArray[np.int64]:
-    return np.array([_stamp_ns(m) for m in messages], dtype=np.int64)
+def _stamps_ns(messages: Sequence[bytes]) -> tuple[npt.NDArray[np.int64], int | None]:
+    """The stamps, and the run's one length if its messages share one (the stamp readers'
+    contract): the recorder then measures none of them, else each."""
+    lengths = {len(m) for m in messages}
+    return np.array([_stamp_ns(m) for m in messages], dtype=np.int64), \
+        lengths.pop() if len(lengths) == 1 else None
 
 
 def _first_samples(messages: Sequence[bytes]
                    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
-    ns = _stamps_ns(messages)
+    ns = _stamps_ns(messages)[0]
     return ns, (ns % 997).astype(np.float64)
 
 
@@ -165,11 +169,14 @@ def new_recorder(trial: Trial, log: Log) -> TrialRecorder:
 
 
 def _rows(write: Callable[[list[BagMessage]], None]
-          ) -> Callable[[npt.NDArray[np.uint16], npt.NDArray[np.int64], list[bytes]], None]:
-    """The recorder's columns (ranks, log times, bytes) as (topic, bytes, log time) rows."""
+          ) -> Callable[[npt.NDArray[np.uint16], npt.NDArray[np.int64], list[bytes],
+                         npt.NDArray[np.int64]], None]:
+    """The recorder's columns (ranks, log times, bytes, lengths) as (topic, bytes, log time)
+    rows; each length must be its message's."""
     def columns(ranks: npt.NDArray[np.uint16], log_time_ns: npt.NDArray[np.int64],
-                data: list[bytes]) -> None:
+                data: list[bytes], lengths: npt.NDArray[np.int64]) -> None:
         assert len(ranks) == len(log_time_ns) == len(data)
+        assert lengths.dtype == np.int64 and lengths.tolist() == [len(d) for d in data]
         write([(LAYOUT.topics[rank], d, ns)
                for rank, ns, d in zip(ranks.tolist(), log_time_ns.tolist(), data, strict=True)])
     return columns
@@ -309,21 +316,26 @@ def test_the_pool_takes_in_bag_order_whatever_the_log_times(
         steps: list[tuple[int | None, list[int], int]]) -> None:
     """Runs of any log times (ties within and across topics, out of order on a topic) added
     and taken at any watermarks: each take is every message below it, in (log time, rank,
-    index on the topic) order, then the rest at the end."""
+    index on the topic) order, with its length, then the rest at the end. A run's one
+    length is given to every other run whose messages share one, the others measured."""
     pool = Pending()
     pending: list[tuple[int, int, int]] = []  # (log time, rank, index) not yet taken
     counts = [0] * 4
 
-    def check(taken: tuple[npt.NDArray[np.uint16], npt.NDArray[np.int64], list[bytes]],
+    def check(taken: tuple[npt.NDArray[np.uint16], npt.NDArray[np.int64], list[bytes],
+                           npt.NDArray[np.int64]],
               expected: list[tuple[int, int, int]]) -> None:
-        ranks, log_time_ns, data = taken
+        ranks, log_time_ns, data, lengths = taken
         assert list(zip(log_time_ns.tolist(), ranks.tolist(), data, strict=True)) == \
             [(ns, rank, b"%d/%d" % (rank, index)) for ns, rank, index in sorted(expected)]
+        assert lengths.dtype == np.int64 and lengths.tolist() == [len(d) for d in data]
 
-    for rank, times, watermark in steps:
+    for step, (rank, times, watermark) in enumerate(steps):
         if rank is not None:
-            pool.add(rank, np.array(times, dtype=np.int64), object_array(
-                [b"%d/%d" % (rank, counts[rank] + k) for k in range(len(times))]))
+            run = [b"%d/%d" % (rank, counts[rank] + k) for k in range(len(times))]
+            one = {len(m) for m in run}
+            pool.add(rank, np.array(times, dtype=np.int64), object_array(run),
+                     one.pop() if len(one) == 1 and step % 2 else None)
             pending += [(ns, rank, counts[rank] + k) for k, ns in enumerate(times)]
             counts[rank] += len(times)
         else:

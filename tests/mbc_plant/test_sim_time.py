@@ -14,6 +14,7 @@ from mbc_plant.sim_time import (
     NS_PER_S,
     SimTimeError,
     StampArrays,
+    cdr_run_stamps_ns,
     cdr_stamp_ns,
     cdr_stamps_ns,
     decimal_seconds_to_ns,
@@ -175,6 +176,10 @@ def test_cdr_stamps_ns_is_the_scalar_reader_with_its_first_error(messages: list[
     else:
         got = cdr_stamps_ns(messages)
         assert got.dtype == np.int64 and got.tolist() == expected
+        stamps, length = cdr_run_stamps_ns(messages)
+        assert stamps.dtype == np.int64 and stamps.tolist() == expected
+        lengths = {len(m) for m in messages}
+        assert length == (lengths.pop() if len(lengths) == 1 else None)
 
 
 def test_cdr_stamps_ns_hand_cases() -> None:

@@ -65,7 +65,7 @@ from mbc_plant.rig_reports import (
 from mbc_plant.ros_main import Executable, run_main, spin_until_shutdown
 from mbc_plant.ros_params import ParamSpec
 from mbc_plant.ros_take import take_queued
-from mbc_plant.sim_time import cdr_stamps_ns, tick_ns_array
+from mbc_plant.sim_time import cdr_run_stamps_ns, tick_ns_array
 from mbc_plant.trial_descriptor import TrialDescriptor
 
 TOPICS = tuple(spec.name for spec in rt.RECORDED_TOPICS)
@@ -101,7 +101,7 @@ def trial_recorder(descriptor: TrialDescriptor, cdr_bytes: bytes, writer: Rosbag
     return TrialRecorder(
         layout=LAYOUT, tick_ns=tick_ns_array(descriptor.n_ticks, descriptor.control_rate_hz),
         progress_every_ticks=descriptor.progress_every_ticks, descriptor_cdr=cdr_bytes,
-        stamps_ns=cdr_stamps_ns, first_samples=imu_bending_samples,
+        stamps_ns=cdr_run_stamps_ns, first_samples=imu_bending_samples,
         write=functools.partial(writer.write_batch, TOPICS), report=report, complete=complete,
         write_every_ticks=WRITE_EVERY_TICKS)
 

@@ -236,19 +236,29 @@ def cdr_stamps_ns(messages: Sequence[bytes]) -> npt.NDArray[np.int64]:
     A run of little-endian messages of one length (the rig's fixed-layout topics) is read as
     one numpy record array over the messages' concatenation; any other run message by message.
     """
+    return cdr_run_stamps_ns(messages)[0]
+
+
+def cdr_run_stamps_ns(messages: Sequence[bytes]
+                      ) -> tuple[npt.NDArray[np.int64], int | None]:
+    """:func:`cdr_stamps_ns` of a run, and the messages' one length (None when they differ,
+    or for an empty run): what the check for the record-array read found, for a caller that
+    needs each message's length too (the analyzer's recorder: the bag's record framing)."""
     n = len(messages)
     if n == 0:
-        return np.zeros(0, dtype=np.int64)
+        return np.zeros(0, dtype=np.int64), None
     width = len(messages[0])
     # list.count, not a set: small ints compare by identity, ≈ 2× faster on a run of 200
-    if width >= _STAMP_END and list(map(len, messages)).count(width) == n:
+    one_length = width >= _STAMP_END and list(map(len, messages)).count(width) == n
+    if one_length:
         joined = b"".join(messages)
         if joined[0::width] == bytes(n) and joined[1::width] == _CDR_LE[1:] * n:
             fields = np.frombuffer(joined, dtype=_stamp_fields(width))
             stamps: npt.NDArray[np.int64] = fields["sec"] * np.int64(NS_PER_S) + \
                 fields["nanosec"]
-            return stamps
-    return np.array([cdr_stamp_ns(m) for m in messages], dtype=np.int64)
+            return stamps, width
+    return np.array([cdr_stamp_ns(m) for m in messages], dtype=np.int64), \
+        width if one_length else None
 
 
 @functools.lru_cache(maxsize=64)

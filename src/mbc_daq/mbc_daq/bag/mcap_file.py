@@ -265,16 +265,19 @@ class McapFileWriter:
 
     def add_messages(self, channel_ids: npt.ArrayLike, log_time_ns: npt.ArrayLike,
                      publish_time_ns: npt.ArrayLike, sequences: npt.ArrayLike,
-                     data: Sequence[bytes]) -> None:
+                     data: Sequence[bytes], *,
+                     lengths: npt.NDArray[np.int64] | None = None) -> None:
         """Message records appended in the order given, message k being ``data[k]`` on
         channel ``channel_ids[k]`` (the hot path: one numpy pass per batch), each field an
-        integer its record field holds (the caller checks). The same bytes as adding them
-        one by one: a chunk closes right after the record that takes it past the size."""
+        integer its record field holds (the caller checks; ``lengths``, if given, is
+        ``len(data[k])`` of each, else measured here). The same bytes as adding them one by
+        one: a chunk closes right after the record that takes it past the size."""
         self._require_unsealed()
         n = len(data)
         if n == 0:
             return
-        lengths = np.fromiter(map(len, data), dtype=np.int64, count=n) + _MESSAGE.size
+        lengths = (np.fromiter(map(len, data), dtype=np.int64, count=n) if lengths is None
+                   else lengths) + _MESSAGE.size
         head = np.empty(n, dtype=_MESSAGE_ARRAY)
         head["opcode"] = OP_MESSAGE
         head["length"] = lengths - _RECORD.size

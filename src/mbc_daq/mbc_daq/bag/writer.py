@@ -274,12 +274,18 @@ class Rosbag2McapWriter:
             entry.message_count = sequence
 
     def write_batch(self, topics: Sequence[str], topic_index: npt.ArrayLike,
-                    log_time_ns: npt.ArrayLike, data: Sequence[bytes]) -> None:
+                    log_time_ns: npt.ArrayLike, data: Sequence[bytes],
+                    lengths: npt.NDArray[np.int64] | None = None) -> None:
         """Record messages in the order given, message k being ``data[k]`` on
         ``topics[topic_index[k]]`` at ``log_time_ns[k]`` (publish time = log time): the
         recorder's path, as columns packed in one pass; :meth:`write` of each in turn writes
         the same file. Stops at the first invalid message (unknown topic, log time outside
-        [0, 2**63 - 1]), those before it recorded."""
+        [0, 2**63 - 1]), those before it recorded.
+
+        ``lengths``: ``len(data[k])`` of each, from a caller that has them anyway (the
+        recorder knows its runs' one length), taken as given: the one column not checked
+        (a wrong length would misframe the file), so that the messages are not measured
+        again; None: measured here."""
         n = len(data)
         index = np.asarray(topic_index, dtype=np.intp)
         # not an array: the values as given (numpy would make 1.5 of a 1 beside it)
@@ -288,6 +294,8 @@ class Rosbag2McapWriter:
         if index.shape != (n,) or times.shape != (n,):
             raise ValueError(f"{n} messages need {n} topic indexes and log times, got "
                              f"{index.shape} and {times.shape}")
+        if lengths is not None and lengths.shape != (n,):
+            raise ValueError(f"{n} messages need {n} lengths, got {lengths.shape}")
         if n and (int(index.min()) < 0 or int(index.max()) >= len(topics)):
             raise IndexError(f"topic indexes of {len(topics)} topics must be in "
                              f"[0, {len(topics)})")
@@ -297,14 +305,16 @@ class Rosbag2McapWriter:
             stop, refused = _first_invalid(index, times, topics, entries)
             if stop:
                 self._append_batch(entries, index[:stop], times[:stop].astype(np.uint64),
-                                   data if stop == n else data[:stop])
+                                   data if stop == n else data[:stop],
+                                   None if lengths is None else lengths[:stop])
             if isinstance(refused, str):
                 raise self._unknown_topic(refused)
             if refused is not None:
                 raise refused
 
     def _append_batch(self, entries: Sequence[_Topic | None], index: npt.NDArray[np.intp],
-                      times: npt.NDArray[np.uint64], data: Sequence[bytes]) -> None:
+                      times: npt.NDArray[np.uint64], data: Sequence[bytes],
+                      lengths: npt.NDArray[np.int64] | None) -> None:
         """Valid messages of known topics: their sequences (the 1-based position on their
         topic, counted on from its messages so far) and records."""
         n = len(data)
@@ -317,7 +327,8 @@ class Rosbag2McapWriter:
         sequence[by_topic] = np.arange(1, n + 1) - np.repeat(
             np.cumsum(counts) - counts - so_far, counts)
         channel_ids = np.array([0 if e is None else e.channel_id for e in entries])
-        self._mcap.add_messages(channel_ids[index], times, times, sequence, data)
+        self._mcap.add_messages(channel_ids[index], times, times, sequence, data,
+                                lengths=lengths)
         for entry, count in zip(entries, counts.tolist(), strict=True):
             if count and entry is not None:
                 entry.message_count += count

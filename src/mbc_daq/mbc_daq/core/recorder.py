@@ -60,15 +60,17 @@ RankArray = npt.NDArray[np.uint16]
 """Topic ranks: 16 bits, so that the pool's sort by rank is numpy's radix sort."""
 MAX_TOPICS = 1 << 16
 ObjectArray = npt.NDArray[np.object_]
-StampReader = Callable[[Sequence[bytes]], Int64Array]
-"""The stamps (ns) of a run of messages; raises for a run holding a message it cannot read,
-the error that message alone raises."""
+StampReader = Callable[[Sequence[bytes]], tuple[Int64Array, int | None]]
+"""(the stamps (ns), the messages' one length or None) of a run of messages; raises for a run
+holding a message it cannot read, the error that message alone raises. The length is what the
+bag's record framing needs (mbc_plant.sim_time.cdr_run_stamps_ns finds it anyway): given, a
+run's messages are not measured again."""
 SampleReader = Callable[[Sequence[bytes]], tuple[Int64Array, npt.NDArray[np.float64]]]
 """(stamps ns, the kept value of each sample) of a run of the first sample topic; raises like
 a StampReader."""
-BagWriter = Callable[[RankArray, Int64Array, list[bytes]], None]
+BagWriter = Callable[[RankArray, Int64Array, list[bytes], Int64Array], None]
 """Appends messages to the bag, in the order given: (topic rank of each, log times ns,
-serialized bytes)."""
+serialized bytes, the byte length of each)."""
 _Read = TypeVar("_Read")
 _Scalar = TypeVar("_Scalar", bound=np.generic)
 
@@ -141,44 +143,61 @@ class Pending:
     time in pool order: their order on the topic (what a take leaves is in bag order, and a
     topic's later messages are added after it), so the bag order needs no index column.
 
-    A run's ranks are one value: kept as (rank, length) and made a column once per take (an
-    array per run cost as much as the take's sort)."""
+    A run's rank is one value, and so is its messages' byte length on a rig topic: both kept
+    as (value, how many) and made columns once per take (an array per run cost as much as the
+    take's sort)."""
 
     def __init__(self) -> None:
         self._log_time_ns: list[Int64Array] = []
         self._data: list[ObjectArray] = []
-        self._left: RankArray = np.zeros(0, dtype=np.uint16)
-        """The ranks of what the last take left (the pool's first messages)."""
-        self._run_rank: list[int] = []
-        self._run_length: list[int] = []
-        """Each run added since, in order."""
+        self._left_rank: RankArray = np.zeros(0, dtype=np.uint16)
+        self._left_length: Int64Array = np.zeros(0, dtype=np.int64)
+        """The ranks and byte lengths of what the last take left (the pool's first
+        messages)."""
+        self._rank: list[int] = []
+        self._rank_count: list[int] = []
+        self._length: list[int] = []
+        self._length_count: list[int] = []
+        """The runs added since: ranks and byte lengths, each with how many in a row."""
 
-    def add(self, rank: int, log_time_ns: Int64Array, data: ObjectArray) -> None:
-        """The next messages of the topic of this rank, in their order on the topic."""
+    def add(self, rank: int, log_time_ns: Int64Array, data: ObjectArray,
+            length: int | None = None) -> None:
+        """The next messages of the topic of this rank, in their order on the topic;
+        ``length``: their one byte length, if they share one (else each is measured)."""
+        n = len(data)
         self._log_time_ns.append(log_time_ns)
-        self._run_rank.append(rank)
-        self._run_length.append(len(data))
         self._data.append(data)
+        self._rank.append(rank)
+        self._rank_count.append(n)
+        if length is not None:
+            self._length.append(length)
+            self._length_count.append(n)
+        else:
+            self._length += map(len, data)
+            self._length_count += [1] * n
 
     def take_below(self, watermark_ns: int | None
-                   ) -> tuple[RankArray, Int64Array, list[bytes]]:
+                   ) -> tuple[RankArray, Int64Array, list[bytes], Int64Array]:
         """Take every message with log time < watermark (all if None), in bag order:
-        (topic ranks, log times, bytes)."""
+        (topic ranks, log times, bytes, byte lengths)."""
         if not self._data:
-            return np.zeros(0, dtype=np.uint16), np.zeros(0, dtype=np.int64), []
+            return np.zeros(0, dtype=np.uint16), np.zeros(0, dtype=np.int64), [], \
+                np.zeros(0, dtype=np.int64)
         log_time_ns, data = _one(self._log_time_ns), _one(self._data)
-        runs = np.array(self._run_rank, dtype=np.uint16).repeat(self._run_length)
-        rank = np.concatenate((self._left, runs)) if len(self._left) else runs
+        rank = _after(self._left_rank, np.array(self._rank, dtype=np.uint16)
+                      .repeat(self._rank_count))
+        length = _after(self._left_length, np.array(self._length, dtype=np.int64)
+                        .repeat(self._length_count))
         order = np.lexsort((rank, log_time_ns))  # stable: see the class docstring
         log_time_ns = log_time_ns[order]
         cut = len(order) if watermark_ns is None else \
             int(log_time_ns.searchsorted(watermark_ns))
         take, rest = order[:cut], order[cut:]
-        self._left = rank[rest]
+        self._left_rank, self._left_length = rank[rest], length[rest]
         self._log_time_ns, self._data = \
             ([log_time_ns[cut:]], [data[rest]]) if len(rest) else ([], [])
-        self._run_rank, self._run_length = [], []
-        return rank[take], log_time_ns[:cut], data[take].tolist()
+        self._rank, self._rank_count, self._length, self._length_count = [], [], [], []
+        return rank[take], log_time_ns[:cut], data[take].tolist(), length[take]
 
 
 def object_array(items: Sequence[bytes]) -> ObjectArray:
@@ -247,7 +266,7 @@ class TrialRecorder:
         if self.done or not messages:
             return 0
         stream = self.streams[rank]
-        stamps, fault = _read_run(self._stamps_ns, messages)
+        (stamps, length), fault = _read_run(self._stamps_ns, messages)
         start, n_ticks = stream.count, self.n_ticks
         n_known = max(0, min(len(stamps), n_ticks - start))
         known, expected_ns = stamps[:n_known], self._tick_table[start:start + n_known]
@@ -262,7 +281,7 @@ class TrialRecorder:
             fault = (bad, RecordingError(
                 f"{self.layout.topics[rank]}: message {i} stamped {int(stamps[bad])} ns, "
                 f"expected tick {i} of {n_ticks} at {expected} ns"))
-        return self._take(stream, stamps, messages, fault)
+        return self._take(stream, stamps, messages, fault, length)
 
     def receive_samples(self, rank: int, messages: Sequence[bytes]) -> int:
         """Messages of a sample topic in arrival order (see receive_ticks)."""
@@ -270,8 +289,8 @@ class TrialRecorder:
             return 0
         stream = self.streams[rank]
         if stream is not self._samples[0]:
-            stamps, fault = _read_run(self._stamps_ns, messages)
-            return self._take(stream, stamps, messages, fault, keep_stamps=True)
+            (stamps, length), fault = _read_run(self._stamps_ns, messages)
+            return self._take(stream, stamps, messages, fault, length, keep_stamps=True)
         (stamps, values), fault = _read_run(self._first_samples, messages)
         last = stream.stamps_ns[-1][-1:] if stream.stamps_ns else stamps[:0]
         if len(stamps) and not ((stamps[1:] > stamps[:-1]).all()
@@ -284,7 +303,8 @@ class TrialRecorder:
                 f"{self.layout.topics[rank]}: sample {stream.count + bad} stamped "
                 f"{int(stamps[bad])} ns is not after the previous one "
                 f"({int(previous[late[0]])} ns)"))
-        return self._take(stream, stamps, messages, fault, keep_stamps=True, values=values)
+        return self._take(stream, stamps, messages, fault, None, keep_stamps=True,
+                          values=values)
 
     def receive_progress(self, mark: ProgressMark, data: bytes) -> None:
         """A G-Link progress (already checked to be this trial's). Raises RecordingError."""
@@ -308,18 +328,18 @@ class TrialRecorder:
         self._advance_or_fault(stream.rank)
 
     def _take(self, stream: Stream, stamps: Int64Array, messages: Sequence[bytes],
-              fault: tuple[int, Exception] | None, *, keep_stamps: bool = False,
-              values: npt.NDArray[np.float64] | None = None) -> int:
-        """Append the run's messages before the one at fault (all, without one) in slices
-        that end where the stream's count reaches its trigger, re-evaluating the watermark
-        there, then raise the fault: what taking the messages one by one would do. How many
-        were taken."""
+              fault: tuple[int, Exception] | None, length: int | None, *,
+              keep_stamps: bool = False, values: npt.NDArray[np.float64] | None = None) -> int:
+        """Append the run's messages before the one at fault (all, without one; ``length``
+        their one byte length or None) in slices that end where the stream's count reaches
+        its trigger, re-evaluating the watermark there, then raise the fault: what taking
+        the messages one by one would do. How many were taken."""
         good = len(messages) if fault is None else fault[0]
         data = object_array(messages if good == len(messages) else messages[:good])
         at = 0
         while at < good:
             end = min(good, at + stream.trigger - stream.count)
-            self._append(stream, stamps[at:end], data[at:end])
+            self._append(stream, stamps[at:end], data[at:end], length)
             if keep_stamps:
                 stream.stamps_ns.append(stamps[at:end])
             if values is not None:
@@ -336,8 +356,9 @@ class TrialRecorder:
             self._raise_fault(stream.rank, fault[1], good + 1)
         return good
 
-    def _append(self, stream: Stream, log_time_ns: Int64Array, data: ObjectArray) -> None:
-        self.pending.add(stream.rank, log_time_ns, data)
+    def _append(self, stream: Stream, log_time_ns: Int64Array, data: ObjectArray,
+                length: int | None = None) -> None:
+        self.pending.add(stream.rank, log_time_ns, data, length)
         stream.count += len(data)
 
     def _advance_or_fault(self, rank: int) -> None:
@@ -401,8 +422,8 @@ class TrialRecorder:
         self._complete()
 
     def _flush(self, watermark: int | None) -> None:
-        ranks, log_time_ns, data = self.pending.take_below(watermark)
-        self._write(ranks, log_time_ns, data)
+        ranks, log_time_ns, data, lengths = self.pending.take_below(watermark)
+        self._write(ranks, log_time_ns, data, lengths)
         self.written += len(data)
 
     def _set_triggers(self) -> None:
@@ -439,6 +460,10 @@ def _read_run(read: Callable[[Sequence[bytes]], _Read], messages: Sequence[bytes
             fault = (at, err)
             break
     return read(messages[:fault[0]]), fault
+
+
+def _after(left: npt.NDArray[_Scalar], runs: npt.NDArray[_Scalar]) -> npt.NDArray[_Scalar]:
+    return np.concatenate((left, runs)) if len(left) else runs
 
 
 def _one(parts: list[npt.NDArray[_Scalar]]) -> npt.NDArray[_Scalar]:
