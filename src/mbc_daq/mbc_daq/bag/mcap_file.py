@@ -413,17 +413,22 @@ class McapFileWriter:
         entries = np.empty((channel.size, 2), dtype="<u8")
         entries[:, 0] = log[by_channel]
         entries[:, 1] = at[by_channel]
-        ids, first, counts = np.unique(channel, return_index=True, return_counts=True)
-        ends = np.cumsum(counts)
+        # the channels' runs in that order (np.unique would sort the channels again): where
+        # each starts, its channel, and (stable) the position of its first message
+        grouped = channel[by_channel]
+        starts = np.flatnonzero(np.concatenate(([True], grouped[1:] != grouped[:-1])))
+        ends = np.append(starts[1:], channel.size).tolist()
+        ids, first = grouped[starts].tolist(), by_channel[starts]
         message_indexes = bytearray()
         offsets: list[tuple[int, int]] = []  # (channel, offset after the chunk)
         channel_counts = self._channel_counts
         for k in np.argsort(first).tolist():
-            channel_id, count = int(ids[k]), int(counts[k])
+            channel_id, end = ids[k], ends[k]
+            count = end - int(starts[k])
             offsets.append((channel_id, len(message_indexes)))
             message_indexes += _MESSAGE_INDEX.pack(OP_MESSAGE_INDEX, 6 + 16 * count,
                                                    channel_id, 16 * count)
-            message_indexes += entries[ends[k] - count:ends[k]].tobytes()
+            message_indexes += entries[end - count:end].tobytes()
             channel_counts[channel_id] = channel_counts.get(channel_id, 0) + count
         self._start_ns = start_ns if self._start_ns is None else min(self._start_ns, start_ns)
         self._end_ns = max(self._end_ns, end_ns)
