@@ -30,7 +30,6 @@ from mbc_daq.core.recorder import (
     RecordingError,
     StreamLayout,
     TrialRecorder,
-    object_array,
     watermark_ns,
 )
 
@@ -334,7 +333,7 @@ def test_the_pool_takes_in_bag_order_whatever_the_log_times(
         if rank is not None:
             run = [b"%d/%d" % (rank, counts[rank] + k) for k in range(len(times))]
             one = {len(m) for m in run}
-            pool.add(rank, np.array(times, dtype=np.int64), object_array(run),
+            pool.add(rank, np.array(times, dtype=np.int64), run,
                      one.pop() if len(one) == 1 and step % 2 else None)
             pending += [(ns, rank, counts[rank] + k) for k, ns in enumerate(times)]
             counts[rank] += len(times)

@@ -41,6 +41,7 @@ cost of a sort and a batch (≈ 60 numpy calls) less often.
 
 from __future__ import annotations
 
+import itertools
 import sys
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -143,30 +144,36 @@ class Pending:
     time in pool order: their order on the topic (what a take leaves is in bag order, and a
     topic's later messages are added after it), so the bag order needs no index column.
 
-    A run's rank is one value, and so is its messages' byte length on a rig topic: both kept
-    as (value, how many) and made columns once per take (an array per run cost as much as the
-    take's sort)."""
+    What is per run is made columns once per take, not per run (an array per run, and the
+    concatenation of ≈ 60 of them, cost as much as the take's sort): a run's rank is one
+    value, and so is its messages' byte length on a rig topic, both kept as (value, how
+    many); its bytes as the run's list, made the pool's object array in one pass."""
 
     def __init__(self) -> None:
         self._log_time_ns: list[Int64Array] = []
-        self._data: list[ObjectArray] = []
         self._left_rank: RankArray = np.zeros(0, dtype=np.uint16)
         self._left_length: Int64Array = np.zeros(0, dtype=np.int64)
-        """The ranks and byte lengths of what the last take left (the pool's first
-        messages)."""
+        self._left_data: ObjectArray = np.zeros(0, dtype=object)
+        """What the last take left (the pool's first messages): ranks, byte lengths, bytes
+        (its log times are the first of ``_log_time_ns``)."""
+        self._runs: list[Sequence[bytes]] = []
+        self._n_run = 0
         self._rank: list[int] = []
         self._rank_count: list[int] = []
         self._length: list[int] = []
         self._length_count: list[int] = []
-        """The runs added since: ranks and byte lengths, each with how many in a row."""
+        """The runs added since: their bytes, how many, and the ranks and byte lengths, each
+        with how many in a row."""
 
-    def add(self, rank: int, log_time_ns: Int64Array, data: ObjectArray,
+    def add(self, rank: int, log_time_ns: Int64Array, data: Sequence[bytes],
             length: int | None = None) -> None:
-        """The next messages of the topic of this rank, in their order on the topic;
-        ``length``: their one byte length, if they share one (else each is measured)."""
+        """The next messages of the topic of this rank, in their order on the topic (the
+        sequence is kept: not to be changed after); ``length``: their one byte length, if
+        they share one (else each is measured)."""
         n = len(data)
         self._log_time_ns.append(log_time_ns)
-        self._data.append(data)
+        self._runs.append(data)
+        self._n_run += n
         self._rank.append(rank)
         self._rank_count.append(n)
         if length is not None:
@@ -180,10 +187,12 @@ class Pending:
                    ) -> tuple[RankArray, Int64Array, list[bytes], Int64Array]:
         """Take every message with log time < watermark (all if None), in bag order:
         (topic ranks, log times, bytes, byte lengths)."""
-        if not self._data:
+        if not self._log_time_ns:
             return np.zeros(0, dtype=np.uint16), np.zeros(0, dtype=np.int64), [], \
                 np.zeros(0, dtype=np.int64)
-        log_time_ns, data = _one(self._log_time_ns), _one(self._data)
+        log_time_ns = _one(self._log_time_ns)
+        data = _after(self._left_data, np.fromiter(
+            itertools.chain.from_iterable(self._runs), dtype=object, count=self._n_run))
         rank = _after(self._left_rank, np.array(self._rank, dtype=np.uint16)
                       .repeat(self._rank_count))
         length = _after(self._left_length, np.array(self._length, dtype=np.int64)
@@ -193,16 +202,12 @@ class Pending:
         cut = len(order) if watermark_ns is None else \
             int(log_time_ns.searchsorted(watermark_ns))
         take, rest = order[:cut], order[cut:]
-        self._left_rank, self._left_length = rank[rest], length[rest]
-        self._log_time_ns, self._data = \
-            ([log_time_ns[cut:]], [data[rest]]) if len(rest) else ([], [])
+        self._left_rank, self._left_length, self._left_data = \
+            rank[rest], length[rest], data[rest]
+        self._log_time_ns = [log_time_ns[cut:]] if len(rest) else []
+        self._runs, self._n_run = [], 0
         self._rank, self._rank_count, self._length, self._length_count = [], [], [], []
         return rank[take], log_time_ns[:cut], data[take].tolist(), length[take]
-
-
-def object_array(items: Sequence[bytes]) -> ObjectArray:
-    """A 1-D object array of the items (numpy would make a 2-D one of equal-length tuples)."""
-    return np.fromiter(items, dtype=object, count=len(items))
 
 
 class TrialRecorder:
@@ -245,7 +250,7 @@ class TrialRecorder:
         self.done = False
         self.pending = Pending()
         self._append(self.streams[layout.rank(layout.descriptor)], np.zeros(1, dtype=np.int64),
-                     object_array([bytes(descriptor_cdr)]))
+                     [bytes(descriptor_cdr)])
         self._set_triggers()
 
     def count(self, topic: str) -> int:
@@ -314,7 +319,7 @@ class TrialRecorder:
                                  f"{self.n_ticks} ticks")
         stream = self.streams[self.layout.rank(topic)]
         self.unconfirmed.append(mark)
-        self._append(stream, self._tick_table[mark.tick:mark.tick + 1], object_array([data]))
+        self._append(stream, self._tick_table[mark.tick:mark.tick + 1], [data])
         self._advance_or_fault(stream.rank)
 
     def receive_status(self, data: bytes) -> None:
@@ -324,7 +329,7 @@ class TrialRecorder:
             raise RecordingError(f"{topic}: a second status for the trial")
         self.has_status = True
         stream = self.streams[self.layout.rank(topic)]
-        self._append(stream, self._tick_table[-1:], object_array([data]))
+        self._append(stream, self._tick_table[-1:], [data])
         self._advance_or_fault(stream.rank)
 
     def _take(self, stream: Stream, stamps: Int64Array, messages: Sequence[bytes],
@@ -335,11 +340,10 @@ class TrialRecorder:
         its trigger, re-evaluating the watermark there, then raise the fault: what taking
         the messages one by one would do. How many were taken."""
         good = len(messages) if fault is None else fault[0]
-        data = object_array(messages if good == len(messages) else messages[:good])
         at = 0
         while at < good:
             end = min(good, at + stream.trigger - stream.count)
-            self._append(stream, stamps[at:end], data[at:end], length)
+            self._append(stream, stamps[at:end], messages[at:end], length)
             if keep_stamps:
                 stream.stamps_ns.append(stamps[at:end])
             if values is not None:
@@ -356,7 +360,7 @@ class TrialRecorder:
             self._raise_fault(stream.rank, fault[1], good + 1)
         return good
 
-    def _append(self, stream: Stream, log_time_ns: Int64Array, data: ObjectArray,
+    def _append(self, stream: Stream, log_time_ns: Int64Array, data: Sequence[bytes],
                 length: int | None = None) -> None:
         self.pending.add(stream.rank, log_time_ns, data, length)
         stream.count += len(data)
@@ -487,4 +491,4 @@ def watermark_ns(tick_ns: Sequence[int] | npt.NDArray[np.int64], *, glink_tick: 
 
 __all__ = ["MAX_TOPICS", "NEVER", "WATERMARK_MARGIN_NS", "BagWriter", "Pending",
            "ProgressMark", "RankArray", "RecordingError", "SampleReader", "StampReader",
-           "StreamLayout", "TrialRecorder", "object_array", "watermark_ns"]
+           "StreamLayout", "TrialRecorder", "watermark_ns"]
