@@ -265,16 +265,19 @@ class McapFileWriter:
 
     def add_messages(self, channel_ids: npt.ArrayLike, log_time_ns: npt.ArrayLike,
                      publish_time_ns: npt.ArrayLike, sequences: npt.ArrayLike,
-                     data: Sequence[bytes]) -> None:
+                     data: Sequence[bytes], *,
+                     lengths: npt.NDArray[np.int64] | None = None) -> None:
         """Message records appended in the order given, message k being ``data[k]`` on
         channel ``channel_ids[k]`` (the hot path: one numpy pass per batch), each field an
-        integer its record field holds (the caller checks). The same bytes as adding them
-        one by one: a chunk closes right after the record that takes it past the size."""
+        integer its record field holds (the caller checks; ``lengths``, if given, is
+        ``len(data[k])`` of each, else measured here). The same bytes as adding them one by
+        one: a chunk closes right after the record that takes it past the size."""
         self._require_unsealed()
         n = len(data)
         if n == 0:
             return
-        lengths = np.fromiter(map(len, data), dtype=np.int64, count=n) + _MESSAGE.size
+        lengths = (np.fromiter(map(len, data), dtype=np.int64, count=n) if lengths is None
+                   else lengths) + _MESSAGE.size
         head = np.empty(n, dtype=_MESSAGE_ARRAY)
         head["opcode"] = OP_MESSAGE
         head["length"] = lengths - _RECORD.size
@@ -410,17 +413,22 @@ class McapFileWriter:
         entries = np.empty((channel.size, 2), dtype="<u8")
         entries[:, 0] = log[by_channel]
         entries[:, 1] = at[by_channel]
-        ids, first, counts = np.unique(channel, return_index=True, return_counts=True)
-        ends = np.cumsum(counts)
+        # the channels' runs in that order (np.unique would sort the channels again): where
+        # each starts, its channel, and (stable) the position of its first message
+        grouped = channel[by_channel]
+        starts = np.flatnonzero(np.concatenate(([True], grouped[1:] != grouped[:-1])))
+        ends = np.append(starts[1:], channel.size).tolist()
+        ids, first = grouped[starts].tolist(), by_channel[starts]
         message_indexes = bytearray()
         offsets: list[tuple[int, int]] = []  # (channel, offset after the chunk)
         channel_counts = self._channel_counts
         for k in np.argsort(first).tolist():
-            channel_id, count = int(ids[k]), int(counts[k])
+            channel_id, end = ids[k], ends[k]
+            count = end - int(starts[k])
             offsets.append((channel_id, len(message_indexes)))
             message_indexes += _MESSAGE_INDEX.pack(OP_MESSAGE_INDEX, 6 + 16 * count,
                                                    channel_id, 16 * count)
-            message_indexes += entries[ends[k] - count:ends[k]].tobytes()
+            message_indexes += entries[end - count:end].tobytes()
             channel_counts[channel_id] = channel_counts.get(channel_id, 0) + count
         self._start_ns = start_ns if self._start_ns is None else min(self._start_ns, start_ns)
         self._end_ns = max(self._end_ns, end_ns)

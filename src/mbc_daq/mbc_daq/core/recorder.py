@@ -41,6 +41,7 @@ cost of a sort and a batch (≈ 60 numpy calls) less often.
 
 from __future__ import annotations
 
+import itertools
 import sys
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -60,15 +61,17 @@ RankArray = npt.NDArray[np.uint16]
 """Topic ranks: 16 bits, so that the pool's sort by rank is numpy's radix sort."""
 MAX_TOPICS = 1 << 16
 ObjectArray = npt.NDArray[np.object_]
-StampReader = Callable[[Sequence[bytes]], Int64Array]
-"""The stamps (ns) of a run of messages; raises for a run holding a message it cannot read,
-the error that message alone raises."""
+StampReader = Callable[[Sequence[bytes]], tuple[Int64Array, int | None]]
+"""(the stamps (ns), the messages' one length or None) of a run of messages; raises for a run
+holding a message it cannot read, the error that message alone raises. The length is what the
+bag's record framing needs (mbc_plant.sim_time.cdr_run_stamps_ns finds it anyway): given, a
+run's messages are not measured again."""
 SampleReader = Callable[[Sequence[bytes]], tuple[Int64Array, npt.NDArray[np.float64]]]
 """(stamps ns, the kept value of each sample) of a run of the first sample topic; raises like
 a StampReader."""
-BagWriter = Callable[[RankArray, Int64Array, list[bytes]], None]
+BagWriter = Callable[[RankArray, Int64Array, list[bytes], Int64Array], None]
 """Appends messages to the bag, in the order given: (topic rank of each, log times ns,
-serialized bytes)."""
+serialized bytes, the byte length of each)."""
 _Read = TypeVar("_Read")
 _Scalar = TypeVar("_Scalar", bound=np.generic)
 
@@ -139,41 +142,72 @@ class Pending:
     times, topic ranks and bytes. Nothing is sorted on arrival; :meth:`take_below` sorts the
     pool by (log time, rank) with a stable sort, which keeps a topic's messages of one log
     time in pool order: their order on the topic (what a take leaves is in bag order, and a
-    topic's later messages are added after it), so the bag order needs no index column."""
+    topic's later messages are added after it), so the bag order needs no index column.
+
+    What is per run is made columns once per take, not per run (an array per run, and the
+    concatenation of ≈ 60 of them, cost as much as the take's sort): a run's rank is one
+    value, and so is its messages' byte length on a rig topic, both kept as (value, how
+    many); its bytes as the run's list, made the pool's object array in one pass."""
 
     def __init__(self) -> None:
         self._log_time_ns: list[Int64Array] = []
-        self._rank: list[RankArray] = []
-        self._data: list[ObjectArray] = []
+        self._left_rank: RankArray = np.zeros(0, dtype=np.uint16)
+        self._left_length: Int64Array = np.zeros(0, dtype=np.int64)
+        self._left_data: ObjectArray = np.zeros(0, dtype=object)
+        """What the last take left (the pool's first messages): ranks, byte lengths, bytes
+        (its log times are the first of ``_log_time_ns``)."""
+        self._runs: list[Sequence[bytes]] = []
+        self._n_run = 0
+        self._rank: list[int] = []
+        self._rank_count: list[int] = []
+        self._length: list[int] = []
+        self._length_count: list[int] = []
+        """The runs added since: their bytes, how many, and the ranks and byte lengths, each
+        with how many in a row."""
 
-    def add(self, rank: int, log_time_ns: Int64Array, data: ObjectArray) -> None:
-        """The next messages of the topic of this rank, in their order on the topic."""
+    def add(self, rank: int, log_time_ns: Int64Array, data: Sequence[bytes],
+            length: int | None = None) -> None:
+        """The next messages of the topic of this rank, in their order on the topic (the
+        sequence is kept: not to be changed after); ``length``: their one byte length, if
+        they share one (else each is measured)."""
+        n = len(data)
         self._log_time_ns.append(log_time_ns)
-        self._rank.append(np.full(len(data), rank, dtype=np.uint16))
-        self._data.append(data)
+        self._runs.append(data)
+        self._n_run += n
+        self._rank.append(rank)
+        self._rank_count.append(n)
+        if length is not None:
+            self._length.append(length)
+            self._length_count.append(n)
+        else:
+            self._length += map(len, data)
+            self._length_count += [1] * n
 
     def take_below(self, watermark_ns: int | None
-                   ) -> tuple[RankArray, Int64Array, list[bytes]]:
+                   ) -> tuple[RankArray, Int64Array, list[bytes], Int64Array]:
         """Take every message with log time < watermark (all if None), in bag order:
-        (topic ranks, log times, bytes)."""
-        if not self._data:
-            return np.zeros(0, dtype=np.uint16), np.zeros(0, dtype=np.int64), []
-        log_time_ns, rank, data = _one(self._log_time_ns), _one(self._rank), _one(self._data)
+        (topic ranks, log times, bytes, byte lengths)."""
+        if not self._log_time_ns:
+            return np.zeros(0, dtype=np.uint16), np.zeros(0, dtype=np.int64), [], \
+                np.zeros(0, dtype=np.int64)
+        log_time_ns = _one(self._log_time_ns)
+        data = _after(self._left_data, np.fromiter(
+            itertools.chain.from_iterable(self._runs), dtype=object, count=self._n_run))
+        rank = _after(self._left_rank, np.array(self._rank, dtype=np.uint16)
+                      .repeat(self._rank_count))
+        length = _after(self._left_length, np.array(self._length, dtype=np.int64)
+                        .repeat(self._length_count))
         order = np.lexsort((rank, log_time_ns))  # stable: see the class docstring
         log_time_ns = log_time_ns[order]
         cut = len(order) if watermark_ns is None else \
             int(log_time_ns.searchsorted(watermark_ns))
         take, rest = order[:cut], order[cut:]
-        self._log_time_ns, self._rank, self._data = \
-            ([log_time_ns[cut:]], [rank[rest]], [data[rest]]) if len(rest) else ([], [], [])
-        return rank[take], log_time_ns[:cut], data[take].tolist()
-
-
-def object_array(items: Sequence[bytes]) -> ObjectArray:
-    """A 1-D object array of the items (numpy would make a 2-D one of equal-length tuples)."""
-    out = np.empty(len(items), dtype=object)
-    out[:] = items
-    return out
+        self._left_rank, self._left_length, self._left_data = \
+            rank[rest], length[rest], data[rest]
+        self._log_time_ns = [log_time_ns[cut:]] if len(rest) else []
+        self._runs, self._n_run = [], 0
+        self._rank, self._rank_count, self._length, self._length_count = [], [], [], []
+        return rank[take], log_time_ns[:cut], data[take].tolist(), length[take]
 
 
 class TrialRecorder:
@@ -216,7 +250,7 @@ class TrialRecorder:
         self.done = False
         self.pending = Pending()
         self._append(self.streams[layout.rank(layout.descriptor)], np.zeros(1, dtype=np.int64),
-                     object_array([bytes(descriptor_cdr)]))
+                     [bytes(descriptor_cdr)])
         self._set_triggers()
 
     def count(self, topic: str) -> int:
@@ -237,18 +271,22 @@ class TrialRecorder:
         if self.done or not messages:
             return 0
         stream = self.streams[rank]
-        stamps, fault = _read_run(self._stamps_ns, messages)
+        (stamps, length), fault = _read_run(self._stamps_ns, messages)
         start, n_ticks = stream.count, self.n_ticks
         n_known = max(0, min(len(stamps), n_ticks - start))
-        wrong = stamps[:n_known] != self._tick_table[start:start + n_known]
-        if n_known < len(stamps) or wrong.any():
+        known, expected_ns = stamps[:n_known], self._tick_table[start:start + n_known]
+        # the bytes compared first (≈ 5× cheaper than a comparison and any()); they differ
+        # also for equal values of another dtype, which the comparison then clears
+        wrong = None if n_known == len(stamps) and known.tobytes() == expected_ns.tobytes() \
+            else known != expected_ns
+        if wrong is not None and (n_known < len(stamps) or wrong.any()):
             bad = int(wrong.argmax()) if wrong.any() else n_known
             i = start + bad
             expected = int(self._tick_table[i]) if i < n_ticks else None
             fault = (bad, RecordingError(
                 f"{self.layout.topics[rank]}: message {i} stamped {int(stamps[bad])} ns, "
                 f"expected tick {i} of {n_ticks} at {expected} ns"))
-        return self._take(stream, stamps, messages, fault)
+        return self._take(stream, stamps, messages, fault, length)
 
     def receive_samples(self, rank: int, messages: Sequence[bytes]) -> int:
         """Messages of a sample topic in arrival order (see receive_ticks)."""
@@ -256,8 +294,8 @@ class TrialRecorder:
             return 0
         stream = self.streams[rank]
         if stream is not self._samples[0]:
-            stamps, fault = _read_run(self._stamps_ns, messages)
-            return self._take(stream, stamps, messages, fault, keep_stamps=True)
+            (stamps, length), fault = _read_run(self._stamps_ns, messages)
+            return self._take(stream, stamps, messages, fault, length, keep_stamps=True)
         (stamps, values), fault = _read_run(self._first_samples, messages)
         last = stream.stamps_ns[-1][-1:] if stream.stamps_ns else stamps[:0]
         if len(stamps) and not ((stamps[1:] > stamps[:-1]).all()
@@ -270,7 +308,8 @@ class TrialRecorder:
                 f"{self.layout.topics[rank]}: sample {stream.count + bad} stamped "
                 f"{int(stamps[bad])} ns is not after the previous one "
                 f"({int(previous[late[0]])} ns)"))
-        return self._take(stream, stamps, messages, fault, keep_stamps=True, values=values)
+        return self._take(stream, stamps, messages, fault, None, keep_stamps=True,
+                          values=values)
 
     def receive_progress(self, mark: ProgressMark, data: bytes) -> None:
         """A G-Link progress (already checked to be this trial's). Raises RecordingError."""
@@ -280,7 +319,7 @@ class TrialRecorder:
                                  f"{self.n_ticks} ticks")
         stream = self.streams[self.layout.rank(topic)]
         self.unconfirmed.append(mark)
-        self._append(stream, self._tick_table[mark.tick:mark.tick + 1], object_array([data]))
+        self._append(stream, self._tick_table[mark.tick:mark.tick + 1], [data])
         self._advance_or_fault(stream.rank)
 
     def receive_status(self, data: bytes) -> None:
@@ -290,22 +329,21 @@ class TrialRecorder:
             raise RecordingError(f"{topic}: a second status for the trial")
         self.has_status = True
         stream = self.streams[self.layout.rank(topic)]
-        self._append(stream, self._tick_table[-1:], object_array([data]))
+        self._append(stream, self._tick_table[-1:], [data])
         self._advance_or_fault(stream.rank)
 
     def _take(self, stream: Stream, stamps: Int64Array, messages: Sequence[bytes],
-              fault: tuple[int, Exception] | None, *, keep_stamps: bool = False,
-              values: npt.NDArray[np.float64] | None = None) -> int:
-        """Append the run's messages before the one at fault (all, without one) in slices
-        that end where the stream's count reaches its trigger, re-evaluating the watermark
-        there, then raise the fault: what taking the messages one by one would do. How many
-        were taken."""
+              fault: tuple[int, Exception] | None, length: int | None, *,
+              keep_stamps: bool = False, values: npt.NDArray[np.float64] | None = None) -> int:
+        """Append the run's messages before the one at fault (all, without one; ``length``
+        their one byte length or None) in slices that end where the stream's count reaches
+        its trigger, re-evaluating the watermark there, then raise the fault: what taking
+        the messages one by one would do. How many were taken."""
         good = len(messages) if fault is None else fault[0]
-        data = object_array(messages if good == len(messages) else messages[:good])
         at = 0
         while at < good:
             end = min(good, at + stream.trigger - stream.count)
-            self._append(stream, stamps[at:end], data[at:end])
+            self._append(stream, stamps[at:end], messages[at:end], length)
             if keep_stamps:
                 stream.stamps_ns.append(stamps[at:end])
             if values is not None:
@@ -322,8 +360,9 @@ class TrialRecorder:
             self._raise_fault(stream.rank, fault[1], good + 1)
         return good
 
-    def _append(self, stream: Stream, log_time_ns: Int64Array, data: ObjectArray) -> None:
-        self.pending.add(stream.rank, log_time_ns, data)
+    def _append(self, stream: Stream, log_time_ns: Int64Array, data: Sequence[bytes],
+                length: int | None = None) -> None:
+        self.pending.add(stream.rank, log_time_ns, data, length)
         stream.count += len(data)
 
     def _advance_or_fault(self, rank: int) -> None:
@@ -387,8 +426,8 @@ class TrialRecorder:
         self._complete()
 
     def _flush(self, watermark: int | None) -> None:
-        ranks, log_time_ns, data = self.pending.take_below(watermark)
-        self._write(ranks, log_time_ns, data)
+        ranks, log_time_ns, data, lengths = self.pending.take_below(watermark)
+        self._write(ranks, log_time_ns, data, lengths)
         self.written += len(data)
 
     def _set_triggers(self) -> None:
@@ -427,6 +466,10 @@ def _read_run(read: Callable[[Sequence[bytes]], _Read], messages: Sequence[bytes
     return read(messages[:fault[0]]), fault
 
 
+def _after(left: npt.NDArray[_Scalar], runs: npt.NDArray[_Scalar]) -> npt.NDArray[_Scalar]:
+    return np.concatenate((left, runs)) if len(left) else runs
+
+
 def _one(parts: list[npt.NDArray[_Scalar]]) -> npt.NDArray[_Scalar]:
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
@@ -448,4 +491,4 @@ def watermark_ns(tick_ns: Sequence[int] | npt.NDArray[np.int64], *, glink_tick: 
 
 __all__ = ["MAX_TOPICS", "NEVER", "WATERMARK_MARGIN_NS", "BagWriter", "Pending",
            "ProgressMark", "RankArray", "RecordingError", "SampleReader", "StampReader",
-           "StreamLayout", "TrialRecorder", "object_array", "watermark_ns"]
+           "StreamLayout", "TrialRecorder", "watermark_ns"]
