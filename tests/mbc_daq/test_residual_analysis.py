@@ -241,6 +241,19 @@ def test_zero_reference_rms_gives_no_reductions_but_no_crash() -> None:
     assert report.rows[1].reduction_pct is None and "undefined" in report.rows[1].note
 
 
+def test_a_reduction_beyond_a_floats_range_is_none_with_its_reason() -> None:
+    """A subnormal reference RMS (5e-324 m/s²) makes (RMS_ref − RMS) / RMS_ref overflow: no
+    reduction and a note, not −inf (which summary.json, strict JSON, cannot hold)."""
+    with pytest.raises(AnalysisError, match="beyond a float's range"):
+        reduction_pct(rms_mps2=0.001, rms_ref_mps2=5e-324)
+    assert reduction_pct(rms_mps2=5e-324, rms_ref_mps2=5e-324) == 0.0
+    report = reduction_table([m1("L363", 1, 0.1, 0, 5e-324), other("L363", "M2", "rn1", 0.5)])
+    row = report.rows[1]
+    assert row.reduction_pct is None and not row.comparable
+    assert "no reduction: the reduction of RMS 0.5" in row.note
+    assert report.rows[0].reduction_pct == 0.0 and report.rows[0].is_reference
+
+
 def test_each_arm_by_its_own_rule() -> None:
     """A task file's r_z, ζ per arm (arm_rules), the other arms by the common rule."""
     own = {"L363": ReferenceRule(params=(("r_z", 2.0), ("zeta", 0.1)))}

@@ -384,7 +384,11 @@ def reduction_pct(*, rms_mps2: float, rms_ref_mps2: float) -> float:
         raise AnalysisError(f"rms_ref_mps2 = {rms_ref_mps2!r} must be finite and > 0")
     if not (math.isfinite(rms_mps2) and rms_mps2 >= 0.0):
         raise AnalysisError(f"rms_mps2 = {rms_mps2!r} must be finite and ≥ 0")
-    return (rms_ref_mps2 - rms_mps2) / rms_ref_mps2 * 100.0
+    reduction = (rms_ref_mps2 - rms_mps2) / rms_ref_mps2 * 100.0
+    if not math.isfinite(reduction):  # a reference RMS so small the ratio overflows
+        raise AnalysisError(f"the reduction of RMS {rms_mps2!r} against the reference's "
+                            f"{rms_ref_mps2!r} m/s² is beyond a float's range")
+    return reduction
 
 
 @dataclass(frozen=True)
@@ -455,7 +459,10 @@ def reduction_table(trials: Iterable[TrialLike], *, rule: ReferenceRule | None =
         elif ref.rms_mps2 is None or ref.rms_mps2 <= 0.0:
             notes.append(f"no reduction: {ref.note}")
         else:
-            red = reduction_pct(rms_mps2=rms, rms_ref_mps2=ref.rms_mps2)
+            try:
+                red = reduction_pct(rms_mps2=rms, rms_ref_mps2=ref.rms_mps2)
+            except AnalysisError as err:  # the inputs are valid here: only an overflow
+                notes.append(f"no reduction: {err}")
         if saturated:
             notes.append(f"acceleration saturated ({tr.saturation_count} samples): "
                          "RMS not comparable")
