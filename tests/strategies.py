@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import struct
 
+import numpy as np
+import numpy.typing as npt
 from hypothesis import strategies as st
 
 _F64_EDGES = (0.0, -0.0, float("inf"), float("-inf"), float("nan"), 5e-324, -5e-324,
@@ -56,5 +58,21 @@ def float64_bits() -> st.SearchStrategy[float]:
     return st.one_of(st.sampled_from(_F64_EDGES), patterns, st.floats(width=64))
 
 
-__all__ = ["float64_bits", "printable_text", "ros_characters", "ros_text", "utf8_characters",
-           "utf8_text"]
+def float64_specials(*, max_size: int) -> st.SearchStrategy[list[tuple[int, float]]]:
+    """Up to ``max_size`` (position, float64_bits value) pairs for :func:`with_specials`."""
+    return st.lists(st.tuples(st.integers(0, 10_000), float64_bits()), max_size=max_size)
+
+
+def with_specials(values: npt.NDArray[np.float64],
+                  specials: list[tuple[int, float]]) -> npt.NDArray[np.float64]:
+    """``values`` with each drawn special written at its position modulo the size (in
+    place, in order: a later one at the same place wins); returned for chaining."""
+    flat = values.reshape(-1)
+    for at, value in specials:
+        if flat.size:
+            flat[at % flat.size] = value
+    return values
+
+
+__all__ = ["float64_bits", "float64_specials", "printable_text", "ros_characters", "ros_text",
+           "utf8_characters", "utf8_text", "with_specials"]

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.signal import butter, lfilter, sosfilt
 
 from mbc_daq.core.iir_kernels import lfilter_axis0, sos_state_layout, sosfilt_rows
-from tests.strategies import float64_bits
+from tests.strategies import float64_bits, float64_specials, with_specials
 
 
 def _bits(a: np.ndarray) -> bytes:
@@ -19,16 +19,11 @@ def _bits(a: np.ndarray) -> bytes:
 
 def _block(n: int, channels: int | None, seed: int,
            specials: list[tuple[int, float]]) -> np.ndarray:
-    x = np.random.default_rng(seed).normal(scale=10.0,
-                                           size=(n,) if channels is None else (n, channels))
-    flat = x.reshape(-1)
-    for at, value in specials:
-        if flat.size:
-            flat[at % flat.size] = value
-    return x
+    return with_specials(np.random.default_rng(seed).normal(
+        scale=10.0, size=(n,) if channels is None else (n, channels)), specials)
 
 
-_SPECIALS = st.lists(st.tuples(st.integers(0, 999), float64_bits()), max_size=6)
+_SPECIALS = float64_specials(max_size=6)
 
 
 @given(order=st.integers(1, 12), cutoff=st.floats(0.01, 0.99), n=st.integers(1, 300),

@@ -26,7 +26,7 @@ from mbc_plant.core.plant import (
 )
 from mbc_plant.core.rig import Rig, ServoDrive
 from tests.paper import ARMS
-from tests.strategies import float64_bits
+from tests.strategies import float64_specials, with_specials
 
 
 @functools.cache
@@ -195,14 +195,10 @@ def _drawn(rng: np.random.Generator, shape: tuple[int, ...],
     out = rng.normal(size=shape) * 10.0 ** rng.integers(-30, 30, size=shape)
     out[rng.random(shape) < 0.1] = -0.0
     out[rng.random(shape) < 0.1] = 0.0
-    flat = out.reshape(-1)
-    for at, value in specials:
-        if flat.size:
-            flat[at % flat.size] = value
-    return out
+    return with_specials(out, specials)
 
 
-_SPECIALS = st.lists(st.tuples(st.integers(0, 10_000), float64_bits()), max_size=8)
+_SPECIALS = float64_specials(max_size=8)
 
 
 @settings(max_examples=200, deadline=None)
