@@ -16,7 +16,6 @@ from mbc_plant.sim_time import (
     StampArrays,
     cdr_run_stamps_ns,
     cdr_stamp_ns,
-    cdr_stamps_ns,
     decimal_seconds_to_ns,
     seconds_to_ns,
     split_ns,
@@ -161,7 +160,7 @@ def _scalar_stamps(messages: list[bytes]) -> list[int] | str:
 
 @settings(max_examples=300)
 @given(messages=st.lists(_cdr_message, max_size=12), same_length=st.booleans())
-def test_cdr_stamps_ns_is_the_scalar_reader_with_its_first_error(messages: list[bytes],
+def test_cdr_run_stamps_ns_is_the_scalar_reader_with_its_first_error(messages: list[bytes],
                                                                   same_length: bool) -> None:
     """Runs of one length (the rig's fixed layouts) or of mixed lengths, empty and single,
     negative and largest stamps, big-endian and bad encapsulations, messages too short."""
@@ -171,10 +170,10 @@ def test_cdr_stamps_ns_is_the_scalar_reader_with_its_first_error(messages: list[
     expected = _scalar_stamps(messages)
     if isinstance(expected, str):
         with pytest.raises(SimTimeError) as info:
-            cdr_stamps_ns(messages)
+            cdr_run_stamps_ns(messages)[0]
         assert str(info.value) == expected
     else:
-        got = cdr_stamps_ns(messages)
+        got = cdr_run_stamps_ns(messages)[0]
         assert got.dtype == np.int64 and got.tolist() == expected
         stamps, length = cdr_run_stamps_ns(messages)
         assert stamps.dtype == np.int64 and stamps.tolist() == expected
@@ -182,12 +181,12 @@ def test_cdr_stamps_ns_is_the_scalar_reader_with_its_first_error(messages: list[
         assert length == (lengths.pop() if len(lengths) == 1 else None)
 
 
-def test_cdr_stamps_ns_hand_cases() -> None:
+def test_cdr_run_stamps_ns_hand_cases() -> None:
     le = b"\x00\x01\x00\x00"
     extremes = [le + struct.pack("<iI", -(1 << 31), 0), le + struct.pack("<iI", (1 << 31) - 1,
                                                                           (1 << 32) - 1)]
-    assert cdr_stamps_ns(extremes).tolist() == [-(1 << 31) * NS_PER_S,
+    assert cdr_run_stamps_ns(extremes)[0].tolist() == [-(1 << 31) * NS_PER_S,
                                                 ((1 << 31) - 1) * NS_PER_S + (1 << 32) - 1]
-    assert cdr_stamps_ns([]).shape == (0,)
+    assert cdr_run_stamps_ns([])[0].shape == (0,)
     with pytest.raises(SimTimeError, match="too short to hold a stamp"):
-        cdr_stamps_ns([*extremes, le])
+        cdr_run_stamps_ns([*extremes, le])[0]

@@ -230,21 +230,17 @@ def cdr_stamp_ns(cdr_bytes: bytes) -> int:
     return int(sec) * NS_PER_S + int(nanosec)
 
 
-def cdr_stamps_ns(messages: Sequence[bytes]) -> npt.NDArray[np.int64]:
-    """:func:`cdr_stamp_ns` of each message of a run: the same integers, and for a run holding
-    a message the scalar reader refuses, its error (SimTimeError) for the first such message.
-
-    A run of little-endian messages of one length (the rig's fixed-layout topics) is read as
-    one numpy record array over the messages' concatenation; any other run message by message.
-    """
-    return cdr_run_stamps_ns(messages)[0]
-
-
 def cdr_run_stamps_ns(messages: Sequence[bytes]
                       ) -> tuple[npt.NDArray[np.int64], int | None]:
-    """:func:`cdr_stamps_ns` of a run, and the messages' one length (None when they differ,
-    or for an empty run): what the check for the record-array read found, for a caller that
-    needs each message's length too (the analyzer's recorder: the bag's record framing)."""
+    """:func:`cdr_stamp_ns` of each message of a run — the same integers, and for a run
+    holding a message the scalar reader refuses, its error (SimTimeError) for the first such
+    message — and the messages' one length (None when they differ, or for an empty run).
+
+    A run of little-endian messages of one length (the rig's fixed-layout topics) is read as
+    one numpy record array over the messages' concatenation; any other run message by
+    message. The length is what the check for that read finds anyway, handed on for a caller
+    that needs each message's length too (the analyzer's recorder: the bag's record
+    framing)."""
     n = len(messages)
     if n == 0:
         return np.zeros(0, dtype=np.int64), None
